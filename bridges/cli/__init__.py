@@ -1,0 +1,85 @@
+"""The ``seasar`` command line.
+
+Each subcommand is a module in this package that defines ``NAME`` (the subcommand), ``HELP`` (one line),
+``add_arguments(parser)`` and ``run(args) -> int``. A module may also set ``GROUP`` (``"eval"``,
+``"train"``) to appear as ``seasar GROUP NAME``. Modules are discovered, so adding a command touches no
+shared file. Heavy imports belong inside ``run`` to keep ``seasar --help`` fast.
+
+Errors a user can fix (bad flags, malformed files) are printed as one line ``seasar: error: ...`` with exit
+code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from sitl.configlib import ConfigError
+
+
+class UsageError(Exception):
+    """A user error (bad input file, impossible option); printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too by default)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _commands() -> list[ModuleType]:
+    mods = []
+    for info in pkgutil.iter_modules(__path__):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"{__name__}.{info.name}")
+        if hasattr(mod, "NAME") and hasattr(mod, "run"):
+            mods.append(mod)
+    return sorted(mods, key=lambda m: (getattr(m, "GROUP", ""), m.NAME))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("seasar")
+    except PackageNotFoundError:
+        ver = "unknown"
+    parser = _Parser(prog="seasar", description="Software-in-the-loop maritime search and rescue.")
+    parser.add_argument("--version", action="version", version=f"seasar {ver}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for mod in _commands():
+        group = getattr(mod, "GROUP", None)
+        target = sub
+        if group:
+            if group not in groups:
+                gp = sub.add_parser(group, help=f"{group} commands")
+                groups[group] = gp.add_subparsers(dest="what", metavar="WHAT", parser_class=_Parser)
+                groups[group].required = True
+            target = groups[group]
+        p = target.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except (UsageError, ConfigError) as e:
+        print(f"seasar: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("seasar: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

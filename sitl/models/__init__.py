@@ -1,0 +1,51 @@
+"""The paper's physical models as pure batched functions (numpy or torch, leading batch dimension)."""
+
+from sitl.models.charging import charging_urgency, harvested_energy_wh, received_power_w, residual_energy_wh
+from sitl.models.energy import (
+    uav_endurance_s,
+    uav_energy_step_wh,
+    uav_flight_power_w,
+    uav_power_w,
+    usv_energy_step_wh,
+    usv_fleet_energy_wh,
+    usv_travel_distance_m,
+)
+from sitl.models.kinematics import attitude_from_motion, deck_landing_step, step_point_mass, step_vertical
+from sitl.models.params import (
+    CameraParams,
+    ChargerParams,
+    GridParams,
+    UAVParams,
+    USVParams,
+    USVSensorParams,
+)
+from sitl.models.sensors import cell_of, footprint_cells, footprint_half_cells, observe, targets_in_cells
+
+__all__ = [
+    "CameraParams",
+    "ChargerParams",
+    "GridParams",
+    "UAVParams",
+    "USVParams",
+    "USVSensorParams",
+    "attitude_from_motion",
+    "cell_of",
+    "charging_urgency",
+    "deck_landing_step",
+    "footprint_cells",
+    "footprint_half_cells",
+    "harvested_energy_wh",
+    "observe",
+    "received_power_w",
+    "residual_energy_wh",
+    "step_point_mass",
+    "step_vertical",
+    "targets_in_cells",
+    "uav_endurance_s",
+    "uav_energy_step_wh",
+    "uav_flight_power_w",
+    "uav_power_w",
+    "usv_energy_step_wh",
+    "usv_fleet_energy_wh",
+    "usv_travel_distance_m",
+]

@@ -1,0 +1,70 @@
+"""Grid sensors: the UAV camera footprint and the observation model theta_k of Eq. (1); the USV sensor.
+
+A sensor sees a square block of grid cells. For every cell in view it reports theta_k = 1 (target) or 0:
+with a target present, theta = 1 with probability d; without one, theta = 1 with probability f (a false
+alarm). Randomness comes in as uniform samples ``u`` drawn by the caller from its own seeded generator, so
+these functions stay pure.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from sitl.models._xp import namespace
+
+Array = Any
+
+
+def footprint_half_cells(footprint_m: float, cell_m: float) -> int:
+    """Half-width, in cells, of the block a square footprint of side ``footprint_m`` covers.
+
+    The block is centred on the cell under the vehicle and holds the cells whose centres lie inside the
+    footprint when the vehicle is over a cell centre: ``floor(footprint / cell / 2)`` cells each side (a
+    300 m footprint over 100 m cells sees 3 x 3 cells; anything smaller than 3 cells sees 1 x 1).
+    """
+    return max(0, int(math.floor(footprint_m / cell_m / 2.0 + 1e-9)))
+
+
+def cell_of(pos_m: Array, cell_m: float, n_cells: int) -> Array:
+    """Integer (row, col) = (north, east) cell index of positions ``[B, 2]`` (clamped into the grid)."""
+    xp = namespace(pos_m)
+    idx = xp.floor(pos_m / cell_m)
+    idx = xp.clip(idx, 0, n_cells - 1) if xp.__name__ == "numpy" else xp.clamp(idx, 0, n_cells - 1)
+    return idx.astype(int) if xp.__name__ == "numpy" else idx.long()
+
+
+def footprint_cells(pos_m: Array, cell_m: float, n_cells: int, half: int) -> tuple[Array, Array]:
+    """Cells in view. ``[B, 2] -> idx [B, K, 2] (row, col), valid [B, K]`` with ``K = (2 half + 1)^2``.
+
+    Cells that fall outside the grid are marked invalid (their indices are clamped, so they are safe to
+    gather with, but they must not be updated).
+    """
+    xp = namespace(pos_m)
+    centre = cell_of(pos_m, cell_m, n_cells)  # [B, 2]
+    r = xp.arange(-half, half + 1)
+    if xp.__name__ != "numpy":
+        r = r.to(pos_m.device)
+    dr, dc = xp.meshgrid(r, r, indexing="ij")
+    offs = xp.stack([dr.reshape(-1), dc.reshape(-1)], -1)  # [K, 2]
+    raw = centre[:, None, :] + offs[None, :, :]  # [B, K, 2]
+    valid = ((raw >= 0) & (raw < n_cells)).all(-1)
+    idx = raw.clip(0, n_cells - 1) if xp.__name__ == "numpy" else raw.clamp(0, n_cells - 1)
+    return idx, valid
+
+
+def observe(present: Array, u: Array, detect_p: float, false_p: float) -> Array:
+    """theta_k for each cell in view: ``present [B, K] bool, u [B, K] uniform -> theta [B, K] bool``.
+
+    P(theta = 1 | target) = d, P(theta = 1 | no target) = f (the observation model of Eq. (1)).
+    """
+    xp = namespace(u)
+    return xp.where(present, u < detect_p, u < false_p)
+
+
+def targets_in_cells(target_cells: Array, idx: Array) -> Array:
+    """Whether any target sits in each viewed cell. ``[T, 2], [B, K, 2] -> [B, K] bool`` (T may be 0)."""
+    if target_cells.shape[0] == 0:
+        return (idx[..., 0] < 0) & (idx[..., 0] > 0)
+    eq = (idx[:, :, None, :] == target_cells[None, None, :, :]).all(-1)  # [B, K, T]
+    return eq.any(-1)

@@ -1,0 +1,200 @@
+"""Scenario files: the whole setting of a run as one frozen, validated dataclass tree loaded from TOML.
+
+``sitl/scenarios/paper.toml`` is the paper's setting. Every table is optional; absent keys take the defaults
+below, which are the paper's Table 1 where it has a value and ``docs/assumptions.md`` otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from sitl.configlib import check, load_toml
+from sitl.models.params import (
+    CameraParams,
+    ChargerParams,
+    GridParams,
+    UAVParams,
+    USVParams,
+    USVSensorParams,
+)
+
+
+@dataclass(frozen=True)
+class AreaConfig:
+    """The square sea area; its south-west corner is the geodetic origin of the local NED frame."""
+
+    name: str = "Yellow Sea, east of Qingdao"
+    origin_lat_deg: float = 35.90
+    origin_lon_deg: float = 120.70
+    grid: GridParams = field(default_factory=GridParams)
+
+    def __post_init__(self) -> None:
+        check(-89.0 < self.origin_lat_deg < 89.0, "origin_lat_deg", "must lie in (-89, 89)")
+        check(-180.0 <= self.origin_lon_deg <= 180.0, "origin_lon_deg", "must lie in [-180, 180]")
+        check(self.grid.cell_m > 0, "grid.cell_m", "must be > 0")
+        check(self.grid.size_m >= self.grid.cell_m, "grid.size_m", "must be >= grid.cell_m")
+        n = self.grid.size_m / self.grid.cell_m
+        check(abs(n - round(n)) < 1e-9, "grid.size_m", "must be a whole multiple of grid.cell_m")
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    uavs: int = 5
+    usvs: int = 3
+    uav_start: Literal["random", "deck"] = "random"
+    uav_battery_min_frac: float = 0.30
+    uav_battery_max_frac: float = 1.00
+
+    def __post_init__(self) -> None:
+        check(0 <= self.uavs <= 250, "uavs", "must be between 0 and 250")
+        check(0 <= self.usvs <= 100, "usvs", "must be between 0 and 100")
+        check(self.uav_start != "deck" or self.usvs > 0, "uav_start", "'deck' needs at least one USV")
+        check(0.0 <= self.uav_battery_min_frac <= 1.0, "uav_battery_min_frac", "must lie in [0, 1]")
+        check(
+            self.uav_battery_min_frac <= self.uav_battery_max_frac <= 1.0,
+            "uav_battery_max_frac",
+            "must lie in [uav_battery_min_frac, 1]",
+        )
+
+
+@dataclass(frozen=True)
+class TargetsConfig:
+    """Persons or objects in the water: ground truth, known only to the simulator."""
+
+    count: int = 12
+    layout: Literal["uniform", "clusters"] = "clusters"
+    clusters: int = 3
+    cluster_sigma_m: float = 600.0
+    drift_north_m_s: float = 0.0
+    drift_east_m_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        check(0 <= self.count <= 10_000, "count", "must be between 0 and 10000")
+        check(self.clusters >= 1, "clusters", "must be >= 1")
+        check(self.cluster_sigma_m > 0, "cluster_sigma_m", "must be > 0")
+
+
+@dataclass(frozen=True)
+class TimeConfig:
+    dt_s: float = 0.1
+    duration_s: float = 3600.0
+
+    def __post_init__(self) -> None:
+        check(0.001 <= self.dt_s <= 1.0, "dt_s", "must lie in [0.001, 1.0] s")
+        check(self.duration_s > 0, "duration_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class StreamRates:
+    """Telemetry rates in Hz of simulated time (the ArduPilot SRx_* stream groups)."""
+
+    position_hz: float = 2.0
+    attitude_hz: float = 2.0
+    status_hz: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("position_hz", "attitude_hz", "status_hz"):
+            v = getattr(self, name)
+            check(0.0 <= v <= 50.0, name, "must lie in [0, 50] Hz")
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    bind: str = "127.0.0.1"
+    uav_base_port: int = 14600
+    usv_base_port: int = 14700
+    uav_base_sysid: int = 1
+    usv_base_sysid: int = 101
+    rates: StreamRates = field(default_factory=StreamRates)
+
+    def __post_init__(self) -> None:
+        check(0 <= self.uav_base_port <= 65000, "uav_base_port", "must be a UDP port (0 = pick free ports)")
+        check(0 <= self.usv_base_port <= 65000, "usv_base_port", "must be a UDP port (0 = pick free ports)")
+        check(1 <= self.uav_base_sysid <= 254, "uav_base_sysid", "must lie in [1, 254]")
+        check(1 <= self.usv_base_sysid <= 254, "usv_base_sysid", "must lie in [1, 254]")
+
+
+@dataclass(frozen=True)
+class FailsafeConfig:
+    battery_action: Literal["land", "rtl", "none"] = "rtl"
+    link_loss_timeout_s: float = 15.0
+    link_loss_action: Literal["hold", "rtl", "none"] = "hold"
+
+    def __post_init__(self) -> None:
+        check(self.link_loss_timeout_s > 0, "link_loss_timeout_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    """Where sessions meet. Empty lists mean the embedded default: loopback only."""
+
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = "default"
+    seed: int = 0
+    area: AreaConfig = field(default_factory=AreaConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
+    targets: TargetsConfig = field(default_factory=TargetsConfig)
+    time: TimeConfig = field(default_factory=TimeConfig)
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    uav: UAVParams = field(default_factory=UAVParams)
+    usv: USVParams = field(default_factory=USVParams)
+    charger: ChargerParams = field(default_factory=ChargerParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+    usv_sensor: USVSensorParams = field(default_factory=USVSensorParams)
+
+    def __post_init__(self) -> None:
+        check(0 <= self.seed < 2**63, "seed", "must be a non-negative 64-bit integer")
+        check(0.0 < self.uav.e_th_frac < 1.0, "uav.e_th_frac", "must lie in (0, 1)")
+        check(self.uav.e_max_wh > 0, "uav.e_max_wh", "must be > 0")
+        check(self.uav.max_speed_m_s >= self.uav.cruise_speed_m_s, "uav.max_speed_m_s", "must be >= cruise speed")
+        check(self.uav.max_accel_m_s2 > 0, "uav.max_accel_m_s2", "must be > 0")
+        check(self.usv.max_speed_m_s >= self.usv.cruise_speed_m_s, "usv.max_speed_m_s", "must be >= cruise speed")
+        check(self.usv.max_accel_m_s2 > 0, "usv.max_accel_m_s2", "must be > 0")
+        check(0.0 < self.camera.hfov_deg < 170.0, "camera.hfov_deg", "must lie in (0, 170)")
+        for name in ("detect_p", "false_p"):
+            check(0.0 < getattr(self.camera, name) < 1.0, f"camera.{name}", "must lie in (0, 1)")
+            check(0.0 < getattr(self.usv_sensor, name) < 1.0, f"usv_sensor.{name}", "must lie in (0, 1)")
+        for name in ("eta_boost", "eta_coupling", "eta_rect"):
+            check(0.0 < getattr(self.charger, name) <= 1.0, f"charger.{name}", "must lie in (0, 1]")
+        check(self.uav.search_alt_m > 0, "uav.search_alt_m", "must be > 0")
+
+    # Derived values ---------------------------------------------------------------------------------
+    @property
+    def n_cells(self) -> int:
+        return self.area.grid.n_cells
+
+    @property
+    def footprint_m(self) -> float:
+        return self.camera.footprint_m(self.uav.search_alt_m)
+
+    def with_fleet(self, uavs: int | None = None, usvs: int | None = None) -> Scenario:
+        fleet = dataclasses.replace(
+            self.fleet,
+            uavs=self.fleet.uavs if uavs is None else uavs,
+            usvs=self.fleet.usvs if usvs is None else usvs,
+        )
+        return dataclasses.replace(self, fleet=fleet)
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """Resolve a bundled scenario name (``paper``) or a file path."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return Path(str(resources.files("sitl") / "scenarios" / f"{name_or_path}.toml"))
+
+
+def load_scenario(name_or_path: str = "paper") -> Scenario:
+    """Load and validate a scenario; raises :class:`sitl.configlib.ConfigError` with one line on failure."""
+    return load_toml(Scenario, scenario_path(name_or_path))
