@@ -1,0 +1,227 @@
+"""The one name tree: every stream's Zenoh key, MCAP topic and Rerun entity path is the same string.
+
+Layout (``<id>`` is the vehicle's MAVLink system id: UAVs 1.., USVs 101..)::
+
+    sar/<kind>/<id>/<stream>          what a vehicle's onboard software (or its telemetry bridge) publishes
+    sar/sim/<kind>/<id>/<stream>      simulated sensor output for that vehicle, published by the simulator
+    sar/sim/<stream>                  simulator-wide streams: truth/targets (ground truth), clock, events
+
+``<kind>`` is ``uav`` or ``usv``. Examples: ``sar/uav/3/probmap``, ``sar/usv/101/plan``,
+``sar/sim/uav/3/camera``, ``sar/sim/truth/targets``. No agent may subscribe under ``sar/sim/truth/**``
+(:data:`TRUTH_PREFIX`).
+
+Build keys with :func:`vehicle_key`, :func:`sim_vehicle_key`, :func:`sim_key` (or the per-stream shortcuts),
+never with string formatting at call sites; :func:`parse_key` turns a key back into its parts.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+ROOT = "sar"
+SIM = "sim"
+
+
+class Kind(enum.StrEnum):
+    """Vehicle kinds, as they appear in keys."""
+
+    UAV = "uav"
+    USV = "usv"
+
+
+class Stream(enum.StrEnum):
+    """Every stream name. Each has one schema and codec (``bridges.zenoh.codecs.codec_for_stream``)."""
+
+    # published under sar/<kind>/<id>/...
+    TELEMETRY = "telemetry"  # vehicle state (MAVLink -> Zenoh bridge)
+    PROBMAP = "probmap"  # a UAV's own map (or a USV's fused map): counts N(+), N(-)
+    CHARGE_REQUEST = "charge_request"  # UAV -> USVs, Eq. (12) urgency
+    CHARGE_ASSIGNMENT = "charge_assignment"  # USV -> UAV
+    PLAN = "plan"  # a USV's planned route
+    TARGET = "target"  # a target a USV confirmed
+    EVENTS = "events"  # log lines (foxglove.Log)
+    # published under sar/sim/<kind>/<id>/...
+    CAMERA = "camera"  # UAV camera: cells in view with theta
+    SENSOR = "sensor"  # USV short-range sensor: cells in view with theta
+    # published under sar/sim/...
+    TRUTH_TARGETS = "truth/targets"  # ground truth; no agent subscribes
+    CLOCK = "clock"  # simulated time
+
+
+VEHICLE_STREAMS = frozenset(
+    {
+        Stream.TELEMETRY,
+        Stream.PROBMAP,
+        Stream.CHARGE_REQUEST,
+        Stream.CHARGE_ASSIGNMENT,
+        Stream.PLAN,
+        Stream.TARGET,
+        Stream.EVENTS,
+    }
+)
+SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR})
+SIM_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.CLOCK, Stream.EVENTS})  # events: simulator log lines
+
+ALL = f"{ROOT}/**"
+"""Every stream (what the recorder subscribes to)."""
+TRUTH_PREFIX = f"{ROOT}/{SIM}/truth"
+TRUTH_ALL = f"{TRUTH_PREFIX}/**"
+"""Ground truth: for logs and metrics only; agents never subscribe here."""
+
+
+class KeyFormatError(ValueError):
+    """A string that is not a key of this name tree."""
+
+
+def _kind(kind: Kind | str) -> Kind:
+    try:
+        return Kind(kind)
+    except ValueError:
+        raise KeyFormatError(f"unknown vehicle kind {kind!r}: expected one of {[k.value for k in Kind]}") from None
+
+
+def _sysid(vehicle_id: int) -> int:
+    if isinstance(vehicle_id, bool) or not isinstance(vehicle_id, int) or not 1 <= vehicle_id <= 255:
+        raise KeyFormatError(f"vehicle id must be a MAVLink system id in [1, 255], got {vehicle_id!r}")
+    return vehicle_id
+
+
+def vehicle_key(kind: Kind | str, vehicle_id: int, stream: Stream | str) -> str:
+    """``sar/<kind>/<id>/<stream>``: a stream a vehicle's own software publishes."""
+    s = Stream(stream)
+    if s not in VEHICLE_STREAMS:
+        raise KeyFormatError(f"stream {s.value!r} is not a vehicle stream")
+    return f"{ROOT}/{_kind(kind).value}/{_sysid(vehicle_id)}/{s.value}"
+
+
+def sim_vehicle_key(kind: Kind | str, vehicle_id: int, stream: Stream | str) -> str:
+    """``sar/sim/<kind>/<id>/<stream>``: simulated sensor output for one vehicle (published by the simulator)."""
+    s = Stream(stream)
+    if s not in SIM_VEHICLE_STREAMS:
+        raise KeyFormatError(f"stream {s.value!r} is not a simulated vehicle sensor")
+    return f"{ROOT}/{SIM}/{_kind(kind).value}/{_sysid(vehicle_id)}/{s.value}"
+
+
+def sim_key(stream: Stream | str) -> str:
+    """``sar/sim/<stream>``: a simulator-wide stream (truth, clock, simulator events)."""
+    s = Stream(stream)
+    if s not in SIM_STREAMS:
+        raise KeyFormatError(f"stream {s.value!r} is not a simulator-wide stream")
+    return f"{ROOT}/{SIM}/{s.value}"
+
+
+# Shortcuts for the common keys.
+def telemetry(kind: Kind | str, vehicle_id: int) -> str:
+    return vehicle_key(kind, vehicle_id, Stream.TELEMETRY)
+
+
+def probmap(kind: Kind | str, vehicle_id: int) -> str:
+    return vehicle_key(kind, vehicle_id, Stream.PROBMAP)
+
+
+def charge_request(uav_id: int) -> str:
+    return vehicle_key(Kind.UAV, uav_id, Stream.CHARGE_REQUEST)
+
+
+def charge_assignment(usv_id: int) -> str:
+    return vehicle_key(Kind.USV, usv_id, Stream.CHARGE_ASSIGNMENT)
+
+
+def plan(usv_id: int) -> str:
+    return vehicle_key(Kind.USV, usv_id, Stream.PLAN)
+
+
+def target(usv_id: int) -> str:
+    return vehicle_key(Kind.USV, usv_id, Stream.TARGET)
+
+
+def events(kind: Kind | str, vehicle_id: int) -> str:
+    return vehicle_key(kind, vehicle_id, Stream.EVENTS)
+
+
+def camera(uav_id: int) -> str:
+    return sim_vehicle_key(Kind.UAV, uav_id, Stream.CAMERA)
+
+
+def sensor(usv_id: int) -> str:
+    return sim_vehicle_key(Kind.USV, usv_id, Stream.SENSOR)
+
+
+def truth_targets() -> str:
+    return sim_key(Stream.TRUTH_TARGETS)
+
+
+def clock() -> str:
+    return sim_key(Stream.CLOCK)
+
+
+def sim_events() -> str:
+    return sim_key(Stream.EVENTS)
+
+
+# Wildcards (Zenoh key expressions: * is one chunk, ** any number).
+def all_of_stream(kind: Kind | str, stream: Stream | str) -> str:
+    """Every vehicle's ``stream``: ``sar/uav/*/probmap``, or ``sar/sim/uav/*/camera`` for a simulated sensor."""
+    s = Stream(stream)
+    if s in SIM_VEHICLE_STREAMS:
+        return f"{ROOT}/{SIM}/{_kind(kind).value}/*/{s.value}"
+    if s not in VEHICLE_STREAMS:
+        raise KeyFormatError(f"stream {s.value!r} is not per vehicle")
+    return f"{ROOT}/{_kind(kind).value}/*/{s.value}"
+
+
+def all_of_vehicle(kind: Kind | str, vehicle_id: int) -> str:
+    """``sar/<kind>/<id>/**``: everything one vehicle's software publishes."""
+    return f"{ROOT}/{_kind(kind).value}/{_sysid(vehicle_id)}/**"
+
+
+@dataclass(frozen=True)
+class KeyParts:
+    """A key taken apart. ``kind``/``vehicle_id`` are None for simulator-wide streams."""
+
+    stream: Stream
+    kind: Kind | None = None
+    vehicle_id: int | None = None
+    sim: bool = False
+
+    @property
+    def key(self) -> str:
+        """The key these parts name (inverse of :func:`parse_key`)."""
+        if self.kind is None:
+            return sim_key(self.stream)
+        assert self.vehicle_id is not None
+        if self.sim:
+            return sim_vehicle_key(self.kind, self.vehicle_id, self.stream)
+        return vehicle_key(self.kind, self.vehicle_id, self.stream)
+
+    @property
+    def is_truth(self) -> bool:
+        return self.stream is Stream.TRUTH_TARGETS
+
+
+def parse_key(key: str) -> KeyParts:
+    """``'sar/uav/3/probmap' -> KeyParts(Stream.PROBMAP, Kind.UAV, 3)``; raises :class:`KeyFormatError` otherwise."""
+    parts = key.split("/")
+    if len(parts) < 2 or parts[0] != ROOT:
+        raise KeyFormatError(f"not a {ROOT}/ key: {key!r}")
+    sim = parts[1] == SIM
+    rest = parts[2:] if sim else parts[1:]
+    try:
+        if len(rest) == 3 and rest[0] in (k.value for k in Kind):
+            kind, vid, stream = Kind(rest[0]), int(rest[1]), Stream(rest[2])
+            allowed = SIM_VEHICLE_STREAMS if sim else VEHICLE_STREAMS
+            if stream in allowed and str(vid) == rest[1]:
+                return KeyParts(stream, kind, _sysid(vid), sim)
+        elif sim:
+            stream = Stream("/".join(rest))
+            if stream in SIM_STREAMS:
+                return KeyParts(stream, None, None, True)
+    except ValueError:
+        pass
+    raise KeyFormatError(f"not a key of the {ROOT}/ name tree: {key!r}")
+
+
+def stream_of(key: str) -> Stream:
+    """The stream a key carries (what selects its schema and codec)."""
+    return parse_key(key).stream
