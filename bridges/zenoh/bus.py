@@ -1,0 +1,80 @@
+"""Typed publish/subscribe over a Zenoh session: keys from :mod:`.keys`, payloads from :mod:`.codecs`.
+
+::
+
+    from bridges.zenoh import bus, keys
+    from bridges.zenoh.config import open_session
+
+    with open_session() as s:
+        pub = bus.Publisher(s, keys.probmap("uav", 3))
+        pub.put(ProbMap(stamp_ns, n_pos, n_neg, 100.0))
+        sub = bus.subscribe(s, keys.all_of_stream("uav", "probmap"), lambda key, msg: ...)
+
+Publishers are reliable and block rather than drop when a queue is full, so the recorder and lockstep runs
+see every message. Zenoh runs callbacks on its own threads and swallows their exceptions: :func:`subscribe`
+reports them on stderr with the key, and keeps the subscription alive.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from bridges.zenoh import codecs, keys
+
+
+class Publisher:
+    """A declared publisher for one concrete key; ``put`` encodes with the key's codec (type-checked)."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self.key = key
+        self.codec = codecs.codec_for_key(key)
+        self._pub = session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+
+    def put(self, msg: Any) -> None:
+        self._pub.put(self.codec.encode(msg))
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+def put(session: zenoh.Session, key: str, msg: Any) -> None:
+    """One-off publication of ``msg`` on ``key`` (prefer a :class:`Publisher` for a repeated stream)."""
+    session.put(key, codecs.encode(key, msg), congestion_control=zenoh.CongestionControl.BLOCK)
+
+
+def subscribe(
+    session: zenoh.Session,
+    key_expr: str,
+    callback: Callable[[str, Any], None],
+    *,
+    raw: bool = False,
+) -> zenoh.Subscriber:
+    """Subscribe to ``key_expr``; ``callback(key, msg)`` runs on a Zenoh thread for every sample.
+
+    ``msg`` is the decoded message, or the payload ``bytes`` when ``raw`` (the recorder's case). Samples on
+    keys outside the name tree are skipped with a note on stderr. Subscribing to ground truth
+    (``sar/sim/truth/**``) is for the simulator's own tools only: agents must not.
+    """
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            payload = sample.payload.to_bytes()
+            callback(key, payload if raw else codecs.decode_key(key, payload))
+        except Exception:  # Zenoh would swallow it silently
+            print(f"seasar: error in subscriber callback for {key}:", file=sys.stderr)
+            traceback.print_exc(file=sys.stderr)
+
+    return session.declare_subscriber(key_expr, on_sample)
+
+
+__all__ = ["Publisher", "put", "subscribe", "keys"]

@@ -1,0 +1,103 @@
+"""JSON Schemas (draft 2020-12) of the low-rate streams; messages are compact UTF-8 JSON objects.
+
+Every message has ``stamp_ns`` (simulated time, integer nanoseconds). Positions are local NED metres about
+the area's origin (``north_m``, ``east_m``). Field order in the encoded JSON is the order declared here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+_DRAFT = "https://json-schema.org/draft/2020-12/schema"
+_STAMP = {"type": "integer", "minimum": 0, "description": "simulated time [ns]"}
+_SYSID = {"type": "integer", "minimum": 1, "maximum": 255}
+_M = {"type": "number"}
+
+
+def _obj(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "$schema": _DRAFT,
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+        "additionalProperties": False,
+    }
+
+
+CHARGING_REQUEST = _obj(
+    "seasar.ChargingRequest",
+    "A UAV asks the USVs for a charge (sar/uav/<id>/charge_request).",
+    {
+        "stamp_ns": _STAMP,
+        "request_id": {"type": "string", "description": "unique per request, e.g. 'uav3-2'"},
+        "uav_id": _SYSID,
+        "north_m": _M,
+        "east_m": _M,
+        "energy_wh": {"type": "number", "description": "residual energy E_rem [Wh]"},
+        "urgency": {"type": "number", "description": "charging urgency zeta, Eq. (12)"},
+        "withdrawn": {"type": "boolean", "description": "true: the request is cancelled"},
+    },
+)
+
+CHARGING_ASSIGNMENT = _obj(
+    "seasar.ChargingAssignment",
+    "A USV takes (or gives up) a charging request (sar/usv/<id>/charge_assignment).",
+    {
+        "stamp_ns": _STAMP,
+        "request_id": {"type": "string"},
+        "uav_id": _SYSID,
+        "usv_id": _SYSID,
+        "rendezvous_north_m": _M,
+        "rendezvous_east_m": _M,
+        "eta_stamp_ns": {"type": "integer", "minimum": 0, "description": "simulated time of arrival [ns]"},
+        "cancelled": {"type": "boolean", "description": "true: the USV no longer serves this request"},
+    },
+)
+
+USV_PLAN = _obj(
+    "seasar.UsvPlan",
+    "A USV's planned visiting route (sar/usv/<id>/plan).",
+    {
+        "stamp_ns": _STAMP,
+        "usv_id": _SYSID,
+        "waypoints": {
+            "type": "array",
+            "description": "[north_m, east_m] pairs, in visiting order",
+            "items": {"type": "array", "items": _M, "minItems": 2, "maxItems": 2},
+        },
+    },
+)
+
+CONFIRMED_TARGET = _obj(
+    "seasar.ConfirmedTarget",
+    "A target a USV verified with its own sensor (sar/usv/<id>/target).",
+    {
+        "stamp_ns": _STAMP,
+        "usv_id": _SYSID,
+        "north_m": _M,
+        "east_m": _M,
+        "row": {"type": "integer", "minimum": 0, "description": "grid cell (north index)"},
+        "col": {"type": "integer", "minimum": 0, "description": "grid cell (east index)"},
+    },
+)
+
+TRUTH_TARGETS = _obj(
+    "seasar.TruthTargets",
+    "Ground-truth target positions (sar/sim/truth/targets); for logs and metrics, never for agents.",
+    {
+        "stamp_ns": _STAMP,
+        "targets": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"id": {"type": "integer"}, "north_m": _M, "east_m": _M},
+                "required": ["id", "north_m", "east_m"],
+                "additionalProperties": False,
+            },
+        },
+    },
+)
+
+CLOCK = _obj("seasar.Clock", "Simulated time (sar/sim/clock).", {"stamp_ns": _STAMP})
