@@ -1,0 +1,114 @@
+"""Pub/sub over loopback through sessions from the one builder: a hub peer, leaves, and a router process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from bridges.zenoh import bus, codecs, keys
+from bridges.zenoh.config import ZenohSettings, open_session
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Inbox:
+    def __init__(self) -> None:
+        self.items: list[tuple[str, object]] = []
+        self.cond = threading.Condition()
+
+    def __call__(self, key: str, msg: object) -> None:
+        with self.cond:
+            self.items.append((key, msg))
+            self.cond.notify_all()
+
+    def wait(self, n: int, timeout_s: float = 10.0) -> list[tuple[str, object]]:
+        with self.cond:
+            self.cond.wait_for(lambda: len(self.items) >= n, timeout_s)
+            return list(self.items)
+
+
+def publish_until_seen(pub: bus.Publisher, make, inbox: Inbox, timeout_s: float = 10.0) -> None:
+    """Publish until the first message arrives (discovery takes a moment), then stop."""
+    t_end = time.monotonic() + timeout_s
+    while not inbox.items and time.monotonic() < t_end:
+        pub.put(make(0))
+        inbox.wait(1, 0.05)
+    assert inbox.items, "no message arrived"
+
+
+def test_leaf_to_leaf_through_a_hub() -> None:
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    inbox = Inbox()
+    with (
+        open_session(ZenohSettings(listen=(hub,))),
+        open_session(ZenohSettings(connect=(hub,))) as a,
+        open_session(ZenohSettings(connect=(hub,))) as b,
+    ):
+        bus.subscribe(b, keys.all_of_stream("uav", "probmap"), inbox)
+        pub = bus.Publisher(a, keys.probmap("uav", 3))
+        n_pos = np.arange(12).reshape(3, 4)
+
+        def make(i: int) -> codecs.ProbMap:
+            return codecs.ProbMap(i, n_pos + i, np.zeros((3, 4), int), 100.0)
+
+        publish_until_seen(pub, make, inbox)
+        inbox.items.clear()
+        for i in range(1, 21):
+            pub.put(make(i))
+        got = inbox.wait(20)
+    assert [m.stamp_ns for _, m in got[:20]] == list(range(1, 21))
+    assert all(k == "sar/uav/3/probmap" for k, _ in got)
+    assert np.array_equal(got[-1][1].n_pos, n_pos + 20)
+
+
+def test_raw_subscription_to_everything() -> None:
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    inbox = Inbox()
+    with open_session(ZenohSettings(listen=(hub,))) as a, open_session(ZenohSettings(connect=(hub,))) as b:
+        bus.subscribe(b, keys.ALL, inbox, raw=True)
+        pub = bus.Publisher(a, keys.clock())
+        publish_until_seen(pub, lambda i: codecs.Clock(i), inbox)
+        bus.put(a, keys.charge_request(2), codecs.ChargingRequest(5, "uav2-1", 2, 1.0, 2.0, 20.0, 0.9))
+        got = inbox.wait(2)
+    key, payload = got[-1]
+    assert key == "sar/uav/2/charge_request" and isinstance(payload, bytes)
+    assert codecs.decode_key(key, payload).request_id == "uav2-1"
+
+
+def test_through_a_router_process() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bridges", "router", "--listen", ep],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    try:
+        line = proc.stdout.readline()
+        assert f"listening on {ep}" in line, line
+        inbox = Inbox()
+        with open_session(ZenohSettings(connect=(ep,))) as a, open_session(ZenohSettings(connect=(ep,))) as b:
+            bus.subscribe(b, keys.all_of_stream("usv", "plan"), inbox)
+            pub = bus.Publisher(a, keys.plan(101))
+            publish_until_seen(pub, lambda i: codecs.UsvPlan(i, 101, ((1.0, 2.0),)), inbox)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    assert "stopped" in out

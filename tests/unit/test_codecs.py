@@ -1,0 +1,118 @@
+"""Codec round trips for every stream, and schemas an MCAP reader can use without this project's code."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+from bridges.zenoh import codecs, keys
+from bridges.zenoh.codecs import CodecError
+from bridges.zenoh.keys import Stream
+
+
+def sample(stream: Stream) -> object:
+    """One message per stream, with values exactly representable on the wire (float32 fields)."""
+    rng = np.random.default_rng(0)
+    if stream is Stream.TELEMETRY:
+        return codecs.VehicleState(
+            stamp_ns=123_456_789_000, system_id=3, north_m=1234.5, east_m=-20.25, down_m=-150.0,
+            lat_deg=35.91, lon_deg=120.71, alt_m=150.0, vn_m_s=11.0, ve_m_s=-0.5, vd_m_s=0.25,
+            roll_rad=0.125, pitch_rad=-0.0625, yaw_rad=1.5, battery_wh=48.75, battery_pct=49.96875,
+            mode=4, mode_name="GUIDED", armed=True, landed_state=codecs.LandedState.IN_AIR,
+            charging=False, docked_on=0,
+        )  # fmt: skip
+    if stream in (Stream.CAMERA, Stream.SENSOR):
+        cells = rng.integers(0, 100, size=(9, 2))
+        return codecs.CameraDetections(7, cells, rng.random(9) < 0.5, 150.0, 250.0, -150.0, 0.5, 100.0)
+    if stream is Stream.PROBMAP:
+        return codecs.ProbMap(
+            10**9, rng.integers(0, 300, (20, 30)), rng.integers(0, 70000, (20, 30)).clip(0, 65535), 100.0, 0.0, 0.0
+        )
+    if stream is Stream.EVENTS:
+        return codecs.Event(5, "UAV 3 landed on USV 101", codecs.LogLevel.INFO, "sim.docking")
+    if stream is Stream.CHARGE_REQUEST:
+        return codecs.ChargingRequest(5, "uav3-1", 3, 120.5, -40.0, 21.5, 0.98)
+    if stream is Stream.CHARGE_ASSIGNMENT:
+        return codecs.ChargingAssignment(6, "uav3-1", 3, 101, 100.0, 50.0, 66_000_000_000)
+    if stream is Stream.PLAN:
+        return codecs.UsvPlan(8, 101, ((0.0, 1.5), (100.25, 200.0)))
+    if stream is Stream.TARGET:
+        return codecs.ConfirmedTarget(9, 102, 550.0, 650.0, 5, 6)
+    if stream is Stream.TRUTH_TARGETS:
+        return codecs.TruthTargets(0, (codecs.TruthTarget(0, 1.0, 2.0), codecs.TruthTarget(1, 3.5, -4.0)))
+    if stream is Stream.CLOCK:
+        return codecs.Clock(42)
+    raise AssertionError(stream)
+
+
+@pytest.mark.parametrize("stream", list(Stream), ids=lambda s: s.value)
+def test_round_trip(stream: Stream) -> None:
+    codec = codecs.codec_for_stream(stream)
+    msg = sample(stream)
+    data = codec.encode(msg)
+    assert isinstance(data, bytes)
+    back = codec.decode(data)
+    assert back == msg
+    assert back.stamp_ns == msg.stamp_ns
+    assert codec.encode(back) == data  # deterministic bytes
+
+
+def test_every_stream_has_a_codec_and_a_schema() -> None:
+    assert set(codecs.CODECS) == set(Stream)
+    for codec in codecs.CODECS.values():
+        s = codec.schema
+        assert s.name and s.data
+        assert (s.encoding, s.message_encoding) in (("protobuf", "protobuf"), ("jsonschema", "json"))
+
+
+def test_encode_checks_the_message_type() -> None:
+    with pytest.raises(CodecError):
+        codecs.encode(keys.probmap("uav", 1), codecs.Clock(0))
+
+
+@pytest.mark.parametrize("stream", list(Stream), ids=lambda s: s.value)
+def test_garbage_is_a_codec_error(stream: Stream) -> None:
+    codec = codecs.codec_for_stream(stream)
+    with pytest.raises(CodecError):
+        codec.decode(b"\xff\xfe not a message \x00\x01")
+
+
+def test_probmap_saturates_and_uses_the_foxglove_grid_layout() -> None:
+    m = codecs.ProbMap(1, np.array([[70000, 1]]), np.array([[2, 3]]), 50.0, 10.0, 20.0)
+    back = codecs.ProbMap.decode(m.encode())
+    assert back.n_pos.tolist() == [[65535, 1]] and back.n_neg.tolist() == [[2, 3]]
+    assert (back.origin_north_m, back.origin_east_m, back.cell_m) == (10.0, 20.0, 50.0)
+    from foxglove_schemas_protobuf.Grid_pb2 import Grid
+
+    g = Grid()
+    g.ParseFromString(m.encode())
+    assert g.column_count == 2 and g.cell_stride == 4 and g.row_stride == 8 and len(g.data) == 8
+    assert [f.name for f in g.fields] == ["n_pos", "n_neg"]
+
+
+@pytest.mark.parametrize("stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "protobuf"])
+def test_protobuf_schema_decodes_without_our_classes(stream: Stream) -> None:
+    """What a generic MCAP reader does: build the message class from the FileDescriptorSet alone."""
+    codec = codecs.codec_for_stream(stream)
+    fds = descriptor_pb2.FileDescriptorSet.FromString(codec.schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(codec.schema.name))
+    msg = cls.FromString(codec.encode(sample(stream)))
+    assert msg.IsInitialized()
+    if stream is Stream.TELEMETRY:
+        assert msg.system_id == 3 and msg.mode_name == "GUIDED"
+
+
+@pytest.mark.parametrize("stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "jsonschema"])
+def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
+    codec = codecs.codec_for_stream(stream)
+    schema = json.loads(codec.schema.data)
+    assert schema["title"] == codec.schema.name
+    obj = json.loads(codec.encode(sample(stream)))
+    assert list(obj) == list(schema["properties"]) and set(schema["required"]) == set(obj)
+    assert isinstance(obj["stamp_ns"], int)
