@@ -72,7 +72,9 @@ def probability(n_pos: Array, n_neg: Array, detect_p: float, false_p: float) -> 
 def scatter_observations(
     n_pos: Array, n_neg: Array, idx: Array, valid: Array, theta: Array
 ) -> tuple[Array, Array]:
-    """Add one step's observations to the counts (in place for numpy, new tensors for torch).
+    """Add one step's observations to the counts (numpy: in place when contiguous; torch: new tensors).
+
+    Always use the returned arrays.
 
     ``n_pos, n_neg [B, H, W]``; ``idx [B, K, 2]`` (row, col) cells in view; ``valid [B, K]``;
     ``theta [B, K]`` bool. A cell seen twice in one step (overlapping views of one batch entry) counts
@@ -91,7 +93,8 @@ def scatter_observations(
         np_neg = n_neg.reshape(B, H * W)
         np.add.at(np_pos, (rows, flat), pos_inc.astype(n_pos.dtype))
         np.add.at(np_neg, (rows, flat), neg_inc.astype(n_neg.dtype))
-        return n_pos, n_neg
+        # reshape is a view for contiguous grids (updated in place) and a copy otherwise: return it.
+        return np_pos.reshape(B, H, W), np_neg.reshape(B, H, W)
     p = n_pos.reshape(B, H * W).scatter_add(1, flat, pos_inc.to(n_pos.dtype))
     n = n_neg.reshape(B, H * W).scatter_add(1, flat, neg_inc.to(n_neg.dtype))
     return p.reshape(B, H, W), n.reshape(B, H, W)
@@ -115,13 +118,14 @@ def fuse_counts(n_pos: Array, n_neg: Array, adjacency: Array) -> tuple[Array, Ar
     """
     xp = namespace(n_pos)
     a = adjacency[..., :, :, None, None]  # [..., M, M, 1, 1]
+    # Fill with 0, the identity of max over non-negative counts (-1 would wrap round in unsigned dtypes).
     if xp.__name__ == "numpy":
-        fill = -1
-        src_p = xp.where(a, n_pos[..., None, :, :, :], fill)
-        src_n = xp.where(a, n_neg[..., None, :, :, :], fill)
+        zero = n_pos.dtype.type(0)
+        src_p = xp.where(a, n_pos[..., None, :, :, :], zero)
+        src_n = xp.where(a, n_neg[..., None, :, :, :], zero)
         return src_p.max(axis=-3), src_n.max(axis=-3)
-    src_p = xp.where(a, n_pos.unsqueeze(-4), xp.full_like(n_pos.unsqueeze(-4), -1))
-    src_n = xp.where(a, n_neg.unsqueeze(-4), xp.full_like(n_neg.unsqueeze(-4), -1))
+    src_p = xp.where(a, n_pos.unsqueeze(-4), xp.zeros_like(n_pos.unsqueeze(-4)))
+    src_n = xp.where(a, n_neg.unsqueeze(-4), xp.zeros_like(n_neg.unsqueeze(-4)))
     return src_p.amax(dim=-3), src_n.amax(dim=-3)
 
 
@@ -136,9 +140,16 @@ def fuse_all(n_pos: Array, n_neg: Array) -> tuple[Array, Array]:
 def cell_entropy_bits(p: Array) -> Array:
     """Section 5.2: J = -P log2 P - (1 - P) log2 (1 - P) per cell, in bits (1.0 at P = 0.5)."""
     xp = namespace(p)
-    eps = 1e-12
-    pc = p.clip(eps, 1 - eps) if xp.__name__ == "numpy" else p.clamp(eps, 1 - eps)
-    return -(pc * xp.log2(pc) + (1 - pc) * xp.log2(1 - pc))
+    # x log x -> 0 as x -> 0: xlogy keeps P = 0 or 1 exact (float32 rounds P to 1.0 once |Q| > ~17, and a
+    # clip at 1 - 1e-12 is 1.0 in float32, which gave 0 * log(0) = nan).
+    if xp.__name__ == "numpy":
+        from scipy.special import xlogy
+
+        pc = p.clip(0.0, 1.0)
+    else:
+        xlogy = xp.special.xlogy
+        pc = p.clamp(0.0, 1.0)
+    return -(xlogy(pc, pc) + xlogy(1 - pc, 1 - pc)) / math.log(2.0)
 
 
 def map_entropy_bits(p: Array) -> Array:
