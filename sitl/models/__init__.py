@@ -10,7 +10,14 @@ from sitl.models.energy import (
     usv_fleet_energy_wh,
     usv_travel_distance_m,
 )
-from sitl.models.kinematics import attitude_from_motion, deck_landing_step, step_point_mass, step_vertical
+from sitl.models.kinematics import (
+    attitude_from_motion,
+    deck_landing_step,
+    limit_speed,
+    step_point_mass,
+    step_vertical,
+    track_velocity,
+)
 from sitl.models.params import (
     CameraParams,
     ChargerParams,
@@ -35,12 +42,14 @@ __all__ = [
     "footprint_cells",
     "footprint_half_cells",
     "harvested_energy_wh",
+    "limit_speed",
     "observe",
     "received_power_w",
     "residual_energy_wh",
     "step_point_mass",
     "step_vertical",
     "targets_in_cells",
+    "track_velocity",
     "uav_endurance_s",
     "uav_energy_step_wh",
     "uav_flight_power_w",

@@ -113,3 +113,20 @@ def attitude_from_motion(accel_m_s2: Array, vel_m_s: Array, prev_yaw_rad: Array)
     pitch = -xp.arctan(a_fwd / G_M_S2)
     roll = xp.arctan(a_right / G_M_S2)
     return roll, pitch, yaw
+
+
+def track_velocity(vel_m_s: Array, vel_cmd_m_s: Array, max_accel_m_s2: float, dt_s: float) -> Array:
+    """Change velocity towards ``vel_cmd_m_s`` by at most ``max_accel_m_s2 * dt_s``. ``[B, D] -> [B, D]``."""
+    xp = namespace(vel_m_s)
+    dv = vel_cmd_m_s - vel_m_s
+    n = _norm(dv)
+    scale = xp.minimum(xp.ones_like(n), (max_accel_m_s2 * dt_s) / xp.maximum(n, n * 0 + 1e-12))
+    return vel_m_s + dv * scale[..., None]
+
+
+def limit_speed(vel_m_s: Array, max_speed_m_s: Array) -> Array:
+    """Scale velocities ``[B, D]`` down to at most ``max_speed_m_s`` (scalar or ``[B]``)."""
+    xp = namespace(vel_m_s)
+    n = _norm(vel_m_s)
+    scale = xp.minimum(xp.ones_like(n), max_speed_m_s / xp.maximum(n, n * 0 + 1e-12))
+    return vel_m_s * scale[..., None]

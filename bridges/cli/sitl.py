@@ -1,0 +1,72 @@
+"""``seasar sitl``: run a fleet of simulated MAVLink vehicles."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "sitl"
+HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="paper", help="bundled scenario name or TOML file (default: paper)")
+    p.add_argument("--uavs", type=_count, help="number of UAVs (overrides the scenario)")
+    p.add_argument("--usvs", type=_count, help="number of USVs (overrides the scenario)")
+    p.add_argument("--seed", type=_count, help="random seed (overrides the scenario)")
+    p.add_argument("--duration-s", type=_positive, help="simulated seconds to run (default: the scenario's)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--speedup", type=_positive, help="paced mode at N x real time (0: as fast as possible)")
+    g.add_argument("--lockstep", action="store_true", help="lockstep with MAVLink TIMESYNC participants")
+    p.add_argument("--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)")
+    p.add_argument("--base-port", type=_count, help="first UAV port; USVs follow after 100 (0: free ports)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from sitl.fleet import LoopOptions
+    from sitl.launcher import run_fleet
+    from sitl.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    sc = sc.with_fleet(args.uavs, args.usvs)
+    if args.seed is not None:
+        sc = dataclasses.replace(sc, seed=args.seed)
+    ml = sc.mavlink
+    if args.bind:
+        ml = dataclasses.replace(ml, bind=args.bind)
+    if args.base_port is not None:
+        ml = dataclasses.replace(ml, uav_base_port=args.base_port, usv_base_port=args.base_port + 100 if args.base_port else 0)
+    sc = dataclasses.replace(sc, mavlink=ml)
+    duration = args.duration_s if args.duration_s is not None else sc.time.duration_s
+    speedup = None if not args.speedup else args.speedup
+    if args.speedup is None and not args.lockstep:
+        speedup = 1.0
+    opts = LoopOptions(lockstep=args.lockstep, speedup=speedup)
+    try:
+        return run_fleet(sc, duration, opts, quiet=args.quiet)
+    except OSError as e:
+        from bridges.cli import UsageError
+
+        raise UsageError(str(e)) from None

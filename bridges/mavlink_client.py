@@ -1,0 +1,281 @@
+"""A small synchronous MAVLink 2 client for one vehicle: what onboard agents and tests use to fly it.
+
+It keeps the latest message of each type, answers the vehicle's TIMESYNC requests (taking part in lockstep
+when asked to), and offers the command, mode, guided-target and mission-protocol calls a companion computer
+needs. Waits are bounded by wall-clock timeouts on the client side only; the simulator never sees them.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from bridges.mavlink import MavlinkUdp, mav, parse_connection
+
+
+class MavlinkClientError(RuntimeError):
+    """A MAVLink exchange failed; ``result`` carries the MAV_RESULT / MAV_MISSION_RESULT code if any."""
+
+    def __init__(self, msg: str, result: int | None = None) -> None:
+        super().__init__(msg)
+        self.result = result
+
+
+COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
+ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A mission waypoint in degrees and metres relative to home."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+    command: int = mav.MAV_CMD_NAV_WAYPOINT
+    hold_s: float = 0.0
+
+
+class VehicleClient:
+    """Talks to one vehicle at ``address`` (``udpout:127.0.0.1:14600``) as a GCS / companion computer."""
+
+    def __init__(
+        self,
+        address: str,
+        sysid: int = 255,
+        compid: int = mav.MAV_COMP_ID_MISSIONPLANNER,
+        mav_type: int = mav.MAV_TYPE_GCS,
+        lockstep: bool = False,
+    ) -> None:
+        self.remote = parse_connection(address)
+        self.link = MavlinkUdp(sysid, compid, bind=("127.0.0.1", 0), remote=self.remote)
+        self.mav_type = mav_type
+        self.lockstep = lockstep
+        self.target_system = 0
+        self.vehicle_type = -1
+        self.latest: dict[str, object] = {}
+        self.on_message: Callable[[object], None] | None = None
+        self.pending_sync: int | None = None  # ts1 of a TIMESYNC request not answered yet (lockstep)
+        self.statustext: list[str] = []
+        self.heartbeat_period_ms = 1000  # of the vehicle's (simulated) time
+        self.vehicle_time_ms = -1
+        self._last_hb_ms = -(10**12)
+        self._hb_due = False
+
+    def close(self) -> None:
+        self.link.close()
+
+    def __enter__(self) -> VehicleClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # Receiving -----------------------------------------------------------------------------------------
+    def poll(self, timeout_s: float = 0.0) -> list[object]:
+        """Receive what is waiting (waiting up to ``timeout_s`` for the first datagram)."""
+        if timeout_s > 0:
+            select.select([self.link.sock], [], [], timeout_s)
+        msgs = [m for m, _ in self.link.recv_all()]
+        for m in msgs:
+            t = m.get_type()
+            self.latest[t] = m
+            if t == "HEARTBEAT" and m.get_srcComponent() == 1:
+                self.target_system = m.get_srcSystem()
+                self.vehicle_type = m.type
+            elif t == "TIMESYNC" and m.tc1 == 0:
+                if self.lockstep:
+                    self.pending_sync = m.ts1
+                else:
+                    self.answer_sync(m.ts1, respond_even_if_not_lockstep=False)
+            elif t == "STATUSTEXT":
+                self.statustext.append(m.text)
+            tb = getattr(m, "time_boot_ms", None)
+            if tb is not None and m.get_srcComponent() == 1:
+                self.vehicle_time_ms = tb
+                if tb - self._last_hb_ms >= self.heartbeat_period_ms or tb < self._last_hb_ms:
+                    self._last_hb_ms = tb
+                    self._hb_due = True
+            if self.on_message is not None:
+                self.on_message(m)
+        if self._hb_due and not self.lockstep:
+            self.send_heartbeat()
+        return msgs
+
+    def answer_sync(self, ts1: int | None = None, respond_even_if_not_lockstep: bool = True) -> None:
+        """Answer a TIMESYNC request; in lockstep this releases the simulator for the next period."""
+        ts = self.pending_sync if ts1 is None else ts1
+        if ts is None or not respond_even_if_not_lockstep:
+            return
+        if self._hb_due:  # in lockstep, heartbeats go out inside the sync window too
+            self.send_heartbeat()
+        self.link.send(self.link.mav.timesync_encode(time.monotonic_ns(), ts))
+        self.pending_sync = None
+
+    def wait(self, pred: Callable[[object], bool], timeout_s: float = 10.0, types: Iterable[str] = ()) -> object:
+        """Poll until a message of one of ``types`` (any if empty) satisfies ``pred``; return it."""
+        types = set(types)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise MavlinkClientError(f"timed out waiting for {sorted(types) or 'a message'}")
+            for m in self.poll(min(left, 0.05)):
+                if (not types or m.get_type() in types) and pred(m):
+                    return m
+
+    def send_heartbeat(self) -> None:
+        """HEARTBEAT as a GCS / onboard controller; :meth:`poll` sends one per second of vehicle time."""
+        self._hb_due = False
+        self.link.send(self.link.mav.heartbeat_encode(self.mav_type, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+
+    def connect(self, timeout_s: float = 10.0) -> object:
+        """Announce ourselves (heartbeat) until the vehicle's heartbeat arrives; return it."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.send_heartbeat()
+            try:
+                return self.wait(lambda m: m.get_srcComponent() == 1, timeout_s=0.5, types=("HEARTBEAT",))
+            except MavlinkClientError:
+                continue
+        raise MavlinkClientError(f"no heartbeat from {self.remote[0]}:{self.remote[1]}")
+
+    # Commands ------------------------------------------------------------------------------------------
+    @property
+    def modes(self) -> dict[str, int]:
+        return ROVER_MODES if self.vehicle_type == mav.MAV_TYPE_SURFACE_BOAT else COPTER_MODES
+
+    def mode_name(self) -> str:
+        hb = self.latest.get("HEARTBEAT")
+        if hb is None:
+            return ""
+        return next((k for k, v in self.modes.items() if v == hb.custom_mode), str(hb.custom_mode))
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 5.0, check: bool = True) -> int:
+        """COMMAND_LONG with up to 7 params; wait for its COMMAND_ACK and return the result code."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.link.send(self.link.mav.command_long_encode(self.target_system, 1, cmd, 0, *p))
+        ack = self.wait(lambda m: m.command == cmd, timeout_s, types=("COMMAND_ACK",))
+        if check and ack.result != mav.MAV_RESULT_ACCEPTED:
+            raise MavlinkClientError(f"command {cmd} refused (result {ack.result})", ack.result)
+        return ack.result
+
+    def command_int(self, cmd: int, frame: int, params: tuple[float, float, float, float], lat_deg: float,
+                    lon_deg: float, alt: float, timeout_s: float = 5.0, check: bool = True) -> int:  # fmt: skip
+        """COMMAND_INT (positions as degrees * 1e7); wait for the ACK and return the result code."""
+        self.link.send(
+            self.link.mav.command_int_encode(
+                self.target_system, 1, frame, cmd, 0, 0, *params, int(round(lat_deg * 1e7)),
+                int(round(lon_deg * 1e7)), alt,
+            )  # fmt: skip
+        )
+        ack = self.wait(lambda m: m.command == cmd, timeout_s, types=("COMMAND_ACK",))
+        if check and ack.result != mav.MAV_RESULT_ACCEPTED:
+            raise MavlinkClientError(f"command {cmd} refused (result {ack.result})", ack.result)
+        return ack.result
+
+    def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
+        self.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.modes[name], timeout_s=timeout_s)
+
+    def arm(self, timeout_s: float = 5.0) -> None:
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s)
+
+    def disarm(self, force: bool = False, timeout_s: float = 5.0) -> None:
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0, timeout_s=timeout_s)
+
+    def takeoff(self, alt_m: float, timeout_s: float = 5.0) -> None:
+        self.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, alt_m, timeout_s=timeout_s)
+
+    def land(self, timeout_s: float = 5.0) -> None:
+        self.command(mav.MAV_CMD_NAV_LAND, timeout_s=timeout_s)
+
+    def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, speed_m_s: float = -1.0) -> None:
+        """DO_REPOSITION (COMMAND_INT, altitude relative to home)."""
+        self.command_int(
+            mav.MAV_CMD_DO_REPOSITION, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, (speed_m_s, 0, 0, math.nan),
+            lat_deg, lon_deg, alt_m,
+        )  # fmt: skip
+
+    def goto_local(self, north_m: float, east_m: float, alt_m: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED to an absolute local point (altitude above sea level)."""
+        mask = 0b110111111000  # position only
+        self.link.send(
+            self.link.mav.set_position_target_local_ned_encode(
+                0, self.target_system, 1, mav.MAV_FRAME_LOCAL_NED, mask, north_m, east_m, -alt_m, 0, 0, 0, 0, 0,
+                0, 0, 0,
+            )  # fmt: skip
+        )
+
+    def velocity_local(self, vn_m_s: float, ve_m_s: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED velocity target (refresh within 3 s or the vehicle stops)."""
+        mask = 0b110111000111  # velocity only
+        self.link.send(
+            self.link.mav.set_position_target_local_ned_encode(
+                0, self.target_system, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn_m_s, ve_m_s, 0, 0, 0, 0, 0, 0
+            )
+        )
+
+    def set_message_interval(self, msg_id: int, interval_s: float) -> None:
+        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_s * 1e6)
+
+    # Parameters ----------------------------------------------------------------------------------------
+    def get_param(self, name: str, timeout_s: float = 5.0) -> float:
+        self.link.send(self.link.mav.param_request_read_encode(self.target_system, 1, name.encode(), -1))
+        m = self.wait(lambda m: m.param_id == name, timeout_s, types=("PARAM_VALUE",))
+        return float(m.param_value)
+
+    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:
+        self.link.send(
+            self.link.mav.param_set_encode(self.target_system, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+        )
+        m = self.wait(lambda m: m.param_id == name, timeout_s, types=("PARAM_VALUE",))
+        return float(m.param_value)
+
+    def all_params(self, timeout_s: float = 5.0) -> dict[str, float]:
+        self.link.send(self.link.mav.param_request_list_encode(self.target_system, 1))
+        out: dict[str, float] = {}
+        first = self.wait(lambda m: True, timeout_s, types=("PARAM_VALUE",))
+        out[first.param_id] = first.param_value
+        while len(out) < first.param_count:
+            m = self.wait(lambda m: True, timeout_s, types=("PARAM_VALUE",))
+            out[m.param_id] = m.param_value
+        return out
+
+    # Missions ------------------------------------------------------------------------------------------
+    def upload_mission(self, waypoints: list[Waypoint], timeout_s: float = 5.0) -> None:
+        """Upload home (item 0, ArduPilot convention) followed by ``waypoints``; raise unless accepted."""
+        home = self.latest.get("HOME_POSITION")
+        items = [Waypoint(home.latitude / 1e7 if home else 0.0, home.longitude / 1e7 if home else 0.0, 0.0)]
+        items += waypoints
+        enc = self.link.mav
+        self.link.send(enc.mission_count_encode(self.target_system, 1, len(items), 0))
+        deadline = time.monotonic() + timeout_s * max(1, len(items))
+        while True:
+            m = self.wait(lambda m: True, max(0.05, deadline - time.monotonic()),
+                          types=("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"))  # fmt: skip
+            if m.get_type() == "MISSION_ACK":
+                if m.type != mav.MAV_MISSION_ACCEPTED:
+                    raise MavlinkClientError(f"mission refused (result {m.type})", m.type)
+                return
+            w = items[m.seq]
+            frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            self.link.send(
+                enc.mission_item_int_encode(
+                    self.target_system, 1, m.seq, frame, w.command, 0, 1, w.hold_s, 0, 0, math.nan,
+                    int(round(w.lat_deg * 1e7)), int(round(w.lon_deg * 1e7)), w.alt_m, 0,
+                )  # fmt: skip
+            )
+
+    def download_mission(self, timeout_s: float = 5.0) -> list[object]:
+        enc = self.link.mav
+        self.link.send(enc.mission_request_list_encode(self.target_system, 1, 0))
+        count = self.wait(lambda m: True, timeout_s, types=("MISSION_COUNT",)).count
+        items = []
+        for seq in range(count):
+            self.link.send(enc.mission_request_int_encode(self.target_system, 1, seq, 0))
+            items.append(self.wait(lambda m, s=seq: m.seq == s, timeout_s, types=("MISSION_ITEM_INT",)))
+        self.link.send(enc.mission_ack_encode(self.target_system, 1, mav.MAV_MISSION_ACCEPTED, 0))
+        return items

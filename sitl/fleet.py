@@ -1,0 +1,162 @@
+"""The fleet: one world, one MAVLink autopilot per vehicle, and the simulation loop.
+
+Each loop iteration is one world step of ``dt_s``: every autopilot handles what it received, runs its
+failsafes and modes and sends due telemetry; then the world integrates physics and produces sensor frames,
+which go to the registered sensor sinks (the launcher publishes them on Zenoh).
+
+Lockstep. Every ``sync_period_s`` of simulated time each vehicle sends a MAVLink TIMESYNC request
+(``tc1 = 0``, ``ts1`` = simulated ns) to its peers, and the loop waits until every *participant* has
+answered it (a peer becomes a participant by answering one). A lockstep client sends its commands between
+receiving a request and answering it, so the vehicle sees the same messages at the same simulated instant
+on every run, whatever the speed or load of the machine: same seed, same telemetry sequence. A participant
+silent for ``lockstep_timeout_s`` wall seconds is dropped (it has died) so the others fly on.
+"""
+
+from __future__ import annotations
+
+import select
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from bridges.mavlink import mav
+from sitl.autopilot.base import Autopilot
+from sitl.autopilot.boat import Boat
+from sitl.autopilot.copter import Copter
+from sitl.clock import Pacer
+from sitl.scenario import Scenario
+from sitl.world import CameraFrame, World, WorldEvents
+
+SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
+StepSink = Callable[["Fleet", WorldEvents], None]
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    lockstep: bool = False
+    speedup: float | None = None  # None: as fast as possible
+    sync_period_s: float = 1.0
+    lockstep_timeout_s: float = 5.0
+    camera_max_period_s: float = 30.0
+    usv_sensor_period_s: float = 1.0
+
+
+class Fleet:
+    """All vehicles of a scenario as MAVLink systems on 127.0.0.1 (or the scenario's bind address)."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.sc = sc
+        self.world = World(sc)
+        ml = sc.mavlink
+        self.uavs: list[Copter] = []
+        self.usvs: list[Boat] = []
+        try:
+            for i in range(sc.fleet.uavs):
+                port = ml.uav_base_port + i if ml.uav_base_port else 0
+                self.uavs.append(Copter(self.world, i, ml.uav_base_sysid + i, (ml.bind, port)))
+            for j in range(sc.fleet.usvs):
+                port = ml.usv_base_port + j if ml.usv_base_port else 0
+                self.usvs.append(Boat(self.world, j, ml.usv_base_sysid + j, (ml.bind, port)))
+        except OSError as e:
+            self.close()
+            raise OSError(f"cannot bind MAVLink port on {ml.bind}: {e.strerror}") from None
+        self.sensor_sinks: list[SensorSink] = []
+        self.step_sinks: list[StepSink] = []
+        self._sel = {ap.link.fileno(): ap for ap in self.vehicles}
+        self.lockstep_dropped = 0
+
+    @property
+    def vehicles(self) -> list[Autopilot]:
+        return [*self.uavs, *self.usvs]
+
+    def close(self) -> None:
+        for ap in [*self.uavs, *self.usvs]:
+            ap.link.close()
+
+    def __enter__(self) -> Fleet:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # One step ------------------------------------------------------------------------------------------
+    def step(self, opts: LoopOptions, pacer: Pacer) -> WorldEvents:
+        w = self.world
+        now = w.now_ns
+        for ap in self.vehicles:
+            ap.tick(now)
+        sync_ns = int(round(opts.sync_period_s * 1e9))
+        if opts.lockstep and sync_ns > 0 and now % sync_ns == 0:
+            self._sync(now, opts, pacer)
+        events = w.step()
+        if self.sensor_sinks:
+            trig = self.sc.footprint_m
+            cam = w.camera_frames(trig, opts.camera_max_period_s)
+            usv = w.usv_sensor_frames(opts.usv_sensor_period_s)
+            for sink in self.sensor_sinks:
+                if cam:
+                    sink("uav", cam, w.now_ns)
+                if usv:
+                    sink("usv", usv, w.now_ns)
+        for sink in self.step_sinks:
+            sink(self, events)
+        return events
+
+    def _sync(self, now_ns: int, opts: LoopOptions, pacer: Pacer) -> None:
+        """Send the TIMESYNC request of this sync tick and wait for every participant's answer."""
+        waiting: dict[Autopilot, set] = {}
+        for ap in self.vehicles:
+            if not ap.link.peers:
+                continue
+            ap.link.send(ap.link.mav.timesync_encode(0, now_ns))
+            parts = {a for a, p in ap.link.peers.items() if p.extra.get("lockstep")}
+            if parts:
+                waiting[ap] = parts
+        deadline = pacer.deadline(opts.lockstep_timeout_s)
+        while waiting:
+            ready, _, _ = select.select([ap.link.sock for ap in waiting], [], [], 0.05)
+            socks = {s.fileno() for s in ready}
+            for ap in list(waiting):
+                if ap.link.fileno() not in socks:
+                    continue
+                for m, addr in ap.link.recv_all():
+                    ap.handle(m, addr, now_ns)
+                    if m.get_type() == "TIMESYNC" and m.tc1 != 0 and m.ts1 == now_ns:
+                        waiting[ap].discard(addr)
+                if not waiting[ap]:
+                    del waiting[ap]
+            if waiting and pacer.expired(deadline):
+                for ap, addrs in waiting.items():
+                    for a in addrs:
+                        ap.link.peers[a].extra["lockstep"] = False
+                        self.lockstep_dropped += 1
+                        print(f"seasar sitl: lockstep peer {a[0]}:{a[1]} of {ap.name} silent, dropped",
+                              file=sys.stderr)  # fmt: skip
+                break
+
+    # The loop ------------------------------------------------------------------------------------------
+    def run(
+        self,
+        duration_s: float,
+        opts: LoopOptions,
+        stop: Callable[[], bool] = lambda: False,
+        progress: Callable[[Fleet, Pacer], None] | None = None,
+        progress_every_s: float = 10.0,
+    ) -> Pacer:
+        """Run until ``duration_s`` of simulated time has passed or ``stop()`` is true."""
+        pacer = Pacer(opts.speedup)
+        w = self.world
+        pacer.start(w.now_ns)
+        end_ns = w.now_ns + int(round(duration_s * 1e9))
+        every_ns = int(progress_every_s * 1e9)
+        next_progress = w.now_ns + every_ns
+        while w.now_ns < end_ns and not stop():
+            self.step(opts, pacer)
+            pacer.pace(w.now_ns)
+            if progress is not None and w.now_ns >= next_progress:
+                progress(self, pacer)
+                next_progress += every_ns
+        return pacer
+
+
+__all__ = ["Fleet", "LoopOptions", "mav"]

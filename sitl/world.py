@@ -1,0 +1,392 @@
+"""The simulated sea area: vehicles' physical state, docking and charging, targets and sensors.
+
+The world owns ground truth and physics; the autopilots own modes and commands and talk to it only by
+writing setpoints into :class:`UAVCommands` / :class:`USVCommands` and reading state back. Each
+:meth:`World.step` advances every vehicle by ``dt_s`` through the pure batched models in ``sitl.models``
+(UAVs as one batch, USVs as another), so the SITL flies exactly the functions the trainers use.
+
+Randomness comes from one ``numpy.random.SeedSequence`` of the scenario seed, split into independent streams
+(targets, initial state, sensors), so a seed fixes everything the world does given the same commands.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from sitl.configlib import ConfigError
+from sitl.models import (
+    charging_urgency,
+    deck_landing_step,
+    footprint_cells,
+    footprint_half_cells,
+    harvested_energy_wh,
+    limit_speed,
+    observe,
+    residual_energy_wh,
+    step_point_mass,
+    step_vertical,
+    targets_in_cells,
+    track_velocity,
+    uav_energy_step_wh,
+    usv_energy_step_wh,
+    usv_travel_distance_m,
+)
+from sitl.scenario import Scenario
+
+DECK_CAPTURE_RADIUS_M = 25.0  # precision-landing beacon acquisition radius (assumptions: docking)
+LANDED_EPS_M = 0.05
+
+
+class Cmd(IntEnum):
+    """What a vehicle's controller asks of its physics this step."""
+
+    HOLD = 0  # brake and hold the position in ``pos``
+    POSITION = 1  # fly to ``pos`` (and ``alt`` for UAVs) at up to ``speed``
+    VELOCITY = 2  # track ``vel`` (horizontal), hold ``alt``
+    LAND = 3  # descend here; land on a USV deck if one is within capture radius
+    IDLE = 4  # motors off (UAV) / drifting (USV)
+
+
+@dataclass
+class UAVCommands:
+    kind: np.ndarray  # [M] Cmd
+    pos_m: np.ndarray  # [M, 2] north, east
+    alt_m: np.ndarray  # [M] target altitude above sea level
+    vel_m_s: np.ndarray  # [M, 2]
+    speed_m_s: np.ndarray  # [M] speed limit for POSITION
+
+
+@dataclass
+class USVCommands:
+    kind: np.ndarray  # [N] Cmd
+    pos_m: np.ndarray  # [N, 2]
+    vel_m_s: np.ndarray  # [N, 2]
+    speed_m_s: np.ndarray  # [N]
+
+
+@dataclass
+class CameraFrame:
+    """One camera frame: the cells in view and theta_k for each (Eq. (1)'s observation model)."""
+
+    vehicle: int  # UAV index
+    stamp_ns: int
+    pos_m: tuple[float, float]
+    alt_m: float
+    cells: np.ndarray  # [K, 2] int (row = north, col = east), only valid cells
+    theta: np.ndarray  # [K] bool
+
+
+@dataclass
+class WorldEvents:
+    """Things that happened in the last step, for the autopilots and the logs."""
+
+    touchdown: list[tuple[int, int]] = field(default_factory=list)  # (uav, usv or -1 for water)
+    liftoff: list[tuple[int, int]] = field(default_factory=list)  # (uav, usv or -1)
+    charge_full: list[int] = field(default_factory=list)
+
+
+def _spawn_streams(seed: int, n: int) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def place_targets(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
+    """Target positions ``[T, 2]`` (north, east) metres inside the area, uniform or Gaussian clusters."""
+    t = sc.targets
+    size = sc.area.grid.size_m
+    if t.count == 0:
+        return np.zeros((0, 2))
+    margin = min(500.0, size / 10.0)
+    if t.layout == "uniform":
+        return rng.uniform(margin, size - margin, size=(t.count, 2))
+    centres = rng.uniform(size * 0.2, size * 0.8, size=(t.clusters, 2))
+    which = rng.integers(0, t.clusters, size=t.count)
+    pts = centres[which] + rng.normal(0.0, t.cluster_sigma_m, size=(t.count, 2))
+    return np.clip(pts, margin, size - margin)
+
+
+class World:
+    """All vehicles and targets of one scenario, stepped together in simulated time."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.sc = sc
+        m, n = sc.fleet.uavs, sc.fleet.usvs
+        self.n_uav, self.n_usv = m, n
+        self.dt_s = sc.time.dt_s
+        self.dt_ns = int(round(sc.time.dt_s * 1e9))
+        self.now_ns = 0
+        self.step_count = 0
+        rng_targets, rng_init, self.rng_sensor = _spawn_streams(sc.seed, 3)
+        size = sc.area.grid.size_m
+        margin = min(500.0, size / 10.0)
+
+        # Targets (ground truth) ----------------------------------------------------------------------
+        self.targets_m = place_targets(sc, rng_targets)  # [T, 2]
+        self.target_cells = np.floor(self.targets_m / sc.area.grid.cell_m).astype(int).clip(0, sc.n_cells - 1)
+
+        # USVs ----------------------------------------------------------------------------------------
+        self.usv_pos = rng_init.uniform(margin, size - margin, size=(n, 2))
+        self.usv_vel = np.zeros((n, 2))
+        self.usv_yaw = rng_init.uniform(-math.pi, math.pi, size=n)
+        self.usv_energy_used_wh = np.zeros(n)  # Eq. (8), cumulative per USV
+        self.usv_distance_m = np.zeros(n)
+        self.deck_occupant = np.full(n, -1, dtype=int)
+        self.usv_cmd = USVCommands(
+            kind=np.full(n, int(Cmd.HOLD)),
+            pos_m=self.usv_pos.copy(),
+            vel_m_s=np.zeros((n, 2)),
+            speed_m_s=np.full(n, sc.usv.cruise_speed_m_s),
+        )
+
+        # UAVs ----------------------------------------------------------------------------------------
+        if sc.fleet.uav_start == "deck" and m > n:
+            raise ConfigError("fleet.uav_start: 'deck' needs at least as many USVs as UAVs (one pad each)")
+        self.uav_pos = rng_init.uniform(margin, size - margin, size=(m, 2))
+        self.uav_on_deck = np.full(m, -1, dtype=int)
+        if sc.fleet.uav_start == "deck":
+            for i in range(m):
+                self.uav_on_deck[i] = i
+                self.deck_occupant[i] = i
+                self.uav_pos[i] = self.usv_pos[i]
+        self.uav_alt = np.where(self.uav_on_deck >= 0, sc.usv.deck_height_m, 0.0)
+        self.uav_vel = np.zeros((m, 2))
+        self.uav_vz = np.zeros(m)
+        self.uav_accel = np.zeros((m, 2))
+        self.uav_yaw = rng_init.uniform(-math.pi, math.pi, size=m)
+        frac = rng_init.uniform(sc.fleet.uav_battery_min_frac, sc.fleet.uav_battery_max_frac, size=m)
+        self.uav_energy_wh = frac * sc.uav.e_max_wh
+        self.uav_energy_drawn_wh = np.zeros(m)  # cumulative Eq. (10)
+        self.uav_energy_harvested_wh = np.zeros(m)  # cumulative E_har
+        self.uav_airborne = np.zeros(m, dtype=bool)
+        self.uav_charging = np.zeros(m, dtype=bool)
+        self.uav_cmd = UAVCommands(
+            kind=np.full(m, int(Cmd.IDLE)),
+            pos_m=self.uav_pos.copy(),
+            alt_m=self.uav_alt.copy(),
+            vel_m_s=np.zeros((m, 2)),
+            speed_m_s=np.full(m, sc.uav.cruise_speed_m_s),
+        )
+
+        # Sensors -------------------------------------------------------------------------------------
+        self.camera_last_pos = self.uav_pos.copy()
+        self.camera_last_ns = np.full(m, -(10**18), dtype=np.int64)
+        self.usv_sensor_last_ns = np.full(n, -(10**18), dtype=np.int64)
+        self.events = WorldEvents()
+
+    # Derived values ----------------------------------------------------------------------------------
+    @property
+    def now_s(self) -> float:
+        return self.now_ns / 1e9
+
+    def uav_surface_alt(self) -> np.ndarray:
+        """Height of what is under each UAV: its deck if docked, else the sea (0 m). ``[M]``."""
+        return np.where(self.uav_on_deck >= 0, self.sc.usv.deck_height_m, 0.0)
+
+    def uav_urgency(self) -> np.ndarray:
+        """Eq. (12) for every UAV, ``[M]``."""
+        return charging_urgency(self.uav_energy_wh, self.sc.uav)
+
+    def footprint_half(self, alt_m: float) -> int:
+        return footprint_half_cells(self.sc.camera.footprint_m(alt_m), self.sc.area.grid.cell_m)
+
+    # Physics -----------------------------------------------------------------------------------------
+    def step(self) -> WorldEvents:
+        """Advance every vehicle by one ``dt_s`` under the current commands; return what happened."""
+        sc, dt = self.sc, self.dt_s
+        self.events = WorldEvents()
+        self._step_usvs(dt)
+        self._step_uavs(dt)
+        # Energy: Eq. (10) draw while airborne, Eq. (11) charge while docked, both in one clamp.
+        hspeed = np.sqrt((self.uav_vel**2).sum(-1))
+        drawn = uav_energy_step_wh(hspeed, self.uav_airborne.astype(float), dt, sc.uav)
+        docked = (self.uav_on_deck >= 0) & ~self.uav_airborne
+        self.uav_charging = docked & (self.uav_energy_wh < sc.uav.e_max_wh - 1e-9)
+        harvested = harvested_energy_wh(self.uav_charging.astype(float), dt, sc.charger)
+        before = self.uav_energy_wh
+        after = residual_energy_wh(before, harvested, drawn, sc.uav)
+        self.uav_energy_harvested_wh += np.minimum(harvested, np.maximum(sc.uav.e_max_wh - before, 0.0))
+        self.uav_energy_drawn_wh += drawn
+        for i in np.nonzero(self.uav_charging & (after >= sc.uav.e_max_wh - 1e-9))[0]:
+            self.events.charge_full.append(int(i))
+        self.uav_energy_wh = after
+        self.now_ns += self.dt_ns
+        self.step_count += 1
+        return self.events
+
+    def _step_usvs(self, dt: float) -> None:
+        p, c = self.sc.usv, self.usv_cmd
+        if self.n_usv == 0:
+            return
+        prev = self.usv_pos.copy()
+        kind = c.kind
+        # POSITION / HOLD: point-mass to the commanded point. VELOCITY: track it. IDLE: coast to a stop.
+        pos_t = np.where((kind == Cmd.VELOCITY)[:, None] | (kind == Cmd.IDLE)[:, None], self.usv_pos, c.pos_m)
+        speed = np.where(kind == Cmd.POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
+        new_pos, new_vel = step_point_mass(self.usv_pos, self.usv_vel, pos_t, speed, p.max_accel_m_s2, dt)
+        vel_track = limit_speed(track_velocity(self.usv_vel, c.vel_m_s, p.max_accel_m_s2, dt), p.max_speed_m_s)
+        coast = track_velocity(self.usv_vel, np.zeros_like(self.usv_vel), 0.2 * p.max_accel_m_s2, dt)
+        vel_mode = (kind == Cmd.VELOCITY)[:, None]
+        idle = (kind == Cmd.IDLE)[:, None]
+        new_vel = np.where(vel_mode, vel_track, np.where(idle, coast, new_vel))
+        new_pos = np.where(vel_mode | idle, self.usv_pos + new_vel * dt, new_pos)
+        size = self.sc.area.grid.size_m
+        self.usv_pos = new_pos
+        self.usv_vel = new_vel
+        moving = np.sqrt((new_vel**2).sum(-1)) > 0.2
+        self.usv_yaw = np.where(moving, np.arctan2(new_vel[:, 1], new_vel[:, 0]), self.usv_yaw)
+        dist = usv_travel_distance_m(self.usv_pos, prev)  # Eq. (6)
+        self.usv_distance_m += dist
+        self.usv_energy_used_wh += usv_energy_step_wh(dist, dt, p)  # Eq. (7), summed per Eq. (8)
+        del size
+
+    def _step_uavs(self, dt: float) -> None:
+        sc, p, c = self.sc, self.sc.uav, self.uav_cmd
+        m = self.n_uav
+        if m == 0:
+            return
+        prev_vel = self.uav_vel.copy()
+        kind = c.kind
+        surface = self.uav_surface_alt()
+
+        # Free flight (POSITION / HOLD / VELOCITY) -------------------------------------------------------
+        pos_t = np.where((kind == Cmd.VELOCITY)[:, None], self.uav_pos, c.pos_m)
+        speed = np.where(kind == Cmd.POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
+        fp, fv = step_point_mass(self.uav_pos, self.uav_vel, pos_t, speed, p.max_accel_m_s2, dt)
+        vt = limit_speed(track_velocity(self.uav_vel, c.vel_m_s, p.max_accel_m_s2, dt), p.max_speed_m_s)
+        vel_mode = (kind == Cmd.VELOCITY)[:, None]
+        fv = np.where(vel_mode, vt, fv)
+        fp = np.where(vel_mode, self.uav_pos + vt * dt, fp)
+        falt = step_vertical(self.uav_alt, c.alt_m, p.climb_rate_m_s, p.descent_rate_m_s, dt)
+
+        new_pos, new_vel, new_alt = fp.copy(), fv.copy(), falt.copy()
+
+        # A docked UAV rides its deck until it climbs off.
+        docked = self.uav_on_deck >= 0
+        taking_off = docked & (kind != Cmd.IDLE) & (kind != Cmd.LAND) & (c.alt_m > surface + 0.1)
+        for i in np.nonzero(docked & ~taking_off)[0]:
+            u = self.uav_on_deck[i]
+            new_pos[i], new_vel[i], new_alt[i] = self.usv_pos[u], self.usv_vel[u], sc.usv.deck_height_m
+        for i in np.nonzero(taking_off)[0]:
+            u = self.uav_on_deck[i]
+            new_pos[i], new_vel[i] = self.usv_pos[u], self.usv_vel[u]
+            self.deck_occupant[u] = -1
+            self.uav_on_deck[i] = -1
+            self.events.liftoff.append((int(i), int(u)))
+
+        # Landing: on a deck within beacon range with a free pad, else straight down to the sea.
+        landing = (kind == Cmd.LAND) & ~docked & self.uav_airborne
+        for i in np.nonzero(landing)[0]:
+            u = self._deck_for(i)
+            if u < 0:
+                hp, hv = step_point_mass(
+                    self.uav_pos[i : i + 1], self.uav_vel[i : i + 1], self.uav_pos[i : i + 1], p.max_speed_m_s,
+                    p.max_accel_m_s2, dt,
+                )
+                new_pos[i], new_vel[i] = hp[0], hv[0]
+                new_alt[i] = max(0.0, self.uav_alt[i] - p.descent_rate_m_s * dt)
+                continue
+            lp, lv, la, touched = deck_landing_step(
+                self.uav_pos[i : i + 1], self.uav_vel[i : i + 1], self.uav_alt[i : i + 1],
+                self.usv_pos[u : u + 1], self.usv_vel[u : u + 1], sc.usv.deck_height_m,
+                p.max_speed_m_s, p.max_accel_m_s2, p.descent_rate_m_s, dt,
+            )  # fmt: skip
+            new_pos[i], new_vel[i], new_alt[i] = lp[0], lv[0], la[0]
+            if bool(touched[0]):
+                self.uav_on_deck[i] = u
+                self.deck_occupant[u] = i
+
+        # Motors off: nothing moves (a UAV on the water floats where it is).
+        idle = (kind == Cmd.IDLE) & ~docked
+        new_vel[idle] = 0.0
+        new_pos[idle] = self.uav_pos[idle]
+        new_alt[idle] = np.minimum(self.uav_alt[idle], surface[idle])
+
+        # Airborne transitions.
+        surface = self.uav_surface_alt()
+        was = self.uav_airborne
+        now_air = new_alt > surface + LANDED_EPS_M
+        for i in np.nonzero(was & ~now_air)[0]:
+            new_alt[i] = surface[i]
+            new_vel[i] = self.usv_vel[self.uav_on_deck[i]] if self.uav_on_deck[i] >= 0 else 0.0
+            self.events.touchdown.append((int(i), int(self.uav_on_deck[i])))
+        for i in np.nonzero(~was & now_air & (self.uav_on_deck < 0))[0]:
+            if not any(e[0] == i for e in self.events.liftoff):
+                self.events.liftoff.append((int(i), -1))
+        self.uav_airborne = now_air
+        self.uav_accel = (new_vel - prev_vel) / dt
+        self.uav_vz = (new_alt - self.uav_alt) / dt
+        self.uav_pos, self.uav_vel, self.uav_alt = new_pos, new_vel, new_alt
+        moving = np.sqrt((new_vel**2).sum(-1)) > 0.5
+        self.uav_yaw = np.where(moving, np.arctan2(new_vel[:, 1], new_vel[:, 0]), self.uav_yaw)
+
+    def _deck_for(self, i: int) -> int:
+        """The USV whose precision-landing beacon UAV ``i`` has acquired (free pad, in range), or -1."""
+        if self.n_usv == 0:
+            return -1
+        d = np.sqrt(((self.usv_pos - self.uav_pos[i]) ** 2).sum(-1))
+        free = (self.deck_occupant < 0) | (self.deck_occupant == i)
+        d = np.where(free, d, np.inf)
+        u = int(np.argmin(d))
+        return u if d[u] <= DECK_CAPTURE_RADIUS_M else -1
+
+    # Sensors -----------------------------------------------------------------------------------------
+    def camera_frames(self, trigger_dist_m: float, max_period_s: float) -> list[CameraFrame]:
+        """Frames taken this step: a UAV at search height triggers by distance (as ArduPilot's CAM_TRIGG_DIST)
+        and at least every ``max_period_s`` while hovering. theta per Eq. (1)'s model with (d, f)."""
+        sc = self.sc
+        out: list[CameraFrame] = []
+        if self.n_uav == 0:
+            return out
+        moved = np.sqrt(((self.uav_pos - self.camera_last_pos) ** 2).sum(-1))
+        due = (moved >= trigger_dist_m - 1e-6) | (self.now_ns - self.camera_last_ns >= max_period_s * 1e9)
+        up = self.uav_airborne & (self.uav_alt >= 0.9 * sc.uav.search_alt_m)
+        for i in np.nonzero(due & up)[0]:
+            half = self.footprint_half(float(self.uav_alt[i]))
+            idx, valid = footprint_cells(self.uav_pos[i : i + 1], sc.area.grid.cell_m, sc.n_cells, half)
+            present = targets_in_cells(self.target_cells, idx)
+            u = self.rng_sensor.random(present.shape)
+            theta = observe(present, u, sc.camera.detect_p, sc.camera.false_p)
+            keep = valid[0]
+            out.append(
+                CameraFrame(
+                    vehicle=int(i),
+                    stamp_ns=self.now_ns,
+                    pos_m=(float(self.uav_pos[i, 0]), float(self.uav_pos[i, 1])),
+                    alt_m=float(self.uav_alt[i]),
+                    cells=idx[0][keep],
+                    theta=theta[0][keep],
+                )
+            )
+            self.camera_last_pos[i] = self.uav_pos[i]
+            self.camera_last_ns[i] = self.now_ns
+        return out
+
+    def usv_sensor_frames(self, period_s: float) -> list[CameraFrame]:
+        """The USVs' short-range sensor: cells within ``usv_sensor.range_m`` with its higher (d, f)."""
+        sc = self.sc
+        out: list[CameraFrame] = []
+        due = self.now_ns - self.usv_sensor_last_ns >= period_s * 1e9
+        half = footprint_half_cells(2.0 * sc.usv_sensor.range_m, sc.area.grid.cell_m)
+        for u in np.nonzero(due)[0]:
+            idx, valid = footprint_cells(self.usv_pos[u : u + 1], sc.area.grid.cell_m, sc.n_cells, half)
+            # Only targets actually within range are seen by the short-range sensor.
+            near = np.sqrt(((self.targets_m - self.usv_pos[u]) ** 2).sum(-1)) <= sc.usv_sensor.range_m
+            present = targets_in_cells(self.target_cells[near], idx)
+            rnd = self.rng_sensor.random(present.shape)
+            theta = observe(present, rnd, sc.usv_sensor.detect_p, sc.usv_sensor.false_p)
+            keep = valid[0]
+            out.append(
+                CameraFrame(
+                    vehicle=int(u),
+                    stamp_ns=self.now_ns,
+                    pos_m=(float(self.usv_pos[u, 0]), float(self.usv_pos[u, 1])),
+                    alt_m=0.0,
+                    cells=idx[0][keep],
+                    theta=theta[0][keep],
+                )
+            )
+            self.usv_sensor_last_ns[u] = self.now_ns
+        return out
