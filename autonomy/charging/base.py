@@ -1,0 +1,261 @@
+"""Scheduler interface types and the fleet constants every charging scheduler and the charging env share.
+
+Everything here is pure: numbers in, numbers out, SI units in the names. The constants are derived once from
+``sitl.models.params`` (no second copy of a model): cruise and hover power from Eq. (9) via
+``uav_power_w``, the receiving power P_recv of the charger chain (Section 3.3), landing and take-off times
+from the autopilot's climb and descent rates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from sitl.models.charging import charging_urgency, received_power_w
+from sitl.models.energy import uav_power_w
+from sitl.models.params import ChargerParams, UAVParams, USVParams
+
+
+@dataclass(frozen=True)
+class FleetConstants:
+    """Derived, scalar constants of one UAV type, one USV type and one charger (all SI, ``_wh`` for Wh).
+
+    ``request_margin_wh`` is the reserve on top of E_th plus the energy to reach a charger at which a UAV
+    asks for a charge; ``critical_margin_wh`` the reserve at which a UAV waiting beside a busy deck makes
+    the charging UAV yield the deck (both argued in docs/assumptions.md, ``## SCS charging``).
+    """
+
+    e_max_wh: float
+    e_th_wh: float
+    p_cruise_w: float
+    p_hover_w: float
+    p_recv_w: float
+    uav_speed_m_s: float
+    usv_speed_m_s: float
+    land_s: float
+    climb_s: float
+    charge_to_frac: float = 1.0
+    request_margin_wh: float = 10.0
+    critical_margin_wh: float = 1.0
+
+    @classmethod
+    def from_params(
+        cls,
+        uav: UAVParams | None = None,
+        usv: USVParams | None = None,
+        charger: ChargerParams | None = None,
+        charge_to_frac: float = 1.0,
+        request_margin_wh: float = 10.0,
+        critical_margin_wh: float = 1.0,
+    ) -> FleetConstants:
+        uav = uav or UAVParams()
+        usv = usv or USVParams()
+        charger = charger or ChargerParams()
+        p = uav_power_w(np.asarray([uav.cruise_speed_m_s, 0.0]), uav)  # Eq. (9) + P_com at cruise, hover
+        drop_m = uav.search_alt_m - usv.deck_height_m
+        return cls(
+            e_max_wh=uav.e_max_wh,
+            e_th_wh=uav.e_th_wh,
+            p_cruise_w=float(p[0]),
+            p_hover_w=float(p[1]),
+            p_recv_w=float(received_power_w(charger)),
+            uav_speed_m_s=uav.cruise_speed_m_s,
+            usv_speed_m_s=usv.cruise_speed_m_s,
+            land_s=drop_m / uav.descent_rate_m_s,
+            climb_s=drop_m / uav.climb_rate_m_s,
+            charge_to_frac=charge_to_frac,
+            request_margin_wh=request_margin_wh,
+            critical_margin_wh=critical_margin_wh,
+        )
+
+    @property
+    def e_land_wh(self) -> float:
+        """Energy of one descent onto a deck (hover power over the landing time) [Wh]."""
+        return self.p_hover_w * self.land_s / 3600.0
+
+    @property
+    def charge_to_wh(self) -> float:
+        return self.charge_to_frac * self.e_max_wh
+
+    @property
+    def critical_wh(self) -> float:
+        """Energy at which a UAV waiting at a busy deck must land now (E_th + one landing + margin) [Wh]."""
+        return self.e_th_wh + 2.0 * self.e_land_wh + self.critical_margin_wh
+
+    def request_threshold_wh(self, dist_to_charger_m: np.ndarray) -> np.ndarray:
+        """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin, ``[B]``.
+
+        "Reach" is the cruise energy to fly ``dist_to_charger_m`` (the nearest USV, assumed stationary: the
+        UAV can always do the flying itself). The UAV onboard agent and the charging env use this one rule.
+        """
+        reach_wh = self.p_cruise_w * (dist_to_charger_m / self.uav_speed_m_s) / 3600.0
+        return self.e_th_wh + reach_wh + self.e_land_wh + self.request_margin_wh
+
+    def session_s(self, e_start_wh: np.ndarray) -> np.ndarray:
+        """Expected deck time [s] of a UAV that lands with ``e_start_wh``: landing + charge to the target."""
+        e = np.minimum(e_start_wh, self.charge_to_wh)
+        return self.land_s + (self.charge_to_wh - e) / self.p_recv_w * 3600.0
+
+    def urgency(self, e_rem_wh: np.ndarray) -> np.ndarray:
+        """Eq. (12) through ``sitl.models.charging.charging_urgency``."""
+        return charging_urgency(e_rem_wh, UAVParams(e_max_wh=self.e_max_wh, e_th_frac=self.e_th_wh / self.e_max_wh))
+
+
+# --------------------------------------------------------------------------------------------------------
+# Interface types: what a scheduler receives and returns (the onboard USV agents and the env use the same).
+# Positions are local NED (north, east) metres; times are seconds of simulated time.
+
+
+@dataclass(frozen=True)
+class ChargingRequest:
+    """A UAV's charging request (published on Zenoh by the UAV agent)."""
+
+    uav_id: int
+    pos_m: tuple[float, float]
+    energy_wh: float
+    urgency: float  # Eq. (12)
+    stamp_s: float  # time the request was first issued
+
+
+@dataclass(frozen=True)
+class UAVStatus:
+    """Telemetry of any UAV (requesting or not), for schedulers that pre-position USVs (SCS)."""
+
+    uav_id: int
+    pos_m: tuple[float, float]
+    energy_wh: float
+    on_deck: bool = False
+
+
+@dataclass(frozen=True)
+class USVStatus:
+    """State of one charging USV at planning time.
+
+    ``deck_free_s`` is the time until its deck is free (0 when free: the remaining landing plus charging time
+    of the UAV on it otherwise); ``occupied`` is Psi_{i,m} of Eq. (29); ``last_cost_wh`` is E_cost of the
+    last slot, Eq. (7).
+    """
+
+    usv_id: int
+    pos_m: tuple[float, float]
+    deck_free_s: float = 0.0
+    occupied: bool = False
+    last_cost_wh: float = 0.0
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """Request ``uav_id`` is served by ``usv_id``; the UAV flies to the USV, ``rendezvous_m`` is where the
+    scheduler expects them to meet and ``eta_s`` its estimate of the charging start (from now)."""
+
+    uav_id: int
+    usv_id: int
+    rendezvous_m: tuple[float, float]
+    eta_s: float
+
+
+@dataclass(frozen=True)
+class USVCommand:
+    """Where a USV goes over the next planning slot: a target point and the speed to get there."""
+
+    usv_id: int
+    target_m: tuple[float, float]
+    speed_m_s: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    assignments: tuple[Assignment, ...]
+    commands: tuple[USVCommand, ...]
+    unassigned: tuple[int, ...] = field(default=())  # uav ids left without a USV this slot
+
+    def usv_of(self, uav_id: int) -> int | None:
+        for a in self.assignments:
+            if a.uav_id == uav_id:
+                return a.usv_id
+        return None
+
+
+class Scheduler(Protocol):
+    """The charging scheduler contract (see ``autonomy.charging``)."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget per-mission memory (the auction's standing winners, the hysteresis of the assignment)."""
+
+    def plan(
+        self,
+        requests: Sequence[ChargingRequest],
+        usvs: Sequence[USVStatus],
+        now_s: float,
+        uavs: Sequence[UAVStatus] = (),
+    ) -> Plan:
+        """Assign every open request to a USV (or leave it unassigned) and command every USV for one slot."""
+        ...
+
+
+# --------------------------------------------------------------------------------------------------------
+# Array helpers shared by the classical schedulers (numpy, one fleet: requests [R], USVs [N]).
+
+
+def start_estimate(
+    req_pos_m: np.ndarray,
+    req_energy_wh: np.ndarray,
+    usv_pos_m: np.ndarray,
+    deck_free_s: np.ndarray,
+    c: FleetConstants,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Estimated charging start [s from now] and energy at start [Wh] for every request x USV, ``[R, N]``.
+
+    A USV with a free deck steams towards the UAV (closing speed v_uav + v_usv); a busy one holds and the
+    UAV flies the whole way. Charging starts after the later of arrival and deck-free time plus a landing.
+    The UAV cruises (P_cruise, Eq. (9)) until it lands, circling beside a busy deck.
+    """
+    d = np.linalg.norm(req_pos_m[:, None, :] - usv_pos_m[None, :, :], axis=-1)  # [R, N]
+    free = (deck_free_s <= 0.0)[None, :]
+    closing = np.where(free, c.uav_speed_m_s + c.usv_speed_m_s, c.uav_speed_m_s)
+    t_arrive = d / closing
+    t_wait = np.maximum(t_arrive, deck_free_s[None, :])
+    e_start = req_energy_wh[:, None] - c.p_cruise_w * t_wait / 3600.0 - c.e_land_wh
+    return t_wait + c.land_s, e_start
+
+
+def intercept_point(usv_pos_m: np.ndarray, uav_pos_m: np.ndarray, c: FleetConstants) -> np.ndarray:
+    """Where a USV and a UAV flying straight at each other meet, ``[..., 2]`` (the rendezvous)."""
+    share = c.usv_speed_m_s / (c.usv_speed_m_s + c.uav_speed_m_s)
+    return usv_pos_m + (uav_pos_m - usv_pos_m) * share
+
+
+def requests_arrays(requests: Sequence[ChargingRequest]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pos = np.asarray([r.pos_m for r in requests], dtype=float).reshape(-1, 2)
+    e = np.asarray([r.energy_wh for r in requests], dtype=float)
+    z = np.asarray([r.urgency for r in requests], dtype=float)
+    return pos, e, z
+
+
+def usvs_arrays(usvs: Sequence[USVStatus]) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.asarray([u.pos_m for u in usvs], dtype=float).reshape(-1, 2)
+    free = np.asarray([u.deck_free_s for u in usvs], dtype=float)
+    return pos, free
+
+
+def rendezvous_commands(
+    assignments: Sequence[Assignment], usvs: Sequence[USVStatus], requests: Sequence[ChargingRequest], c: FleetConstants
+) -> tuple[USVCommand, ...]:
+    """Classical movement: a USV with a free deck steams at cruise to the intercept point of its first
+    (earliest-start) assigned UAV; a busy or unassigned USV holds position (speed 0)."""
+    by_uav = {r.uav_id: r for r in requests}
+    cmds = []
+    for u in usvs:
+        mine = sorted((a for a in assignments if a.usv_id == u.usv_id), key=lambda a: a.eta_s)
+        if mine and u.deck_free_s <= 0.0:
+            r = by_uav[mine[0].uav_id]
+            tgt = intercept_point(np.asarray(u.pos_m), np.asarray(r.pos_m), c)
+            cmds.append(USVCommand(u.usv_id, (float(tgt[0]), float(tgt[1])), c.usv_speed_m_s))
+        else:
+            cmds.append(USVCommand(u.usv_id, u.pos_m, 0.0))
+    return tuple(cmds)

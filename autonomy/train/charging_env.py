@@ -1,0 +1,449 @@
+"""Batched multi-USV charging environment (Section 4.3, Eqs. (29)-(36)) on ``sitl.models`` only.
+
+E parallel worlds, torch tensors, seeded. M UAVs fly random-waypoint search paths at 40 km/h in the
+10 km x 10 km area, drawing energy by Eq. (10) (``uav_energy_step_wh``); a UAV asks for a charge when its
+residual energy reaches E_th + the energy to reach the nearest USV + a landing + a margin
+(``FleetConstants.request_threshold_wh``), then flies to the USV it is assigned to (the nearest one until
+the next slot assigns it), lands (descent at the autopilot's rate, hover power), charges at P_recv
+(``harvested_energy_wh`` / ``residual_energy_wh``, Eq. (11)) to ``charge_to_frac`` of E_max, climbs back
+and resumes its search. One UAV per deck (Psi_{i,m}, Eq. (29)); a UAV waiting beside a busy deck hovers
+and, once down to ``FleetConstants.critical_wh``, makes the charging UAV yield the deck. N USVs move with
+``step_point_mass`` and pay Eq. (7) (``usv_travel_distance_m``, ``usv_energy_step_wh``).
+
+A slot (one env step) lasts ``dt_s`` = 90 s, integrated in ``substeps`` = 9 sub-steps of 10 s; an episode
+of 100 slots is 9000 s, the three battery endurances of the paper mission (about 2.4 charge cycles per UAV).
+
+Two ways to drive it:
+
+- **learned** (:meth:`ChargingEnv.step`): actions ``[E, N, 2]`` in [-1, 1] (Eq. (31), decoded by
+  :func:`autonomy.charging.features.action_to_command`); requests are matched to USVs by the urgency-
+  weighted assignment (``assigner="assign"``, or ``"auction"``) at the start of every slot and the
+  observation Eq. (30) shows each USV its assigned UAV;
+- **scheduler** (:meth:`ChargingEnv.step_plans`): one :class:`autonomy.charging.Plan` per world from any
+  :class:`autonomy.charging.Scheduler`, built from :meth:`ChargingEnv.scheduler_inputs` (the same request
+  and USV records the onboard agents receive).
+
+Reward of USV i per slot, Eq. (32): ``Re_i * Rc_i + R_l + R_d - w_e * E_cost_i`` with Re = 1 / E_cost
+(Eq. (33)), Rc = (E_har + k) zeta_m of the UAV it charged (Eq. (34), 0 if none), R_l = -sum over UAVs below
+E_th of (E_har_m + k) zeta_m shared by all USVs (Eq. (35)), R_d = -10 if another USV is within L_min
+(Eq. (36)); the last term (``idle_energy_weight``) is this project's addition (docs/assumptions.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import torch
+
+from autonomy.charging.assign import urgency_assignment
+from autonomy.charging.auction import OnlineAuction
+from autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
+from autonomy.charging.features import OBS_DIM, action_to_command, scs_observation
+from sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
+from sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
+from sitl.models.kinematics import step_point_mass
+from sitl.models.params import ChargerParams, UAVParams, USVParams
+
+SEARCH, TRANSIT, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4
+
+
+def _h(default, help: str):  # noqa: A002
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class ChargingEnvConfig:
+    n_envs: int = _h(16, "Parallel worlds E")
+    n_uavs: int = _h(5, "UAVs M (the minimum when n_uavs_max > n_uavs)")
+    n_uavs_max: int = _h(0, "If > n_uavs, each world draws M uniformly in [n_uavs, n_uavs_max] at reset")
+    n_usvs: int = _h(3, "Charging USVs N")
+    dt_s: float = _h(90.0, "Slot (env step) length [s]; 100 slots = 9000 s, three battery endurances")
+    substeps: int = _h(9, "Physics sub-steps per slot")
+    episode_steps: int = _h(100, "Slots per episode (Section 5.1: 100)")
+    area_m: float = _h(10_000.0, "Side of the square area [m] (Section 5.1)")
+    r_cu_m: float = _h(100.0, "USV communication range R_CU [m] (Table 1)")
+    l_min_m: float = _h(5.0, "USV safe distance L_min [m] (Table 1)")
+    collision_penalty: float = _h(10.0, "R_d magnitude of Eq. (36)")
+    k_reward_wh: float = _h(5.0, "Basic charging reward k of Eq. (34) [Wh-equivalent]")
+    idle_energy_weight: float = _h(0.01, "Weight w_e of the added -w_e*E_cost term (0 = the paper's Eq. (32))")
+    capture_radius_m: float = _h(20.0, "Horizontal distance at which a UAV starts its descent onto a deck [m]")
+    charge_to_frac: float = _h(1.0, "A charge ends at this fraction of E_max")
+    request_margin_wh: float = _h(10.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]")
+    critical_margin_wh: float = _h(1.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]")
+    yield_min_frac: float = _h(0.5, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
+    e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
+    e0_max_frac: float = _h(1.00, "See e0_min_frac")
+    assigner: Literal["assign", "auction"] = _h("assign", "Matching used in learned mode: urgency assignment or auction")
+    dead_zone: float = _h(0.05, "Action-norm dead zone below which a USV holds still")
+
+
+class ChargingEnv:
+    """E worlds of the SCS charging problem. Shapes: ``[E, M]`` UAVs, ``[E, N]`` USVs, positions ``[..., 2]``."""
+
+    def __init__(
+        self,
+        cfg: ChargingEnvConfig,
+        uav: UAVParams | None = None,
+        usv: USVParams | None = None,
+        charger: ChargerParams | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.uav_p = uav or UAVParams()
+        self.usv_p = usv or USVParams()
+        self.chg_p = charger or ChargerParams()
+        self.c = FleetConstants.from_params(
+            self.uav_p, self.usv_p, self.chg_p, cfg.charge_to_frac, cfg.request_margin_wh, cfg.critical_margin_wh
+        )
+        self.E, self.N = cfg.n_envs, cfg.n_usvs
+        self.M = max(cfg.n_uavs, cfg.n_uavs_max)
+        self.obs_dim = OBS_DIM
+        self.act_dim = 2
+        self.h_s = cfg.dt_s / cfg.substeps
+        self.max_step_m = self.usv_p.cruise_speed_m_s * cfg.dt_s
+        self.full_cost_wh = float(usv_energy_step_wh(np.asarray(self.max_step_m), cfg.dt_s, self.usv_p))
+        self._auctions = [OnlineAuction(self.c) for _ in range(self.E)]
+        self.gen = torch.Generator()
+        self.reset(seed=0)
+
+    # ---------------------------------------------------------------- state
+    def reset(self, seed: int | None = None) -> torch.Tensor:
+        """Start E new episodes; returns the observation ``[E, N, OBS_DIM]``."""
+        if seed is not None:
+            self.gen.manual_seed(int(seed))
+        E, M, N, A = self.E, self.M, self.N, self.cfg.area_m
+        g = self.gen
+        if self.cfg.n_uavs_max > self.cfg.n_uavs:
+            m_e = torch.randint(self.cfg.n_uavs, self.cfg.n_uavs_max + 1, (E,), generator=g)
+        else:
+            m_e = torch.full((E,), self.cfg.n_uavs)
+        self.active = torch.arange(M)[None, :] < m_e[:, None]  # [E, M]
+        self.usv_pos = torch.rand(E, N, 2, generator=g) * A
+        self.usv_vel = torch.zeros(E, N, 2)
+        self.usv_target = self.usv_pos.clone()
+        self.usv_speed = torch.zeros(E, N)
+        self.uav_pos = torch.rand(E, M, 2, generator=g) * A
+        self.uav_vel = torch.zeros(E, M, 2)
+        self.uav_wp = torch.rand(E, M, 2, generator=g) * A
+        lo, hi = self.cfg.e0_min_frac, self.cfg.e0_max_frac
+        self.energy = (lo + (hi - lo) * torch.rand(E, M, generator=g)) * self.c.e_max_wh
+        # a UAV that could not reach any charger from where it starts is placed within reach (docs)
+        d, j = self._nearest_usv()
+        reach_m = (self.energy - self.c.e_th_wh - self.c.e_land_wh - self.c.request_margin_wh).clamp_min(0.0)
+        reach_m = reach_m * 3600.0 / self.c.p_cruise_w * self.c.uav_speed_m_s * 0.8
+        far = d > reach_m
+        near_usv = torch.gather(self.usv_pos, 1, j[..., None].expand(-1, -1, 2))
+        pull = (reach_m / d.clamp_min(1e-6)).clamp(max=1.0)[..., None]
+        self.uav_pos = torch.where(far[..., None], near_usv + (self.uav_pos - near_usv) * pull, self.uav_pos)
+        self.energy = torch.where(self.active, self.energy, torch.full_like(self.energy, self.c.e_max_wh))
+        self.mode = torch.zeros(E, M, dtype=torch.long)
+        self.timer = torch.zeros(E, M)
+        self.deck_of = torch.full((E, M), -1, dtype=torch.long)  # USV whose deck the UAV is on
+        self.occupant = torch.full((E, N), -1, dtype=torch.long)
+        self.requesting = torch.zeros(E, M, dtype=torch.bool)
+        self.req_time = torch.zeros(E, M)
+        self.assigned = torch.full((E, M), -1, dtype=torch.long)
+        self.session_wh = torch.zeros(E, M)
+        self.last_cost_wh = torch.zeros(E, N)
+        self.t_s = 0.0
+        self.step_count = 0
+        for a in self._auctions:
+            a.reset()
+        self.metrics = {
+            "services": torch.zeros(E),  # charging starts
+            "sessions": torch.zeros(E),  # completed sessions
+            "session_wh": torch.zeros(E),  # energy of completed sessions
+            "delivered_wh": torch.zeros(E),
+            "response_s": torch.zeros(E),
+            "below_th_steps": torch.zeros(E),  # UAV-slots ending below E_th
+            "collisions": torch.zeros(E),
+            "usv_wh": torch.zeros(E),
+            "min_frac": torch.ones(E),
+            "yields": torch.zeros(E),
+        }
+        self.usv_energy_trace: list[torch.Tensor] = []  # per slot [E, N] Wh, for Fig. 6
+        self._refresh_requests()
+        self._assign_internal()
+        return self.observe()
+
+    def _nearest_usv(self) -> tuple[torch.Tensor, torch.Tensor]:
+        d = (self.uav_pos[:, :, None, :] - self.usv_pos[:, None, :, :]).norm(dim=-1)  # [E, M, N]
+        return d.min(-1)
+
+    def deck_free_s(self) -> torch.Tensor:
+        """Time until each deck is free ``[E, N]`` s: the occupant's remaining landing and charge."""
+        occ = self.occupant.clamp_min(0)
+        e = torch.gather(self.energy, 1, occ)
+        mode = torch.gather(self.mode, 1, occ)
+        tmr = torch.gather(self.timer, 1, occ)
+        left = (self.c.charge_to_wh - e).clamp_min(0.0) / self.c.p_recv_w * 3600.0
+        left = left + torch.where(mode == LANDING, tmr, torch.zeros_like(tmr))
+        return torch.where((self.occupant >= 0) & (mode != CLIMB), left, torch.zeros_like(left))
+
+    def urgency(self) -> torch.Tensor:
+        return charging_urgency(self.energy, self.uav_p)  # Eq. (12), [E, M]
+
+    def pending(self) -> torch.Tensor:
+        """Open requests ``[E, M]``: asked for a charge and not yet on a deck."""
+        return self.requesting & (self.mode <= TRANSIT) & self.active
+
+    # ---------------------------------------------------------------- observation / state
+    def observe(self) -> torch.Tensor:
+        """Eq. (30) for every USV ``[E, N, OBS_DIM]``."""
+        visible = self.active & (self.mode <= TRANSIT)
+        return scs_observation(
+            self.usv_pos,
+            self.occupant >= 0,
+            self.deck_free_s(),
+            self.last_cost_wh / self.full_cost_wh,
+            self.uav_pos,
+            self.urgency(),
+            visible,
+            self.pending(),
+            torch.where(self.pending(), self.assigned, torch.full_like(self.assigned, -1)),
+            self.cfg.area_m,
+            self.cfg.r_cu_m,
+        )
+
+    def state(self, obs: torch.Tensor | None = None) -> torch.Tensor:
+        """Global state for the centralised critic ``[E, N*OBS_DIM]`` (x of Eqs. (37)-(39): all observations)."""
+        obs = self.observe() if obs is None else obs
+        return obs.reshape(self.E, -1)
+
+    # ---------------------------------------------------------------- scheduling
+    def _refresh_requests(self) -> None:
+        d, _ = self._nearest_usv()
+        thr = torch.as_tensor(self.c.request_threshold_wh(d.numpy()), dtype=self.energy.dtype)
+        new = (self.mode == SEARCH) & ~self.requesting & (self.energy <= thr) & self.active
+        self.req_time = torch.where(new, torch.full_like(self.req_time, self.t_s), self.req_time)
+        self.requesting = self.requesting | new
+        self.mode = torch.where(new, torch.full_like(self.mode, TRANSIT), self.mode)
+
+    def _assign_internal(self) -> None:
+        """Match open requests to USVs in every world (learned mode)."""
+        pend = self.pending()
+        if self.cfg.assigner == "auction":
+            plans = [self._auctions[e].plan(*self.scheduler_inputs(e)[:2], self.t_s) for e in range(self.E)]
+            self._apply_assignments(plans)
+            return
+        free = self.deck_free_s().numpy()
+        urg = self.urgency().numpy()
+        new = torch.full_like(self.assigned, -1)
+        for e in np.nonzero(pend.any(-1).numpy())[0]:
+            ms = np.nonzero(pend[e].numpy())[0]
+            idx, _ = urgency_assignment(
+                self.uav_pos[e, ms].numpy().astype(float),
+                self.energy[e, ms].numpy().astype(float),
+                urg[e, ms].astype(float),
+                self.usv_pos[e].numpy().astype(float),
+                free[e].astype(float),
+                self.c,
+                self.assigned[e, ms].numpy(),
+            )
+            new[e, torch.as_tensor(ms)] = torch.as_tensor(idx)
+        self.assigned = torch.where(pend, new, torch.full_like(new, -1))
+
+    def scheduler_inputs(self, e: int) -> tuple[list[ChargingRequest], list[USVStatus], list[UAVStatus]]:
+        """World ``e`` as the records a :class:`Scheduler` receives (ids are slot indices)."""
+        pend = self.pending()[e]
+        urg = self.urgency()[e]
+        reqs = [
+            ChargingRequest(m, (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])), float(self.energy[e, m]),
+                            float(urg[m]), float(self.req_time[e, m]))
+            for m in range(self.M) if bool(pend[m])
+        ]
+        free = self.deck_free_s()[e]
+        usvs = [
+            USVStatus(i, (float(self.usv_pos[e, i, 0]), float(self.usv_pos[e, i, 1])), float(free[i]),
+                      bool(self.occupant[e, i] >= 0), float(self.last_cost_wh[e, i]))
+            for i in range(self.N)
+        ]
+        uavs = [
+            UAVStatus(m, (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])), float(self.energy[e, m]),
+                      bool(self.mode[e, m] >= LANDING))
+            for m in range(self.M) if bool(self.active[e, m])
+        ]
+        return reqs, usvs, uavs
+
+    def _apply_assignments(self, plans: list[Plan]) -> None:
+        new = torch.full_like(self.assigned, -1)
+        for e, p in enumerate(plans):
+            for a in p.assignments:
+                new[e, a.uav_id] = a.usv_id
+        self.assigned = torch.where(self.pending(), new, torch.full_like(new, -1))
+
+    # ---------------------------------------------------------------- stepping
+    def step(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """Learned mode: ``action [E, N, 2]`` -> obs ``[E, N, D]``, reward ``[E, N]``, done ``[E]``, info."""
+        target, speed = action_to_command(
+            action.detach().float(), self.usv_pos, self.max_step_m, self.cfg.dt_s, self.cfg.area_m, self.cfg.dead_zone
+        )
+        rew, info = self._advance(target, speed)
+        self._assign_internal()
+        return self.observe(), rew, self._done(), info
+
+    def step_plans(self, plans: list[Plan]) -> tuple[torch.Tensor, torch.Tensor, dict]:
+        """Scheduler mode: one Plan per world (from ``scheduler_inputs``) -> reward ``[E, N]``, done, info."""
+        self._apply_assignments(plans)
+        target = self.usv_pos.clone()
+        speed = torch.zeros(self.E, self.N)
+        for e, p in enumerate(plans):
+            for cmd in p.commands:
+                target[e, cmd.usv_id] = torch.as_tensor(cmd.target_m, dtype=target.dtype)
+                speed[e, cmd.usv_id] = cmd.speed_m_s
+        rew, info = self._advance(target.clamp(0.0, self.cfg.area_m), speed)
+        return rew, self._done(), info
+
+    def _done(self) -> torch.Tensor:
+        return torch.full((self.E,), self.step_count >= self.cfg.episode_steps, dtype=torch.bool)
+
+    def _advance(self, usv_target: torch.Tensor, usv_speed: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """Integrate one slot; returns the reward ``[E, N]`` of Eq. (32) and per-slot info."""
+        E, M, N, c, h = self.E, self.M, self.N, self.c, self.h_s
+        l_mov = torch.zeros(E, N)
+        har_usv = torch.zeros(E, N)  # E_har delivered by each USV this slot
+        zeta_usv = torch.zeros(E, N)  # zeta of the UAV it charged
+        har_uav = torch.zeros(E, M)
+        arangeM = torch.arange(M)
+        for _ in range(self.cfg.substeps):
+            # USVs, Eq. (6)
+            prev = self.usv_pos
+            self.usv_pos, self.usv_vel = step_point_mass(
+                self.usv_pos, self.usv_vel, usv_target, usv_speed, self.usv_p.max_accel_m_s2, h
+            )
+            l_mov = l_mov + usv_travel_distance_m(self.usv_pos, prev)
+            # UAVs flying: search waypoints or their USV
+            d_near, j_near = self._nearest_usv()
+            j_to = torch.where(self.assigned >= 0, self.assigned, j_near)
+            usv_at = torch.gather(self.usv_pos, 1, j_to[..., None].expand(-1, -1, 2))
+            tgt = torch.where((self.mode == TRANSIT)[..., None], usv_at, self.uav_wp)
+            new_pos, new_vel = step_point_mass(
+                self.uav_pos, self.uav_vel, tgt, self.c.uav_speed_m_s, self.uav_p.max_accel_m_s2, h
+            )
+            flying = (self.mode <= TRANSIT) & self.active
+            on_deck = (self.deck_of >= 0)
+            deck_pos = torch.gather(self.usv_pos, 1, self.deck_of.clamp_min(0)[..., None].expand(-1, -1, 2))
+            self.uav_pos = torch.where(flying[..., None], new_pos, torch.where(on_deck[..., None], deck_pos, self.uav_pos))
+            self.uav_vel = torch.where(flying[..., None], new_vel, torch.zeros_like(new_vel))
+            at_wp = flying & (self.mode == SEARCH) & ((self.uav_pos - self.uav_wp).norm(dim=-1) < 1.0)
+            fresh = torch.rand(E, M, 2, generator=self.gen) * self.cfg.area_m
+            self.uav_wp = torch.where(at_wp[..., None], fresh, self.uav_wp)
+            # energy, Eqs. (10)-(11)
+            airborne = (flying | (self.mode == LANDING) | (self.mode == CLIMB)) & self.active
+            speed = self.uav_vel.norm(dim=-1)
+            # a UAV waiting beside a busy deck circles it at cruise speed (cheaper than hovering, Eq. (9))
+            speed = torch.where(self.mode == TRANSIT, speed.clamp_min(self.c.uav_speed_m_s), speed)
+            drawn = uav_energy_step_wh(speed, airborne.float(), h, self.uav_p)
+            charging = (self.mode == CHARGING) & self.active
+            har = harvested_energy_wh(charging.float(), h, self.chg_p)
+            before = self.energy
+            self.energy = residual_energy_wh(self.energy, har, drawn, self.uav_p)
+            got = torch.where(charging, self.energy - before, torch.zeros_like(before))
+            har_uav = har_uav + got
+            self.session_wh = self.session_wh + got
+            dk = self.deck_of.clamp_min(0)
+            har_usv = har_usv.scatter_add(1, dk, got)
+            z_now = charging_urgency(before, self.uav_p) * charging
+            zeta_usv = zeta_usv.scatter_reduce(1, dk, z_now, reduce="amax")
+            self.t_s += h
+            # timers
+            self.timer = (self.timer - h).clamp_min(0.0)
+            # landing done -> charging (response time, Fig. 8)
+            landed = (self.mode == LANDING) & (self.timer <= 0.0)
+            self.metrics["response_s"] += (torch.where(landed, self.t_s - self.req_time, 0.0)).sum(-1)
+            self.metrics["services"] += landed.sum(-1)
+            self.requesting = self.requesting & ~landed
+            self.mode = torch.where(landed, CHARGING, self.mode)
+            self.session_wh = torch.where(landed, 0.0, self.session_wh)
+            # full -> climb
+            full = (self.mode == CHARGING) & (self.energy >= c.charge_to_wh - 1e-4)
+            # a waiting UAV at a busy deck that is critical makes the charging UAV yield
+            dist_to = (self.uav_pos - usv_at).norm(dim=-1)
+            at_deck = (self.mode == TRANSIT) & (dist_to <= self.cfg.capture_radius_m) & self.active
+            occ_j = torch.gather(self.occupant, 1, j_to)  # occupant of the deck each UAV heads to
+            critical = at_deck & (occ_j >= 0) & (self.energy <= c.critical_wh)
+            yield_usv = torch.zeros(E, N).scatter_add(1, j_to, critical.float()) > 0  # [E, N]
+            occ = self.occupant.clamp_min(0)
+            occ_mode = torch.gather(self.mode, 1, occ)
+            occ_e = torch.gather(self.energy, 1, occ)
+            yield_usv = yield_usv & (self.occupant >= 0) & (occ_mode == CHARGING)
+            yield_usv = yield_usv & (occ_e >= self.cfg.yield_min_frac * c.e_max_wh)
+            yielders = torch.zeros(E, M, dtype=torch.bool).scatter_(1, occ, yield_usv) & (self.mode == CHARGING)
+            self.metrics["yields"] += yielders.sum(-1)
+            leave = full | yielders
+            self.metrics["sessions"] += leave.sum(-1)
+            self.metrics["session_wh"] += torch.where(leave, self.session_wh, 0.0).sum(-1)
+            self.mode = torch.where(leave, CLIMB, self.mode)
+            self.timer = torch.where(leave, torch.full_like(self.timer, c.climb_s), self.timer)
+            freed = torch.zeros(E, N).scatter_add(1, self.deck_of.clamp_min(0), leave.float()) > 0
+            self.occupant = torch.where(freed, -1, self.occupant)
+            # climb done -> search again
+            up = (self.mode == CLIMB) & (self.timer <= 0.0)
+            self.mode = torch.where(up, SEARCH, self.mode)
+            self.deck_of = torch.where(up, -1, self.deck_of)
+            # arrivals at a free deck -> landing (one UAV per deck: the lowest-energy candidate)
+            occ_j = torch.gather(self.occupant, 1, j_to)
+            cand = at_deck & (occ_j < 0)  # [E, M]
+            score = torch.where(cand, self.energy, torch.full_like(self.energy, 1e9))
+            per_usv = torch.full((E, N, M), 1e9)
+            per_usv = torch.where(
+                (j_to[:, None, :] == torch.arange(N)[None, :, None]) & cand[:, None, :], score[:, None, :], per_usv
+            )
+            best_m = per_usv.argmin(-1)  # [E, N]
+            got_one = per_usv.min(-1).values < 1e8
+            winners = torch.zeros(E, M, dtype=torch.bool)
+            winners = winners | ((arangeM[None, None, :] == best_m[..., None]) & got_one[..., None]).any(1)
+            self.mode = torch.where(winners, LANDING, self.mode)
+            self.timer = torch.where(winners, torch.full_like(self.timer, c.land_s), self.timer)
+            self.deck_of = torch.where(winners, j_to, self.deck_of)
+            self.occupant = torch.where(got_one, best_m, self.occupant)
+            self.uav_vel = torch.where(winners[..., None], 0.0, self.uav_vel)
+            # new requests
+            self._refresh_requests()
+            act_e = torch.where(self.active, self.energy, torch.full_like(self.energy, c.e_max_wh))
+            self.metrics["min_frac"] = torch.minimum(self.metrics["min_frac"], act_e.min(-1).values / c.e_max_wh)
+
+        # per-slot USV energy, Eq. (7)
+        e_cost = usv_energy_step_wh(l_mov, self.cfg.dt_s, self.usv_p)  # [E, N]
+        self.last_cost_wh = e_cost
+        self.usv_energy_trace.append(e_cost.clone())
+        self.metrics["usv_wh"] += e_cost.sum(-1)
+        self.metrics["delivered_wh"] += har_usv.sum(-1)
+        below = (self.energy < c.e_th_wh - 1e-6) & self.active  # [E, M]
+        self.metrics["below_th_steps"] += below.sum(-1)
+        d_uu = (self.usv_pos[:, :, None, :] - self.usv_pos[:, None, :, :]).norm(dim=-1) + torch.eye(N) * 1e9
+        collide = (d_uu < self.cfg.l_min_m).any(-1)  # [E, N]
+        self.metrics["collisions"] += collide.sum(-1)
+        rew = self.reward(e_cost, har_usv, zeta_usv, har_uav, below, collide)
+        self.step_count += 1
+        info = {"e_cost_wh": e_cost, "har_usv_wh": har_usv, "below": below, "collide": collide}
+        return rew, info
+
+    def reward(
+        self,
+        e_cost_wh: torch.Tensor,
+        har_usv_wh: torch.Tensor,
+        zeta_usv: torch.Tensor,
+        har_uav_wh: torch.Tensor,
+        below: torch.Tensor,
+        collide: torch.Tensor,
+    ) -> torch.Tensor:
+        """Eq. (32) ``[E, N]`` from the slot's E_cost ``[E,N]``, E_har per USV ``[E,N]``, zeta of the UAV each
+        charged ``[E,N]``, E_har per UAV ``[E,M]``, below-E_th mask ``[E,M]`` and collision mask ``[E,N]``."""
+        k = self.cfg.k_reward_wh
+        re = 1.0 / e_cost_wh  # Eq. (33)
+        rc = torch.where(har_usv_wh > 0, (har_usv_wh + k) * zeta_usv, torch.zeros_like(har_usv_wh))  # Eq. (34)
+        z_uav = charging_urgency(self.energy, self.uav_p)
+        r_l = -(torch.where(below, (har_uav_wh + k) * z_uav, torch.zeros_like(z_uav))).sum(-1, keepdim=True)  # Eq. (35)
+        r_d = torch.where(collide, -self.cfg.collision_penalty, 0.0)  # Eq. (36)
+        return re * rc + r_l + r_d - self.cfg.idle_energy_weight * e_cost_wh  # Eq. (32) + addition
+
+    def summary(self) -> dict[str, np.ndarray]:
+        """Per-world metrics ``[E]``: charging energy per service (Fig. 7), response time (Fig. 8), ..."""
+        m = {k: v.numpy().copy() for k, v in self.metrics.items()}
+        m["energy_per_service_wh"] = m["session_wh"] / np.maximum(m["sessions"], 1)
+        m["response_mean_s"] = m["response_s"] / np.maximum(m["services"], 1)
+        pend = self.pending().numpy()
+        m["open_requests"] = pend.sum(-1)
+        return m

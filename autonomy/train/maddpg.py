@@ -1,0 +1,192 @@
+"""MADDPG (Lowe et al. 2017; the paper's Eqs. (37)-(40), Algorithm 3) and, with ``independent=True``, IDDPG.
+
+Generic over the number of agents, observation and action sizes and an optional global state, so the SCS
+charging trainer (issue 7) and the learned search baseline (issue 6) share it. Networks follow Section 5.1:
+ReLU hidden layers, a tanh actor output (actions in [-1, 1]), a linear critic output.
+
+- Actor i: ``mu_theta_i(o_i) -> a_i``, updated by the deterministic policy gradient of Eq. (37), the other
+  agents' actions taken from the replay batch.
+- Critic i (centralised): ``Q_omega_i(x, a_1..a_N)``, with ``x`` the global state if given, else the
+  concatenated observations (o_1..o_N) as in Lowe et al.; loss Eq. (38), target Eq. (39) with the target
+  actors mu_theta'_j of every agent.
+- Critic i (independent, IDDPG): ``Q_omega_i(o_i, a_i)``, the same losses on local information only.
+- Targets: soft update Eq. (40) with tau.
+
+``share_params=True`` uses one actor and one critic for all agents (agents homogeneous; the critic gets a
+one-hot agent index), which lets the trained actor run for any number of agents at execution time.
+
+Learning rate: Table 1 lists 0.01 ("alpha"). For Adam on these 64-unit nets that is an order of magnitude
+above the usual DDPG/MADDPG range (1e-4 to 1e-3; Lowe et al. used 1e-2 with small particle tasks and
+gradient clipping): Adam's step is about lr per weight regardless of the gradient scale, so 0.01 moves
+every weight by 1 % of its typical size per update and the bootstrapped critic target chases itself. We
+default to 1e-3 for both (``MADDPGConfig``); the choice is recorded in docs/assumptions.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from autonomy.train.common import Batch, mlp, soft_update
+
+
+def _h(default, help: str):  # noqa: A002
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class MADDPGConfig:
+    hidden: tuple[int, ...] = _h((64, 64), "Hidden layer widths of actor and critic (ReLU)")
+    actor_lr: float = _h(1e-3, "Adam learning rate of the actor (Table 1 lists 0.01; see module doc)")
+    critic_lr: float = _h(1e-3, "Adam learning rate of the critic")
+    gamma: float = _h(0.95, "Discount factor gamma (Table 1)")
+    tau: float = _h(0.01, "Soft target update tau, Eq. (40) (Table 1)")
+    batch_size: int = _h(1024, "Mini-batch size S (Table 1)")
+    grad_clip: float = _h(1.0, "Gradient-norm clip for actor and critic (0 = off)")
+    share_params: bool = _h(True, "One actor and one critic for all (homogeneous) agents")
+    independent: bool = _h(False, "IDDPG: critics see only their own observation and action")
+    action_l2: float = _h(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
+
+
+class Actor(nn.Module):
+    """``[..., obs_dim] -> [..., act_dim]`` in [-1, 1] (tanh output, Section 5.1)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, act_dim])
+
+    def pre(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+
+class MADDPG:
+    """N agents; ``act`` takes ``obs [B, N, obs_dim]``; ``update`` takes a :class:`common.Batch`."""
+
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        cfg: MADDPGConfig | None = None,
+        state_dim: int = 0,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        self.cfg = cfg = cfg or MADDPGConfig()
+        self.n, self.obs_dim, self.act_dim, self.state_dim = n_agents, obs_dim, act_dim, state_dim
+        self.gen = generator
+        n_nets = 1 if cfg.share_params else n_agents
+        if cfg.independent:
+            q_in = obs_dim + act_dim
+        else:
+            q_in = (state_dim if state_dim else n_agents * obs_dim) + n_agents * act_dim
+        if cfg.share_params:
+            q_in += n_agents  # one-hot agent index
+        self.actors = nn.ModuleList(Actor(obs_dim, act_dim, cfg.hidden) for _ in range(n_nets))
+        self.critics = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))  # linear output
+        self.actors_t = nn.ModuleList(Actor(obs_dim, act_dim, cfg.hidden) for _ in range(n_nets))
+        self.critics_t = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))
+        self.actors_t.load_state_dict(self.actors.state_dict())
+        self.critics_t.load_state_dict(self.critics.state_dict())
+        self.actor_opt = torch.optim.Adam(self.actors.parameters(), lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=cfg.critic_lr)
+        self.eye = torch.eye(n_agents)
+        self.updates = 0
+
+    # ------------------------------------------------------------------ acting
+    def _pi(self, actors: nn.ModuleList, obs: torch.Tensor, pre: bool = False) -> torch.Tensor:
+        """All agents' actions ``[B, N, obs] -> [B, N, act]`` with their own (or the shared) actor."""
+        if self.cfg.share_params:
+            a = actors[0]
+            return a.pre(obs) if pre else a(obs)
+        outs = [(actors[i].pre if pre else actors[i])(obs[:, i]) for i in range(obs.shape[1])]
+        return torch.stack(outs, dim=1)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, noise_std: float = 0.0) -> torch.Tensor:
+        """Algorithm 3 line 8: a_i = mu_theta_i(o_i) + N(t) (Gaussian), clipped to [-1, 1]. ``[B, N, act]``."""
+        a = self._pi(self.actors, obs)
+        if noise_std > 0:
+            a = a + noise_std * torch.randn(a.shape, generator=self.gen)
+        return a.clamp(-1.0, 1.0)
+
+    # ------------------------------------------------------------------ critic input
+    def _q(self, critics: nn.ModuleList, obs: torch.Tensor, act: torch.Tensor, state: torch.Tensor | None) -> torch.Tensor:
+        """Q_i for every agent ``[B, N]`` from ``obs [B,N,o]``, joint ``act [B,N,a]``, ``state [B,s]``."""
+        b, n = obs.shape[0], self.n
+        if self.cfg.independent:
+            x = torch.cat([obs, act], dim=-1)  # [B, N, o + a]
+        else:
+            g = state if (self.state_dim and state is not None) else obs.reshape(b, -1)
+            x = torch.cat([g, act.reshape(b, -1)], dim=-1)[:, None, :].expand(b, n, -1)  # [B, N, x + N a]
+        if self.cfg.share_params:
+            x = torch.cat([x, self.eye[None].expand(b, -1, -1)], dim=-1)
+            return critics[0](x)[..., 0]
+        return torch.stack([critics[i](x[:, i]) [..., 0] for i in range(n)], dim=1)
+
+    # ------------------------------------------------------------------ learning
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One critic and one actor step for every agent, then the soft target update (Eqs. (37)-(40))."""
+        cfg = self.cfg
+        with torch.no_grad():
+            a_next = self._pi(self.actors_t, batch.next_obs)  # a'_j = mu_theta'_j(o'_j)
+            q_next = self._q(self.critics_t, batch.next_obs, a_next, batch.next_state)  # [B, N]
+            y = batch.rew + cfg.gamma * (1.0 - batch.done[:, None]) * q_next  # Eq. (39)
+        q = self._q(self.critics, batch.obs, batch.act, batch.state)
+        critic_loss = F.mse_loss(q, y)  # Eq. (38)
+        self.critic_opt.zero_grad()
+        critic_loss.backward()
+        if cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.critics.parameters(), cfg.grad_clip)
+        self.critic_opt.step()
+
+        # Eq. (37): for agent i replace a_i by mu_theta_i(o_i), keep the others' replayed actions.
+        pre = self._pi(self.actors, batch.obs, pre=True)  # [B, N, a]
+        mu = torch.tanh(pre)
+        if cfg.independent:
+            q_pi = self._q(self.critics, batch.obs, mu, batch.state)  # [B, N]
+            actor_loss = -q_pi.mean()
+        else:
+            losses = []
+            for i in range(self.n):
+                mask = self.eye[i][None, :, None]  # [1, N, 1]
+                joint = mask * mu + (1.0 - mask) * batch.act
+                losses.append(self._q(self.critics, batch.obs, joint, batch.state)[:, i])
+            actor_loss = -torch.stack(losses, dim=1).mean()
+        actor_loss = actor_loss + cfg.action_l2 * (pre * pre).mean()
+        self.actor_opt.zero_grad()
+        actor_loss.backward()
+        if cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.actors.parameters(), cfg.grad_clip)
+        self.actor_opt.step()
+
+        soft_update(self.actors_t, self.actors, cfg.tau)  # Eq. (40)
+        soft_update(self.critics_t, self.critics, cfg.tau)
+        self.updates += 1
+        return {"critic_loss": float(critic_loss), "actor_loss": float(actor_loss), "q": float(q.mean())}
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict:
+        return {
+            "actors": self.actors.state_dict(),
+            "critics": self.critics.state_dict(),
+            "actors_t": self.actors_t.state_dict(),
+            "critics_t": self.critics_t.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.actors.load_state_dict(sd["actors"])
+        self.critics.load_state_dict(sd["critics"])
+        self.actors_t.load_state_dict(sd["actors_t"])
+        self.critics_t.load_state_dict(sd["critics_t"])
+        self.actor_opt.load_state_dict(sd["actor_opt"])
+        self.critic_opt.load_state_dict(sd["critic_opt"])
+        self.updates = int(sd["updates"])
