@@ -1,0 +1,142 @@
+"""Geometry shared by the search env and the search policies: one move, its camera frames, map summaries.
+
+``move`` is the one definition of a decision step's flight (straight towards the waypoint at cruise speed,
+at most ``step_m``, clamped into the area) and of the camera frames taken on the way (one every ``cell_m``
+flown, the SITL's distance trigger). ``acs_features`` is the observation Eq. (16) of the learned policies,
+computed from a :class:`SearchObs`, so the training env and the onboard agent feed the actor the same
+vector.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from autonomy.probmap import probability
+from autonomy.search import SearchGrid, SearchObs
+from sitl.models.sensors import cell_of, footprint_cells
+
+LOCAL_CELLS = 11  # side of the egocentric full-resolution crop (cells)
+COARSE = ((5, 9), (25, 9))  # (block side in cells, blocks per side) of the egocentric coarse summaries
+
+
+def move(
+    pos_m: torch.Tensor, target_m: torch.Tensor, grid: SearchGrid
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One decision step of flight. ``pos_m, target_m [B, 2] -> new_pos [B, 2], frames_m [B, F, 2], dist_m [B]``.
+
+    The UAV flies straight towards ``target_m`` (clamped into the area) for at most ``grid.step_m`` metres.
+    ``F = grid.frames_per_step`` frames are taken at equal spacing along the flown segment, the last one at
+    the new position (a shorter move takes its F frames closer together; a hover takes them all in place).
+    """
+    hi = grid.size_m - 1e-3
+    tgt = target_m.clamp(0.0, hi)
+    delta = tgt - pos_m  # [B, 2]
+    dist = delta.norm(dim=-1)  # [B]
+    scale = torch.where(dist > grid.step_m, grid.step_m / dist.clamp_min(1e-9), torch.ones_like(dist))
+    delta = delta * scale[:, None]
+    new_pos = (pos_m + delta).clamp(0.0, hi)
+    f = grid.frames_per_step
+    frac = torch.arange(1, f + 1, dtype=pos_m.dtype, device=pos_m.device) / f  # [F]
+    frames = pos_m[:, None, :] + frac[None, :, None] * delta[:, None, :]  # [B, F, 2]
+    return new_pos, frames, dist * scale
+
+
+def look_cells(frames_m: torch.Tensor, grid: SearchGrid) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cells in view over a step's frames. ``[B, F, 2] -> idx [B, F*K, 2], valid [B, F*K]`` (K footprint cells)."""
+    b, f, _ = frames_m.shape
+    idx, valid = footprint_cells(frames_m.reshape(b * f, 2), grid.cell_m, grid.n_cells, grid.half_cells)
+    k = idx.shape[1]
+    return idx.reshape(b, f * k, 2), valid.reshape(b, f * k)
+
+
+def first_occurrence(flat: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """``[B, L]`` long cell ids, ``[B, L]`` bool -> ``[B, L]`` bool: valid and the first look at that cell in its row."""
+    key = torch.where(valid, flat, torch.full_like(flat, -1))
+    s, order = key.sort(dim=-1, stable=True)
+    first_sorted = torch.ones_like(s, dtype=torch.bool)
+    first_sorted[:, 1:] = s[:, 1:] != s[:, :-1]
+    out = torch.zeros_like(first_sorted)
+    out.scatter_(1, order, first_sorted)
+    return out & valid
+
+
+def integral_image(x: torch.Tensor) -> torch.Tensor:
+    """Summed-area table ``[B, H, W] -> [B, H+1, W+1]`` (float32), zero first row and column."""
+    ii = x.float().cumsum(-1).cumsum(-2)
+    return torch.nn.functional.pad(ii, (1, 0, 1, 0))
+
+
+def box_sums(ii: torch.Tensor, r0: torch.Tensor, c0: torch.Tensor, side: int) -> torch.Tensor:
+    """Sums over the boxes ``[r0, r0+side) x [c0, c0+side)`` cut to the grid. ``ii [B, H+1, W+1]``, ``r0, c0 [B, Q]``."""
+    b, hp, wp = ii.shape
+    r_lo, r_hi = r0.clamp(0, hp - 1), (r0 + side).clamp(0, hp - 1)
+    c_lo, c_hi = c0.clamp(0, wp - 1), (c0 + side).clamp(0, wp - 1)
+    flat = ii.reshape(b, hp * wp)
+
+    def at(r: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        return flat.gather(1, r * wp + c)
+
+    return at(r_hi, c_hi) - at(r_lo, c_hi) - at(r_hi, c_lo) + at(r_lo, c_lo)
+
+
+def feature_dim(fleet_size: int) -> int:
+    """Length of the ``acs_features`` vector for a fleet of ``fleet_size`` UAVs."""
+    return 4 + 3 * max(fleet_size - 1, 0) + 2 * LOCAL_CELLS * LOCAL_CELLS + sum(n * n for _, n in COARSE)
+
+
+def crop(x: torch.Tensor, centre: torch.Tensor, n: int) -> torch.Tensor:
+    """Egocentric ``n x n`` crops of maps ``x [B, h, w]`` around ``centre [B, 2]`` (row, col); 0 outside. ``-> [B, n*n]``."""
+    b, h, w = x.shape
+    r = torch.arange(n, device=x.device) - n // 2
+    rr = centre[:, 0:1, None] + r[None, :, None]  # [B, n, 1]
+    cc = centre[:, 1:2, None] + r[None, None, :]  # [B, 1, n]
+    inside = ((rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)).reshape(b, -1)
+    flat = (rr.clamp(0, h - 1) * w + cc.clamp(0, w - 1)).reshape(b, -1)
+    vals = x.reshape(b, h * w).gather(1, flat)
+    return torch.where(inside, vals, torch.zeros_like(vals))
+
+
+def acs_features(obs: SearchObs) -> torch.Tensor:
+    """Observation Eq. (16) for the learned policies. ``SearchObs -> [E, M, feature_dim(fleet_size)]`` float32.
+
+    Per UAV: own position / size, energy used (``energy_used_wh / 100``), step / T (4); each peer slot's
+    position relative to the UAV over R_CM and an in-range flag (3 per slot); an egocentric 11 x 11 crop of
+    the UAV's own fused map with two channels, *unseen* (1 where N(+) + N(-) = 0) and *suspect* (1 where
+    P > 0.5), cells outside the area reading 0 in both; two coarse summaries centred on the UAV's block,
+    the unseen fraction of 9 x 9 blocks of 5 x 5 cells (4.5 km) and of 9 x 9 blocks of 25 x 25 cells
+    (22.5 km, the whole area from anywhere), blocks outside the area reading 0.
+    """
+    g = obs.grid
+    e, m, h, w = obs.n_pos.shape
+    b = e * m
+    pos = obs.pos_m.reshape(b, 2)
+    own = torch.cat(
+        [
+            pos / g.size_m,
+            (obs.energy_used_wh.reshape(b, 1) / 100.0),
+            torch.full((b, 1), obs.step / g.episode_steps, dtype=pos.dtype, device=pos.device),
+        ],
+        -1,
+    )  # [B, 4]
+    rel = (obs.peers_pos_m - obs.pos_m[:, :, None, :]) / g.r_cm_m  # [E, M, P, 2]
+    valid = obs.peers_valid[..., None].float()
+    peers = torch.cat([rel * valid, valid], -1).reshape(b, -1)  # [B, 3P]
+
+    n_pos = obs.n_pos.reshape(b, h, w)
+    n_neg = obs.n_neg.reshape(b, h, w)
+    unseen = ((n_pos + n_neg) == 0).to(torch.float32)  # [B, H, W]
+    centre = cell_of(pos, g.cell_m, g.n_cells)  # [B, 2]
+    crop_u = crop(unseen, centre, LOCAL_CELLS)
+    cp = crop(n_pos, centre, LOCAL_CELLS)
+    cn = crop(n_neg, centre, LOCAL_CELLS)
+    crop_s = (probability(cp, cn, g.detect_p, g.false_p) > 0.5).float() * (cp + cn > 0)
+    coarse = []
+    blocks = unseen[:, None]  # [B, 1, H, W], pooled in stages (5 x 5 cells, then 5 x 5 of those)
+    done = 1
+    for side, n in COARSE:
+        k = side // done
+        blocks = torch.nn.functional.avg_pool2d(blocks, k, stride=k, ceil_mode=True)  # unseen fraction
+        done = side
+        coarse.append(crop(blocks[:, 0], centre // side, n))
+    out = torch.cat([own, peers, crop_u, crop_s, *coarse], -1)
+    return out.reshape(e, m, -1).float()

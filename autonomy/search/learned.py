@@ -1,0 +1,79 @@
+"""Learned search policies (ACS = MAAC actor, MADDPG actor) and the uniform-random reference.
+
+A learned policy is an actor network over ``acs_features`` (Eq. (16)) choosing one of ``grid.n_headings``
+headings; the waypoint is the full step along it. Weights ship in ``autonomy/policies/<name>.pt``: a dict
+with ``"actor"`` (state dict), ``"kind"`` (``"maac"`` or ``"maddpg"``), ``"obs_dim"``, ``"n_actions"``,
+``"hidden"`` and ``"env"`` (the ``SearchEnvConfig`` fields it was trained with). Loading runs on the CPU
+and acting is one small MLP forward per decision step.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from autonomy.search import SearchObs
+from autonomy.search.features import acs_features
+
+POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
+
+
+class RandomHeadingPolicy:
+    """Uniform random heading every step (the floor any learned policy must beat)."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.gen = torch.Generator()
+        self.gen.manual_seed(seed)
+
+    def reset(self, obs: SearchObs) -> None:
+        pass
+
+    def act(self, obs: SearchObs) -> torch.Tensor:
+        heads = obs.grid.headings()
+        k = torch.randint(0, heads.shape[0], obs.pos_m.shape[:2], generator=self.gen)
+        return obs.pos_m + obs.grid.step_m * heads[k]
+
+
+class ActorPolicy:
+    """Greedy (arg-max) or sampled headings from an actor ``features [N, obs_dim] -> logits [N, A]``."""
+
+    def __init__(self, actor: torch.nn.Module, greedy: bool = True, seed: int = 0) -> None:
+        self.actor = actor.eval()
+        self.greedy = greedy
+        self.gen = torch.Generator()
+        self.gen.manual_seed(seed)
+
+    def reset(self, obs: SearchObs) -> None:
+        pass
+
+    @torch.no_grad()
+    def headings(self, obs: SearchObs) -> torch.Tensor:
+        """Chosen heading indices ``[E, M]``."""
+        x = acs_features(obs)  # [E, M, F]
+        logits = self.actor(x)
+        if self.greedy:
+            return logits.argmax(-1)
+        probs = torch.softmax(logits, -1)
+        return torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1, generator=self.gen).reshape(
+            logits.shape[:-1]
+        )
+
+    def act(self, obs: SearchObs) -> torch.Tensor:
+        k = self.headings(obs)
+        return obs.pos_m + obs.grid.step_m * obs.grid.headings()[k]
+
+
+def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy:
+    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as an :class:`ActorPolicy`."""
+    from autonomy.train.common import mlp
+
+    default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
+    p = Path(path) if path else POLICY_DIR / default
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no trained {name} policy (train one with `seasar train ...`)")
+    blob = torch.load(p, map_location="cpu", weights_only=False)
+    hidden = int(blob["hidden"])
+    actor = mlp([int(blob["obs_dim"]), hidden, hidden, int(blob["n_actions"])])
+    actor.load_state_dict(blob["actor"])
+    return ActorPolicy(actor, greedy=True)
