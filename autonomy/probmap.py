@@ -124,9 +124,14 @@ def fuse_counts(n_pos: Array, n_neg: Array, adjacency: Array) -> tuple[Array, Ar
         src_p = xp.where(a, n_pos[..., None, :, :, :], zero)
         src_n = xp.where(a, n_neg[..., None, :, :, :], zero)
         return src_p.max(axis=-3), src_n.max(axis=-3)
-    src_p = xp.where(a, n_pos.unsqueeze(-4), xp.zeros_like(n_pos.unsqueeze(-4)))
-    src_n = xp.where(a, n_neg.unsqueeze(-4), xp.zeros_like(n_neg.unsqueeze(-4)))
-    return src_p.amax(dim=-3), src_n.amax(dim=-3)
+    # torch: one pass per source UAV instead of materialising [..., M, M, H, W], masking by a 0/1 product
+    # (same result for non-negative counts, ~5x faster and M times less memory in the training envs).
+    out_p, out_n = n_pos.clone(), n_neg.clone()  # the diagonal (a UAV always has its own map)
+    for j in range(n_pos.shape[-3]):
+        heard = a[..., j, :, :].to(n_pos.dtype)  # [..., M, 1, 1]: 1 for the UAVs that receive UAV j's map
+        xp.maximum(out_p, n_pos[..., j : j + 1, :, :] * heard, out=out_p)
+        xp.maximum(out_n, n_neg[..., j : j + 1, :, :] * heard, out=out_n)
+    return out_p, out_n
 
 
 def fuse_all(n_pos: Array, n_neg: Array) -> tuple[Array, Array]:
