@@ -61,12 +61,21 @@ class ReplayBuffer:
     ``add`` takes a batch of transitions from parallel environments at once (leading dimension E).
     """
 
-    def __init__(self, capacity: int, n_agents: int, obs_dim: int, act_dim: int, state_dim: int = 0) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        state_dim: int = 0,
+        obs_dtype: torch.dtype = torch.float32,
+    ) -> None:
+        """``obs_dtype`` (e.g. ``torch.float16``) stores observations compactly; ``sample`` returns float32."""
         self.capacity = int(capacity)
-        self.obs = torch.zeros((capacity, n_agents, obs_dim))
+        self.obs = torch.zeros((capacity, n_agents, obs_dim), dtype=obs_dtype)
         self.act = torch.zeros((capacity, n_agents, act_dim))
         self.rew = torch.zeros((capacity, n_agents))
-        self.next_obs = torch.zeros((capacity, n_agents, obs_dim))
+        self.next_obs = torch.zeros((capacity, n_agents, obs_dim), dtype=obs_dtype)
         self.done = torch.zeros((capacity,))
         self.state = torch.zeros((capacity, state_dim)) if state_dim else None
         self.next_state = torch.zeros((capacity, state_dim)) if state_dim else None
@@ -103,10 +112,10 @@ class ReplayBuffer:
     def sample(self, n: int, generator: torch.Generator | None = None) -> Batch:
         idx = torch.randint(0, self.size, (n,), generator=generator)
         return Batch(
-            obs=self.obs[idx],
+            obs=self.obs[idx].float(),
             act=self.act[idx],
             rew=self.rew[idx],
-            next_obs=self.next_obs[idx],
+            next_obs=self.next_obs[idx].float(),
             done=self.done[idx],
             state=None if self.state is None else self.state[idx],
             next_state=None if self.next_state is None else self.next_state[idx],
