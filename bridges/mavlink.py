@@ -99,8 +99,15 @@ class MavlinkUdp:
                 self._note_peer(addr)
             elif addr != self.remote:
                 continue
+            # A datagram holds whole frames: parse each on its own, so a truncated or hostile one cannot
+            # leave bytes behind that corrupt the next sender's frames.
+            rx = self.rx
+            rx.buf = bytearray()
+            rx.buf_index = 0
+            rx.expected_length = mavlink2.HEADER_LEN_V1 + 2
+            rx.have_prefix_error = False
             try:
-                msgs = self.rx.parse_buffer(data) or []
+                msgs = rx.parse_buffer(data) or []
             except Exception:  # noqa: BLE001 - a hostile datagram must never take the link down
                 self.stats.rx_bad += 1
                 self.rx = mavlink2.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)

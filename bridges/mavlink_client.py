@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import select
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -64,6 +65,7 @@ class VehicleClient:
         self.vehicle_time_ms = -1
         self._last_hb_ms = -(10**12)
         self._hb_due = False
+        self._queue: deque = deque(maxlen=100_000)  # received, not yet consumed by wait()
 
     def close(self) -> None:
         self.link.close()
@@ -101,6 +103,7 @@ class VehicleClient:
                     self._hb_due = True
             if self.on_message is not None:
                 self.on_message(m)
+            self._queue.append(m)
         if self._hb_due and not self.lockstep:
             self.send_heartbeat()
         return msgs
@@ -116,16 +119,22 @@ class VehicleClient:
         self.pending_sync = None
 
     def wait(self, pred: Callable[[object], bool], timeout_s: float = 10.0, types: Iterable[str] = ()) -> object:
-        """Poll until a message of one of ``types`` (any if empty) satisfies ``pred``; return it."""
+        """Consume received messages in order until one of ``types`` (any if empty) satisfies ``pred``.
+
+        Messages passed over are dropped from the queue (their latest copy stays in :attr:`latest`).
+        """
         types = set(types)
         deadline = time.monotonic() + timeout_s
+        q = self._queue
         while True:
+            while q:
+                m = q.popleft()
+                if (not types or m.get_type() in types) and pred(m):
+                    return m
             left = deadline - time.monotonic()
             if left <= 0:
                 raise MavlinkClientError(f"timed out waiting for {sorted(types) or 'a message'}")
-            for m in self.poll(min(left, 0.05)):
-                if (not types or m.get_type() in types) and pred(m):
-                    return m
+            self.poll(min(left, 0.05))
 
     def send_heartbeat(self) -> None:
         """HEARTBEAT as a GCS / onboard controller; :meth:`poll` sends one per second of vehicle time."""

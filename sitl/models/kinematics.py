@@ -25,16 +25,19 @@ def step_point_mass(
     """Advance one step towards ``target_m`` and stop there. ``[B, D] x3, [B] or scalar -> [B, D], [B, D]``.
 
     The commanded velocity points at the target with the largest speed that still allows stopping on it at
-    ``max_accel_m_s2`` (``sqrt(2 a d)``), capped by ``max_speed_m_s``; the velocity then changes by at most
-    ``max_accel_m_s2 * dt_s``. Semi-implicit Euler: position advances with the new velocity, and a step that
-    would overshoot the target lands on it.
+    ``max_accel_m_s2`` (the discrete-time form of ``sqrt(2 a d)``), capped by ``max_speed_m_s``; the
+    velocity then changes by at most ``max_accel_m_s2 * dt_s``. Semi-implicit Euler: position advances with
+    the new velocity; the last step lands on the target and stops there (it is then slower than a dt).
     """
     xp = namespace(pos_m)
     delta = target_m - pos_m
     dist = _norm(delta)  # [B]
     unit = delta / xp.maximum(dist, xp.zeros_like(dist) + 1e-9)[..., None]
-    speed_cmd = xp.minimum(xp.sqrt(2.0 * max_accel_m_s2 * dist), xp.zeros_like(dist) + max_speed_m_s)
-    speed_cmd = xp.minimum(speed_cmd, dist / dt_s)  # never command past the target in one step
+    # Largest speed from which braking at max_accel in steps of dt_s still stops on the target:
+    # n (n + 1) / 2 * a dt^2 = d with v = n a dt (the discrete form of v = sqrt(2 a d)).
+    a_dt = max_accel_m_s2 * dt_s
+    n_steps = xp.sqrt(0.25 + 2.0 * dist / (a_dt * dt_s)) - 0.5
+    speed_cmd = xp.minimum(n_steps * a_dt, xp.zeros_like(dist) + max_speed_m_s)
     vel_cmd = unit * speed_cmd[..., None]
     dv = vel_cmd - vel_m_s
     dv_norm = _norm(dv)
@@ -44,8 +47,10 @@ def step_point_mass(
     # Overshoot guard: if the step is longer than the remaining distance along the approach, snap.
     overshoot = _norm(step) >= dist
     new_pos = xp.where(overshoot[..., None], target_m, pos_m + step)
-    arrived = overshoot & (speed_cmd <= max_accel_m_s2 * dt_s + 1e-9)
-    new_vel = xp.where(arrived[..., None], new_vel * 0.0, new_vel)
+    # On the target: stop, braking by at most a dt this step (any remainder goes the next step).
+    speed = _norm(vel_m_s)
+    brake = xp.maximum(speed - a_dt, speed * 0.0) / xp.maximum(speed, speed * 0.0 + 1e-12)
+    new_vel = xp.where(overshoot[..., None], vel_m_s * brake[..., None], new_vel)
     return new_pos, new_vel
 
 
