@@ -37,6 +37,8 @@ class LoopOptions:
     speedup: float | None = None  # None: as fast as possible
     sync_period_s: float = 1.0
     lockstep_timeout_s: float = 5.0
+    lockstep_peers: int = 0  # lockstep: hold simulated time at 0 until this many participants have joined
+    lockstep_join_timeout_s: float = 60.0
     camera_max_period_s: float = 30.0
     usv_sensor_period_s: float = 1.0
 
@@ -134,6 +136,32 @@ class Fleet:
                               file=sys.stderr)  # fmt: skip
                 break
 
+    def participants(self) -> int:
+        return sum(1 for ap in self.vehicles for p in ap.link.peers.values() if p.extra.get("lockstep"))
+
+    def wait_for_participants(self, n: int, timeout_s: float, pacer: Pacer, stop: Callable[[], bool]) -> None:
+        """Hold simulated time at its start until ``n`` lockstep participants have answered a TIMESYNC.
+
+        While holding, every vehicle repeats its HEARTBEAT and a TIMESYNC request stamped with the start
+        time to every peer (a fifth of a wall second apart), so clients that connect late still join; the
+        run then starts from the same state whenever they arrive.
+        """
+        deadline = pacer.deadline(timeout_s)
+        now = self.world.now_ns
+        while self.participants() < n and not stop():
+            if pacer.expired(deadline):
+                raise TimeoutError(f"lockstep: {self.participants()} of {n} participants joined in {timeout_s:g} s")
+            for ap in self.vehicles:
+                for m, addr in ap.link.recv_all():
+                    ap.handle(m, addr, now)
+            if self.participants() >= n:
+                break
+            for ap in self.vehicles:
+                if ap.link.peers:
+                    ap.link.send(ap._heartbeat())
+                    ap.link.send(ap.link.mav.timesync_encode(0, now))
+            select.select([ap.link.sock for ap in self.vehicles], [], [], 0.2)
+
     # The loop ------------------------------------------------------------------------------------------
     def run(
         self,
@@ -146,6 +174,8 @@ class Fleet:
         """Run until ``duration_s`` of simulated time has passed or ``stop()`` is true."""
         pacer = Pacer(opts.speedup)
         w = self.world
+        if opts.lockstep and opts.lockstep_peers > 0 and w.now_ns == 0:
+            self.wait_for_participants(opts.lockstep_peers, opts.lockstep_join_timeout_s, pacer, stop)
         pacer.start(w.now_ns)
         end_ns = w.now_ns + int(round(duration_s * 1e9))
         every_ns = int(progress_every_s * 1e9)

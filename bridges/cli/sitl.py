@@ -37,6 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--speedup", type=_positive, help="paced mode at N x real time (0: as fast as possible)")
     g.add_argument("--lockstep", action="store_true", help="lockstep with MAVLink TIMESYNC participants")
+    p.add_argument("--lockstep-peers", type=_count, default=0,
+                   help="lockstep: hold time at 0 until N MAVLink participants have joined")  # fmt: skip
     p.add_argument("--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)")
     p.add_argument("--base-port", type=_count, help="first UAV port; USVs follow after 100 (0: free ports)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -63,10 +65,10 @@ def run(args: argparse.Namespace) -> int:
     speedup = None if not args.speedup else args.speedup
     if args.speedup is None and not args.lockstep:
         speedup = 1.0
-    opts = LoopOptions(lockstep=args.lockstep, speedup=speedup)
+    opts = LoopOptions(lockstep=args.lockstep, speedup=speedup, lockstep_peers=args.lockstep_peers)
     try:
         return run_fleet(sc, duration, opts, quiet=args.quiet)
-    except OSError as e:
+    except (OSError, TimeoutError) as e:
         from bridges.cli import UsageError
 
         raise UsageError(str(e)) from None

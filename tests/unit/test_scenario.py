@@ -1,0 +1,77 @@
+"""Scenario files: the paper's setting loads; every kind of bad file is one line naming the key."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl.configlib import ConfigError, load_toml
+from sitl.scenario import Scenario, load_scenario
+from sitl.world import World
+
+
+def test_paper_scenario_is_the_papers_setting():
+    sc = load_scenario("paper")
+    assert (sc.fleet.uavs, sc.fleet.usvs) == (5, 3)
+    assert sc.area.grid.size_m == 10_000.0 and sc.n_cells == 100
+    assert sc.uav.e_max_wh == 97.58 and sc.uav.e_th_frac == 0.2 and sc.uav.cruise_speed_km_h == 40.0
+    assert (sc.camera.detect_p, sc.camera.false_p) == (0.9, 0.1)
+    assert (sc.fleet.uav_battery_min_frac, sc.fleet.uav_battery_max_frac) == (0.3, 1.0)
+    assert sc.footprint_m == pytest.approx(300.0)
+
+
+def test_world_is_seeded_and_batteries_uniform_in_range():
+    sc = load_scenario("paper").with_fleet(uavs=200)
+    a, b = World(sc), World(sc)
+    assert (a.uav_energy_wh == b.uav_energy_wh).all() and (a.targets_m == b.targets_m).all()
+    frac = a.uav_energy_wh / sc.uav.e_max_wh
+    assert frac.min() >= 0.3 and frac.max() <= 1.0 and frac.std() > 0.15
+    assert (a.targets_m >= 0).all() and (a.targets_m <= 10_000).all()
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[fleet]\nuavs = 'five'\n", "fleet.uavs: expected int, got str"),
+        ("[fleet]\nuavz = 5\n", "fleet.uavz: unknown key"),
+        ("[fleet]\nuavs = -1\n", "fleet.uavs: must be between 0 and 250"),
+        ("[camera]\ndetect_p = 1.5\n", "camera.detect_p: must lie in (0, 1)"),
+        ("[area]\ngrid = { size_m = 10000.0, cell_m = 300.0 }\n", "area.grid.size_m: must be a whole multiple"),
+        ("[time]\ndt_s = 0\n", "time.dt_s"),
+        ("[fleet\nuavs = 5\n", "malformed TOML"),
+        ("[targets]\nlayout = 'spiral'\n", "targets.layout: expected one of"),
+        ("[uav]\ne_max_wh = true\n", "uav.e_max_wh: expected float, got bool"),
+    ],
+)
+def test_bad_scenarios_name_the_key(tmp_path: Path, text: str, needle: str):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_toml(Scenario, f)
+    assert needle in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def _seasar(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_cli_bad_scenario_is_one_line_and_exit_2(tmp_path: Path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[fleet]\nuavs = 'five'\n")
+    r = _seasar("sitl", "--scenario", str(f), "--duration-s", "1")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "fleet.uavs" in lines[0] and "Traceback" not in r.stderr
+
+
+def test_cli_missing_file_and_wrong_flag(tmp_path: Path):
+    r = _seasar("sitl", "--scenario", str(tmp_path / "nope.toml"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "no such file" in r.stderr
+    r = _seasar("sitl", "--uavs", "many")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--uavs" in r.stderr
+    r = _seasar("sitl", "--no-such-flag")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
