@@ -64,8 +64,23 @@ class ActorPolicy:
         return obs.pos_m + obs.grid.step_m * obs.grid.headings()[k]
 
 
-def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy:
-    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as an :class:`ActorPolicy`."""
+class ContinuousActorPolicy:
+    """MADDPG's deterministic actor: ``a = tanh(net(features)) in [-1, 1]^2``, waypoint ``p + step_m * a``."""
+
+    def __init__(self, net: torch.nn.Module) -> None:
+        self.net = net.eval()
+
+    def reset(self, obs: SearchObs) -> None:
+        pass
+
+    @torch.no_grad()
+    def act(self, obs: SearchObs) -> torch.Tensor:
+        a = torch.tanh(self.net(acs_features(obs)))  # [E, M, 2]
+        return obs.pos_m + obs.grid.step_m * a
+
+
+def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy | ContinuousActorPolicy:
+    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as a search policy (CPU)."""
     from autonomy.train.common import mlp
 
     default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
@@ -73,7 +88,12 @@ def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolic
     if not p.exists():
         raise FileNotFoundError(f"{p}: no trained {name} policy (train one with `seasar train ...`)")
     blob = torch.load(p, map_location="cpu", weights_only=False)
-    hidden = int(blob["hidden"])
-    actor = mlp([int(blob["obs_dim"]), hidden, hidden, int(blob["n_actions"])])
-    actor.load_state_dict(blob["actor"])
-    return ActorPolicy(actor, greedy=True)
+    hidden = blob["hidden"]
+    hidden = [int(h) for h in hidden] if isinstance(hidden, list | tuple) else [int(hidden), int(hidden)]
+    net = mlp([int(blob["obs_dim"]), *hidden, int(blob["n_actions"])])
+    if blob["kind"] == "maddpg":
+        net.load_state_dict(blob["actor"])
+        return ContinuousActorPolicy(net)
+    state = {k.removeprefix("net."): v for k, v in blob["actor"].items()}
+    net.load_state_dict(state)
+    return ActorPolicy(net, greedy=True)

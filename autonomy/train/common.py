@@ -98,10 +98,10 @@ class ReplayBuffer:
         """Store E transitions: ``obs [E, M, obs_dim]``, ``act [E, M, act_dim]``, ``rew [E, M]``, ``done [E]``."""
         e = obs.shape[0]
         idx = (torch.arange(e) + self.ptr) % self.capacity
-        self.obs[idx] = obs
+        self.obs[idx] = obs.to(self.obs.dtype)
         self.act[idx] = act
         self.rew[idx] = rew
-        self.next_obs[idx] = next_obs
+        self.next_obs[idx] = next_obs.to(self.next_obs.dtype)
         self.done[idx] = done.float()
         if self.state is not None and state is not None and next_state is not None:
             self.state[idx] = state

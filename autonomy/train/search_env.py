@@ -29,12 +29,13 @@ Seeded and deterministic: ``reset(seed)`` reseeds the one ``torch.Generator`` th
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
 
 from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
-from autonomy.search import SearchGrid, SearchObs
+from autonomy.search import SearchGrid, SearchObs, SearchPolicy
 from autonomy.search.features import acs_features, feature_dim, first_occurrence, look_cells, move
 from sitl.models import footprint_half_cells, observe, uav_energy_step_wh
 from sitl.scenario import Scenario, load_scenario
@@ -264,3 +265,33 @@ class SearchEnv:
             "r_p": r_p,
         }
         return self.observe(), reward, done, info
+
+
+@torch.no_grad()
+def evaluate_policy(policy: SearchPolicy, cfg: SearchEnvConfig, n_envs: int, seed: int) -> torch.Tensor:
+    """Fleet coverage after every step of one episode in each of ``n_envs`` envs: ``[n_envs, T + 1]``.
+
+    The same ``seed`` gives every policy the same targets, start positions and sensor noise stream.
+    """
+    env = SearchEnv(cfg, n_envs=n_envs, seed=seed)
+    obs = env.reset(seed=seed)
+    policy.reset(obs)
+    curve = [env.coverage()]
+    for _ in range(cfg.episode_steps):
+        obs, _, _, info = env.step(waypoints_m=policy.act(obs))
+        curve.append(info["coverage"])
+    return torch.stack(curve, -1)
+
+
+@torch.no_grad()
+def evaluate_headings(
+    choose: Callable[[torch.Tensor], torch.Tensor], cfg: SearchEnvConfig, n_envs: int, seed: int
+) -> torch.Tensor:
+    """As :func:`evaluate_policy` for a learner's ``features [E, M, F] -> headings [E, M]`` function."""
+    env = SearchEnv(cfg, n_envs=n_envs, seed=seed)
+    obs = env.reset(seed=seed)
+    curve = [env.coverage()]
+    for _ in range(cfg.episode_steps):
+        obs, _, _, info = env.step(action=choose(env.features(obs)))
+        curve.append(info["coverage"])
+    return torch.stack(curve, -1)

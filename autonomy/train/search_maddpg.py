@@ -1,0 +1,188 @@
+"""MADDPG as the learned search baseline (the paper's Fig. 3), on the ACS search env.
+
+The algorithm is ``autonomy.train.maddpg.MADDPG`` (generic, shared with the SCS charging trainer); this file
+is only its use on search: the actor maps the same observation Eq. (16) as ACS (``acs_features``) to a
+continuous action ``a in [-1, 1]^2`` read as Eq. (17)'s next position, ``p + step_m * a`` (direction and
+distance; ``move`` caps the distance at ``step_m``). Exploration is Gaussian noise on the action, decaying
+linearly over training. The loop (parallel envs, replay, update bursts, fixed-seed evaluation at every
+checkpoint, CSV log, resumable checkpoint) mirrors ``maac.train`` so the two are trained on equal terms.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from autonomy.train.common import ReplayBuffer, seed_everything
+from autonomy.train.maddpg import MADDPG, MADDPGConfig
+from autonomy.train.search_env import SearchEnv, SearchEnvConfig
+
+
+def _h(default: object, help: str) -> object:  # noqa: A002
+    if dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: default, metadata={"help": help})
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class SearchMADDPGConfig:
+    """Every knob of ``seasar train maddpg-search`` (TOML: top-level keys, ``[env]`` and ``[maddpg]``)."""
+
+    seed: int = _h(0, "Seed of networks, noise, replay sampling and training episodes")
+    env: SearchEnvConfig = _h(SearchEnvConfig(), "The search MDP (same as ACS)")
+    maddpg: MADDPGConfig = _h(
+        MADDPGConfig(hidden=(128, 128), batch_size=256), "MADDPG hyper-parameters (autonomy.train.maddpg)"
+    )
+    n_envs: int = _h(16, "Parallel environments")
+    rounds: int = _h(60, "Training rounds; one round = one episode in each environment")
+    max_minutes: float = _h(15.0, "Wall-clock budget; training stops after the round that passes it")
+    threads: int = _h(1, "torch intra-op threads")
+    buffer_size: int = _h(50_000, "Replay capacity in environment steps")
+    steps_per_update: int = _h(32, "Transitions between updates")
+    updates: int = _h(1, "Updates per burst")
+    noise_start: float = _h(0.5, "Exploration noise std at the start")
+    noise_end: float = _h(0.05, "Exploration noise std at the end")
+    warmup_rounds: int = _h(1, "Rounds of uniform random actions first")
+    eval_every: int = _h(5, "Evaluate and checkpoint every this many rounds")
+    eval_envs: int = _h(10, "Fixed-seed evaluation episodes")
+    eval_seed: int = _h(10_000, "First evaluation seed")
+
+
+def waypoints_from_action(pos_m: torch.Tensor, act: torch.Tensor, step_m: float) -> torch.Tensor:
+    """Eq. (17): ``pos [E, M, 2] + step_m * act [E, M, 2] -> next positions [E, M, 2]``."""
+    return pos_m + step_m * act
+
+
+@torch.no_grad()
+def evaluate(agent: MADDPG, cfg: SearchEnvConfig, n_envs: int, seed: int) -> torch.Tensor:
+    """Coverage curve ``[n_envs, T + 1]`` of the noiseless actor on fixed seeds."""
+    env = SearchEnv(cfg, n_envs=n_envs, seed=seed)
+    obs = env.reset(seed=seed)
+    curve = [env.coverage()]
+    for _ in range(cfg.episode_steps):
+        a = agent.act(env.features(obs))
+        obs, _, _, info = env.step(waypoints_m=waypoints_from_action(obs.pos_m, a, env.grid.step_m))
+        curve.append(info["coverage"])
+    return torch.stack(curve, -1)
+
+
+def export_policy(agent: MADDPG, obs_dim: int, cfg: SearchMADDPGConfig, path: Path) -> None:
+    """The weights file ``autonomy.search.learned`` loads (kind ``maddpg``: tanh actor, 2-D action)."""
+    torch.save(
+        {
+            "kind": "maddpg",
+            "actor": {k: v.clone() for k, v in agent.actors[0].net.state_dict().items()},
+            "obs_dim": obs_dim,
+            "n_actions": 2,
+            "hidden": list(cfg.maddpg.hidden),
+            "env": dataclasses.asdict(cfg.env),
+        },
+        path,
+    )
+
+
+def train(cfg: SearchMADDPGConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+    """Train; writes ``run_dir/{log.csv, ckpt.pt, best_actor.pt, summary.json}`` and returns the summary."""
+    from tqdm import tqdm
+
+    if not cfg.maddpg.share_params:
+        raise ValueError("maddpg.share_params must be true for search (the onboard actor is shared)")
+    torch.set_num_threads(cfg.threads)
+    gen = seed_everything(cfg.seed)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env = SearchEnv(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed)
+    E, M = env.E, env.M
+    agent = MADDPG(M, env.obs_dim, 2, cfg.maddpg, generator=gen)
+    buf = ReplayBuffer(cfg.buffer_size, M, env.obs_dim, 2, obs_dtype=torch.float16)
+    start_round, env_steps, elapsed0 = 0, 0, 0.0
+    best = {"eval_coverage": -1.0, "round": -1}
+    ckpt_path = run_dir / "ckpt.pt"
+    if resume and ckpt_path.exists():
+        ck = torch.load(ckpt_path, weights_only=False)
+        agent.load_state_dict(ck["agent"])
+        gen.set_state(ck["gen"])
+        start_round, env_steps, elapsed0, best = ck["round"], ck["env_steps"], ck["elapsed_s"], ck["best"]
+    fields = ["round", "env_steps", "updates", "time_s", "sps", "return", "coverage", "noise", "critic_loss",
+              "actor_loss", "eval_coverage", "eval_min"]  # fmt: skip
+    log_path = run_dir / "log.csv"
+    new_log = not (resume and log_path.exists())
+    log_f = log_path.open("w" if new_log else "a", newline="")
+    log = csv.DictWriter(log_f, fieldnames=fields)
+    if new_log:
+        log.writeheader()
+    t0 = time.time() - elapsed0
+    bar = tqdm(range(start_round, cfg.rounds), initial=start_round, total=cfg.rounds, disable=not progress)
+    t_update, stats = 0, {"critic_loss": float("nan"), "actor_loss": float("nan")}
+    for rnd in bar:
+        t_round = time.time()
+        frac = rnd / max(cfg.rounds - 1, 1)
+        noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
+        obs = env.reset(seed=cfg.seed * 1_000_003 + rnd)
+        x = env.features(obs)
+        ep_ret = torch.zeros(E, M)
+        for _t in range(cfg.env.episode_steps):
+            if rnd < cfg.warmup_rounds:
+                a = torch.rand((E, M, 2), generator=gen) * 2 - 1
+            else:
+                a = agent.act(x, noise_std=noise)
+            obs, r, done, info = env.step(waypoints_m=waypoints_from_action(obs.pos_m, a, env.grid.step_m))
+            x2 = env.features(obs)
+            buf.add(x, a, r, x2, torch.full((E,), float(done)))
+            ep_ret += r
+            x = x2
+            env_steps += E
+            t_update += E
+            if t_update >= cfg.steps_per_update and len(buf) >= cfg.maddpg.batch_size:
+                for _ in range(cfg.updates):
+                    stats = agent.update(buf.sample(cfg.maddpg.batch_size, gen))
+                t_update = 0
+        row = {
+            "round": rnd + 1,
+            "env_steps": env_steps,
+            "updates": agent.updates,
+            "time_s": round(time.time() - t0, 1),
+            "sps": round(E * M * cfg.env.episode_steps / max(time.time() - t_round, 1e-9)),
+            "return": round(float(ep_ret.mean()), 3),
+            "coverage": round(float(info["coverage"].mean()), 4),
+            "noise": round(noise, 3),
+            "critic_loss": round(stats["critic_loss"], 4),
+            "actor_loss": round(stats["actor_loss"], 4),
+            "eval_coverage": "",
+            "eval_min": "",
+        }
+        last = rnd + 1 == cfg.rounds or (time.time() - t0) / 60.0 >= cfg.max_minutes
+        if (rnd + 1) % cfg.eval_every == 0 or last:
+            final = evaluate(agent, cfg.env, cfg.eval_envs, cfg.eval_seed)[:, -1]
+            row["eval_coverage"], row["eval_min"] = round(float(final.mean()), 4), round(float(final.min()), 4)
+            if float(final.mean()) > best["eval_coverage"]:
+                best = {"eval_coverage": float(final.mean()), "eval_min": float(final.min()), "round": rnd + 1}
+                export_policy(agent, env.obs_dim, cfg, run_dir / "best_actor.pt")
+            torch.save(
+                {"agent": agent.state_dict(), "gen": gen.get_state(), "round": rnd + 1, "env_steps": env_steps,
+                 "elapsed_s": time.time() - t0, "best": best, "config": dataclasses.asdict(cfg)},  # fmt: skip
+                ckpt_path,
+            )
+        log.writerow(row)
+        log_f.flush()
+        bar.set_postfix(sps=row["sps"], ret=row["return"], cov=row["coverage"], ev=row["eval_coverage"])
+        if last:
+            break
+    log_f.close()
+    summary = {
+        "algorithm": "maddpg",
+        "rounds": rnd + 1,
+        "episodes": (rnd + 1) * E,
+        "env_steps": env_steps,
+        "updates": agent.updates,
+        "train_time_s": round(time.time() - t0, 1),
+        "best": best,
+        "config": dataclasses.asdict(cfg),
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

@@ -1,0 +1,86 @@
+"""Shared body of ``seasar train acs`` and ``seasar train maddpg-search`` (not a command itself)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+REPORT_SEED = 20_000  # held-out seeds for the metrics in the sidecar (training evaluates on 10_000..)
+REPORT_ENVS = 10
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)")
+    parser.add_argument("--seed", type=int, help="override the config's seed")
+    parser.add_argument("--minutes", type=float, help="override the wall-clock budget (max_minutes)")
+    parser.add_argument("--rounds", type=int, help="override the number of training rounds")
+    parser.add_argument("--run-dir", metavar="DIR", help="where checkpoints and logs go (default runs/<algo>-s<seed>)")
+    parser.add_argument("--resume", action="store_true", help="continue from DIR/ckpt.pt")
+    parser.add_argument("--export", metavar="PATH", help="copy the best policy here (e.g. autonomy/policies/acs.pt)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_training(kind: str, args: argparse.Namespace) -> int:
+    import torch
+
+    from autonomy.search.learned import load_learned_policy
+    from autonomy.train.search_env import evaluate_policy
+    from bridges.cli import UsageError
+    from sitl.configlib import load_toml
+
+    if kind == "acs":
+        from autonomy.train.maac import MAACConfig as Config
+        from autonomy.train.maac import train
+    else:
+        from autonomy.train.search_maddpg import SearchMADDPGConfig as Config
+        from autonomy.train.search_maddpg import train
+    cfg = load_toml(Config, args.config) if args.config else Config()
+    over = {k: v for k, v in (("seed", args.seed), ("max_minutes", args.minutes), ("rounds", args.rounds)) if v is not None}
+    cfg = dataclasses.replace(cfg, **over)
+    if cfg.rounds < 1:
+        raise UsageError("rounds must be >= 1")
+    run_dir = Path(args.run_dir or f"runs/{kind}-s{cfg.seed}")
+    if args.resume and not (run_dir / "ckpt.pt").exists():
+        raise UsageError(f"{run_dir}/ckpt.pt: nothing to resume")
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    summary = train(cfg, run_dir, resume=args.resume, progress=not args.no_progress)
+    best_path = run_dir / "best_actor.pt"
+    name = "acs" if kind == "acs" else "maddpg"
+    curve = evaluate_policy(load_learned_policy(name, best_path), cfg.env, REPORT_ENVS, REPORT_SEED)
+    steps = [s for s in (25, 50, 100, 150, 200, 250, 300) if s <= cfg.env.episode_steps]
+    report = {
+        f"coverage_at_{s}": round(float(curve[:, s].mean()), 4) for s in steps
+    } | {"coverage_final_min": round(float(curve[:, -1].min()), 4), "seeds": f"{REPORT_SEED}..{REPORT_SEED + REPORT_ENVS - 1}"}
+    summary["report"] = report
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(
+        f"{kind}: {summary['episodes']} episodes, {summary['updates']} updates, {summary['train_time_s']:.0f} s; "
+        f"best eval {summary['best']['eval_coverage']:.4f} at round {summary['best']['round']}; "
+        f"held-out coverage at step {steps[-1]}: {report[f'coverage_at_{steps[-1]}']:.4f}"
+    )
+    if args.export:
+        out = Path(args.export)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(best_path, out)
+        sidecar = {
+            "command": "seasar " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("seasar") else " ".join(sys.argv),
+            "seed": cfg.seed,
+            "started_utc": started,
+            "train_time_s": summary["train_time_s"],
+            "episodes": summary["episodes"],
+            "updates": summary["updates"],
+            "best_round": summary["best"]["round"],
+            "eval_coverage_final": round(summary["best"]["eval_coverage"], 4),
+            "eval_seeds": f"{cfg.eval_seed}..{cfg.eval_seed + cfg.eval_envs - 1}",
+            "report": report,
+            "torch": torch.__version__,
+            "config": summary["config"],
+        }
+        out.with_suffix(".json").write_text(json.dumps(sidecar, indent=2) + "\n")
+        print(f"exported {out} and {out.with_suffix('.json')}")
+    return 0
