@@ -123,7 +123,8 @@ def fuse_counts(n_pos: Array, n_neg: Array, adjacency: Array) -> tuple[Array, Ar
         zero = n_pos.dtype.type(0)
         src_p = xp.where(a, n_pos[..., None, :, :, :], zero)
         src_n = xp.where(a, n_neg[..., None, :, :, :], zero)
-        return src_p.max(axis=-3), src_n.max(axis=-3)
+        # own counts always kept (as in the torch branch), even for an adjacency without its diagonal
+        return xp.maximum(src_p.max(axis=-3), n_pos), xp.maximum(src_n.max(axis=-3), n_neg)
     # torch: one pass per source UAV instead of materialising [..., M, M, H, W], masking by a 0/1 product
     # (same result for non-negative counts, ~5x faster and M times less memory in the training envs).
     out_p, out_n = n_pos.clone(), n_neg.clone()  # the diagonal (a UAV always has its own map)

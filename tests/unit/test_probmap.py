@@ -199,3 +199,18 @@ def test_numpy_and_torch_agree() -> None:
         pm.q_update(q, theta, seen, d, f),
     )
     np.testing.assert_allclose(pm.probability_from_q(torch.from_numpy(q)).numpy(), pm.probability_from_q(q))
+
+
+def test_fusion_keeps_own_counts_without_a_diagonal() -> None:
+    rng = np.random.default_rng(7)
+    n_pos, n_neg = random_counts(rng, (3, 4, 4)), random_counts(rng, (3, 4, 4))
+    adj = np.zeros((3, 3), bool)
+    adj[0, 1] = True  # UAV 0 hears UAV 1; no diagonal
+    for xp_pos, xp_neg, xp_adj in [
+        (n_pos, n_neg, adj),
+        (torch.from_numpy(n_pos.astype(np.int32)), torch.from_numpy(n_neg.astype(np.int32)), torch.from_numpy(adj)),
+    ]:
+        f_pos, _ = pm.fuse_counts(xp_pos, xp_neg, xp_adj)
+        f_pos = np.asarray(f_pos)
+        assert np.array_equal(f_pos[0], np.maximum(n_pos[0], n_pos[1]))
+        assert np.array_equal(f_pos[1], n_pos[1]) and np.array_equal(f_pos[2], n_pos[2])
