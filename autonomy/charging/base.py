@@ -37,9 +37,9 @@ class FleetConstants:
     usv_speed_m_s: float
     land_s: float
     climb_s: float
-    charge_to_frac: float = 1.0
-    request_margin_wh: float = 10.0
-    critical_margin_wh: float = 1.0
+    charge_to_frac: float = 0.9
+    request_margin_wh: float = 12.0
+    critical_margin_wh: float = 4.0
 
     @classmethod
     def from_params(
@@ -47,9 +47,9 @@ class FleetConstants:
         uav: UAVParams | None = None,
         usv: USVParams | None = None,
         charger: ChargerParams | None = None,
-        charge_to_frac: float = 1.0,
-        request_margin_wh: float = 10.0,
-        critical_margin_wh: float = 1.0,
+        charge_to_frac: float = 0.9,
+        request_margin_wh: float = 12.0,
+        critical_margin_wh: float = 4.0,
     ) -> FleetConstants:
         uav = uav or UAVParams()
         usv = usv or USVParams()
@@ -246,13 +246,13 @@ def usvs_arrays(usvs: Sequence[USVStatus]) -> tuple[np.ndarray, np.ndarray]:
 def rendezvous_commands(
     assignments: Sequence[Assignment], usvs: Sequence[USVStatus], requests: Sequence[ChargingRequest], c: FleetConstants
 ) -> tuple[USVCommand, ...]:
-    """Classical movement: a USV with a free deck steams at cruise to the intercept point of its first
-    (earliest-start) assigned UAV; a busy or unassigned USV holds position (speed 0)."""
+    """Classical movement: a USV with assigned UAVs steams at cruise to the intercept point with the first
+    (earliest-start) of them, keeping a steady course with a UAV on deck; an unassigned USV holds (speed 0)."""
     by_uav = {r.uav_id: r for r in requests}
     cmds = []
     for u in usvs:
         mine = sorted((a for a in assignments if a.usv_id == u.usv_id), key=lambda a: a.eta_s)
-        if mine and u.deck_free_s <= 0.0:
+        if mine:
             r = by_uav[mine[0].uav_id]
             tgt = intercept_point(np.asarray(u.pos_m), np.asarray(r.pos_m), c)
             cmds.append(USVCommand(u.usv_id, (float(tgt[0]), float(tgt[1])), c.usv_speed_m_s))

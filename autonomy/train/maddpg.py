@@ -168,7 +168,7 @@ class MADDPG:
         soft_update(self.actors_t, self.actors, cfg.tau)  # Eq. (40)
         soft_update(self.critics_t, self.critics, cfg.tau)
         self.updates += 1
-        return {"critic_loss": float(critic_loss), "actor_loss": float(actor_loss), "q": float(q.mean())}
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "q": q.mean().item()}
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:

@@ -1,0 +1,146 @@
+"""SCS (and IDDPG) as a :class:`autonomy.charging.Scheduler`: the learned USV movement on the assignment.
+
+Requests are matched to USVs by the urgency-weighted assignment (:mod:`.assign`, "the allocated USV plans
+a path", Section 4.3); each USV then moves as its trained actor decides from the observation Eq. (30)
+(:func:`autonomy.charging.features.scs_observation`, the very function the training env uses), and the
+action Eq. (31) becomes a target point and speed (:func:`autonomy.charging.features.action_to_command`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from autonomy.charging.assign import UrgencyAssignment
+from autonomy.charging.base import (
+    ChargingRequest,
+    FleetConstants,
+    Plan,
+    UAVStatus,
+    USVCommand,
+    USVStatus,
+)
+from autonomy.charging.features import action_to_command, scs_observation
+from autonomy.train.common import mlp
+from sitl.models.energy import usv_energy_step_wh
+from sitl.models.params import UAVParams, USVParams
+
+
+def policy_path(name: str) -> Path:
+    """The shipped policy file ``autonomy/policies/<name>.pt``."""
+    return Path(str(resources.files("autonomy") / "policies" / f"{name}.pt"))
+
+
+class TanhActor(torch.nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int]) -> None:
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, act_dim])
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+
+def load_actor(path: str | Path) -> tuple[TanhActor, dict]:
+    """Load an exported actor (``seasar-scs-actor/1``); returns the module (eval mode) and the payload."""
+    payload = torch.load(Path(path), map_location="cpu", weights_only=False)
+    if payload.get("format") != "seasar-scs-actor/1":
+        raise ValueError(f"{path}: not a seasar SCS actor file")
+    actor = TanhActor(payload["obs_dim"], payload["act_dim"], payload["hidden"])
+    actor.load_state_dict(payload["actor"])
+    actor.eval()
+    return actor, payload
+
+
+class LearnedScheduler:
+    """Scheduler ``scs`` / ``iddpg``."""
+
+    def __init__(
+        self,
+        actor: torch.nn.Module,
+        env_cfg: dict,
+        name: str = "scs",
+        constants: FleetConstants | None = None,
+        usv: USVParams | None = None,
+        uav: UAVParams | None = None,
+    ) -> None:
+        self.name = name
+        self.actor = actor
+        self.uav_p = uav or UAVParams()
+        self.usv_p = usv or USVParams()
+        self.c = constants or FleetConstants.from_params(
+            self.uav_p,
+            self.usv_p,
+            charge_to_frac=env_cfg.get("charge_to_frac", 0.9),
+            request_margin_wh=env_cfg.get("request_margin_wh", 12.0),
+            critical_margin_wh=env_cfg.get("critical_margin_wh", 4.0),
+        )
+        self.dt_s = float(env_cfg.get("dt_s", 90.0))
+        self.area_m = float(env_cfg.get("area_m", 10_000.0))
+        self.r_cu_m = float(env_cfg.get("r_cu_m", 100.0))
+        self.dead_zone = float(env_cfg.get("dead_zone", 0.05))
+        self.max_step_m = self.usv_p.cruise_speed_m_s * self.dt_s
+        self.full_cost_wh = float(usv_energy_step_wh(np.asarray(self.max_step_m), self.dt_s, self.usv_p))
+        self.assigner = UrgencyAssignment(self.c)
+
+    @classmethod
+    def from_policy(cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
+        actor, payload = load_actor(path or policy_path(name))
+        return cls(actor, payload.get("env", {}), name=name, constants=constants)
+
+    def reset(self) -> None:
+        self.assigner.reset()
+
+    @torch.no_grad()
+    def plan(
+        self,
+        requests: Sequence[ChargingRequest],
+        usvs: Sequence[USVStatus],
+        now_s: float,
+        uavs: Sequence[UAVStatus] = (),
+    ) -> Plan:
+        asg = self.assigner.assign(requests, usvs)
+        if not usvs:
+            return Plan(asg, ())
+        req_ids = {q.uav_id for q in requests}
+        # the UAVs the observation may show: every airborne UAV known from telemetry, plus the requesters
+        seen: dict[int, tuple[tuple[float, float], float]] = {}
+        for s in uavs:
+            if not s.on_deck:
+                seen[s.uav_id] = (s.pos_m, s.energy_wh)
+        for q in requests:
+            seen[q.uav_id] = (q.pos_m, q.energy_wh)
+        ids = sorted(seen)
+        usv_ids = [u.usv_id for u in usvs]
+        usv_of = {a.uav_id: usv_ids.index(a.usv_id) for a in asg}
+        f32 = torch.float32
+        usv_pos = torch.tensor([[u.pos_m for u in usvs]], dtype=f32)  # [1, N, 2]
+        uav_pos = torch.tensor([[seen[i][0] for i in ids]], dtype=f32).reshape(1, len(ids), 2)
+        energy = torch.tensor([[seen[i][1] for i in ids]], dtype=f32).reshape(1, len(ids))
+        urgency = torch.as_tensor(self.c.urgency(energy.numpy()), dtype=f32)
+        requesting = torch.tensor([[i in req_ids for i in ids]], dtype=torch.bool).reshape(1, len(ids))
+        assigned = torch.tensor([[usv_of.get(i, -1) for i in ids]], dtype=torch.long).reshape(1, len(ids))
+        obs = scs_observation(
+            usv_pos,
+            torch.tensor([[u.occupied for u in usvs]]),
+            torch.tensor([[u.deck_free_s for u in usvs]], dtype=f32),
+            torch.tensor([[u.last_cost_wh for u in usvs]], dtype=f32) / self.full_cost_wh,
+            uav_pos,
+            urgency,
+            torch.ones_like(requesting),
+            requesting,
+            assigned,
+            self.area_m,
+            self.r_cu_m,
+        )
+        action = self.actor(obs)  # [1, N, 2]
+        target, speed = action_to_command(action, usv_pos, self.max_step_m, self.dt_s, self.area_m, self.dead_zone)
+        cmds = tuple(
+            USVCommand(u.usv_id, (float(target[0, i, 0]), float(target[0, i, 1])), float(speed[0, i]))
+            for i, u in enumerate(usvs)
+        )
+        done = {a.uav_id for a in asg}
+        return Plan(asg, cmds, tuple(q.uav_id for q in requests if q.uav_id not in done))

@@ -1,0 +1,207 @@
+"""Train SCS (MADDPG, Algorithm 3) or IDDPG on the batched charging env; one file, top to bottom.
+
+``seasar train scs`` / ``seasar train iddpg`` call :func:`train`. Every ``eval_every`` env steps the actor is
+evaluated deterministically (no noise) on the fixed ``eval_seeds``, a checkpoint is written (resumable:
+learner, optimisers, counters and generator states; the replay buffer is not saved and is refilled for
+``learning_starts`` steps on resume), a row is appended to ``log.csv``, and the best actor so far (fewest
+UAV-slots below E_th, then shortest mean response) is exported as ``policy.pt`` + ``policy.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+
+from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from autonomy.train.common import ReplayBuffer, seed_everything
+from autonomy.train.maddpg import MADDPG, MADDPGConfig
+from sitl.configlib import check, to_dict
+
+
+def _h(default, help: str):  # noqa: A002
+    return field(default=default, metadata={"help": help})
+
+
+def _default_env() -> ChargingEnvConfig:
+    return ChargingEnvConfig(n_envs=16, n_uavs=4, n_uavs_max=6, n_usvs=3)
+
+
+@dataclass(frozen=True)
+class SCSTrainConfig:
+    algo: Literal["maddpg", "iddpg"] = _h("maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)")
+    seed: int = _h(1, "Seed of python, numpy, torch and the env")
+    total_steps: int = _h(3000, "Env steps (each steps all n_envs worlds)")
+    learning_starts: int = _h(200, "Env steps of noisy random-ish play before the first update")
+    updates_per_step: int = _h(2, "Gradient updates (Algorithm 3 lines 12-17) per env step")
+    noise_start: float = _h(0.4, "Std of the Gaussian exploration noise N(t) at the start")
+    noise_end: float = _h(0.05, "Std at the end (linear decay over total_steps)")
+    reward_scale: float = _h(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
+    buffer_size: int = _h(200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)")
+    eval_every: int = _h(250, "Env steps between deterministic evaluations / checkpoints")
+    eval_seeds: tuple[int, ...] = _h((1001, 1002), "Fixed seeds of the evaluation episodes")
+    eval_envs: int = _h(8, "Worlds per evaluation seed")
+    out_dir: str = _h("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")
+    env: ChargingEnvConfig = field(default_factory=_default_env, metadata={"help": "Charging env (training)"})
+    learner: MADDPGConfig = field(default_factory=MADDPGConfig, metadata={"help": "MADDPG hyper-parameters"})
+
+    def __post_init__(self) -> None:
+        check(self.total_steps > 0, "total_steps", "must be > 0")
+        check(0 <= self.learning_starts < self.total_steps, "learning_starts", "must lie in [0, total_steps)")
+        check(self.eval_every > 0, "eval_every", "must be > 0")
+        check(len(self.eval_seeds) > 0, "eval_seeds", "needs at least one seed")
+
+
+@torch.no_grad()
+def evaluate(actor: torch.nn.Module, env_cfg: ChargingEnvConfig, seeds: tuple[int, ...], n_envs: int) -> dict[str, float]:
+    """Deterministic episodes (no noise) on fixed seeds; means over all worlds."""
+    env = ChargingEnv(dataclasses.replace(env_cfg, n_envs=n_envs))
+    rows: dict[str, list[np.ndarray]] = {}
+    rets = []
+    for s in seeds:
+        obs = env.reset(seed=s)
+        ret = torch.zeros(env.E, env.N)
+        for _ in range(env.cfg.episode_steps):
+            obs, r, _, _ = env.step(actor(obs))
+            ret += r
+        rets.append(ret.mean(-1).numpy())
+        for k, v in env.summary().items():
+            rows.setdefault(k, []).append(v)
+    out = {k: float(np.concatenate(v).mean()) for k, v in rows.items()}
+    out["return"] = float(np.concatenate(rets).mean())
+    out["worlds_below_th"] = float((np.concatenate(rows["below_th_steps"]) > 0).mean())
+    return out
+
+
+def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) -> None:
+    """Write the actor (what flies) as ``path`` (.pt) and a JSON sidecar with the provenance in ``meta``."""
+    payload = {
+        "format": "seasar-scs-actor/1",
+        "algo": cfg.algo,
+        "obs_dim": learner.obs_dim,
+        "act_dim": learner.act_dim,
+        "hidden": list(learner.cfg.hidden),
+        "actor": learner.actors[0].state_dict(),
+        "env": to_dict(cfg.env),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(payload, path)
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+
+
+def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, command: str = "") -> dict:
+    """Run training; returns the last evaluation and the path of the exported policy."""
+    torch.set_num_threads(1)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    g = seed_everything(cfg.seed)
+    env = ChargingEnv(cfg.env)
+    lcfg = dataclasses.replace(cfg.learner, independent=(cfg.algo == "iddpg"))
+    learner = MADDPG(env.N, env.obs_dim, env.act_dim, lcfg, generator=g)
+    rb = ReplayBuffer(cfg.buffer_size, env.N, env.obs_dim, env.act_dim)
+    step, wall_before, best = 0, 0.0, None
+    ckpt = out / "checkpoint.pt"
+    if resume and ckpt.exists():
+        sd = torch.load(ckpt, weights_only=False)
+        learner.load_state_dict(sd["learner"])
+        step, wall_before, best = sd["step"], sd["wall_s"], sd.get("best")
+        g.set_state(sd["gen"])
+        env.gen.set_state(sd["env_gen"])
+    obs = env.reset(seed=cfg.seed + 7919 * step)
+    refill_until = step + cfg.learning_starts
+    log_path = out / "log.csv"
+    fields = ["step", "transitions", "wall_s", "sps", "train_return", "eval_return", "eval_below_th_steps",
+              "eval_worlds_below_th", "eval_response_s", "eval_energy_per_service_wh", "eval_usv_wh",
+              "eval_min_frac", "critic_loss", "actor_loss", "q"]
+    new_log = not (resume and log_path.exists())
+    logf = open(log_path, "w" if new_log else "a", newline="")  # noqa: SIM115 - closed below
+    writer = csv.DictWriter(logf, fieldnames=fields)
+    if new_log:
+        writer.writeheader()
+    ep_ret = torch.zeros(env.E, env.N)
+    recent: list[float] = []
+    losses: dict[str, float] = {}
+    last_eval: dict[str, float] = {}
+    t0 = time.time()
+    start_step = step
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.total_steps, initial=step, desc=f"train {cfg.algo}", unit="step", dynamic_ncols=True)
+    while step < cfg.total_steps:
+        frac = step / cfg.total_steps
+        noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
+        if step < refill_until and step < cfg.learning_starts:
+            act = (torch.rand(env.E, env.N, env.act_dim, generator=g) * 2 - 1)
+        else:
+            act = learner.act(obs, noise)
+        next_obs, rew, done, _ = env.step(act)
+        ep_ret += rew
+        # episodes end on a time limit only: store done = 0 and bootstrap (truncation, not termination)
+        rb.add(obs, act, rew * cfg.reward_scale, next_obs, torch.zeros(env.E))
+        obs = next_obs
+        if bool(done[0]):
+            recent.append(float(ep_ret.mean()))
+            recent = recent[-10:]
+            ep_ret.zero_()
+            obs = env.reset()
+        step += 1
+        if step >= refill_until and len(rb) >= cfg.learner.batch_size:
+            for _ in range(cfg.updates_per_step):
+                losses = learner.update(rb.sample(cfg.learner.batch_size, generator=g))
+        wall = wall_before + time.time() - t0
+        sps = (step - start_step) * env.E / max(time.time() - t0, 1e-9)
+        if step % cfg.eval_every == 0 or step == cfg.total_steps:
+            last_eval = evaluate(learner.actors[0], cfg.env, cfg.eval_seeds, cfg.eval_envs)
+            score = (last_eval["below_th_steps"], last_eval["response_mean_s"])
+            if best is None or score < tuple(best["score"]):
+                best = {"score": list(score), "step": step, "eval": last_eval}
+                meta = {
+                    "command": command,
+                    "algo": cfg.algo,
+                    "seed": cfg.seed,
+                    "step": step,
+                    "transitions": step * env.E,
+                    "train_wall_s": round(wall, 1),
+                    "eval_seeds": list(cfg.eval_seeds),
+                    "eval": {k: round(v, 4) for k, v in last_eval.items()},
+                    "config": to_dict(cfg),
+                    "torch": torch.__version__,
+                    "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                }
+                export_policy(learner, cfg, out / "policy.pt", meta)
+            writer.writerow({
+                "step": step, "transitions": step * env.E, "wall_s": round(wall, 1), "sps": round(sps, 1),
+                "train_return": round(float(np.mean(recent)), 3) if recent else "",
+                "eval_return": round(last_eval["return"], 3),
+                "eval_below_th_steps": round(last_eval["below_th_steps"], 3),
+                "eval_worlds_below_th": round(last_eval["worlds_below_th"], 3),
+                "eval_response_s": round(last_eval["response_mean_s"], 1),
+                "eval_energy_per_service_wh": round(last_eval["energy_per_service_wh"], 2),
+                "eval_usv_wh": round(last_eval["usv_wh"], 1),
+                "eval_min_frac": round(last_eval["min_frac"], 3),
+                **{k: round(losses.get(k, math.nan), 4) for k in ("critic_loss", "actor_loss", "q")},
+            })
+            logf.flush()
+            torch.save({"learner": learner.state_dict(), "step": step, "wall_s": wall, "best": best,
+                        "gen": g.get_state(), "env_gen": env.gen.get_state(), "config": to_dict(cfg)}, ckpt)
+        if bar is not None:
+            bar.update(1)
+            if step % 10 == 0:
+                bar.set_postfix(sps=f"{sps:.0f}", ret=f"{recent[-1]:.1f}" if recent else "-",
+                                ev_ret=f"{last_eval.get('return', float('nan')):.1f}",
+                                below=f"{last_eval.get('below_th_steps', float('nan')):.2f}",
+                                resp=f"{last_eval.get('response_mean_s', float('nan')):.0f}")
+    if bar is not None:
+        bar.close()
+    logf.close()
+    return {"eval": last_eval, "best": best, "policy": str(out / "policy.pt"), "wall_s": wall_before + time.time() - t0}
