@@ -53,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
             session_cm = open_session(settings)
             session = session_cm.__enter__()
         except Exception as e:  # zenoh.ZError: address in use, unreachable interface, ...
-            raise UsageError(f"cannot start the router on {', '.join(settings.listen_endpoints)}: {e}") from None
+            raise UsageError(
+                f"cannot start the router on {', '.join(settings.listen_endpoints)}: {e}"
+            ) from None
         try:
             for ep in settings.listen_endpoints:
                 print(f"seasar router: listening on {ep}", flush=True)

@@ -16,7 +16,9 @@ HELP = "Compute the paper's Table 2 (map uncertainty vs d and f) by simulation"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="scenario name or TOML path (default: paper)")
-    parser.add_argument("--passes", type=int, default=2, help="complete camera passes over the sea (default 2)")
+    parser.add_argument(
+        "--passes", type=int, default=2, help="complete camera passes over the sea (default 2)"
+    )
     parser.add_argument("--replicas", type=int, default=4, help="independent seas averaged (default 4)")
     parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--json", action="store_true", help="print the tables as JSON")

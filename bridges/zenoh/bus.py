@@ -18,6 +18,7 @@ reports them on stderr with the key, and keeps the subscription alive.
 from __future__ import annotations
 
 import sys
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -41,6 +42,24 @@ class Publisher:
 
     def put(self, msg: Any) -> None:
         self._pub.put(self.codec.encode(msg))
+
+    def put_bytes(self, payload: bytes) -> None:
+        """Publish an already encoded payload (a replay, a relay)."""
+        self._pub.put(payload)
+
+    @property
+    def matching(self) -> bool:
+        """Whether some subscriber on the fabric matches this key."""
+        return bool(self._pub.matching_status.matching)
+
+    def wait_matching(self, timeout_s: float = 10.0) -> bool:
+        """Block (wall time, for start-up only) until a subscriber matches; False on timeout."""
+        t_end = time.monotonic() + timeout_s
+        while not self.matching:
+            if time.monotonic() > t_end:
+                return False
+            time.sleep(0.01)
+        return True
 
     def undeclare(self) -> None:
         self._pub.undeclare()

@@ -149,7 +149,9 @@ class VehicleState:
         m = _pb_parse(VehicleStatePb, data, cls.__name__)
         kw = {name: getattr(m, name) for name in _STATE_FIELDS}
         ls = kw["landed_state"]
-        kw["landed_state"] = LandedState(ls) if ls in LandedState._value2member_map_ else LandedState.UNDEFINED
+        kw["landed_state"] = (
+            LandedState(ls) if ls in LandedState._value2member_map_ else LandedState.UNDEFINED
+        )
         return cls(**kw)
 
 
@@ -519,3 +521,25 @@ def encode(key: str, msg: Any) -> bytes:
 def decode_key(key: str, data: bytes) -> Any:
     """Decode the payload of a sample on ``key``."""
     return codec_for_key(key).decode(data)
+
+
+def _stamp_json(data: bytes) -> int:
+    d = _json_load(data, Clock)
+    s = d.get("stamp_ns")
+    if not isinstance(s, int) or isinstance(s, bool):
+        raise CodecError("JSON message without an integer stamp_ns")
+    return s
+
+
+_STAMP_OF = {
+    VehicleState: lambda b: _pb_parse(VehicleStatePb, b, "VehicleState").stamp_ns,
+    CameraDetections: lambda b: _pb_parse(CameraDetectionsPb, b, "CameraDetections").stamp_ns,
+    ProbMap: lambda b: _stamp_from_pb(_pb_parse(Grid, b, "ProbMap").timestamp),
+    Event: lambda b: _stamp_from_pb(_pb_parse(Log, b, "Event").timestamp),
+}
+
+
+def stamp_ns_of(key: str, data: bytes) -> int:
+    """The ``stamp_ns`` of a payload on ``key`` without building the message (what the recorder needs)."""
+    t = codec_for_key(key).message_type
+    return int(_STAMP_OF.get(t, _stamp_json)(data))

@@ -78,7 +78,9 @@ def _kind(kind: Kind | str) -> Kind:
     try:
         return Kind(kind)
     except ValueError:
-        raise KeyFormatError(f"unknown vehicle kind {kind!r}: expected one of {[k.value for k in Kind]}") from None
+        raise KeyFormatError(
+            f"unknown vehicle kind {kind!r}: expected one of {[k.value for k in Kind]}"
+        ) from None
 
 
 def _sysid(vehicle_id: int) -> int:

@@ -29,7 +29,12 @@ def sample(stream: Stream) -> object:
         return codecs.CameraDetections(7, cells, rng.random(9) < 0.5, 150.0, 250.0, -150.0, 0.5, 100.0)
     if stream is Stream.PROBMAP:
         return codecs.ProbMap(
-            10**9, rng.integers(0, 300, (20, 30)), rng.integers(0, 70000, (20, 30)).clip(0, 65535), 100.0, 0.0, 0.0
+            10**9,
+            rng.integers(0, 300, (20, 30)),
+            rng.integers(0, 70000, (20, 30)).clip(0, 65535),
+            100.0,
+            0.0,
+            0.0,
         )
     if stream is Stream.EVENTS:
         return codecs.Event(5, "UAV 3 landed on USV 101", codecs.LogLevel.INFO, "sim.docking")
@@ -93,7 +98,9 @@ def test_probmap_saturates_and_uses_the_foxglove_grid_layout() -> None:
     assert [f.name for f in g.fields] == ["n_pos", "n_neg"]
 
 
-@pytest.mark.parametrize("stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "protobuf"])
+@pytest.mark.parametrize(
+    "stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "protobuf"]
+)
 def test_protobuf_schema_decodes_without_our_classes(stream: Stream) -> None:
     """What a generic MCAP reader does: build the message class from the FileDescriptorSet alone."""
     codec = codecs.codec_for_stream(stream)
@@ -108,7 +115,9 @@ def test_protobuf_schema_decodes_without_our_classes(stream: Stream) -> None:
         assert msg.system_id == 3 and msg.mode_name == "GUIDED"
 
 
-@pytest.mark.parametrize("stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "jsonschema"])
+@pytest.mark.parametrize(
+    "stream", [s for s in Stream if codecs.codec_for_stream(s).schema.encoding == "jsonschema"]
+)
 def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
     codec = codecs.codec_for_stream(stream)
     schema = json.loads(codec.schema.data)
@@ -116,3 +125,16 @@ def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
     obj = json.loads(codec.encode(sample(stream)))
     assert list(obj) == list(schema["properties"]) and set(schema["required"]) == set(obj)
     assert isinstance(obj["stamp_ns"], int)
+
+
+@pytest.mark.parametrize("stream", list(Stream), ids=lambda s: s.value)
+def test_stamp_of_a_payload(stream: Stream) -> None:
+    parts = keys.KeyParts(stream, None, None, True)
+    if stream in keys.VEHICLE_STREAMS:
+        parts = keys.KeyParts(stream, keys.Kind.UAV, 1, False)
+    elif stream in keys.SIM_VEHICLE_STREAMS:
+        parts = keys.KeyParts(stream, keys.Kind.UAV, 1, True)
+    msg = sample(stream)
+    assert codecs.stamp_ns_of(parts.key, msg.encode()) == msg.stamp_ns
+    with pytest.raises(CodecError):
+        codecs.stamp_ns_of(parts.key, b"\xff\xfe garbage")

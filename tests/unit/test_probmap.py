@@ -98,11 +98,15 @@ def test_scatter_observations_matches_a_loop() -> None:
         for k in range(K):
             if valid[b, k]:
                 (want_p if theta[b, k] else want_n)[b, idx[b, k, 0], idx[b, k, 1]] += 1
-    got_p, got_n = pm.scatter_observations(np.zeros((B, H, W), np.int32), np.zeros((B, H, W), np.int32), idx, valid, theta)
+    got_p, got_n = pm.scatter_observations(
+        np.zeros((B, H, W), np.int32), np.zeros((B, H, W), np.int32), idx, valid, theta
+    )
     assert np.array_equal(got_p, want_p) and np.array_equal(got_n, want_n)
     # A non-contiguous grid (a transposed view) still gets the update in the returned arrays.
     base = np.zeros((B, W, H), np.int32)
-    got_p, _ = pm.scatter_observations(base.transpose(0, 2, 1), np.zeros((B, H, W), np.int32), idx, valid, theta)
+    got_p, _ = pm.scatter_observations(
+        base.transpose(0, 2, 1), np.zeros((B, H, W), np.int32), idx, valid, theta
+    )
     assert np.array_equal(got_p, want_p)
     tp, tn = pm.scatter_observations(
         torch.zeros(B, H, W, dtype=torch.int32), torch.zeros(B, H, W, dtype=torch.int32),
@@ -208,7 +212,11 @@ def test_fusion_keeps_own_counts_without_a_diagonal() -> None:
     adj[0, 1] = True  # UAV 0 hears UAV 1; no diagonal
     for xp_pos, xp_neg, xp_adj in [
         (n_pos, n_neg, adj),
-        (torch.from_numpy(n_pos.astype(np.int32)), torch.from_numpy(n_neg.astype(np.int32)), torch.from_numpy(adj)),
+        (
+            torch.from_numpy(n_pos.astype(np.int32)),
+            torch.from_numpy(n_neg.astype(np.int32)),
+            torch.from_numpy(adj),
+        ),
     ]:
         f_pos, _ = pm.fuse_counts(xp_pos, xp_neg, xp_adj)
         f_pos = np.asarray(f_pos)

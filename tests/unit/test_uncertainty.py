@@ -32,7 +32,9 @@ def test_close_to_the_paper(table: np.ndarray) -> None:
 
 def test_simulation_matches_the_exact_expectation(table: np.ndarray) -> None:
     density = 12 / 100**2
-    exact = np.array([[unc.expected_uncertainty(d, f, 2, density) for f in unc.F_VALUES] for d in unc.D_VALUES])
+    exact = np.array(
+        [[unc.expected_uncertainty(d, f, 2, density) for f in unc.F_VALUES] for d in unc.D_VALUES]
+    )
     np.testing.assert_allclose(table, exact, atol=0.01)
 
 

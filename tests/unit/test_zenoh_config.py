@@ -34,7 +34,9 @@ def test_no_session_or_config_outside_the_builder() -> None:
                 for m in pat.finditer(text):
                     line = text.count("\n", 0, m.start()) + 1
                     offenders.append(f"{path.relative_to(ROOT)}:{line}: {m.group(0)}")
-    assert not offenders, "Zenoh sessions/configs must come from bridges/zenoh/config.py:\n" + "\n".join(offenders)
+    assert not offenders, "Zenoh sessions/configs must come from bridges/zenoh/config.py:\n" + "\n".join(
+        offenders
+    )
 
 
 def _endpoints(cfg) -> list[str]:

@@ -1,0 +1,103 @@
+"""``seasar record OUT.mcap``: record everything on the Zenoh fabric (``sar/**``) into one MCAP file.
+
+Prints ``seasar record: recording <key expr> to <path>`` (flushed) once subscribed, records until SIGINT
+or SIGTERM (or ``--duration-s`` of wall time), then finishes the file (summary and indexes) and prints the
+message count. Killed with SIGKILL it leaves a file ``bridges.mcap_io`` recovers up to the last chunk.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "record"
+HELP = "Record the Zenoh fabric (sar/**) into an MCAP log"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.zenoh import config as zconfig
+
+    parser.add_argument("output", help="the MCAP file to write (parent folders are created)")
+    parser.add_argument("--key", default="sar/**", help="key expression to record (default sar/**)")
+    parser.add_argument("--chunk-kib", type=int, default=128, help="chunk size in KiB, 16-4096 (default 128)")
+    parser.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+    parser.add_argument(
+        "--flush-interval-s",
+        type=float,
+        default=5.0,
+        help="close a partial chunk after this long (default 5)",
+    )
+    parser.add_argument("--duration-s", type=float, default=None, help="stop after this much wall time")
+    parser.add_argument("--scenario", default="", help="scenario name, for the run metadata")
+    parser.add_argument("--seed", type=int, default=0, help="seed, for the run metadata")
+    parser.add_argument(
+        "--policy", action="append", default=[], metavar="ROLE=NAME", help="a policy, for the run metadata"
+    )
+    zconfig.add_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from bridges.cli import UsageError
+    from bridges.recorder import Compression, RunInfo, record
+    from bridges.zenoh.config import settings_from_args
+
+    if not 16 <= args.chunk_kib <= 4096:
+        raise UsageError("--chunk-kib must lie in [16, 4096]")
+    policies = {}
+    for p in args.policy:
+        role, sep, name = p.partition("=")
+        if not sep or not role or not name:
+            raise UsageError(f"--policy expects ROLE=NAME, got {p!r}")
+        policies[role] = name
+    settings = settings_from_args(args)
+    stop = threading.Event()
+    ready = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    if args.duration_s is not None:
+        threading.Timer(args.duration_s, stop.set).start()
+    result: dict = {}
+
+    def work() -> None:
+        try:
+            result["stats"] = record(
+                args.output,
+                stop,
+                settings=settings,
+                run=RunInfo(scenario=args.scenario, seed=args.seed, policies=policies),
+                key_expr=args.key,
+                ready=ready,
+                chunk_size_bytes=args.chunk_kib * 1024,
+                compression=Compression(args.compression),
+                flush_interval_s=args.flush_interval_s if args.flush_interval_s > 0 else None,
+            )
+        except BaseException as e:  # reported by the main thread
+            result["error"] = e
+            ready.set()
+
+    t = threading.Thread(target=work, name="recorder")
+    try:
+        t.start()
+        ready.wait()
+        if "error" not in result:
+            print(f"seasar record: recording {args.key} to {args.output}", flush=True)
+        while t.is_alive():
+            t.join(0.2)
+    finally:
+        stop.set()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    if "error" in result:
+        e = result["error"]
+        if isinstance(e, OSError):
+            raise UsageError(f"cannot write {args.output}: {e.strerror or e}")
+        raise e
+    stats = result["stats"]
+    skipped = sum(stats.skipped.values())
+    print(
+        f"seasar record: wrote {stats.messages} messages on {len(stats.per_topic)} topics to {args.output}"
+        + (f" ({skipped} on keys outside the name tree skipped)" if skipped else ""),
+        flush=True,
+    )
+    return 0
