@@ -64,7 +64,8 @@ class Fleet:
             raise OSError(f"cannot bind MAVLink port on {ml.bind}: {e.strerror}") from None
         self.sensor_sinks: list[SensorSink] = []
         self.step_sinks: list[StepSink] = []
-        self._sel = {ap.link.fileno(): ap for ap in self.vehicles}
+        self._all = self.vehicles
+        self._socks = [ap.link.sock for ap in self._all]
         self.lockstep_dropped = 0
 
     @property
@@ -85,8 +86,10 @@ class Fleet:
     def step(self, opts: LoopOptions, pacer: Pacer) -> WorldEvents:
         w = self.world
         now = w.now_ns
-        for ap in self.vehicles:
-            ap.tick(now)
+        ready, _, _ = select.select(self._socks, [], [], 0)
+        fds = {s.fileno() for s in ready}
+        for ap in self._all:
+            ap.tick(now, ap.link.fileno() in fds)
         sync_ns = int(round(opts.sync_period_s * 1e9))
         if opts.lockstep and sync_ns > 0 and now % sync_ns == 0:
             self._sync(now, opts, pacer)

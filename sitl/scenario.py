@@ -80,7 +80,7 @@ class TargetsConfig:
 
 @dataclass(frozen=True)
 class TimeConfig:
-    dt_s: float = 0.1
+    dt_s: float = 0.2
     duration_s: float = 3600.0
 
     def __post_init__(self) -> None:

@@ -51,6 +51,10 @@ class Cmd(IntEnum):
     IDLE = 4  # motors off (UAV) / drifting (USV)
 
 
+# Plain ints for the hot comparisons (IntEnum attribute lookups cost more than the numpy work).
+_HOLD, _POSITION, _VELOCITY, _LAND, _IDLE = (int(c) for c in Cmd)
+
+
 @dataclass
 class UAVCommands:
     kind: np.ndarray  # [M] Cmd
@@ -200,7 +204,7 @@ class World:
         self._step_usvs(dt)
         self._step_uavs(dt)
         # Energy: Eq. (10) draw while airborne, Eq. (11) charge while docked, both in one clamp.
-        hspeed = np.sqrt((self.uav_vel**2).sum(-1))
+        hspeed = np.hypot(self.uav_vel[:, 0], self.uav_vel[:, 1])
         drawn = uav_energy_step_wh(hspeed, self.uav_airborne.astype(float), dt, sc.uav)
         docked = (self.uav_on_deck >= 0) & ~self.uav_airborne
         self.uav_charging = docked & (self.uav_energy_wh < sc.uav.e_max_wh - 1e-9)
@@ -220,27 +224,27 @@ class World:
         p, c = self.sc.usv, self.usv_cmd
         if self.n_usv == 0:
             return
-        prev = self.usv_pos.copy()
+        prev = self.usv_pos
         kind = c.kind
+        vel_mode = kind == _VELOCITY
+        idle = kind == _IDLE
+        free = vel_mode | idle
         # POSITION / HOLD: point-mass to the commanded point. VELOCITY: track it. IDLE: coast to a stop.
-        pos_t = np.where((kind == Cmd.VELOCITY)[:, None] | (kind == Cmd.IDLE)[:, None], self.usv_pos, c.pos_m)
-        speed = np.where(kind == Cmd.POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
-        new_pos, new_vel = step_point_mass(self.usv_pos, self.usv_vel, pos_t, speed, p.max_accel_m_s2, dt)
-        vel_track = limit_speed(track_velocity(self.usv_vel, c.vel_m_s, p.max_accel_m_s2, dt), p.max_speed_m_s)
-        coast = track_velocity(self.usv_vel, np.zeros_like(self.usv_vel), 0.2 * p.max_accel_m_s2, dt)
-        vel_mode = (kind == Cmd.VELOCITY)[:, None]
-        idle = (kind == Cmd.IDLE)[:, None]
-        new_vel = np.where(vel_mode, vel_track, np.where(idle, coast, new_vel))
-        new_pos = np.where(vel_mode | idle, self.usv_pos + new_vel * dt, new_pos)
-        size = self.sc.area.grid.size_m
+        speed = np.where(kind == _POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
+        new_pos, new_vel = step_point_mass(prev, self.usv_vel, c.pos_m, speed, p.max_accel_m_s2, dt)
+        if free.any():
+            target_vel = np.where(vel_mode[:, None], c.vel_m_s, 0.0)
+            accel = np.where(vel_mode, p.max_accel_m_s2, 0.2 * p.max_accel_m_s2)  # drifting boats slow gently
+            fv = limit_speed(track_velocity(self.usv_vel, target_vel, 1.0, dt * accel), p.max_speed_m_s)
+            new_vel = np.where(free[:, None], fv, new_vel)
+            new_pos = np.where(free[:, None], prev + fv * dt, new_pos)
         self.usv_pos = new_pos
         self.usv_vel = new_vel
-        moving = np.sqrt((new_vel**2).sum(-1)) > 0.2
+        moving = np.hypot(new_vel[:, 0], new_vel[:, 1]) > 0.2
         self.usv_yaw = np.where(moving, np.arctan2(new_vel[:, 1], new_vel[:, 0]), self.usv_yaw)
         dist = usv_travel_distance_m(self.usv_pos, prev)  # Eq. (6)
         self.usv_distance_m += dist
         self.usv_energy_used_wh += usv_energy_step_wh(dist, dt, p)  # Eq. (7), summed per Eq. (8)
-        del size
 
     def _step_uavs(self, dt: float) -> None:
         sc, p, c = self.sc, self.sc.uav, self.uav_cmd
@@ -252,20 +256,18 @@ class World:
         surface = self.uav_surface_alt()
 
         # Free flight (POSITION / HOLD / VELOCITY) -------------------------------------------------------
-        pos_t = np.where((kind == Cmd.VELOCITY)[:, None], self.uav_pos, c.pos_m)
-        speed = np.where(kind == Cmd.POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
-        fp, fv = step_point_mass(self.uav_pos, self.uav_vel, pos_t, speed, p.max_accel_m_s2, dt)
-        vt = limit_speed(track_velocity(self.uav_vel, c.vel_m_s, p.max_accel_m_s2, dt), p.max_speed_m_s)
-        vel_mode = (kind == Cmd.VELOCITY)[:, None]
-        fv = np.where(vel_mode, vt, fv)
-        fp = np.where(vel_mode, self.uav_pos + vt * dt, fp)
-        falt = step_vertical(self.uav_alt, c.alt_m, p.climb_rate_m_s, p.descent_rate_m_s, dt)
-
-        new_pos, new_vel, new_alt = fp.copy(), fv.copy(), falt.copy()
+        speed = np.where(kind == _POSITION, np.minimum(c.speed_m_s, p.max_speed_m_s), p.max_speed_m_s)
+        new_pos, new_vel = step_point_mass(self.uav_pos, self.uav_vel, c.pos_m, speed, p.max_accel_m_s2, dt)
+        vel_mode = kind == _VELOCITY
+        if vel_mode.any():
+            vt = limit_speed(track_velocity(self.uav_vel, c.vel_m_s, p.max_accel_m_s2, dt), p.max_speed_m_s)
+            new_vel = np.where(vel_mode[:, None], vt, new_vel)
+            new_pos = np.where(vel_mode[:, None], self.uav_pos + vt * dt, new_pos)
+        new_alt = step_vertical(self.uav_alt, c.alt_m, p.climb_rate_m_s, p.descent_rate_m_s, dt)
 
         # A docked UAV rides its deck until it climbs off.
         docked = self.uav_on_deck >= 0
-        taking_off = docked & (kind != Cmd.IDLE) & (kind != Cmd.LAND) & (c.alt_m > surface + 0.1)
+        taking_off = docked & (kind != _IDLE) & (kind != _LAND) & (c.alt_m > surface + 0.1)
         for i in np.nonzero(docked & ~taking_off)[0]:
             u = self.uav_on_deck[i]
             new_pos[i], new_vel[i], new_alt[i] = self.usv_pos[u], self.usv_vel[u], sc.usv.deck_height_m
@@ -277,7 +279,7 @@ class World:
             self.events.liftoff.append((int(i), int(u)))
 
         # Landing: on a deck within beacon range with a free pad, else straight down to the sea.
-        landing = (kind == Cmd.LAND) & ~docked & self.uav_airborne
+        landing = (kind == _LAND) & ~docked & self.uav_airborne
         for i in np.nonzero(landing)[0]:
             u = self._deck_for(i)
             if u < 0:
@@ -299,7 +301,7 @@ class World:
                 self.deck_occupant[u] = i
 
         # Motors off: nothing moves (a UAV on the water floats where it is).
-        idle = (kind == Cmd.IDLE) & ~docked
+        idle = (kind == _IDLE) & ~docked
         new_vel[idle] = 0.0
         new_pos[idle] = self.uav_pos[idle]
         new_alt[idle] = np.minimum(self.uav_alt[idle], surface[idle])
@@ -319,7 +321,7 @@ class World:
         self.uav_accel = (new_vel - prev_vel) / dt
         self.uav_vz = (new_alt - self.uav_alt) / dt
         self.uav_pos, self.uav_vel, self.uav_alt = new_pos, new_vel, new_alt
-        moving = np.sqrt((new_vel**2).sum(-1)) > 0.5
+        moving = np.hypot(new_vel[:, 0], new_vel[:, 1]) > 0.5
         self.uav_yaw = np.where(moving, np.arctan2(new_vel[:, 1], new_vel[:, 0]), self.uav_yaw)
 
     def _deck_for(self, i: int) -> int:

@@ -40,9 +40,12 @@ FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 official
 GCS_TYPES = {mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER}
 
 # Telemetry groups (ArduPilot SRx_ names): message id -> which rate field drives it by default.
-POSITION_MSGS = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "GPS_RAW_INT", "VFR_HUD")
+POSITION_MSGS = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
 ATTITUDE_MSGS = ("ATTITUDE",)
-STATUS_MSGS = ("SYS_STATUS", "BATTERY_STATUS", "EXTENDED_SYS_STATE", "MISSION_CURRENT", "SYSTEM_TIME")
+STATUS_MSGS = (
+    "SYS_STATUS", "BATTERY_STATUS", "EXTENDED_SYS_STATE", "MISSION_CURRENT", "SYSTEM_TIME", "GPS_RAW_INT",
+    "VFR_HUD",
+)  # fmt: skip
 
 
 @dataclass
@@ -107,6 +110,7 @@ class Autopilot:
         self._param_names = list(self.params)
         self._intervals_ns: dict[str, int] = {}
         self._next_due_ns: dict[str, int] = {}
+        self._earliest_due_ns = 0
         self._pending_text: list[tuple[int, str]] = []
         self.set_home_here()
         self._apply_rates()
@@ -187,6 +191,7 @@ class Autopilot:
         for n in STATUS_MSGS:
             self._intervals_ns[n] = ns(st)
         self._intervals_ns["HEARTBEAT"] = ns(1.0)
+        self._earliest_due_ns = 0
         self._intervals_ns.setdefault("HOME_POSITION", ns(0.2))
 
     def _send_param(self, idx: int, to: tuple[str, int] | None = None) -> None:
@@ -195,9 +200,12 @@ class Autopilot:
         self.link.send(self.link.mav.param_value_encode(name.encode(), p.value, p.ptype, len(self._param_names), idx), to)
 
     # The tick ---------------------------------------------------------------------------------------------
-    def tick(self, now_ns: int) -> None:
-        """Handle everything received, run the failsafes and modes, and send due telemetry."""
-        for m, addr in self.link.recv_all():
+    def tick(self, now_ns: int, readable: bool = True) -> None:
+        """Handle everything received, run the failsafes and modes, and send due telemetry.
+
+        ``readable`` false skips the receive syscall (the fleet polls all sockets at once).
+        """
+        for m, addr in self.link.recv_all() if readable else ():
             try:
                 self.handle(m, addr, now_ns)
             except Exception as e:  # noqa: BLE001 - a malformed-but-parsable message must not stop the vehicle
@@ -376,6 +384,7 @@ class Autopilot:
         else:
             self._intervals_ns[name] = int(interval_us * 1000)
         self._next_due_ns.pop(name, None)
+        self._earliest_due_ns = 0
         return ACCEPTED
 
     # Missions ---------------------------------------------------------------------------------------------
@@ -488,18 +497,28 @@ class Autopilot:
         for sev, txt in self._pending_text:
             self.link.send(self.link.mav.statustext_encode(sev, txt[:50].encode()))
         self._pending_text.clear()
-        if not self.link.peers:
+        if not self.link.peers or now_ns < self._earliest_due_ns:
             return
+        earliest = 1 << 62
+        nd = self._next_due_ns
         for name, interval in self._intervals_ns.items():
             if interval <= 0:
                 continue
-            due = self._next_due_ns.get(name, 0)
-            if now_ns >= due:
+            due = nd.get(name, 0)
+            if now_ns >= due and (name != "MISSION_CURRENT" or self.mission):
                 self._send_named(name, None)
                 # Keep phase: the next send is one interval after this one's slot.
-                self._next_due_ns[name] = max(due, now_ns - interval) + interval
+                due = nd[name] = max(due, now_ns - interval) + interval
+            earliest = min(earliest, due)
+        self._earliest_due_ns = earliest
 
     def _builders(self) -> dict:
+        b = self.__dict__.get("_builder_table")
+        if b is None:
+            b = self._builder_table = self._make_builders()
+        return b
+
+    def _make_builders(self) -> dict:
         return {
             "HEARTBEAT": self._heartbeat,
             "SYS_STATUS": self._sys_status,

@@ -14,6 +14,8 @@ def namespace(*arrays: Any) -> ModuleType:
     torch is imported lazily so the SITL never pays for it unless a tensor is passed in.
     """
     for a in arrays:
+        if isinstance(a, np.ndarray | float | int):
+            continue
         if type(a).__module__.startswith("torch"):
             import torch
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from sitl.models._xp import clip, namespace
 
 Array = Any
@@ -15,8 +17,23 @@ G_M_S2 = 9.80665
 
 
 def _norm(v: Array) -> Array:
+    """Euclidean norm over the last axis (2-D fast path)."""
     xp = namespace(v)
+    if v.shape[-1] == 2:
+        return xp.hypot(v[..., 0], v[..., 1])
     return xp.sqrt((v * v).sum(-1))
+
+
+def _floor(x: Array, lo: float) -> Array:
+    """max(x, lo) element-wise for a scalar ``lo``, on numpy or torch."""
+    return x.clamp(min=lo) if namespace(x).__name__ == "torch" else np.maximum(x, lo)
+
+
+def _ceil(x: Array, hi: Array) -> Array:
+    """min(x, hi) element-wise; ``hi`` scalar or array."""
+    if namespace(x).__name__ == "torch":
+        return x.clamp(max=hi) if not hasattr(hi, "shape") else x.minimum(hi)
+    return np.minimum(x, hi)
 
 
 def step_point_mass(
@@ -32,16 +49,16 @@ def step_point_mass(
     xp = namespace(pos_m)
     delta = target_m - pos_m
     dist = _norm(delta)  # [B]
-    unit = delta / xp.maximum(dist, xp.zeros_like(dist) + 1e-9)[..., None]
+    unit = delta / _floor(dist, 1e-9)[..., None]
     # Largest speed from which braking at max_accel in steps of dt_s still stops on the target:
     # n (n + 1) / 2 * a dt^2 = d with v = n a dt (the discrete form of v = sqrt(2 a d)).
     a_dt = max_accel_m_s2 * dt_s
     n_steps = xp.sqrt(0.25 + 2.0 * dist / (a_dt * dt_s)) - 0.5
-    speed_cmd = xp.minimum(n_steps * a_dt, xp.zeros_like(dist) + max_speed_m_s)
+    speed_cmd = _ceil(n_steps * a_dt, max_speed_m_s)
     vel_cmd = unit * speed_cmd[..., None]
     dv = vel_cmd - vel_m_s
     dv_norm = _norm(dv)
-    scale = xp.minimum(xp.ones_like(dv_norm), (max_accel_m_s2 * dt_s) / xp.maximum(dv_norm, dv_norm * 0 + 1e-12))
+    scale = _ceil(a_dt / _floor(dv_norm, 1e-12), 1.0)
     new_vel = vel_m_s + dv * scale[..., None]
     step = new_vel * dt_s
     # Overshoot guard: if the step is longer than the remaining distance along the approach, snap.
@@ -49,7 +66,7 @@ def step_point_mass(
     new_pos = xp.where(overshoot[..., None], target_m, pos_m + step)
     # On the target: stop, braking by at most a dt this step (any remainder goes the next step).
     speed = _norm(vel_m_s)
-    brake = xp.maximum(speed - a_dt, speed * 0.0) / xp.maximum(speed, speed * 0.0 + 1e-12)
+    brake = _floor(speed - a_dt, 0.0) / _floor(speed, 1e-12)
     new_vel = xp.where(overshoot[..., None], vel_m_s * brake[..., None], new_vel)
     return new_pos, new_vel
 
@@ -124,14 +141,11 @@ def track_velocity(vel_m_s: Array, vel_cmd_m_s: Array, max_accel_m_s2: float, dt
     """Change velocity towards ``vel_cmd_m_s`` by at most ``max_accel_m_s2 * dt_s``. ``[B, D] -> [B, D]``."""
     xp = namespace(vel_m_s)
     dv = vel_cmd_m_s - vel_m_s
-    n = _norm(dv)
-    scale = xp.minimum(xp.ones_like(n), (max_accel_m_s2 * dt_s) / xp.maximum(n, n * 0 + 1e-12))
+    scale = _ceil((max_accel_m_s2 * dt_s) / _floor(_norm(dv), 1e-12), 1.0)
     return vel_m_s + dv * scale[..., None]
 
 
 def limit_speed(vel_m_s: Array, max_speed_m_s: Array) -> Array:
     """Scale velocities ``[B, D]`` down to at most ``max_speed_m_s`` (scalar or ``[B]``)."""
-    xp = namespace(vel_m_s)
-    n = _norm(vel_m_s)
-    scale = xp.minimum(xp.ones_like(n), max_speed_m_s / xp.maximum(n, n * 0 + 1e-12))
+    scale = _ceil(max_speed_m_s / _floor(_norm(vel_m_s), 1e-12), 1.0)
     return vel_m_s * scale[..., None]

@@ -29,8 +29,8 @@ def test_fly_two_km_and_battery_drop_matches_eq_10(sitl):
     with VehicleClient(s.vehicles["uav/1"]) as c:
         hb = c.connect()
         assert hb.type == mav.MAV_TYPE_QUADROTOR and hb.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA
-        # Every message the energy check integrates: position/velocity at every 0.1 s step.
-        c.set_message_interval(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 0.1)
+        # Every message the energy check integrates: position/velocity at every world step.
+        c.set_message_interval(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, SC.time.dt_s)
         gp = c.wait(lambda m: True, types=("GLOBAL_POSITION_INT",))
         assert gp.relative_alt == 0
         b0 = c.wait(lambda m: True, types=("BATTERY_STATUS",))
@@ -62,9 +62,9 @@ def test_fly_two_km_and_battery_drop_matches_eq_10(sitl):
     t = np.array([s_[0] for s_ in samples], dtype=float) / 1000.0
     v = np.array([math.hypot(s_[1], s_[2]) for s_ in samples])
     alt = np.array([s_[3] for s_ in samples])
-    dt = np.diff(t, append=t[-1] + 0.1)
+    dt = np.diff(t, append=t[-1] + SC.time.dt_s)
     airborne = alt > 0.05
-    assert np.allclose(dt[:-1], 0.1, atol=1e-3), "telemetry must cover every step"
+    assert np.allclose(dt[:-1], SC.time.dt_s, atol=1e-3), "telemetry must cover every step"
     predicted_wh = float((uav_power_w(v, UAVParams()) * airborne * dt).sum() / 3600.0)
     measured_wh = b1.energy_consumed / 36.0  # hJ -> Wh
     assert predicted_wh > 10.0  # take-off, 2 km, landing: about 14 Wh
