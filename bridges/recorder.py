@@ -276,7 +276,7 @@ def record(
     from bridges.zenoh.config import open_session
 
     with McapRecorder(path, run, **recorder_kw) as rec, open_session(settings) as session:
-        sub = bus.subscribe(session, key_expr, rec.write, raw=True)
+        sub = bus.subscribe(session, key_expr, rec.write, raw=True, allow_truth=True)
         if ready is not None:
             ready.set()
         stop.wait()

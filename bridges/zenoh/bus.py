@@ -70,19 +70,32 @@ def put(session: zenoh.Session, key: str, msg: Any) -> None:
     session.put(key, codecs.encode(key, msg), congestion_control=zenoh.CongestionControl.BLOCK)
 
 
+class TruthAccessError(PermissionError):
+    """A subscription that would receive ground truth (``sar/sim/truth/**``) without ``allow_truth``."""
+
+
+def touches_truth(key_expr: str) -> bool:
+    """Whether a key expression intersects ``sar/sim/truth/**`` (``sar/**`` does, ``sar/uav/*/probmap`` not)."""
+    return zenoh.KeyExpr(key_expr).intersects(zenoh.KeyExpr(keys.TRUTH_ALL))
+
+
 def subscribe(
     session: zenoh.Session,
     key_expr: str,
     callback: Callable[[str, Any], None],
     *,
     raw: bool = False,
+    allow_truth: bool = False,
 ) -> zenoh.Subscriber:
     """Subscribe to ``key_expr``; ``callback(key, msg)`` runs on a Zenoh thread for every sample.
 
-    ``msg`` is the decoded message, or the payload ``bytes`` when ``raw`` (the recorder's case). Samples on
-    keys outside the name tree are skipped with a note on stderr. Subscribing to ground truth
-    (``sar/sim/truth/**``) is for the simulator's own tools only: agents must not.
+    ``msg`` is the decoded message, or the payload ``bytes`` when ``raw`` (the recorder's case). A sample
+    whose callback raises (an undecodable payload, a key outside the name tree) is reported on stderr.
+    Ground truth is out of bounds for agents: a ``key_expr`` that intersects ``sar/sim/truth/**`` raises
+    :class:`TruthAccessError` unless ``allow_truth`` (the recorder, metrics, the simulator's own tools).
     """
+    if not allow_truth and touches_truth(key_expr):
+        raise TruthAccessError(f"{key_expr!r} reaches ground truth ({keys.TRUTH_ALL}); pass allow_truth=True")
 
     def on_sample(sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -96,4 +109,4 @@ def subscribe(
     return session.declare_subscriber(key_expr, on_sample)
 
 
-__all__ = ["Publisher", "put", "subscribe", "keys"]
+__all__ = ["Publisher", "TruthAccessError", "put", "subscribe", "touches_truth"]

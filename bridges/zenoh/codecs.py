@@ -209,6 +209,17 @@ class CameraDetections:
             cell_m=m.cell_m,
         )
 
+    @classmethod
+    def from_footprint(
+        cls, stamp_ns: int, idx: np.ndarray, valid: np.ndarray, theta: np.ndarray, **pose: float
+    ) -> CameraDetections:
+        """From one vehicle's row of ``sitl.models.sensors.footprint_cells``/``observe``: ``idx [K, 2]``,
+        ``valid [K]``, ``theta [K]``; cells outside the grid (``valid`` False) are left out. ``pose``:
+        ``north_m, east_m, down_m, yaw_rad, cell_m``."""
+        v = np.asarray(valid, dtype=bool).reshape(-1)
+        cells = np.asarray(idx).reshape(-1, 2)[v]
+        return cls(int(stamp_ns), cells, np.asarray(theta, dtype=bool).reshape(-1)[v], **pose)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, CameraDetections):
             return NotImplemented

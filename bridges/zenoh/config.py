@@ -16,6 +16,11 @@ Multi-machine runs give endpoint lists, from a scenario's ``[zenoh]`` table (:cl
 or from the command line (:func:`add_arguments` / :func:`settings_from_args`). Endpoints are Zenoh locators,
 ``<proto>/<host>:<port>`` (``tcp/10.0.0.5:7447``).
 
+Topology on one machine: with multicast off nobody finds anybody by chance, so one process of a run (the
+launcher or the world) is the **hub**, listening on a known loopback port (:func:`hub_settings`), and
+every other process is a **leaf** that connects to it (:func:`leaf_settings`); gossip then links the
+leaves directly. :func:`free_loopback_endpoint` picks the hub's port.
+
 Typical use::
 
     from bridges.zenoh.config import open_session, ZenohSettings
@@ -159,6 +164,25 @@ def settings_from_args(args: argparse.Namespace, zcfg: ZenohConfig | None = None
         )
     except EndpointError as e:
         raise UsageError(str(e)) from None
+
+
+def free_loopback_endpoint() -> str:
+    """``tcp/127.0.0.1:<port>`` with a port that was free a moment ago (for a run's hub)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def hub_settings(endpoint: str, connect: Sequence[str] = ()) -> ZenohSettings:
+    """The hub of a run: a peer listening on ``endpoint`` (and connecting to ``connect``, e.g. a router)."""
+    return ZenohSettings("peer", tuple(connect), (check_endpoint(endpoint),))
+
+
+def leaf_settings(hub_endpoint: str, listen: Sequence[str] | None = None) -> ZenohSettings:
+    """A leaf of a run: connects to the hub, listens on loopback (``tcp/127.0.0.1:0``) unless told otherwise."""
+    return ZenohSettings("peer", (check_endpoint(hub_endpoint),), None if listen is None else tuple(listen))
 
 
 def config_dict(settings: ZenohSettings | None = None) -> dict[str, Any]:

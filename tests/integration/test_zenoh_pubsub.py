@@ -79,7 +79,7 @@ def test_raw_subscription_to_everything() -> None:
     hub = f"tcp/127.0.0.1:{free_port()}"
     inbox = Inbox()
     with open_session(ZenohSettings(listen=(hub,))) as a, open_session(ZenohSettings(connect=(hub,))) as b:
-        bus.subscribe(b, keys.ALL, inbox, raw=True)
+        bus.subscribe(b, keys.ALL, inbox, raw=True, allow_truth=True)
         pub = bus.Publisher(a, keys.clock())
         publish_until_seen(pub, lambda i: codecs.Clock(i), inbox)
         bus.put(a, keys.charge_request(2), codecs.ChargingRequest(5, "uav2-1", 2, 1.0, 2.0, 20.0, 0.9))
@@ -112,3 +112,15 @@ def test_through_a_router_process() -> None:
         out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out
     assert "stopped" in out
+
+
+def test_truth_is_out_of_bounds_unless_allowed() -> None:
+    assert bus.touches_truth("sar/**") and bus.touches_truth(keys.truth_targets())
+    assert bus.touches_truth("sar/sim/*/targets")
+    assert not bus.touches_truth(keys.all_of_stream("uav", "probmap")) and not bus.touches_truth("sar/uav/**")
+    with open_session() as s:
+        with pytest.raises(bus.TruthAccessError):
+            bus.subscribe(s, "sar/**", lambda k, m: None)
+        with pytest.raises(bus.TruthAccessError):
+            bus.subscribe(s, keys.TRUTH_ALL, lambda k, m: None)
+        bus.subscribe(s, "sar/**", lambda k, m: None, allow_truth=True).undeclare()

@@ -138,3 +138,16 @@ def test_stamp_of_a_payload(stream: Stream) -> None:
     assert codecs.stamp_ns_of(parts.key, msg.encode()) == msg.stamp_ns
     with pytest.raises(CodecError):
         codecs.stamp_ns_of(parts.key, b"\xff\xfe garbage")
+
+
+def test_camera_detections_from_the_sensor_model() -> None:
+    from sitl.models import sensors
+
+    pos = np.array([[50.0, 50.0]])  # over cell (0, 0): half the 3 x 3 footprint is off the grid
+    idx, valid = sensors.footprint_cells(pos, 100.0, 10, 1)
+    theta = sensors.observe(np.zeros(valid.shape, bool), np.full(valid.shape, 0.05), 0.9, 0.1)
+    m = codecs.CameraDetections.from_footprint(
+        3, idx[0], valid[0], theta[0], north_m=50.0, east_m=50.0, cell_m=100.0
+    )
+    assert m.cells.shape == (4, 2) and m.theta.all() and m.north_m == 50.0
+    assert codecs.CameraDetections.decode(m.encode()) == m

@@ -98,3 +98,12 @@ def test_bad_endpoint_on_the_command_line_is_a_usage_error() -> None:
     zc.add_arguments(p)
     with pytest.raises(UsageError):
         zc.settings_from_args(p.parse_args(["--zenoh-listen", "nonsense"]))
+
+
+def test_hub_and_leaf() -> None:
+    ep = zc.free_loopback_endpoint()
+    assert re.match(r"^tcp/127\.0\.0\.1:\d+$", ep)
+    hub, leaf = zc.hub_settings(ep), zc.leaf_settings(ep)
+    assert hub.listen_endpoints == (ep,) and hub.connect == ()
+    assert leaf.connect == (ep,) and leaf.listen_endpoints == ("tcp/127.0.0.1:0",)
+    assert hub.loopback_only and leaf.loopback_only
