@@ -147,9 +147,11 @@ class McapRecorder:
         self._writer.start(profile=PROFILE, library=f"seasar {software_version()} / mcap-python")
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._codecs: dict[str, codecs.Codec] = {}
         self._sequence: Counter = Counter()
         self._closed = False
         self._dirty_since: float | None = None
+        self.last_write_monotonic = time.monotonic()  # wall time of the latest write (for draining)
         for name, data in (run or RunInfo()).metadata_records():
             self._writer.add_metadata(name, data)
         self._stop_flusher = threading.Event()
@@ -176,15 +178,17 @@ class McapRecorder:
 
     def write(self, key: str, payload: bytes, stamp_ns: int | None = None) -> bool:
         """Record one sample; ``stamp_ns`` defaults to the message's own. False if it was not recorded."""
-        try:
-            codec = codecs.codec_for_key(key)
-        except keys.KeyFormatError:
-            with self._lock:
-                self.stats.skipped[key] += 1
-            return False
+        codec = self._codecs.get(key)
+        if codec is None:
+            try:
+                codec = self._codecs[key] = codecs.codec_for_key(key)
+            except keys.KeyFormatError:
+                with self._lock:
+                    self.stats.skipped[key] += 1
+                return False
         if stamp_ns is None:
             try:
-                stamp_ns = codecs.stamp_ns_of(key, payload)
+                stamp_ns = codec.stamp_ns(payload)
             except codecs.CodecError:
                 with self._lock:
                     self.stats.undecodable[key] += 1
@@ -201,8 +205,9 @@ class McapRecorder:
             self.stats.messages += 1
             self.stats.payload_bytes += len(payload)
             self.stats.per_topic[key] += 1
+            self.last_write_monotonic = time.monotonic()
             if self._dirty_since is None:
-                self._dirty_since = time.monotonic()
+                self._dirty_since = self.last_write_monotonic
         return True
 
     def write_message(self, key: str, msg: Any) -> bool:
@@ -265,12 +270,15 @@ def record(
     run: RunInfo | None = None,
     key_expr: str = keys.ALL,
     ready: threading.Event | None = None,
+    drain_quiet_s: float = 0.3,
+    drain_max_s: float = 10.0,
     **recorder_kw: Any,
 ) -> RecorderStats:
     """Subscribe to ``key_expr`` on a session from the one builder and record until ``stop`` is set.
 
     ``settings`` is a :class:`bridges.zenoh.config.ZenohSettings` (default: loopback peer); ``ready``
-    is set once the subscription is declared.
+    is set once the subscription is declared. After ``stop``, samples still queued in the transport are
+    drained: the file is closed once nothing has arrived for ``drain_quiet_s`` (at most ``drain_max_s``).
     """
     from bridges.zenoh import bus
     from bridges.zenoh.config import open_session
@@ -280,6 +288,9 @@ def record(
         if ready is not None:
             ready.set()
         stop.wait()
+        t_end = time.monotonic() + drain_max_s
+        while time.monotonic() - rec.last_write_monotonic < drain_quiet_s and time.monotonic() < t_end:
+            time.sleep(0.05)
         sub.undeclare()
     return rec.stats
 

@@ -493,6 +493,10 @@ class Codec:
     def decode(self, data: bytes) -> Any:
         return self.message_type.decode(data)
 
+    def stamp_ns(self, data: bytes) -> int:
+        """The payload's ``stamp_ns`` without building the message; raises :class:`CodecError`."""
+        return int(_STAMP_OF.get(self.message_type, _stamp_json)(data))
+
 
 _BY_STREAM: dict[keys.Stream, type] = {
     keys.Stream.TELEMETRY: VehicleState,
@@ -552,5 +556,4 @@ _STAMP_OF = {
 
 def stamp_ns_of(key: str, data: bytes) -> int:
     """The ``stamp_ns`` of a payload on ``key`` without building the message (what the recorder needs)."""
-    t = codec_for_key(key).message_type
-    return int(_STAMP_OF.get(t, _stamp_json)(data))
+    return codec_for_key(key).stamp_ns(data)

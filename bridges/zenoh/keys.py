@@ -17,6 +17,7 @@ never with string formatting at call sites; :func:`parse_key` turns a key back i
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass
 
 ROOT = "sar"
@@ -202,6 +203,7 @@ class KeyParts:
         return self.stream is Stream.TRUTH_TARGETS
 
 
+@functools.lru_cache(maxsize=8192)
 def parse_key(key: str) -> KeyParts:
     """``'sar/uav/3/probmap' -> KeyParts(Stream.PROBMAP, Kind.UAV, 3)``; raises :class:`KeyFormatError` otherwise."""
     parts = key.split("/")
