@@ -465,11 +465,34 @@ class TruthTargets(_JsonMessage):
 
 @dataclass(frozen=True)
 class Clock(_JsonMessage):
-    """Simulated time (``sar/sim/clock``)."""
+    """Simulated time (``sar/sim/clock``); ``live`` names the vehicles (``"uav/3"``) whose agents are in
+    lockstep, so the agents know whose :class:`Sync` to wait for."""
 
     SCHEMA: ClassVar[Schema] = json_schema("seasar.Clock", jsonschemas.CLOCK)
 
     stamp_ns: int
+    live: tuple[str, ...] = ()
+
+    def _to_dict(self) -> dict[str, Any]:
+        return {"stamp_ns": self.stamp_ns, "live": list(self.live)}
+
+    @classmethod
+    def decode(cls, data: bytes) -> Clock:
+        d = _json_load(data, cls)
+        d["live"] = tuple(str(v) for v in d.get("live", ()))
+        return _from_fields(cls, d)
+
+
+@dataclass(frozen=True)
+class Sync(_JsonMessage):
+    """An agent's end-of-period marker (``sar/<kind>/<id>/sync``): everything it published for the sync
+    period ending at ``stamp_ns`` went out before this (``published`` messages in all, a check)."""
+
+    SCHEMA: ClassVar[Schema] = json_schema("seasar.Sync", jsonschemas.SYNC)
+
+    stamp_ns: int
+    vehicle: str
+    published: int = 0
 
 
 # --------------------------------------------------------------------------------------------- registry
@@ -510,6 +533,7 @@ _BY_STREAM: dict[keys.Stream, type] = {
     keys.Stream.TARGET: ConfirmedTarget,
     keys.Stream.TRUTH_TARGETS: TruthTargets,
     keys.Stream.CLOCK: Clock,
+    keys.Stream.SYNC: Sync,
 }
 CODECS: dict[keys.Stream, Codec] = {s: Codec(s, t, t.SCHEMA) for s, t in _BY_STREAM.items()}
 assert set(CODECS) == set(keys.Stream), "every stream needs a codec"

@@ -42,6 +42,7 @@ class Stream(enum.StrEnum):
     PLAN = "plan"  # a USV's planned route
     TARGET = "target"  # a target a USV confirmed
     EVENTS = "events"  # log lines (foxglove.Log)
+    SYNC = "sync"  # an agent's end-of-period marker in lockstep
     # published under sar/sim/<kind>/<id>/...
     CAMERA = "camera"  # UAV camera: cells in view with theta
     SENSOR = "sensor"  # USV short-range sensor: cells in view with theta
@@ -59,6 +60,7 @@ VEHICLE_STREAMS = frozenset(
         Stream.PLAN,
         Stream.TARGET,
         Stream.EVENTS,
+        Stream.SYNC,
     }
 )
 SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR})
@@ -149,6 +151,10 @@ def camera(uav_id: int) -> str:
 
 def sensor(usv_id: int) -> str:
     return sim_vehicle_key(Kind.USV, usv_id, Stream.SENSOR)
+
+
+def sync(kind: Kind | str, vehicle_id: int) -> str:
+    return vehicle_key(kind, vehicle_id, Stream.SYNC)
 
 
 def truth_targets() -> str:

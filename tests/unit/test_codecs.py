@@ -49,7 +49,9 @@ def sample(stream: Stream) -> object:
     if stream is Stream.TRUTH_TARGETS:
         return codecs.TruthTargets(0, (codecs.TruthTarget(0, 1.0, 2.0), codecs.TruthTarget(1, 3.5, -4.0)))
     if stream is Stream.CLOCK:
-        return codecs.Clock(42)
+        return codecs.Clock(42, ("uav/1", "usv/101"))
+    if stream is Stream.SYNC:
+        return codecs.Sync(43, "uav/1", 7)
     raise AssertionError(stream)
 
 

@@ -100,4 +100,15 @@ TRUTH_TARGETS = _obj(
     },
 )
 
-CLOCK = _obj("seasar.Clock", "Simulated time (sar/sim/clock).", {"stamp_ns": _STAMP})
+CLOCK = _obj(
+    "seasar.Clock",
+    "Simulated time (sar/sim/clock), published at every lockstep sync period before the vehicles' TIMESYNC "
+    "requests; live lists the vehicles (\"uav/3\") whose onboard agents take part in lockstep.",
+    {"stamp_ns": _STAMP, "live": {"type": "array", "items": {"type": "string"}}},
+)
+
+SYNC = _obj(
+    "seasar.Sync",
+    "An onboard agent has published everything of the sync period ending at stamp_ns (sar/<kind>/<id>/sync).",
+    {"stamp_ns": _STAMP, "vehicle": {"type": "string"}, "published": {"type": "integer", "minimum": 0}},
+)
