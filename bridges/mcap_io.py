@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -99,6 +99,8 @@ class LogReader:
             raise LogError(f"{path} is not an MCAP file")
         self.report = LogReport(str(path), size)
         self._summary = self._try_summary()
+        if self._summary is None:
+            self._check_header()
         self.report.indexed = self._summary is not None
         self.report.metadata = self._read_metadata()
 
@@ -112,6 +114,17 @@ class LogReader:
         except Exception:  # a killed writer leaves no footer: McapError, EOFError, struct.error, ...
             return None
         return summary
+
+    def _check_header(self) -> None:
+        try:
+            with open(self.path, "rb") as f:
+                first = next(
+                    iter(StreamReader(f, emit_chunks=True, record_size_limit=self.report.size_bytes).records)
+                )
+        except Exception:
+            first = None
+        if not isinstance(first, Header):
+            raise LogError(f"{self.path} is damaged: no readable MCAP header after the magic")
 
     def _read_metadata(self) -> dict[str, dict[str, str]]:
         out: dict[str, dict[str, str]] = {}
@@ -187,8 +200,8 @@ class LogReader:
         """
         size = self.report.size_bytes
         with open(self.path, "rb") as f:
+            # f.tell() is the offset just past the last record read (the stream reader reads no further).
             reader = StreamReader(f, emit_chunks=True, record_size_limit=size)
-            stream = reader._stream  # the ReadDataStream: .count is the offset of the next record
             it = iter(reader.records)
             chunks, good = 0, len(MAGIC)
             complete, error = False, ""
@@ -203,7 +216,7 @@ class LogReader:
                     break
                 if isinstance(rec, Chunk):
                     if metadata_only:
-                        good = stream.count
+                        good = f.tell()
                         continue
                     try:
                         inner = breakup_chunk(rec, validate_crc=True)
@@ -211,10 +224,10 @@ class LogReader:
                         error = f"damaged chunk: {e}"
                         break
                     chunks += 1
-                    good = stream.count
+                    good = f.tell()
                     yield from inner
                     continue
-                good = stream.count
+                good = f.tell()
                 yield rec
                 if isinstance(rec, Footer):
                     complete = True

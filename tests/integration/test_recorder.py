@@ -136,6 +136,10 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
         mcap_io.LogReader(bad)
     with pytest.raises(mcap_io.LogError):
         mcap_io.LogReader(tmp_path / "missing.mcap")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(mcap_io.MAGIC + b"\x07" * 64)
+    with pytest.raises(mcap_io.LogError, match="damaged"):
+        mcap_io.LogReader(junk)
 
 
 def test_truncated_copies_recover_every_complete_chunk(tmp_path: Path) -> None:
