@@ -59,7 +59,9 @@ class MAACConfig:
     batch_size: int = _h(256, "Mini-batch size S (Table 1 has 1024; 256 fits the 2-core CPU budget)")
     gamma: float = _h(0.95, "Discount factor (Table 1)")
     tau: float = _h(0.01, "Target soft update rate (Table 1)")
-    actor_lr: float = _h(3e-4, "Adam learning rate of the actor (Table 1's 0.01 diverges with Adam; see assumptions)")
+    actor_lr: float = _h(
+        3e-4, "Adam learning rate of the actor (Table 1's 0.01 diverges with Adam; see assumptions)"
+    )
     critic_lr: float = _h(1e-3, "Adam learning rate of the critic")
     alpha_lr: float = _h(3e-4, "Adam learning rate of log(alpha)")
     alpha_init: float = _h(0.05, "Initial entropy temperature alpha of Eqs. (25)-(26)")
@@ -214,7 +216,9 @@ class MAAC:
             self.log_alpha.copy_(sd["log_alpha"])
 
 
-def export_policy(actor: nn.Module, obs_dim: int, n_actions: int, hidden: int, env: SearchEnvConfig, path: Path) -> None:
+def export_policy(
+    actor: nn.Module, obs_dim: int, n_actions: int, hidden: int, env: SearchEnvConfig, path: Path
+) -> None:
     """Write the small weights file the onboard agents load (``autonomy.search.learned``)."""
     torch.save(
         {
@@ -252,7 +256,12 @@ def train(cfg: MAACConfig, run_dir: Path, resume: bool = False, progress: bool =
         ck = torch.load(ckpt_path, weights_only=False)
         agent.load_state_dict(ck["agent"])
         gen.set_state(ck["gen"])
-        start_round, updates, env_steps, elapsed0 = ck["round"], ck["updates"], ck["env_steps"], ck["elapsed_s"]
+        start_round, updates, env_steps, elapsed0 = (
+            ck["round"],
+            ck["updates"],
+            ck["env_steps"],
+            ck["elapsed_s"],
+        )
         best = ck["best"]
     log_path = run_dir / "log.csv"
     fields = ["round", "env_steps", "updates", "time_s", "sps", "return", "coverage", "alpha", "entropy",
@@ -310,21 +319,39 @@ def train(cfg: MAACConfig, run_dir: Path, resume: bool = False, progress: bool =
         }
         last = rnd + 1 == cfg.rounds or (time.time() - t0) / 60.0 >= cfg.max_minutes
         if (rnd + 1) % cfg.eval_every == 0 or last:
-            curve = evaluate_headings(lambda o: agent.act(o, greedy=True), cfg.env, cfg.eval_envs, cfg.eval_seed)
+            curve = evaluate_headings(
+                lambda o: agent.act(o, greedy=True), cfg.env, cfg.eval_envs, cfg.eval_seed
+            )
             final = curve[:, -1]
-            row["eval_coverage"], row["eval_min"] = round(float(final.mean()), 4), round(float(final.min()), 4)
+            row["eval_coverage"], row["eval_min"] = (
+                round(float(final.mean()), 4),
+                round(float(final.min()), 4),
+            )
             if float(final.mean()) > best["eval_coverage"]:
-                best = {"eval_coverage": float(final.mean()), "eval_min": float(final.min()), "round": rnd + 1}
+                best = {
+                    "eval_coverage": float(final.mean()),
+                    "eval_min": float(final.min()),
+                    "round": rnd + 1,
+                }
                 export_policy(agent.actor, env.obs_dim, A, cfg.hidden, cfg.env, run_dir / "best_actor.pt")
             torch.save(
-                {"agent": agent.state_dict(), "gen": gen.get_state(), "round": rnd + 1, "updates": updates,
-                 "env_steps": env_steps, "elapsed_s": time.time() - t0, "best": best,
-                 "config": dataclasses.asdict(cfg)},  # fmt: skip
+                {
+                    "agent": agent.state_dict(),
+                    "gen": gen.get_state(),
+                    "round": rnd + 1,
+                    "updates": updates,
+                    "env_steps": env_steps,
+                    "elapsed_s": time.time() - t0,
+                    "best": best,
+                    "config": dataclasses.asdict(cfg),
+                },  # fmt: skip
                 ckpt_path,
             )
         log.writerow(row)
         log_f.flush()
-        bar.set_postfix(sps=row["sps"], ret=row["return"], cov=row["coverage"], ev=row["eval_coverage"], a=row["alpha"])
+        bar.set_postfix(
+            sps=row["sps"], ret=row["return"], cov=row["coverage"], ev=row["eval_coverage"], a=row["alpha"]
+        )
         if last:
             break
     log_f.close()

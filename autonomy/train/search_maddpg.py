@@ -159,13 +159,27 @@ def train(cfg: SearchMADDPGConfig, run_dir: Path, resume: bool = False, progress
         last = rnd + 1 == cfg.rounds or (time.time() - t0) / 60.0 >= cfg.max_minutes
         if (rnd + 1) % cfg.eval_every == 0 or last:
             final = evaluate(agent, cfg.env, cfg.eval_envs, cfg.eval_seed)[:, -1]
-            row["eval_coverage"], row["eval_min"] = round(float(final.mean()), 4), round(float(final.min()), 4)
+            row["eval_coverage"], row["eval_min"] = (
+                round(float(final.mean()), 4),
+                round(float(final.min()), 4),
+            )
             if float(final.mean()) > best["eval_coverage"]:
-                best = {"eval_coverage": float(final.mean()), "eval_min": float(final.min()), "round": rnd + 1}
+                best = {
+                    "eval_coverage": float(final.mean()),
+                    "eval_min": float(final.min()),
+                    "round": rnd + 1,
+                }
                 export_policy(agent, env.obs_dim, cfg, run_dir / "best_actor.pt")
             torch.save(
-                {"agent": agent.state_dict(), "gen": gen.get_state(), "round": rnd + 1, "env_steps": env_steps,
-                 "elapsed_s": time.time() - t0, "best": best, "config": dataclasses.asdict(cfg)},  # fmt: skip
+                {
+                    "agent": agent.state_dict(),
+                    "gen": gen.get_state(),
+                    "round": rnd + 1,
+                    "env_steps": env_steps,
+                    "elapsed_s": time.time() - t0,
+                    "best": best,
+                    "config": dataclasses.asdict(cfg),
+                },  # fmt: skip
                 ckpt_path,
             )
         log.writerow(row)

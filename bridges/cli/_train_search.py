@@ -15,13 +15,19 @@ REPORT_ENVS = 10
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)")
+    parser.add_argument(
+        "--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)"
+    )
     parser.add_argument("--seed", type=int, help="override the config's seed")
     parser.add_argument("--minutes", type=float, help="override the wall-clock budget (max_minutes)")
     parser.add_argument("--rounds", type=int, help="override the number of training rounds")
-    parser.add_argument("--run-dir", metavar="DIR", help="where checkpoints and logs go (default runs/<algo>-s<seed>)")
+    parser.add_argument(
+        "--run-dir", metavar="DIR", help="where checkpoints and logs go (default runs/<algo>-s<seed>)"
+    )
     parser.add_argument("--resume", action="store_true", help="continue from DIR/ckpt.pt")
-    parser.add_argument("--export", metavar="PATH", help="copy the best policy here (e.g. autonomy/policies/acs.pt)")
+    parser.add_argument(
+        "--export", metavar="PATH", help="copy the best policy here (e.g. autonomy/policies/acs.pt)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -40,7 +46,11 @@ def run_training(kind: str, args: argparse.Namespace) -> int:
         from autonomy.train.search_maddpg import SearchMADDPGConfig as Config
         from autonomy.train.search_maddpg import train
     cfg = load_toml(Config, args.config) if args.config else Config()
-    over = {k: v for k, v in (("seed", args.seed), ("max_minutes", args.minutes), ("rounds", args.rounds)) if v is not None}
+    over = {
+        k: v
+        for k, v in (("seed", args.seed), ("max_minutes", args.minutes), ("rounds", args.rounds))
+        if v is not None
+    }
     cfg = dataclasses.replace(cfg, **over)
     if cfg.rounds < 1:
         raise UsageError("rounds must be >= 1")
@@ -53,9 +63,10 @@ def run_training(kind: str, args: argparse.Namespace) -> int:
     name = "acs" if kind == "acs" else "maddpg"
     curve = evaluate_policy(load_learned_policy(name, best_path), cfg.env, REPORT_ENVS, REPORT_SEED)
     steps = [s for s in (25, 50, 100, 150, 200, 250, 300) if s <= cfg.env.episode_steps]
-    report = {
-        f"coverage_at_{s}": round(float(curve[:, s].mean()), 4) for s in steps
-    } | {"coverage_final_min": round(float(curve[:, -1].min()), 4), "seeds": f"{REPORT_SEED}..{REPORT_SEED + REPORT_ENVS - 1}"}
+    report = {f"coverage_at_{s}": round(float(curve[:, s].mean()), 4) for s in steps} | {
+        "coverage_final_min": round(float(curve[:, -1].min()), 4),
+        "seeds": f"{REPORT_SEED}..{REPORT_SEED + REPORT_ENVS - 1}",
+    }
     summary["report"] = report
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(
@@ -68,7 +79,9 @@ def run_training(kind: str, args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(best_path, out)
         sidecar = {
-            "command": "seasar " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("seasar") else " ".join(sys.argv),
+            "command": "seasar " + " ".join(sys.argv[1:])
+            if sys.argv[0].endswith("seasar")
+            else " ".join(sys.argv),
             "seed": cfg.seed,
             "started_utc": started,
             "train_time_s": summary["train_time_s"],

@@ -1,0 +1,168 @@
+"""``seasar eval search``: the paper's Fig. 3 (coverage vs step) and Fig. 2 (the map over time), plus the table.
+
+Every policy flies the same episodes (the same seeds give the same targets, start positions and sensor
+noise) in the batched search env; the figure shows the mean over seeds with a band of +-1 standard
+deviation, and the table the mean (and the minimum at the last step).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "search"
+GROUP = "eval"
+HELP = "evaluate search policies (ACS, MADDPG, LMA, partitioned, greedy IG): Fig. 2, Fig. 3 and the table"
+
+LABELS = {
+    "acs": "ACS (MAAC)",
+    "maddpg": "MADDPG",
+    "lma": "LMA (lawnmower)",
+    "partitioned": "Partitioned lawnmower",
+    "greedy_ig": "Greedy info gain",
+    "random": "Random headings",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--policies", default="acs,maddpg,lma,partitioned,greedy_ig", help="comma-separated names"
+    )
+    parser.add_argument("--seeds", type=int, default=10, help="episodes (one per seed)")
+    parser.add_argument(
+        "--seed-base", type=int, default=20_000, help="first seed (training evaluates on 10000..)"
+    )
+    parser.add_argument("--out-dir", default="runs/eval-search", help="where the PNG and CSV files go")
+    parser.add_argument("--map-policy", default="acs", help="policy whose map Fig. 2 shows")
+    parser.add_argument("--map-steps", default="0,25,50,100,200,300", help="steps shown in Fig. 2")
+    parser.add_argument("--acs", metavar="PT", help="ACS weights (default autonomy/policies/acs.pt)")
+    parser.add_argument(
+        "--maddpg", metavar="PT", help="MADDPG weights (default autonomy/policies/maddpg_search.pt)"
+    )
+
+
+def _policy(name: str, args: argparse.Namespace):  # noqa: ANN202
+    from autonomy.search import make_policy
+
+    if name == "acs":
+        return make_policy("acs", path=args.acs)
+    if name == "maddpg":
+        return make_policy("maddpg", path=args.maddpg)
+    return make_policy(name, seed=args.seed_base)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from autonomy.search import POLICY_NAMES
+    from autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
+    from bridges.cli import UsageError
+
+    torch.set_num_threads(1)
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    for n in names + [args.map_policy]:
+        if n not in POLICY_NAMES:
+            raise UsageError(f"--policies: unknown policy {n!r} (known: {', '.join(POLICY_NAMES)})")
+    if args.seeds < 1:
+        raise UsageError("--seeds must be >= 1")
+    try:
+        map_steps = [int(s) for s in args.map_steps.split(",")]
+    except ValueError:
+        raise UsageError("--map-steps: expected comma-separated integers") from None
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = SearchEnvConfig()
+    T = cfg.episode_steps
+    curves: dict[str, torch.Tensor] = {}
+    for n in names:
+        try:
+            pol = _policy(n, args)
+        except FileNotFoundError as e:
+            print(f"skipping {n}: {e}")
+            continue
+        curves[n] = evaluate_policy(pol, cfg, args.seeds, args.seed_base)  # [S, T+1]
+
+    # Table ------------------------------------------------------------------------------------------
+    steps = [s for s in (25, 50, 100, 150, 200, 250, 300) if s <= T]
+    head = f"{'policy':<24}" + "".join(f"{'t=' + str(s):>8}" for s in steps) + f"{'min@' + str(T):>9}"
+    print(f"coverage (mean over seeds {args.seed_base}..{args.seed_base + args.seeds - 1})")
+    print(head)
+    for n, c in curves.items():
+        vals = [float(c[:, s].mean()) for s in steps]
+        print(
+            f"{LABELS[n]:<24}"
+            + "".join(f"{100 * v:>7.1f}%" for v in vals)
+            + f"{100 * float(c[:, -1].min()):>8.1f}%"
+        )
+    with (out / "coverage.csv").open("w") as f:
+        f.write("policy,step,mean,std,min,max\n")
+        for n, c in curves.items():
+            for t in range(T + 1):
+                col = c[:, t]
+                f.write(
+                    f"{n},{t},{col.mean():.5f},{col.std(unbiased=False):.5f},{col.min():.5f},{col.max():.5f}\n"
+                )
+
+    # Fig. 3 -----------------------------------------------------------------------------------------
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    t_axis = torch.arange(T + 1).numpy()
+    for n, c in curves.items():
+        mean, std = c.mean(0).numpy() * 100, c.std(0, unbiased=False).numpy() * 100
+        ax.plot(t_axis, mean, label=LABELS[n], lw=1.8)
+        ax.fill_between(t_axis, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel("time step (one step = 500 m at 40 km/h, 45 s)")
+    ax.set_ylabel("coverage [%]")
+    ax.set_xlim(0, T)
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"Fig. 3: coverage, 5 UAVs, 10 km x 10 km, mean +- std over {args.seeds} seeds", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "fig3_coverage.png")
+    plt.close(fig)
+
+    # Fig. 2 -----------------------------------------------------------------------------------------
+    try:
+        pol = _policy(args.map_policy, args)
+    except FileNotFoundError as e:
+        print(f"no Fig. 2: {e}")
+        return 0
+    env = SearchEnv(cfg, n_envs=1, seed=args.seed_base)
+    obs = env.reset(seed=args.seed_base)
+    pol.reset(obs)
+    snaps, track = {}, [env.pos_m[0].clone()]
+    if 0 in map_steps:
+        snaps[0] = (env.fleet_probability()[0].clone(), float(env.coverage()[0]))
+    for t in range(1, T + 1):
+        obs, _, _, info = env.step(waypoints_m=pol.act(obs))
+        track.append(env.pos_m[0].clone())
+        if t in map_steps:
+            snaps[t] = (env.fleet_probability()[0].clone(), float(info["coverage"][0]))
+    tr = torch.stack(track).numpy()  # [T+1, M, 2]
+    size = env.grid.size_m / 1000.0
+    fig, axes = plt.subplots(1, len(snaps), figsize=(2.6 * len(snaps), 2.9), dpi=110)
+    axes = [axes] if len(snaps) == 1 else axes
+    for ax, (t, snap) in zip(axes, sorted(snaps.items()), strict=True):
+        p, cov = snap
+        ax.imshow(p.numpy(), origin="lower", cmap="Greys", vmin=0, vmax=1, extent=(0, size, 0, size))
+        ax.plot(tr[: t + 1, :, 1] / 1000, tr[: t + 1, :, 0] / 1000, lw=0.6, alpha=0.8)
+        tg = env.targets_m[0].numpy() / 1000
+        ax.scatter(tg[:, 1], tg[:, 0], s=10, facecolors="none", edgecolors="tab:red", linewidths=0.7)
+        ax.set_title(f"step {t}, {100 * cov:.1f} % covered", fontsize=8)
+        ax.set_xticks([0, 5, 10])
+        ax.set_yticks([0, 5, 10])
+        ax.tick_params(labelsize=6)
+    fig.suptitle(
+        f"Fig. 2: fleet target probability under {LABELS[args.map_policy]} (dark = high; prior 0.5; red = true targets)",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    fig.savefig(out / "fig2_map.png")
+    plt.close(fig)
+    print(f"wrote {out / 'fig3_coverage.png'}, {out / 'fig2_map.png'}, {out / 'coverage.csv'}")
+    return 0
