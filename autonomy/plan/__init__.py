@@ -1,0 +1,86 @@
+"""USV path planning for the second-phase search: SFS (the paper's Algorithm 2) and two baselines.
+
+The one call a USV agent (or any caller) needs::
+
+    from autonomy.plan import plan_routes
+    plan = plan_routes(starts_m, points_m, method="sfs", objective="sum", seed=0)
+    plan.routes        # tuple per USV of waypoint indices, in visiting order
+    plan.length_m, plan.makespan_s, plan.fitness   # total length, time to the last waypoint, Eq. (28)
+
+- ``starts_m [K, 2]``: the USVs' current positions; ``points_m [N, 2]``: waypoints, local (north, east)
+  metres. ``waypoints.waypoints_from_map(prob, epsilon, cell_m)`` turns a fused probability map into them.
+- ``method``: a name in ``PLANNERS``: ``"sfs"`` (memetic GA, ``sfs.py``), ``"greedy"`` (cheapest extension,
+  ``greedy.py``), ``"kmeans"`` (cluster per USV, ``kmeans.py``).
+- ``objective``: ``"sum"`` minimises Eq. (28), i.e. the fleet's total sailing (total length / v_s plus the
+  constant ``t_r N``): the least fuel and sea time, but it may leave some USVs idle and others with long
+  paths. ``"max"`` minimises the makespan, the time until the last waypoint is searched (min-max over USVs):
+  the choice when the first visit to every likely cell should come soon, as for survivors in the water.
+- Deterministic for a seed (``sfs_config=SFSConfig(time_limit_s=...)`` trades that for a wall-clock cap).
+
+An agent replans by calling ``plan_routes`` again with its fleet's current positions and the waypoints of the
+newly fused map; the call is pure (no I/O, no global state).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from autonomy.plan.greedy import greedy_routes
+from autonomy.plan.kmeans import kmeans_routes
+from autonomy.plan.routes import Plan, PlanInputError, check_inputs, distance_matrix, make_plan
+from autonomy.plan.sfs import SFSConfig, sfs_routes
+
+OBJECTIVES = ("sum", "max")
+DEFAULT_SPEED_M_S = 5.0  # v_s, the USV cruise speed of sitl.models.params.USVParams
+DEFAULT_DWELL_S = 0.0  # t_r, search time per waypoint (docs/assumptions.md, "SFS planner")
+
+
+def _sfs(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
+    return sfs_routes(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config)
+
+
+def _greedy(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
+    return greedy_routes(starts, points, objective, speed_m_s, dwell_s), {}
+
+
+def _kmeans(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
+    return kmeans_routes(starts, points, seed), {}
+
+
+PLANNERS: dict[str, Callable] = {"sfs": _sfs, "greedy": _greedy, "kmeans": _kmeans}
+
+
+def plan_routes(
+    starts_m: np.ndarray,
+    points_m: np.ndarray,
+    method: str = "sfs",
+    objective: str = "sum",
+    seed: int = 0,
+    speed_m_s: float = DEFAULT_SPEED_M_S,
+    dwell_s: float = DEFAULT_DWELL_S,
+    sfs_config: SFSConfig | None = None,
+) -> Plan:
+    """Plan open paths from ``starts_m [K, 2]`` covering every waypoint of ``points_m [N, 2]`` once.
+
+    Raises ``PlanInputError`` (one line) for bad shapes, non-finite values or unknown names. The K-means
+    baseline ignores ``objective`` (its partition is fixed by the clustering).
+    """
+    if method not in PLANNERS:
+        raise PlanInputError(f"unknown method {method!r}; choose from {', '.join(PLANNERS)}")
+    if objective not in OBJECTIVES:
+        raise PlanInputError(f"unknown objective {objective!r}; choose from {', '.join(OBJECTIVES)}")
+    if not (speed_m_s > 0 and dwell_s >= 0):
+        raise PlanInputError("speed must be > 0 and dwell time >= 0")
+    starts, points = check_inputs(starts_m, points_m)
+    t0 = time.perf_counter()
+    routes, info = PLANNERS[method](starts, points, objective, seed, speed_m_s, dwell_s, sfs_config)
+    elapsed = time.perf_counter() - t0
+    return make_plan(
+        routes, distance_matrix(starts, points), speed_m_s, dwell_s, method, objective, elapsed, info
+    )
+
+
+__all__ = ["OBJECTIVES", "PLANNERS", "Plan", "PlanInputError", "SFSConfig", "plan_routes"]
