@@ -125,14 +125,21 @@ def fuse_counts(n_pos: Array, n_neg: Array, adjacency: Array) -> tuple[Array, Ar
         src_n = xp.where(a, n_neg[..., None, :, :, :], zero)
         # own counts always kept (as in the torch branch), even for an adjacency without its diagonal
         return xp.maximum(src_p.max(axis=-3), n_pos), xp.maximum(src_n.max(axis=-3), n_neg)
-    # torch: one pass per source UAV instead of materialising [..., M, M, H, W], masking by a 0/1 product
-    # (same result for non-negative counts, ~5x faster and M times less memory in the training envs).
-    out_p, out_n = n_pos.clone(), n_neg.clone()  # the diagonal (a UAV always has its own map)
-    for j in range(n_pos.shape[-3]):
-        heard = a[..., j, :, :].to(n_pos.dtype)  # [..., M, 1, 1]: 1 for the UAVs that receive UAV j's map
-        xp.maximum(out_p, n_pos[..., j : j + 1, :, :] * heard, out=out_p)
-        xp.maximum(out_n, n_neg[..., j : j + 1, :, :] * heard, out=out_n)
-    return out_p, out_n
+    # torch: only the linked pairs, one source UAV at a time (no [..., M, M, H, W] temporary; with a limited
+    # R_CM most pairs are out of range, so this is several times faster in the batched training envs).
+    del a
+    m, h, w = n_pos.shape[-3:]
+    adj = adjacency.reshape(-1, m, m)
+    src_p, src_n = n_pos.reshape(-1, h * w), n_neg.reshape(-1, h * w)  # rows b * M + i
+    out_p, out_n = src_p.clone(), src_n.clone()  # the diagonal: a UAV always has its own map
+    for j in range(m):
+        b, i = (adj[:, :, j] & (xp.arange(m, device=adj.device) != j)).nonzero(as_tuple=True)
+        if b.numel() == 0:
+            continue
+        dst, src = b * m + i, b * m + j  # each receiver once per source, so plain indexing is safe
+        out_p[dst] = xp.maximum(out_p[dst], src_p[src])
+        out_n[dst] = xp.maximum(out_n[dst], src_n[src])
+    return out_p.reshape(n_pos.shape), out_n.reshape(n_neg.shape)
 
 
 def fuse_all(n_pos: Array, n_neg: Array) -> tuple[Array, Array]:
