@@ -145,20 +145,30 @@ def run(args: argparse.Namespace) -> int:
             snaps[t] = (env.fleet_probability()[0].clone(), float(info["coverage"][0]))
     tr = torch.stack(track).numpy()  # [T+1, M, 2]
     size = env.grid.size_m / 1000.0
-    fig, axes = plt.subplots(1, len(snaps), figsize=(2.6 * len(snaps), 2.9), dpi=110)
-    axes = [axes] if len(snaps) == 1 else axes
-    for ax, (t, snap) in zip(axes, sorted(snaps.items()), strict=True):
-        p, cov = snap
+    ncol = min(3, len(snaps))
+    nrow = -(-len(snaps) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, 3.4 * nrow), dpi=110, squeeze=False)
+    for ax in axes.flat[len(snaps) :]:
+        ax.axis("off")
+    tail = 20  # steps of track drawn behind each UAV
+    for ax, (t, (p, cov)) in zip(axes.flat, sorted(snaps.items()), strict=False):
         ax.imshow(p.numpy(), origin="lower", cmap="Greys", vmin=0, vmax=1, extent=(0, size, 0, size))
-        ax.plot(tr[: t + 1, :, 1] / 1000, tr[: t + 1, :, 0] / 1000, lw=0.6, alpha=0.8)
+        seg = tr[max(0, t - tail) : t + 1] / 1000
+        ax.plot(seg[:, :, 1], seg[:, :, 0], lw=1.0, alpha=0.9)
+        ax.scatter(seg[-1, :, 1], seg[-1, :, 0], s=14, c="tab:blue", marker="^", zorder=3)
         tg = env.targets_m[0].numpy() / 1000
-        ax.scatter(tg[:, 1], tg[:, 0], s=10, facecolors="none", edgecolors="tab:red", linewidths=0.7)
+        ax.scatter(
+            tg[:, 1], tg[:, 0], s=16, facecolors="none", edgecolors="tab:red", linewidths=0.8, zorder=3
+        )
         ax.set_title(f"step {t}, {100 * cov:.1f} % covered", fontsize=8)
         ax.set_xticks([0, 5, 10])
         ax.set_yticks([0, 5, 10])
         ax.tick_params(labelsize=6)
+        ax.set_xlabel("east [km]", fontsize=6)
+        ax.set_ylabel("north [km]", fontsize=6)
     fig.suptitle(
-        f"Fig. 2: fleet target probability under {LABELS[args.map_policy]} (dark = high; prior 0.5; red = true targets)",
+        f"Fig. 2: fleet target probability under {LABELS[args.map_policy]} (dark = high, grey = prior 0.5;"
+        f" red circles = true targets, lines = last {tail} steps, seed {args.seed_base})",
         fontsize=8,
     )
     fig.tight_layout()

@@ -80,3 +80,26 @@ def test_shipped_policy_loads_and_beats_random() -> None:
     rnd = evaluate_policy(make_policy("random", seed=0), cfg, 1, 20_000)[0]
     assert float(acs[-1]) > float(rnd[-1]) + 0.1
     assert float(acs[-1]) >= 0.95
+
+
+def test_search_maddpg_trains_and_exports(tmp_path: Path) -> None:
+    """The MADDPG baseline runs on the search env through maddpg.py's generic interface."""
+    import dataclasses
+
+    from autonomy.train.maddpg import MADDPGConfig
+    from autonomy.train.search_maddpg import SearchMADDPGConfig, train
+
+    cfg = SearchMADDPGConfig(
+        env=SearchEnvConfig(episode_steps=20),
+        maddpg=MADDPGConfig(hidden=(32, 32), batch_size=64),
+        n_envs=4,
+        rounds=2,
+        eval_every=2,
+        eval_envs=2,
+        steps_per_update=8,
+    )
+    summary = train(cfg, tmp_path / "m", progress=False)
+    assert summary["updates"] > 0 and summary["best"]["round"] == 2
+    pol = make_policy("maddpg", path=tmp_path / "m" / "best_actor.pt")
+    curve = evaluate_policy(pol, dataclasses.replace(cfg.env), 1, 5)
+    assert curve.shape == (1, 21)
