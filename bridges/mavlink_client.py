@@ -89,7 +89,9 @@ class VehicleClient:
                 self.target_system = m.get_srcSystem()
                 self.vehicle_type = m.type
             elif t == "TIMESYNC" and m.tc1 == 0:
-                if self.lockstep:
+                if self.lockstep and m.ts1 < 0:  # the simulator's join request: answer at once
+                    self.link.send(self.link.mav.timesync_encode(time.monotonic_ns() or 1, m.ts1))
+                elif self.lockstep:
                     self.pending_sync = m.ts1
                 else:
                     self.answer_sync(m.ts1, respond_even_if_not_lockstep=False)

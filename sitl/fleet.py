@@ -29,6 +29,8 @@ from sitl.world import CameraFrame, World, WorldEvents
 
 SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
 StepSink = Callable[["Fleet", WorldEvents], None]
+JOIN_TS = -1  # ts1 of the lockstep join request (see Fleet.wait_for_participants)
+SyncSink = Callable[[int, list[str]], None]  # (now_ns, vehicles with a live lockstep agent), per sync period
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,6 @@ class LoopOptions:
     lockstep_timeout_s: float = 5.0
     lockstep_peers: int = 0  # lockstep: hold simulated time at 0 until this many participants have joined
     lockstep_join_timeout_s: float = 60.0
-    camera_max_period_s: float = 30.0
     usv_sensor_period_s: float = 1.0
 
 
@@ -64,6 +65,7 @@ class Fleet:
             raise OSError(f"cannot bind MAVLink port on {ml.bind}: {e.strerror}") from None
         self.sensor_sinks: list[SensorSink] = []
         self.step_sinks: list[StepSink] = []
+        self.sync_sinks: list[SyncSink] = []
         self._all = self.vehicles
         self._socks = [ap.link.sock for ap in self._all]
         self.lockstep_dropped = 0
@@ -91,12 +93,16 @@ class Fleet:
         for ap in self._all:
             ap.tick(now, ap.link.fileno() in fds)
         sync_ns = int(round(opts.sync_period_s * 1e9))
-        if opts.lockstep and sync_ns > 0 and now % sync_ns == 0:
-            self._sync(now, opts, pacer)
+        if sync_ns > 0 and now % sync_ns == 0:
+            if self.sync_sinks:
+                live = self.live_agents()
+                for sink in self.sync_sinks:
+                    sink(now, live)
+            if opts.lockstep:
+                self._sync(now, opts, pacer)
         events = w.step()
         if self.sensor_sinks:
-            trig = self.sc.footprint_m
-            cam = w.camera_frames(trig, opts.camera_max_period_s)
+            cam = w.camera_frames(self.sc.camera.trigger_dist_m, self.sc.camera.max_period_s)
             usv = w.usv_sensor_frames(opts.usv_sensor_period_s)
             for sink in self.sensor_sinks:
                 if cam:
@@ -139,15 +145,19 @@ class Fleet:
                               file=sys.stderr)  # fmt: skip
                 break
 
+    def live_agents(self) -> list[str]:
+        """Names (``uav/3``) of the vehicles with at least one lockstep participant on their link."""
+        return [ap.name for ap in self._all if any(p.extra.get("lockstep") for p in ap.link.peers.values())]
+
     def participants(self) -> int:
         return sum(1 for ap in self.vehicles for p in ap.link.peers.values() if p.extra.get("lockstep"))
 
     def wait_for_participants(self, n: int, timeout_s: float, pacer: Pacer, stop: Callable[[], bool]) -> None:
         """Hold simulated time at its start until ``n`` lockstep participants have answered a TIMESYNC.
 
-        While holding, every vehicle repeats its HEARTBEAT and a TIMESYNC request stamped with the start
-        time to every peer (a fifth of a wall second apart), so clients that connect late still join; the
-        run then starts from the same state whenever they arrive.
+        While holding, every vehicle repeats its HEARTBEAT and a *join* request (TIMESYNC with
+        ``ts1 = JOIN_TS = -1``, a time no period ends at) to every peer a fifth of a wall second apart;
+        a client joins by answering it. The run then starts from the same state whenever they arrive.
         """
         deadline = pacer.deadline(timeout_s)
         now = self.world.now_ns
@@ -162,7 +172,7 @@ class Fleet:
             for ap in self.vehicles:
                 if ap.link.peers:
                     ap.link.send(ap._heartbeat())
-                    ap.link.send(ap.link.mav.timesync_encode(0, now))
+                    ap.link.send(ap.link.mav.timesync_encode(0, JOIN_TS))
             select.select([ap.link.sock for ap in self.vehicles], [], [], 0.2)
 
     # The loop ------------------------------------------------------------------------------------------

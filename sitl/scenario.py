@@ -162,6 +162,8 @@ class Scenario:
         check(self.usv.max_speed_m_s >= self.usv.cruise_speed_m_s, "usv.max_speed_m_s", "must be >= cruise speed")
         check(self.usv.max_accel_m_s2 > 0, "usv.max_accel_m_s2", "must be > 0")
         check(0.0 < self.camera.hfov_deg < 170.0, "camera.hfov_deg", "must lie in (0, 170)")
+        check(self.camera.trigger_dist_m > 0, "camera.trigger_dist_m", "must be > 0")
+        check(self.camera.max_period_s > 0, "camera.max_period_s", "must be > 0")
         for name in ("detect_p", "false_p"):
             check(0.0 < getattr(self.camera, name) < 1.0, f"camera.{name}", "must lie in (0, 1)")
             check(0.0 < getattr(self.usv_sensor, name) < 1.0, f"usv_sensor.{name}", "must lie in (0, 1)")

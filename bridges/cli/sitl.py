@@ -41,6 +41,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="lockstep: hold time at 0 until N MAVLink participants have joined")  # fmt: skip
     p.add_argument("--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)")
     p.add_argument("--base-port", type=_count, help="first UAV port; USVs follow after 100 (0: free ports)")
+    p.add_argument("--agents", choices=("proc", "inproc", "none"), default="proc",
+                   help="onboard agents: one process each (proc), all in one process (inproc), or none")  # fmt: skip
+    p.add_argument("--search", default="partitioned", help="UAV search policy (lma, partitioned, greedy_ig, acs, ...)")
+    p.add_argument("--planner", default="greedy", help="USV route planner (greedy, kmeans, sfs)")
+    p.add_argument("--scheduler", default="assign", help="USV charging scheduler (assign, auction, scs, iddpg)")
+    g2 = p.add_mutually_exclusive_group()
+    g2.add_argument("--log", metavar="PATH", help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap)")
+    g2.add_argument("--no-log", action="store_true", help="do not record the run")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -66,9 +74,54 @@ def run(args: argparse.Namespace) -> int:
     if args.speedup is None and not args.lockstep:
         speedup = 1.0
     opts = LoopOptions(lockstep=args.lockstep, speedup=speedup, lockstep_peers=args.lockstep_peers)
-    try:
-        return run_fleet(sc, duration, opts, quiet=args.quiet)
-    except (OSError, TimeoutError) as e:
-        from bridges.cli import UsageError
+    from bridges.cli import UsageError
 
+    try:
+        if args.agents == "none":
+            return run_fleet(sc, duration, opts, quiet=args.quiet)
+        return _mission(args, sc, duration, opts)
+    except (OSError, TimeoutError) as e:
         raise UsageError(str(e)) from None
+
+
+def _policy_names(args: argparse.Namespace) -> None:
+    from bridges.cli import UsageError
+
+    choices = {
+        "search": ("lma", "partitioned", "greedy_ig", "random", "acs", "maddpg"),
+        "planner": ("greedy", "kmeans", "sfs"),
+        "scheduler": ("assign", "auction", "scs", "iddpg"),
+    }
+    for what, names in choices.items():
+        v = getattr(args, what)
+        if v not in names:
+            raise UsageError(f"--{what} {v!r}: choose from {', '.join(names)}")
+
+
+def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noqa: ANN001
+    import time
+    from pathlib import Path
+
+    from sitl.launcher import StopFlag
+    from sitl.mission import MissionOptions, print_summary, run_mission
+
+    _policy_names(args)
+    log = None
+    if not args.no_log:
+        log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    overrides = []
+    for flag, v in (("--uavs", args.uavs), ("--usvs", args.usvs), ("--seed", args.seed)):
+        if v is not None:
+            overrides += [flag, str(v)]
+    mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, args.scenario, tuple(overrides))
+    stop = StopFlag()
+    stop.install()
+    try:
+        summary = run_mission(sc, duration, opts, mopts, stop, quiet=args.quiet)
+    finally:
+        stop.restore()
+    if not args.quiet:
+        print_summary(summary)
+        if log:
+            print(f"seasar sitl: log written to {log}")
+    return 130 if stop.stopped and stop.reason == "SIGINT" else 0

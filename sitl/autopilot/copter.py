@@ -78,7 +78,7 @@ class Copter(Autopilot):
                 "BATT_CAPACITY": Param(round(cap_mah), mav.MAV_PARAM_TYPE_INT32, 0, 1e6),
                 "BATT_LOW_MAH": Param(round(cap_mah * u.e_th_frac), mav.MAV_PARAM_TYPE_INT32, 0, 1e6),
                 "BATT_FS_LOW_ACT": Param(fs, mav.MAV_PARAM_TYPE_INT8, 0, 2),
-                "CAM_TRIGG_DIST": Param(self.sc.footprint_m, lo=0.0, hi=5000.0),
+                "CAM_TRIGG_DIST": Param(self.sc.camera.trigger_dist_m, lo=0.0, hi=5000.0),
             }
         )
         return p

@@ -90,6 +90,8 @@ class CameraParams:
     hfov_deg: float = _f(90.0, "Horizontal (and vertical) field of view of the nadir camera [deg]")
     detect_p: float = _f(0.9, "Detection probability d (Table 1)")
     false_p: float = _f(0.1, "False-alarm probability f (Table 1)")
+    trigger_dist_m: float = _f(100.0, "Distance flown between frames [m] (ArduPilot CAM_TRIGG_DIST; one cell)")
+    max_period_s: float = _f(30.0, "Longest time between frames while hovering [s]")
 
     def footprint_m(self, altitude_m: float) -> float:
         """Side of the square ground footprint at ``altitude_m`` [m]."""

@@ -1,0 +1,70 @@
+"""Build the agents of a scenario and run them (one process per agent, or many in one process)."""
+
+from __future__ import annotations
+
+import signal
+from dataclasses import dataclass
+
+from autonomy.agents.node import Node, run_nodes
+from autonomy.agents.uav import UAVBrain
+from autonomy.agents.usv import USVBrain
+from sitl.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    kind: str  # "uav" | "usv"
+    sysid: int
+    mavlink: str  # udpout:127.0.0.1:PORT
+
+    @property
+    def name(self) -> str:
+        return f"{self.kind}/{self.sysid}"
+
+
+@dataclass(frozen=True)
+class Policies:
+    search: str = "partitioned"
+    planner: str = "greedy"
+    scheduler: str = "assign"
+
+
+def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    m = sc.mavlink
+    return (tuple(m.uav_base_sysid + i for i in range(sc.fleet.uavs)),
+            tuple(m.usv_base_sysid + j for j in range(sc.fleet.usvs)))  # fmt: skip
+
+
+def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool) -> Node:
+    uavs, usvs = sysids(sc)
+    if spec.kind == "uav":
+        from autonomy.train.search_env import SearchEnvConfig, make_grid
+
+        grid = make_grid(sc, SearchEnvConfig())
+        brain = UAVBrain(sc, grid, uavs.index(spec.sysid), len(uavs), uavs, policies.search)
+    else:
+        brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
+    return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, sc.uav.e_max_wh, lockstep)
+
+
+def run_agents(sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool) -> int:
+    """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT."""
+    from bridges.zenoh.config import leaf_settings, open_session
+
+    stopped = {"flag": False}
+
+    def handler(signum: int, frame: object) -> None:
+        stopped["flag"] = True
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    with open_session(leaf_settings(hub_endpoint)) as session:
+        nodes = [make_node(sc, s, session, policies, lockstep) for s in specs]
+        for n in nodes:
+            n.open()
+        try:
+            run_nodes(nodes, lambda: stopped["flag"])
+        finally:
+            for n in nodes:
+                n.close()
+    return 0

@@ -1,0 +1,241 @@
+"""The onboard node: one vehicle's MAVLink link, the Zenoh fabric, and the lockstep protocol around a brain.
+
+A node reaches its own vehicle only through MAVLink (:class:`bridges.mavlink_client.VehicleClient`) and
+everything else only through Zenoh. It runs its brain once per *period* of simulated time (the simulator's
+sync period, 1 s):
+
+1. A period ends at simulated time T when the vehicle's TIMESYNC request for T has arrived (lockstep) or
+   its telemetry has crossed T (paced mode).
+2. In lockstep the node also waits for the simulator's :class:`Clock` for T (its own frames of the period
+   come before it from the same publisher) and for the :class:`Sync` marker of period T - 1 of every agent
+   that was live in both periods (their messages of that period come before their marker).
+3. It hands the brain the inputs of the period, in a fixed order: simulator messages stamped <= T and agent
+   messages stamped < T, sorted by (stamp, key, arrival). Later messages wait for the next period.
+4. The brain decides; the node sends its MAVLink commands, publishes its messages stamped T and its Sync,
+   then answers the TIMESYNC, which releases the simulator.
+
+So every agent sees the same inputs in every run of a seed, whatever the machine's load: lockstep.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from bridges.mavlink import mav
+from bridges.mavlink_client import VehicleClient
+from bridges.telemetry import state_from_mavlink
+from bridges.zenoh import keys
+from bridges.zenoh.bus import Publisher
+from bridges.zenoh.codecs import Clock, Event, LogLevel, Sync, decode_key
+
+PERIOD_NS = 1_000_000_000
+
+
+@dataclass
+class Inbox:
+    """Messages delivered by Zenoh callbacks (other threads), kept until a period consumes them.
+
+    Every arrival also writes a byte to :attr:`wake_r`'s pair, so a node can ``select`` on its MAVLink
+    socket and its inbox together.
+    """
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    pending: deque = field(default_factory=deque)  # (stamp_ns, key, seq, msg)
+    clocks: dict[int, Clock] = field(default_factory=dict)
+    syncs: dict[str, int] = field(default_factory=dict)  # vehicle -> latest Sync stamp
+    seq: int = 0
+    decode_errors: int = 0
+
+    def __post_init__(self) -> None:
+        self.wake_r, self._wake_w = socket.socketpair()
+        self.wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+
+    def _wake(self) -> None:
+        try:
+            self._wake_w.send(b"\0")
+        except (BlockingIOError, OSError):
+            pass  # already signalled (buffer full) or closing
+
+    def drain_wake(self) -> None:
+        try:
+            while self.wake_r.recv(4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
+
+    def close(self) -> None:
+        self.wake_r.close()
+        self._wake_w.close()
+
+    def on_sample(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode_key(key, payload)
+        except Exception:  # noqa: BLE001 - a malformed payload is dropped and counted, never raised
+            with self.lock:
+                self.decode_errors += 1
+            return
+        with self.lock:
+            if isinstance(msg, Clock):
+                self.clocks[msg.stamp_ns] = msg
+            elif isinstance(msg, Sync):
+                self.syncs[msg.vehicle] = max(msg.stamp_ns, self.syncs.get(msg.vehicle, -1))
+            else:
+                self.seq += 1
+                self.pending.append((msg.stamp_ns, key, self.seq, msg))
+        self._wake()
+
+    def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
+        """Remove and return, in a deterministic order, the simulator's messages stamped <= ``sim_upto_ns``
+        and the agents' messages stamped < ``agent_before_ns``."""
+        with self.lock:
+            keep, out = deque(), []
+            for item in self.pending:
+                stamp, key = item[0], item[1]
+                lim_ok = stamp <= sim_upto_ns if key.startswith("sar/sim/") else stamp < agent_before_ns
+                (out if lim_ok else keep).append(item)
+            self.pending = keep
+        out.sort(key=lambda it: (it[0], it[1], it[2]))
+        return [(k, m) for _, k, _, m in out]
+
+
+class Brain:
+    """What a node runs each period; subclasses in ``uav.py`` and ``usv.py``."""
+
+    def subscriptions(self) -> list[str]:
+        return []
+
+    def start(self, node: Node) -> None:
+        pass
+
+    def period(self, node: Node, now_ns: int, inputs: list[tuple[str, Any]]) -> None:
+        raise NotImplementedError
+
+
+class Node:
+    """One onboard agent: ``name`` is ``uav/<sysid>`` or ``usv/<sysid>``."""
+
+    def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
+                 e_max_wh: float, lockstep: bool = True) -> None:  # fmt: skip
+        self.kind = kind
+        self.sysid = sysid
+        self.name = f"{kind}/{sysid}"
+        self.brain = brain
+        self.lockstep = lockstep
+        self.e_max_wh = e_max_wh
+        self.client = VehicleClient(
+            mavlink_address, sysid=sysid if sysid < 250 else 250, compid=mav.MAV_COMP_ID_ONBOARD_COMPUTER,
+            mav_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, lockstep=lockstep,
+        )  # fmt: skip
+        self.session = session
+        self.inbox = Inbox()
+        self._subs = []
+        self._pubs: dict[str, Publisher] = {}
+        self.published = 0
+        self.last_period_ns = -1
+        self.live_prev: tuple[str, ...] = ()
+        self.docked_on = 0
+        self.stopped = False
+        self.events: list[str] = []
+
+    # Fabric ----------------------------------------------------------------------------------------------
+    def open(self) -> None:
+        exprs = {keys.clock(), keys.all_of_stream("uav", "sync"), keys.all_of_stream("usv", "sync")}
+        exprs |= set(self.brain.subscriptions())
+        for expr in sorted(exprs):
+            if expr.startswith(keys.TRUTH_PREFIX):
+                raise ValueError(f"agents never subscribe to ground truth ({expr})")
+            self._subs.append(
+                self.session.declare_subscriber(
+                    expr, lambda s: self.inbox.on_sample(str(s.key_expr), s.payload.to_bytes())
+                )
+            )
+        self.client.send_heartbeat()
+        self.brain.start(self)
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001 - the session may already be closed
+                pass
+        self.client.close()
+        self.inbox.close()
+
+    def publish(self, key: str, msg: Any) -> None:
+        p = self._pubs.get(key)
+        if p is None:
+            p = self._pubs[key] = Publisher(self.session, key)
+        p.put(msg)
+        self.published += 1
+
+    def log(self, now_ns: int, text: str, level: LogLevel = LogLevel.INFO) -> None:
+        self.events.append(text)
+        self.publish(keys.events(self.kind, self.sysid), Event(now_ns, text, level, f"{self.name}.agent"))
+
+    # The period ------------------------------------------------------------------------------------------
+    def due_period(self) -> int | None:
+        """The simulated time ending the next period to run, or None if it is not ready yet."""
+        c = self.client
+        if self.lockstep:
+            t = c.pending_sync
+            if t is None:
+                return None
+            if t <= self.last_period_ns:
+                c.answer_sync()  # a repeated request (the simulator holding time at 0): just answer
+                return None
+            with self.inbox.lock:
+                clock = self.inbox.clocks.get(t)
+                if clock is None:
+                    return None  # the simulator's clock for t comes over Zenoh: wait for it
+                if self.name not in clock.live:  # joined after this period began: let it pass
+                    c.answer_sync()
+                    return None
+                prev = self.inbox.clocks.get(t - PERIOD_NS)
+                need = set(prev.live if prev is not None else ()) & set(clock.live)
+                need.discard(self.name)
+                if any(self.inbox.syncs.get(v, -1) < t - PERIOD_NS for v in need):
+                    return None
+            return t
+        if c.vehicle_time_ms < 0:
+            return None
+        t = (c.vehicle_time_ms * 1_000_000 // PERIOD_NS) * PERIOD_NS
+        return t if t > self.last_period_ns else None
+
+    def service(self) -> bool:
+        """Receive, and run one period if one is due; True if it ran one."""
+        self.client.poll(0)
+        t = self.due_period()
+        if t is None:
+            return False
+        inputs = self.inbox.take(t, t)
+        self.brain.period(self, t, inputs)
+        state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
+        if state is not None:
+            self.publish(keys.telemetry(self.kind, self.sysid), state)
+        self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published))
+        self.last_period_ns = t
+        with self.inbox.lock:  # forget clocks older than the previous period
+            for k in [k for k in self.inbox.clocks if k < t - PERIOD_NS]:
+                del self.inbox.clocks[k]
+        if self.lockstep:
+            self.client.answer_sync()
+        return True
+
+
+def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.02) -> None:
+    """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket and the inbox."""
+    import select
+
+    socks = [n.client.link.sock for n in nodes] + [n.inbox.wake_r for n in nodes]
+    while not stop():
+        select.select(socks, [], [], timeout_s)
+        for n in nodes:
+            n.inbox.drain_wake()
+            while n.service():
+                pass

@@ -1,0 +1,340 @@
+"""The UAV's onboard brain: camera -> probability map -> fusion -> search policy -> guided waypoints, and the
+charging cycle (request, fly to the assigned USV, land on its deck, charge, take off, resume).
+
+State machine, one step per period (1 s of simulated time)::
+
+    PREFLIGHT -> CLIMB -> SEARCH <-> (requesting) -> TRANSIT -> LANDING -> CHARGING -> CLIMB -> SEARCH
+
+While searching, every ``grid.step_s`` seconds (the training env's decision step) the policy picks the next
+waypoint from the UAV's fused map (its own counts, Eq. (13) max-fused with the maps of the UAVs within
+R_CM); the map goes out on ``sar/uav/<id>/probmap`` at each decision. When the residual energy falls to
+:meth:`FleetConstants.request_threshold_wh` (E_th + the cruise energy to the nearest USV + a landing +
+margin) the UAV publishes a charging request with its urgency, Eq. (12), and keeps searching until a USV
+answers; it then flies to that USV, lands on its deck by precision landing, charges and takes off again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+import torch
+
+from autonomy.agents.node import Brain, Node
+from autonomy.charging.base import FleetConstants
+from autonomy.probmap import coverage, scatter_observations
+from autonomy.search import SearchGrid, SearchObs, make_policy
+from bridges.mavlink import mav
+from bridges.zenoh import keys
+from bridges.zenoh.codecs import (
+    CameraDetections,
+    ChargingAssignment,
+    ChargingRequest,
+    LogLevel,
+    ProbMap,
+    VehicleState,
+)
+from sitl.models import charging_urgency
+from sitl.scenario import Scenario
+
+LAND_CAPTURE_M = 15.0  # start the descent this close to the deck (the beacon is acquired within 25 m)
+REQUEST_REPEAT_NS = 10_000_000_000
+MAX_WAIT_ON_WATER_NS = 20_000_000_000
+
+
+class Phase(Enum):
+    PREFLIGHT = "preflight"
+    CLIMB = "climb"
+    SEARCH = "search"
+    TRANSIT = "transit"
+    LANDING = "landing"
+    CHARGING = "charging"
+
+
+@dataclass
+class PeerInfo:
+    pos_m: tuple[float, float]
+    stamp_ns: int
+    docked_on: int = 0
+    landed: bool = False
+
+
+@dataclass
+class UAVBrain(Brain):
+    sc: Scenario
+    grid: SearchGrid
+    uav_index: int  # 0 .. fleet_size-1
+    fleet_size: int
+    uav_sysids: tuple[int, ...]
+    policy_name: str = "partitioned"
+    constants: FleetConstants | None = None
+    phase: Phase = Phase.PREFLIGHT
+    n_pos: np.ndarray = field(init=False)
+    n_neg: np.ndarray = field(init=False)
+    peers: dict[int, PeerInfo] = field(default_factory=dict)  # other UAVs
+    usvs: dict[int, PeerInfo] = field(default_factory=dict)
+    peer_maps: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    decisions: int = 0
+    next_decision_ns: int = 0
+    request_id: str | None = None
+    request_seq: int = 0
+    last_request_ns: int = -(10**18)
+    assigned_usv: int | None = None
+    energy_start_wh: float | None = None
+    landed_since_ns: int | None = None
+    _policy: Any = None
+
+    def __post_init__(self) -> None:
+        n = self.grid.n_cells
+        self.n_pos = np.zeros((n, n), dtype=np.int32)
+        self.n_neg = np.zeros((n, n), dtype=np.int32)
+        if self.constants is None:
+            self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
+
+    # Fabric --------------------------------------------------------------------------------------------
+    def subscriptions(self) -> list[str]:
+        me = self.uav_sysids[self.uav_index]
+        return [
+            keys.camera(me),
+            keys.all_of_stream("uav", "probmap"),
+            keys.all_of_stream("uav", "telemetry"),
+            keys.all_of_stream("usv", "telemetry"),
+            keys.all_of_stream("usv", "charge_assignment"),
+        ]
+
+    def start(self, node: Node) -> None:
+        self._policy = make_policy(self.policy_name, seed=self.sc.seed)
+
+    # Views of the vehicle ------------------------------------------------------------------------------
+    @staticmethod
+    def _pos(node: Node) -> tuple[float, float] | None:
+        lp = node.client.latest.get("LOCAL_POSITION_NED")
+        return None if lp is None else (float(lp.x), float(lp.y))
+
+    def _energy_wh(self, node: Node) -> float | None:
+        b = node.client.latest.get("BATTERY_STATUS")
+        if b is None or b.battery_remaining < 0:
+            return None
+        return b.battery_remaining / 100.0 * self.sc.uav.e_max_wh
+
+    @staticmethod
+    def _rel_alt_m(node: Node) -> float:
+        gp = node.client.latest.get("GLOBAL_POSITION_INT")
+        return 0.0 if gp is None else gp.relative_alt / 1000.0
+
+    @staticmethod
+    def _landed(node: Node) -> bool:
+        ext = node.client.latest.get("EXTENDED_SYS_STATE")
+        return ext is not None and ext.landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+    @staticmethod
+    def _charging(node: Node) -> bool:
+        b = node.client.latest.get("BATTERY_STATUS")
+        return b is not None and b.charge_state == mav.MAV_BATTERY_CHARGE_STATE_CHARGING
+
+    # Inputs --------------------------------------------------------------------------------------------
+    def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
+        me = node.sysid
+        for key, msg in inputs:
+            if isinstance(msg, CameraDetections):
+                k = len(msg.theta)
+                if k == 0:
+                    continue
+                idx = np.asarray(msg.cells, dtype=np.int64).reshape(1, k, 2)
+                theta = np.asarray(msg.theta, dtype=bool).reshape(1, k)
+                p, n = scatter_observations(self.n_pos[None], self.n_neg[None], idx, np.ones((1, k), bool), theta)
+                self.n_pos, self.n_neg = p[0], n[0]
+            elif isinstance(msg, VehicleState):
+                parts = keys.parse_key(key)
+                info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
+                                msg.landed_state == 1)  # fmt: skip
+                if parts.kind == "usv":
+                    self.usvs[msg.system_id] = info
+                elif msg.system_id != me:
+                    self.peers[msg.system_id] = info
+            elif isinstance(msg, ProbMap):
+                sid = keys.parse_key(key).vehicle_id
+                if sid != me:
+                    self.peer_maps[sid] = (np.asarray(msg.n_pos), np.asarray(msg.n_neg))
+            elif isinstance(msg, ChargingAssignment):
+                if msg.uav_id == me and msg.request_id == self.request_id:
+                    if msg.cancelled:
+                        if self.assigned_usv == msg.usv_id:
+                            self.assigned_usv = None
+                    else:
+                        if self.assigned_usv != msg.usv_id:
+                            node.log(msg.stamp_ns, f"assigned to USV {msg.usv_id}")
+                        self.assigned_usv = msg.usv_id
+
+    def _fuse(self, pos: tuple[float, float]) -> None:
+        """Eq. (13): max-fuse the maps of the UAVs heard within R_CM (their latest positions)."""
+        r2 = self.grid.r_cm_m**2
+        for sid, (p, n) in self.peer_maps.items():
+            info = self.peers.get(sid)
+            if info is None or (info.pos_m[0] - pos[0]) ** 2 + (info.pos_m[1] - pos[1]) ** 2 > r2:
+                continue
+            np.maximum(self.n_pos, p, out=self.n_pos)
+            np.maximum(self.n_neg, n, out=self.n_neg)
+        self.peer_maps.clear()
+
+    def coverage(self) -> float:
+        return float(coverage(self.n_pos, self.n_neg))
+
+    # The period ----------------------------------------------------------------------------------------
+    def period(self, node: Node, now_ns: int, inputs: list[tuple[str, Any]]) -> None:
+        self._ingest(node, inputs)
+        pos = self._pos(node)
+        energy = self._energy_wh(node)
+        if pos is None or energy is None:
+            return
+        c = node.client
+        ph = self.phase
+        alt = self.sc.uav.search_alt_m
+        if ph is Phase.PREFLIGHT:
+            if self._try(node, now_ns, lambda: self._launch(node)):
+                self.phase = Phase.CLIMB
+        elif ph is Phase.CLIMB:
+            if self._rel_alt_m(node) >= alt - 1.0:
+                self.phase = Phase.TRANSIT if self.assigned_usv is not None else Phase.SEARCH
+                self.next_decision_ns = now_ns
+        if self.phase is Phase.SEARCH:
+            self._charging_request(node, now_ns, pos, energy)
+            if self.assigned_usv is not None and self.assigned_usv in self.usvs:
+                self.phase = Phase.TRANSIT
+                node.log(now_ns, f"flying to USV {self.assigned_usv} to charge ({energy:.1f} Wh left)")
+            elif energy <= self.constants.critical_wh and self.usvs:
+                self.assigned_usv = self._nearest_usv(pos)
+                self.phase = Phase.TRANSIT
+                node.log(now_ns, f"critical battery: heading to USV {self.assigned_usv}", LogLevel.WARNING)
+            elif now_ns >= self.next_decision_ns:
+                self._decide(node, now_ns, pos, energy)
+        if self.phase is Phase.TRANSIT:
+            self._charging_request(node, now_ns, pos, energy)
+            target = self.usvs.get(self.assigned_usv) if self.assigned_usv is not None else None
+            if target is None:
+                self.phase = Phase.SEARCH
+            else:
+                d = math.hypot(target.pos_m[0] - pos[0], target.pos_m[1] - pos[1])
+                if d <= LAND_CAPTURE_M:
+                    self._try(node, now_ns, c.land)
+                    self.phase = Phase.LANDING
+                    self.landed_since_ns = None
+                    node.log(now_ns, f"landing on USV {self.assigned_usv}")
+                else:
+                    c.goto_local(target.pos_m[0], target.pos_m[1], alt)
+        elif self.phase is Phase.LANDING:
+            if self._landed(node):
+                if self._charging(node) or energy >= self.sc.uav.e_max_wh - 0.5:
+                    self.phase = Phase.CHARGING
+                    node.docked_on = self.assigned_usv or 0
+                    self.energy_start_wh = energy
+                    node.log(now_ns, f"charging on USV {self.assigned_usv} from {energy:.1f} Wh")
+                else:
+                    if self.landed_since_ns is None:
+                        self.landed_since_ns = now_ns
+                    elif now_ns - self.landed_since_ns > 4e9:  # on the water, not on a deck: try again
+                        node.log(now_ns, "landed beside the deck; taking off again", LogLevel.WARNING)
+                        if self._try(node, now_ns, lambda: self._launch(node)):
+                            self.phase = Phase.CLIMB
+        elif self.phase is Phase.CHARGING:
+            if energy >= self.constants.charge_to_wh or (not self._charging(node) and energy >= self.sc.uav.e_max_wh - 1.0):
+                node.log(now_ns, f"charged to {energy:.1f} Wh; taking off")
+                self._withdraw(node, now_ns, pos, energy)
+                if self._try(node, now_ns, lambda: self._launch(node)):
+                    node.docked_on = 0
+                    self.assigned_usv = None
+                    self.phase = Phase.CLIMB
+
+    def _try(self, node: Node, now_ns: int, fn) -> bool:  # noqa: ANN001
+        from bridges.mavlink_client import MavlinkClientError
+
+        try:
+            fn()
+            return True
+        except MavlinkClientError as e:
+            node.log(now_ns, f"command failed: {e}", LogLevel.WARNING)
+            return False
+
+    def _launch(self, node: Node) -> None:
+        c = node.client
+        if c.mode_name() != "GUIDED":
+            c.set_mode("GUIDED")
+        hb = c.latest.get("HEARTBEAT")
+        if hb is None or not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED:
+            c.arm()
+        c.takeoff(self.sc.uav.search_alt_m - self._rel_alt_m(node))
+
+    def _nearest_usv(self, pos: tuple[float, float]) -> int:
+        return min(self.usvs, key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s))
+
+    def _charging_request(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+        if not self.usvs:
+            return
+        near = self.usvs[self._nearest_usv(pos)]
+        dist = math.hypot(near.pos_m[0] - pos[0], near.pos_m[1] - pos[1])
+        threshold = float(self.constants.request_threshold_wh(np.asarray([dist]))[0])
+        if self.request_id is None and energy > threshold:
+            return
+        if self.request_id is None:
+            self.request_seq += 1
+            self.request_id = f"uav{node.sysid}-{self.request_seq}"
+            node.log(now_ns, f"requesting a charge ({energy:.1f} Wh, threshold {threshold:.1f} Wh)")
+        if now_ns - self.last_request_ns >= REQUEST_REPEAT_NS:
+            urgency = float(charging_urgency(np.asarray([energy]), self.sc.uav)[0])  # Eq. (12)
+            node.publish(keys.charge_request(node.sysid), ChargingRequest(
+                now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency))  # fmt: skip
+            self.last_request_ns = now_ns
+
+    def _withdraw(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+        if self.request_id is None:
+            return
+        urgency = float(charging_urgency(np.asarray([energy]), self.sc.uav)[0])
+        node.publish(keys.charge_request(node.sysid), ChargingRequest(
+            now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency, withdrawn=True))  # fmt: skip
+        self.request_id = None
+        self.last_request_ns = -(10**18)
+
+    def _decide(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+        self._fuse(pos)
+        b = node.client.latest.get("BATTERY_STATUS")
+        obs = self._obs(pos, b.energy_consumed / 36.0 if b is not None else 0.0)
+        if self.decisions == 0:
+            self._policy.reset(obs)
+        wp = self._policy.act(obs)[0, 0]
+        n, e = float(wp[0]), float(wp[1])
+        size = self.grid.size_m
+        n, e = min(max(n, 0.0), size), min(max(e, 0.0), size)
+        node.client.goto_local(n, e, self.sc.uav.search_alt_m)
+        self.decisions += 1
+        self.next_decision_ns = now_ns + int(round(self.grid.step_s * 1e9))
+        node.publish(keys.probmap("uav", node.sysid), ProbMap(now_ns, self.n_pos.copy(), self.n_neg.copy(),
+                                                               self.grid.cell_m))  # fmt: skip
+
+    def _obs(self, pos: tuple[float, float], energy_used_wh: float) -> SearchObs:
+        others = [s for s in self.uav_sysids if s != self.uav_sysids[self.uav_index]]
+        p = max(1, len(others))
+        peers_pos = torch.zeros((1, 1, p, 2))
+        peers_valid = torch.zeros((1, 1, p), dtype=torch.bool)
+        for j, sid in enumerate(others):
+            info = self.peers.get(sid)
+            if info is None:
+                continue
+            d2 = (info.pos_m[0] - pos[0]) ** 2 + (info.pos_m[1] - pos[1]) ** 2
+            peers_pos[0, 0, j] = torch.tensor(info.pos_m)
+            peers_valid[0, 0, j] = d2 <= self.grid.r_cm_m**2
+        return SearchObs(
+            pos_m=torch.tensor([[pos]], dtype=torch.float32),
+            n_pos=torch.from_numpy(self.n_pos.copy())[None, None],
+            n_neg=torch.from_numpy(self.n_neg.copy())[None, None],
+            peers_pos_m=peers_pos,
+            peers_valid=peers_valid,
+            energy_used_wh=torch.tensor([[energy_used_wh]], dtype=torch.float32),
+            uav_index=torch.tensor([[self.uav_index]]),
+            fleet_size=self.fleet_size,
+            step=self.decisions,
+            grid=self.grid,
+        )
+

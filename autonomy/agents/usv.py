@@ -1,0 +1,313 @@
+"""The USV's onboard brain: second-phase search over the UAVs' fused map and charging service.
+
+Each period (1 s of simulated time) the USV
+
+- fuses the UAV maps it receives (Eq. (13), element-wise max of the latest counts of every UAV);
+- updates its verification map from its own short-range sensor and publishes a confirmed target the first
+  time a cell's posterior under that sensor reaches ``confirm_p`` (a cell falling to ``clear_p`` is
+  cleared); USVs share their verification counts on ``sar/usv/<id>/probmap`` so all of them agree which
+  cells are resolved;
+- every ``replan_s``, when the set of unresolved cells above epsilon has changed, plans routes for all live
+  USVs with the planner policy (every USV runs the same deterministic plan on the same inputs and keeps
+  its own route), uploads its route as a MAVLink mission and flies it in AUTO;
+- every ``schedule_s`` runs the charging scheduler policy over the open requests (the same on every USV),
+  publishes its own assignments, and while it has a UAV to serve steers to the rendezvous in GUIDED and
+  holds a steady course once the UAV is close, until the UAV is on its deck; the search route then
+  resumes with the UAV charging aboard.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from autonomy.agents.node import Brain, Node
+from autonomy.charging import make_scheduler
+from autonomy.charging.base import ChargingRequest as Req
+from autonomy.charging.base import FleetConstants, UAVStatus, USVStatus
+from autonomy.plan import plan_routes
+from autonomy.plan.waypoints import waypoints_from_map
+from autonomy.probmap import probability, scatter_observations
+from bridges.mavlink_client import MavlinkClientError, Waypoint
+from bridges.zenoh import keys
+from bridges.zenoh.codecs import (
+    CameraDetections,
+    ChargingAssignment,
+    ChargingRequest,
+    ConfirmedTarget,
+    LogLevel,
+    ProbMap,
+    UsvPlan,
+    VehicleState,
+)
+from sitl.geo import geodetic_from_ned
+from sitl.scenario import Scenario
+
+STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
+STEADY_SPEED_M_S = 1.0
+
+
+@dataclass
+class USVBrain(Brain):
+    sc: Scenario
+    sysid: int
+    usv_sysids: tuple[int, ...]
+    uav_sysids: tuple[int, ...]
+    planner: str = "greedy"
+    scheduler_name: str = "assign"
+    epsilon: float = 0.6
+    confirm_p: float = 0.995
+    clear_p: float = 0.01
+    replan_s: float = 120.0
+    schedule_s: float = 10.0
+    share_s: float = 30.0
+    max_route_points: int = 60
+    fused_pos: np.ndarray = field(init=False)
+    fused_neg: np.ndarray = field(init=False)
+    ver_pos: np.ndarray = field(init=False)
+    ver_neg: np.ndarray = field(init=False)
+    uav_maps: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    uav_states: dict[int, VehicleState] = field(default_factory=dict)
+    usv_states: dict[int, VehicleState] = field(default_factory=dict)
+    requests: dict[int, ChargingRequest] = field(default_factory=dict)  # latest per UAV
+    confirmed: set[tuple[int, int]] = field(default_factory=set)
+    live: tuple[str, ...] = ()
+    route_cells: tuple = ()
+    serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
+    mode: str = "idle"  # idle | search | serve
+    next_plan_ns: int = 0
+    next_schedule_ns: int = 0
+    next_share_ns: int = 0
+    _scheduler: Any = None
+
+    def __post_init__(self) -> None:
+        n = self.sc.n_cells
+        self.fused_pos = np.zeros((n, n), np.int32)
+        self.fused_neg = np.zeros((n, n), np.int32)
+        self.ver_pos = np.zeros((n, n), np.int32)
+        self.ver_neg = np.zeros((n, n), np.int32)
+        self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
+
+    def subscriptions(self) -> list[str]:
+        return [
+            keys.sensor(self.sysid),
+            keys.all_of_stream("uav", "probmap"),
+            keys.all_of_stream("usv", "probmap"),
+            keys.all_of_stream("uav", "telemetry"),
+            keys.all_of_stream("usv", "telemetry"),
+            keys.all_of_stream("uav", "charge_request"),
+            keys.all_of_stream("usv", "target"),
+        ]
+
+    def start(self, node: Node) -> None:
+        self._scheduler = make_scheduler(self.scheduler_name, self.constants)
+        self._scheduler.reset()
+
+    # Inputs ----------------------------------------------------------------------------------------------
+    def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
+        sc = self.sc
+        for key, msg in inputs:
+            parts = keys.parse_key(key)
+            if isinstance(msg, ProbMap):
+                if parts.kind == "uav":
+                    self.uav_maps[parts.vehicle_id] = (np.asarray(msg.n_pos), np.asarray(msg.n_neg))
+                elif parts.vehicle_id != node.sysid:  # another USV's verification counts
+                    np.maximum(self.ver_pos, msg.n_pos, out=self.ver_pos)
+                    np.maximum(self.ver_neg, msg.n_neg, out=self.ver_neg)
+            elif isinstance(msg, CameraDetections):
+                k = len(msg.theta)
+                if k:
+                    idx = np.asarray(msg.cells, np.int64).reshape(1, k, 2)
+                    th = np.asarray(msg.theta, bool).reshape(1, k)
+                    p, n = scatter_observations(self.ver_pos[None], self.ver_neg[None], idx, np.ones((1, k), bool), th)
+                    self.ver_pos, self.ver_neg = p[0], n[0]
+            elif isinstance(msg, VehicleState):
+                (self.uav_states if parts.kind == "uav" else self.usv_states)[msg.system_id] = msg
+            elif isinstance(msg, ChargingRequest):
+                self.requests[msg.uav_id] = msg
+            elif isinstance(msg, ConfirmedTarget):
+                self.confirmed.add((msg.row, msg.col))
+        for _sid, (p, n) in self.uav_maps.items():
+            np.maximum(self.fused_pos, p, out=self.fused_pos)
+            np.maximum(self.fused_neg, n, out=self.fused_neg)
+        self.uav_maps.clear()
+        del sc
+
+    def _verify(self, node: Node, now_ns: int) -> None:
+        us = self.sc.usv_sensor
+        p = probability(self.ver_pos, self.ver_neg, us.detect_p, us.false_p)
+        hits = np.argwhere(p >= self.confirm_p)
+        cell = self.sc.area.grid.cell_m
+        for r, c in hits:
+            rc = (int(r), int(c))
+            if rc in self.confirmed:
+                continue
+            self.confirmed.add(rc)
+            node.publish(keys.target(node.sysid), ConfirmedTarget(now_ns, node.sysid, (r + 0.5) * cell, (c + 0.5) * cell,
+                                                                  rc[0], rc[1]))  # fmt: skip
+            node.log(now_ns, f"target confirmed in cell ({rc[0]}, {rc[1]})")
+
+    # The period ------------------------------------------------------------------------------------------
+    def period(self, node: Node, now_ns: int, inputs: list[tuple[str, Any]]) -> None:
+        self._ingest(node, inputs)
+        with node.inbox.lock:
+            clock = node.inbox.clocks.get(now_ns)
+        if clock is not None:
+            self.live = clock.live
+        c = node.client
+        hb = c.latest.get("HEARTBEAT")
+        if hb is None or c.latest.get("LOCAL_POSITION_NED") is None:
+            return
+        if not hb.base_mode & 128:
+            try:
+                c.arm()
+            except MavlinkClientError as e:
+                node.log(now_ns, f"arm failed: {e}", LogLevel.WARNING)
+                return
+        self._verify(node, now_ns)
+        if now_ns >= self.next_share_ns:
+            node.publish(keys.probmap("usv", node.sysid), ProbMap(now_ns, self.ver_pos.copy(), self.ver_neg.copy(),
+                                                                   self.sc.area.grid.cell_m))  # fmt: skip
+            self.next_share_ns = now_ns + int(self.share_s * 1e9)
+        if now_ns >= self.next_schedule_ns:
+            self._schedule(node, now_ns)
+            self.next_schedule_ns = now_ns + int(self.schedule_s * 1e9)
+        if now_ns >= self.next_plan_ns:
+            self._plan(node, now_ns)
+            self.next_plan_ns = now_ns + int(self.replan_s * 1e9)
+        self._steer(node, now_ns)
+
+    def _live_usvs(self, node: Node) -> list[int]:
+        live = [s for s in self.usv_sysids if f"usv/{s}" in self.live or s == node.sysid]
+        return [s for s in live if s in self.usv_states or s == node.sysid]
+
+    def _my_pos(self, node: Node) -> tuple[float, float]:
+        lp = node.client.latest["LOCAL_POSITION_NED"]
+        return float(lp.x), float(lp.y)
+
+    # Charging ------------------------------------------------------------------------------------------
+    def _schedule(self, node: Node, now_ns: int) -> None:
+        now_s = now_ns / 1e9
+        live_uavs = {s for s in self.uav_sysids if f"uav/{s}" in self.live}
+        reqs = []
+        for uid, r in sorted(self.requests.items()):
+            st = self.uav_states.get(uid)
+            if r.withdrawn or uid not in live_uavs or (st is not None and st.docked_on):
+                continue
+            pos = (st.north_m, st.east_m) if st is not None else (r.north_m, r.east_m)
+            reqs.append(Req(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9))
+        usvs = []
+        for sid in self._live_usvs(node):
+            st = self.usv_states.get(sid)
+            pos = self._my_pos(node) if sid == node.sysid else (st.north_m, st.east_m)
+            docked = [u for u, s in self.uav_states.items() if s.docked_on == sid]
+            free_s = 0.0
+            if docked:
+                e = min(self.uav_states[u].battery_wh for u in docked)
+                free_s = float(max(0.0, (self.constants.charge_to_wh - e) / self.constants.p_recv_w * 3600.0))
+            usvs.append(USVStatus(sid, pos, free_s, bool(docked)))
+        if not usvs:
+            return
+        uavs = [UAVStatus(u, (s.north_m, s.east_m), s.battery_wh, bool(s.docked_on)) for u, s in sorted(self.uav_states.items())]
+        plan = self._scheduler.plan(reqs, usvs, now_s, uavs)
+        mine = {a.uav_id: a for a in plan.assignments if a.usv_id == node.sysid}
+        for uid, a in mine.items():
+            r = self.requests[uid]
+            old = self.serving.get(uid)
+            if old is None or old.request_id != r.request_id:
+                msg = ChargingAssignment(now_ns, r.request_id, uid, node.sysid, a.rendezvous_m[0], a.rendezvous_m[1],
+                                         now_ns + int(a.eta_s * 1e9))  # fmt: skip
+                node.publish(keys.charge_assignment(node.sysid), msg)
+                node.log(now_ns, f"serving UAV {uid} (request {r.request_id}, eta {a.eta_s:.0f} s)")
+                self.serving[uid] = msg
+        for uid in [u for u in self.serving if u not in mine]:
+            old = self.serving.pop(uid)
+            st = self.uav_states.get(uid)
+            if st is not None and st.docked_on == node.sysid:
+                continue  # served: it is on our deck
+            r = self.requests.get(uid)
+            if r is not None and not r.withdrawn and r.request_id == old.request_id:
+                node.publish(keys.charge_assignment(node.sysid), ChargingAssignment(
+                    now_ns, old.request_id, uid, node.sysid, old.rendezvous_north_m, old.rendezvous_east_m,
+                    old.eta_stamp_ns, cancelled=True))  # fmt: skip
+        self._commands = {cmd.usv_id: cmd for cmd in plan.commands}
+
+    def _steer(self, node: Node, now_ns: int) -> None:
+        c = node.client
+        me = self._my_pos(node)
+        waiting = [u for u in self.serving if not (self.uav_states.get(u) and self.uav_states[u].docked_on)]
+        try:
+            if waiting:
+                uid = min(waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0)
+                st = self.uav_states.get(uid)
+                d = math.hypot(st.north_m - me[0], st.east_m - me[1]) if st is not None else math.inf
+                if d <= STEADY_COURSE_M:
+                    yaw = node.client.latest.get("ATTITUDE")
+                    h = yaw.yaw if yaw is not None else 0.0
+                    if c.mode_name() != "GUIDED":
+                        c.set_mode("GUIDED")
+                    c.velocity_local(STEADY_SPEED_M_S * math.cos(h), STEADY_SPEED_M_S * math.sin(h))
+                else:
+                    cmd = getattr(self, "_commands", {}).get(node.sysid)
+                    tgt = cmd.target_m if cmd is not None else ((st.north_m, st.east_m) if st else me)
+                    c.goto_local(tgt[0], tgt[1], 0.0) if c.mode_name() == "GUIDED" else self._guided_to(node, tgt)
+                self.mode = "serve"
+            elif self.mode == "serve" or self.mode == "idle":
+                if self.route_cells:
+                    c.set_mode("AUTO")
+                    self.mode = "search"
+                elif self.mode == "serve":
+                    c.set_mode("HOLD")
+                    self.mode = "idle"
+        except MavlinkClientError as e:
+            node.log(now_ns, f"command failed: {e}", LogLevel.WARNING)
+
+    def _guided_to(self, node: Node, tgt: tuple[float, float]) -> None:
+        node.client.set_mode("GUIDED")
+        node.client.goto_local(tgt[0], tgt[1], 0.0)
+
+    # Second-phase search -------------------------------------------------------------------------------
+    def _plan(self, node: Node, now_ns: int) -> None:
+        sc = self.sc
+        cam = sc.camera
+        p = probability(self.fused_pos, self.fused_neg, cam.detect_p, cam.false_p)
+        us = sc.usv_sensor
+        pv = probability(self.ver_pos, self.ver_neg, us.detect_p, us.false_p)
+        resolved = (pv >= self.confirm_p) | (pv <= self.clear_p)
+        for r, c in self.confirmed:
+            resolved[r, c] = True
+        seen = (self.fused_pos + self.fused_neg) > 0
+        cand = np.where(seen & ~resolved, p, 0.0)
+        cells = tuple(map(tuple, np.argwhere(cand > self.epsilon)))
+        if len(cells) > self.max_route_points:  # the most probable first
+            order = np.argsort(-cand[tuple(np.array(cells).T)], kind="stable")[: self.max_route_points]
+            cells = tuple(cells[i] for i in sorted(order))
+        if cells == self.route_cells:
+            return
+        live = self._live_usvs(node)
+        starts = np.array([self._my_pos(node) if s == node.sysid else (self.usv_states[s].north_m, self.usv_states[s].east_m)
+                           for s in live])  # fmt: skip
+        cell = sc.area.grid.cell_m
+        route: list[tuple[float, float]] = []
+        if cells:
+            pts = (np.array(cells, dtype=float) + 0.5) * cell
+            plan = plan_routes(starts, pts, method=self.planner, objective="max", seed=sc.seed)
+            mine = plan.routes[live.index(node.sysid)]
+            route = [(float(pts[i, 0]), float(pts[i, 1])) for i in mine]
+        self.route_cells = cells
+        node.publish(keys.plan(node.sysid), UsvPlan(now_ns, node.sysid, tuple(route)))
+        if not route:
+            return
+        o = sc.area
+        wps = [Waypoint(*geodetic_from_ned(n, e, o.origin_lat_deg, o.origin_lon_deg), 0.0, hold_s=10.0) for n, e in route]
+        try:
+            node.client.upload_mission(wps)
+            if self.mode != "serve":
+                node.client.set_mode("AUTO")
+                self.mode = "search"
+        except MavlinkClientError as e:
+            node.log(now_ns, f"mission upload failed: {e}", LogLevel.WARNING)
+        node.log(now_ns, f"route of {len(route)} cells ({len(cells)} candidates over {len(live)} USVs)")

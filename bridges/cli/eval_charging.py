@@ -1,0 +1,109 @@
+"""``seasar eval charging``: the paper's Figs. 6, 7 and 8 for SCS, OA (auction), IDDPG and the assignment."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "charging"
+GROUP = "eval"
+HELP = "Figs. 6-8: USV energy, charging energy per service, response time (SCS, OA, IDDPG, assignment)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--worlds", type=int, default=10, help="Episodes (worlds) per fleet size and method (>= 10)")
+    parser.add_argument("--seed", type=int, default=7000, help="Master seed of the evaluation worlds")
+    parser.add_argument("--out", default="runs/eval_charging", help="Directory for the PNG files and results.json")
+    parser.add_argument("--policies", default=None, help="Directory with scs.pt / iddpg.pt (default: shipped)")
+    parser.add_argument("--quick", action="store_true", help="Only 3 USVs x 5, 6, 7 UAVs (Figs. 6, 7)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import time
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from autonomy.train.charging_eval import METHODS, as_table, fleet_grid, sweep
+    from bridges.cli import UsageError
+
+    torch.set_num_threads(1)
+    if args.worlds < 1:
+        raise UsageError("--worlds must be >= 1")
+    pol = Path(args.policies) if args.policies else None
+    for m in ("scs", "iddpg"):
+        from autonomy.charging.scs import policy_path
+
+        f = (pol / f"{m}.pt") if pol else policy_path(m)
+        if not f.exists():
+            raise UsageError(f"no policy file {f} (train it with `seasar train {m} --ship`)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    fleets = [(m, 3) for m in (5, 6, 7)] if args.quick else fleet_grid()
+    t0 = time.time()
+    rows = sweep(METHODS, fleets, args.worlds, args.seed, pol)
+    wall = time.time() - t0
+    (out / "results.json").write_text(json.dumps({"worlds": args.worlds, "seed": args.seed, "rows": rows}, indent=1))
+
+    def pick(method: str, m: int, n: int) -> dict:
+        return next(r for r in rows if r["method"] == method and r["n_uavs"] == m and r["n_usvs"] == n)
+
+    # Fig. 6: USV fleet energy per slot over time, SCS, 3 USVs, 5/6/7 UAVs
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for m, mk in zip((5, 6, 7), ("o", "s", "^"), strict=True):
+        tr = pick("scs", m, 3)["usv_trace_wh"]
+        ax.plot(range(1, len(tr) + 1), tr, mk, ms=3, label=f"{m} UAVs")
+        ax.plot([1], [tr[0]], "D", ms=8, color=ax.lines[-1].get_color())
+    ax.set_xlabel("time step (90 s)")
+    ax.set_ylabel("USV energy per step, all USVs [Wh]")
+    ax.set_title(f"Fig. 6: SCS USV energy, 3 USVs, mean of {args.worlds} worlds")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig6_usv_energy.png", dpi=120)
+    plt.close(fig)
+
+    # Fig. 7: average charging energy per service
+    fig, ax = plt.subplots(figsize=(7, 4))
+    w = 0.2
+    for k, meth in enumerate(METHODS):
+        vals = [pick(meth, m, 3)["energy_per_service_wh"] for m in (5, 6, 7)]
+        ax.bar([i + (k - 1.5) * w for i in range(3)], vals, w, label={"auction": "OA", "assign": "assignment"}.get(meth, meth.upper()))
+    ax.set_xticks(range(3), ["5 UAVs", "6 UAVs", "7 UAVs"])
+    ax.set_ylabel("average charging energy per service [Wh]")
+    ax.set_title(f"Fig. 7: 3 USVs, {args.worlds} worlds each")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig7_charging_energy.png", dpi=120)
+    plt.close(fig)
+
+    # Fig. 8: response time vs UAVs for 2, 3, 4 USVs (SCS solid, others thin)
+    if not args.quick:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ms = list(range(5, 12))
+        for n, color in zip((2, 3, 4), ("C0", "C1", "C2"), strict=True):
+            ax.plot(ms, [pick("scs", m, n)["response_s"] for m in ms], "o-", color=color, label=f"SCS, {n} USVs")
+            ax.plot(ms, [pick("auction", m, n)["response_s"] for m in ms], "x--", color=color, alpha=0.6, label=f"OA, {n} USVs")
+        ax.set_xlabel("number of UAVs")
+        ax.set_ylabel("average charging response time [s]")
+        ax.set_title(f"Fig. 8: request to start of charging, {args.worlds} worlds each")
+        ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        fig.savefig(out / "fig8_response_time.png", dpi=120)
+        plt.close(fig)
+
+    print(f"# seasar eval charging: {args.worlds} worlds per cell, seed {args.seed}, {wall:.0f} s")
+    for key, title, fmt in (
+        ("energy_per_service_wh", "average charging energy per service [Wh] (Fig. 7)", "{:.1f}"),
+        ("response_s", "average response time, request to start of charging [s] (Fig. 8)", "{:.0f}"),
+        ("usv_wh", "USV energy per episode, all USVs [Wh] (Fig. 6)", "{:.0f}"),
+        ("worlds_below_th", f"worlds (of {args.worlds}) in which a UAV fell below E_th", "{:d}"),
+        ("min_frac", "lowest UAV battery seen [fraction of E_max]", "{:.3f}"),
+    ):
+        print(f"\n## {title}\n")
+        print(as_table(rows, key, fmt))
+    print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
+    return 0

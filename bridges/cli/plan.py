@@ -1,0 +1,112 @@
+"""``seasar plan``: plan USV search paths over waypoints with SFS, greedy or K-means.
+
+Input, either ``--points FILE.json`` holding ``{"starts": [[x_m, y_m], ...], "points": [[x_m, y_m], ...]}``,
+or ``--map FILE.npy --threshold EPS --starts FILE.json`` (a probability map ``[H, W]`` whose cells above EPS
+become the waypoints; ``--starts`` as above, with only the ``"starts"`` key needed; ``--cell-m`` the cell
+side). Output: a summary, or with ``--json`` the object ``{"routes": [[indices] per USV], "length_m",
+"makespan_s", "fitness", ...}`` (with ``--map`` also ``"points"``, the waypoints the indices refer to).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+NAME = "plan"
+HELP = "Plan USV search paths over waypoints (SFS, greedy or K-means)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--points", type=Path, metavar="FILE.json", help='{"starts": [[x, y]...], "points": [[x, y]...]}')
+    src.add_argument("--map", type=Path, metavar="FILE.npy", help="probability map [H, W] to threshold")
+    parser.add_argument("--threshold", type=float, default=None, help="epsilon for --map: cells with P > EPS")
+    parser.add_argument("--starts", type=Path, default=None, metavar="FILE.json", help='with --map: {"starts": ...}')
+    parser.add_argument("--cell-m", type=float, default=100.0, help="map cell side in metres (default 100)")
+    parser.add_argument("--method", default="sfs", help="sfs, greedy or kmeans (default sfs)")
+    parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--speed-m-s", type=float, default=5.0, help="USV cruise speed v_s (default 5 m/s)")
+    parser.add_argument("--dwell-s", type=float, default=0.0, help="search time t_r per waypoint (default 0 s)")
+    parser.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+
+
+def _read_json(path: Path) -> dict:
+    from bridges.cli import UsageError
+
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as e:
+        raise UsageError(f"cannot read {path}: {e.strerror or e}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise UsageError(f"{path} is not valid JSON: {e}") from None
+    if not isinstance(doc, dict):
+        raise UsageError(f"{path} must hold a JSON object with key 'starts' (and 'points')")
+    return doc
+
+
+def _array(doc: dict, key: str, path: Path):
+    import numpy as np
+
+    from bridges.cli import UsageError
+
+    if key not in doc:
+        raise UsageError(f"{path} has no key {key!r}")
+    try:
+        a = np.asarray(doc[key], dtype=float)
+    except (TypeError, ValueError):
+        raise UsageError(f"{path}: {key!r} must be a list of [x_m, y_m] number pairs") from None
+    return a
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from autonomy.plan import PlanInputError, plan_routes
+    from autonomy.plan.waypoints import waypoints_from_map
+    from bridges.cli import UsageError
+
+    if args.map is not None:
+        if args.threshold is None or args.starts is None:
+            raise UsageError("--map needs --threshold EPS and --starts FILE.json")
+        if not math.isfinite(args.threshold):
+            raise UsageError("--threshold must be a finite number")
+        try:
+            prob = np.load(args.map, allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise UsageError(f"cannot read {args.map} as a .npy array: {e}") from None
+        starts = _array(_read_json(args.starts), "starts", args.starts)
+        try:
+            points = waypoints_from_map(prob, args.threshold, args.cell_m)
+        except PlanInputError as e:
+            raise UsageError(str(e)) from None
+        if len(points) == 0:
+            raise UsageError(f"no cell of {args.map} is above the threshold {args.threshold:g}")
+    else:
+        doc = _read_json(args.points)
+        starts = _array(doc, "starts", args.points)
+        points = _array(doc, "points", args.points)
+        if points.size == 0:
+            raise UsageError(f"{args.points}: 'points' is empty")
+    try:
+        plan = plan_routes(
+            starts, points, args.method, args.objective, args.seed, args.speed_m_s, args.dwell_s
+        )
+    except PlanInputError as e:
+        raise UsageError(str(e)) from None
+    if args.json:
+        out = plan.to_json()
+        if args.map is not None:
+            out["points"] = points.tolist()
+        print(json.dumps(out))
+        return 0
+    print(
+        f"{plan.method} ({plan.objective}): {len(points)} waypoints, {len(starts)} USVs, "
+        f"length {plan.length_m:.1f} m, makespan {plan.makespan_s:.1f} s, fitness {plan.fitness:.1f} s, "
+        f"{plan.plan_time_s:.2f} s to plan"
+    )
+    for j, (r, length) in enumerate(zip(plan.routes, plan.route_lengths_m, strict=True)):
+        print(f"  USV {j}: {len(r)} waypoints, {length:.1f} m: {list(r)}")
+    return 0

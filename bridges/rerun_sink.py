@@ -1,0 +1,524 @@
+"""Decoded name-tree messages -> a Rerun recording: the one code path of ``seasar replay`` and live view.
+
+:class:`RerunSink` takes ``(key, message, stamp_ns)`` as they come (from a log, or live from the Zenoh
+fabric) and logs them to a ``rerun.RecordingStream``; :func:`make_blueprint` lays the views out. Entity
+paths are the keys (``sar/uav/3/probmap``), with the fields of a stream below its key
+(``sar/uav/3/telemetry/battery_pct``); what no key carries is derived under ``derived/`` (the fused map
+and the coverage curve). The timeline is ``sim_time``, the messages' simulated time (a duration).
+
+What is drawn where:
+
+=========================================  ==========================================================
+``sar/uav/<id>/probmap``                   the UAV's map as an image, P (Eq. (14)) through viridis;
+                                           cells never looked at in dark grey (``sar/usv/<id>/probmap``
+                                           likewise, the USV's verification-sensor map)
+``derived/fused_probmap``                  element-wise max of the latest UAV counts (Eq. (13))
+``derived/coverage``                       fraction of fused-map cells with any look (columnar)
+``sar/<kind>/<id>/telemetry/position``     the vehicle on the sea area (Points2D, columnar)
+``sar/<kind>/<id>/telemetry/track``        its track so far (LineStrips2D, every ``track_period_s``)
+``sar/<kind>/<id>/telemetry/battery_pct``  battery series (columnar), ``battery_wh`` likewise
+``sar/usv/<id>/plan``                      the USV's planned route (LineStrips2D)
+``sar/sim/truth/targets``                  ground-truth targets (Points2D)
+``sar/usv/<id>/target``                    targets that USV confirmed (Points2D, cumulative)
+``sar/uav/<id>/charge_request``            an open request at the UAV (Points2D with its urgency)
+``sar/usv/<id>/charge_assignment``         links UAV -> USV of its open assignments (LineStrips2D)
+``sar/**/events``, ``sar/sim/events``      TextLog
+=========================================  ==========================================================
+
+The sea area is one 2D space in metres: ``x = east_m``, ``y = -north_m`` (the 2D view's y axis points
+down, so north is up on screen; hovering shows minus the north coordinate). Images carry a
+``Transform3D`` that places their cells there.
+
+Long series (positions, batteries, coverage) are buffered and sent with ``send_columns``, at
+:meth:`RerunSink.flush` (called by :meth:`close`, and every ``flush_every_s`` of simulated time when set,
+which is what live view wants). Camera and sensor frames are not drawn (their effect is the probmaps);
+pass them and they are ignored.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from autonomy.probmap import probability
+from bridges.zenoh import codecs, keys
+
+FUSED_MAP = "derived/fused_probmap"
+COVERAGE = "derived/coverage"
+REPORT = "derived/log_report"
+TIMELINE = "sim_time"
+
+_UNSEEN_RGB = (45, 45, 45)
+_UAV_COLORS = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+]  # fmt: skip  (tab10)
+_USV_COLOR = (250, 250, 250)
+_TRUTH_COLOR = (255, 40, 40)
+_CONFIRMED_COLOR = (255, 215, 0)
+_PLAN_COLOR = (255, 165, 0)
+_LINK_COLOR = (0, 255, 128)
+_REQUEST_COLOR = (255, 0, 255)
+_LEVELS = {
+    codecs.LogLevel.UNKNOWN: "INFO",
+    codecs.LogLevel.DEBUG: "DEBUG",
+    codecs.LogLevel.INFO: "INFO",
+    codecs.LogLevel.WARNING: "WARN",
+    codecs.LogLevel.ERROR: "ERROR",
+    codecs.LogLevel.FATAL: "CRITICAL",
+}
+
+
+def viridis_lut() -> np.ndarray:
+    """``[256, 3]`` uint8, matplotlib's viridis (the colour map of every probability image)."""
+    import matplotlib
+
+    return (matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round().astype(np.uint8)
+
+
+def probability_rgb(
+    n_pos: np.ndarray, n_neg: np.ndarray, detect_p: float, false_p: float, lut: np.ndarray
+) -> np.ndarray:
+    """Counts ``[H, W]`` -> ``[H, W, 3]`` uint8 image, north row first (flipped: row 0 of the grid is south)."""
+    p = probability(n_pos, n_neg, detect_p, false_p)
+    rgb = lut[np.clip((p * 255.0).astype(np.int64), 0, 255)]
+    rgb[(n_pos + n_neg) == 0] = _UNSEEN_RGB
+    return rgb[::-1]
+
+
+def uav_color(uav_id: int) -> tuple[int, int, int]:
+    return _UAV_COLORS[(uav_id - 1) % len(_UAV_COLORS)]
+
+
+def sea_xy(north_m: float, east_m: float) -> tuple[float, float]:
+    """A NED position in the sea view's 2D coordinates (``x = east``, ``y = -north``)."""
+    return (float(east_m), -float(north_m))
+
+
+def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float = 10_000.0) -> Any:
+    """The layout: the sea area (fused map, vehicles, tracks, routes, targets, links) on the left; the
+    coverage curve, batteries and events on the right; every UAV's (and USV's) own map in tabs below."""
+    import rerun.blueprint as rrb
+
+    uavs, usvs = sorted(uav_ids), sorted(usv_ids)
+    own_maps = [f"- /{keys.probmap('uav', u)}" for u in uavs] + [f"- /{keys.probmap('usv', s)}" for s in usvs]
+    sea = rrb.Spatial2DView(
+        name="sea area",
+        origin="/",
+        contents=[
+            f"+ /{FUSED_MAP}",
+            "+ /sar/**",
+            "- /sar/**/battery_pct",
+            "- /sar/**/battery_wh",
+            "- /sar/**/events",
+            *own_maps,
+        ],
+        visual_bounds=rrb.VisualBounds2D(x_range=[0.0, size_m], y_range=[-size_m, 0.0]),
+    )
+    map_views = [
+        rrb.Spatial2DView(name=f"UAV {u} map", origin=f"/{keys.probmap('uav', u)}") for u in uavs
+    ] + [rrb.Spatial2DView(name=f"USV {s} sensor map", origin=f"/{keys.probmap('usv', s)}") for s in usvs]
+    right = rrb.Vertical(
+        rrb.TimeSeriesView(name="coverage", origin=f"/{COVERAGE}"),
+        rrb.TimeSeriesView(
+            name="UAV battery [%]",
+            origin="/sar/uav",
+            contents=[f"+ /{keys.telemetry('uav', u)}/battery_pct" for u in uavs] or "$origin/**/battery_pct",
+        ),
+        rrb.TimeSeriesView(
+            name="USV energy [Wh]",
+            origin="/sar/usv",
+            contents=[f"+ /{keys.telemetry('usv', s)}/battery_wh" for s in usvs] or "$origin/**/battery_wh",
+        ),
+        rrb.TextLogView(
+            name="events",
+            origin="/",
+            contents=["+ /sar/sim/events", f"+ /{REPORT}"]
+            + [f"+ /{keys.events('uav', u)}" for u in uavs]
+            + [f"+ /{keys.events('usv', s)}" for s in usvs],
+        ),
+        row_shares=[1, 1.2, 1, 1.4],
+    )
+    top = rrb.Horizontal(sea, right, column_shares=[1.4, 1.0])
+    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[3, 1.3]) if map_views else top
+    return rrb.Blueprint(body, collapse_panels=True)
+
+
+@dataclass
+class _Series:
+    """A buffered scalar or point series of one entity."""
+
+    t_ns: list[int] = field(default_factory=list)
+    values: list[Any] = field(default_factory=list)
+
+
+@dataclass
+class _Vehicle:
+    kind: str
+    vid: int
+    north_m: float = 0.0
+    east_m: float = 0.0
+    track: list[tuple[float, float]] = field(default_factory=list)
+    next_track_ns: int = 0
+    last_track_point_ns: int = -(10**18)
+    last_link_ns: int = -(10**18)
+
+
+@dataclass
+class SinkStats:
+    messages: int = 0
+    ignored: int = 0  # streams not drawn (camera, sensor, clock, sync)
+    images: int = 0
+
+
+class RerunSink:
+    """Logs decoded messages to ``recording`` (a ``rerun.RecordingStream`` already saving or connected).
+
+    ``detect_p``/``false_p`` turn counts into P (the scenario's camera; USV maps use the same, as the
+    replay cannot know better); ``track_period_s`` how often a track is re-drawn (a point is kept every
+    ``track_step_s``); ``flush_every_s`` sends buffered series every that much simulated time (None: only
+    at :meth:`flush` / :meth:`close`). Not thread-safe: call from one thread.
+    """
+
+    def __init__(
+        self,
+        recording: Any,
+        *,
+        detect_p: float = 0.9,
+        false_p: float = 0.1,
+        usv_detect_p: float | None = None,
+        usv_false_p: float | None = None,
+        track_period_s: float = 60.0,
+        track_step_s: float = 10.0,
+        flush_every_s: float | None = None,
+        blueprint: Any = None,
+    ) -> None:
+        self.rec = recording
+        self.detect_p, self.false_p = detect_p, false_p
+        self.usv_detect_p = detect_p if usv_detect_p is None else usv_detect_p
+        self.usv_false_p = false_p if usv_false_p is None else usv_false_p
+        self.track_period_ns = int(track_period_s * 1e9)
+        self.track_step_ns = int(track_step_s * 1e9)
+        self.flush_every_ns = None if flush_every_s is None else int(flush_every_s * 1e9)
+        self.stats = SinkStats()
+        self._lut = viridis_lut()
+        self._scalars: dict[str, _Series] = defaultdict(_Series)
+        self._points: dict[str, _Series] = defaultdict(_Series)
+        self._vehicles: dict[tuple[str, int], _Vehicle] = {}
+        self._uav_counts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._placed: set[str] = set()  # image entities whose transform is logged
+        self._confirmed: dict[int, list[codecs.ConfirmedTarget]] = defaultdict(list)
+        self._last_truth: tuple | None = None
+        self._requests: dict[int, codecs.ChargingRequest] = {}  # uav -> open request
+        self._assignments: dict[int, dict[str, codecs.ChargingAssignment]] = defaultdict(
+            dict
+        )  # usv -> id -> a
+        self._next_flush_ns: int | None = None
+        self._now_ns = 0
+        if blueprint is not None:
+            recording.send_blueprint(blueprint)
+
+    # -- entry point --------------------------------------------------------------------------------
+
+    def on_message(self, key: str, msg: Any, stamp_ns: int) -> None:
+        """Log one decoded message of ``key`` at simulated time ``stamp_ns``. Unknown keys are ignored."""
+        try:
+            parts = keys.parse_key(key)
+        except keys.KeyFormatError:
+            self.stats.ignored += 1
+            return
+        self.stats.messages += 1
+        self._now_ns = stamp_ns
+        s = parts.stream
+        if s is keys.Stream.TELEMETRY:
+            self._telemetry(key, parts, msg, stamp_ns)
+        elif s is keys.Stream.PROBMAP:
+            self._probmap(key, parts, msg, stamp_ns)
+        elif s is keys.Stream.EVENTS:
+            self._time(stamp_ns)
+            self.rec.log(key, _text_log(msg))
+        elif s is keys.Stream.TRUTH_TARGETS:
+            self._truth(key, msg, stamp_ns)
+        elif s is keys.Stream.TARGET:
+            self._confirmed_target(key, parts, msg, stamp_ns)
+        elif s is keys.Stream.PLAN:
+            self._plan(key, msg, stamp_ns)
+        elif s is keys.Stream.CHARGE_REQUEST:
+            self._request(key, msg, stamp_ns)
+        elif s is keys.Stream.CHARGE_ASSIGNMENT:
+            self._assignment(parts, msg, stamp_ns)
+        else:
+            self.stats.ignored += 1
+        if self.flush_every_ns is not None:
+            if self._next_flush_ns is None:
+                self._next_flush_ns = stamp_ns + self.flush_every_ns
+            elif stamp_ns >= self._next_flush_ns:
+                self.flush()
+                self._next_flush_ns = stamp_ns + self.flush_every_ns
+
+    def log_text(self, text: str, level: str = "INFO", stamp_ns: int | None = None) -> None:
+        """A line in the events view (``derived/log_report``), e.g. how much of a crashed log was lost."""
+        self._time(self._now_ns if stamp_ns is None else stamp_ns)
+        import rerun as rr
+
+        self.rec.log(REPORT, rr.TextLog(text, level=level))
+
+    def flush(self) -> None:
+        """Send the buffered series (positions, batteries, coverage) with ``send_columns``."""
+        import rerun as rr
+
+        for path, ser in self._scalars.items():
+            if ser.t_ns:
+                self.rec.send_columns(
+                    path,
+                    indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(ser.t_ns, dtype="timedelta64[ns]"))],
+                    columns=rr.Scalars.columns(scalars=np.asarray(ser.values, dtype=np.float64)),
+                )
+                ser.t_ns.clear()
+                ser.values.clear()
+        for path, ser in self._points.items():
+            if ser.t_ns:
+                self.rec.send_columns(
+                    path,
+                    indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(ser.t_ns, dtype="timedelta64[ns]"))],
+                    columns=rr.Points2D.columns(positions=np.asarray(ser.values, dtype=np.float32)),
+                )
+                ser.t_ns.clear()
+                ser.values.clear()
+
+    def close(self) -> None:
+        """Flush the series and draw the final tracks. The recording stays open (its owner closes it)."""
+        for v in self._vehicles.values():
+            self._log_track(v, self._now_ns)
+        self.flush()
+
+    # -- streams ------------------------------------------------------------------------------------
+
+    def _time(self, stamp_ns: int) -> None:
+        self.rec.set_time(TIMELINE, duration=np.timedelta64(int(stamp_ns), "ns"))
+
+    def _vehicle(self, kind: str, vid: int) -> _Vehicle:
+        v = self._vehicles.get((kind, vid))
+        if v is None:
+            import rerun as rr
+
+            v = self._vehicles[(kind, vid)] = _Vehicle(kind, vid)
+            base = keys.telemetry(kind, vid)
+            color = uav_color(vid) if kind == "uav" else _USV_COLOR
+            label = f"{kind.upper()} {vid}"
+            self.rec.log(f"{base}/position", rr.Points2D.from_fields(
+                colors=[color], radii=[60.0 if kind == "uav" else 90.0], labels=[label], show_labels=True,
+                draw_order=40.0), static=True)  # fmt: skip
+            self.rec.log(f"{base}/battery_pct", rr.SeriesLines(colors=[color], names=[label]), static=True)
+            self.rec.log(f"{base}/battery_wh", rr.SeriesLines(colors=[color], names=[label]), static=True)
+        return v
+
+    def _telemetry(self, key: str, parts: keys.KeyParts, m: codecs.VehicleState, stamp_ns: int) -> None:
+        assert parts.kind is not None
+        v = self._vehicle(parts.kind.value, int(parts.vehicle_id or 0))
+        v.north_m, v.east_m = m.north_m, m.east_m
+        xy = sea_xy(m.north_m, m.east_m)
+        self._points[f"{key}/position"].t_ns.append(stamp_ns)
+        self._points[f"{key}/position"].values.append(xy)
+        for name, value in (("battery_pct", m.battery_pct), ("battery_wh", m.battery_wh)):
+            ser = self._scalars[f"{key}/{name}"]
+            ser.t_ns.append(stamp_ns)
+            ser.values.append(value)
+        if stamp_ns - v.last_track_point_ns >= self.track_step_ns:
+            v.track.append(xy)
+            v.last_track_point_ns = stamp_ns
+        if stamp_ns >= v.next_track_ns:
+            self._log_track(v, stamp_ns)
+            v.next_track_ns = stamp_ns + self.track_period_ns
+        if parts.kind is keys.Kind.UAV and m.docked_on:
+            self._end_links(int(parts.vehicle_id or 0), stamp_ns)
+        self._refresh_links(v, stamp_ns)
+
+    def _log_track(self, v: _Vehicle, stamp_ns: int) -> None:
+        import rerun as rr
+
+        if len(v.track) < 1:
+            return
+        strip = [*v.track, sea_xy(v.north_m, v.east_m)]
+        color = uav_color(v.vid) if v.kind == "uav" else _USV_COLOR
+        self._time(stamp_ns)
+        self.rec.log(
+            f"{keys.telemetry(v.kind, v.vid)}/track",
+            rr.LineStrips2D(
+                [strip], colors=[color], radii=[12.0 if v.kind == "uav" else 20.0], draw_order=20.0
+            ),
+        )
+
+    def _place(self, path: str, m: codecs.ProbMap) -> None:
+        if path in self._placed:
+            return
+        import rerun as rr
+
+        h, _ = m.shape
+        c = float(m.cell_m) or 1.0
+        # pixel (u, v) -> sea (east, -north): the image's row 0 is the north edge (see probability_rgb)
+        top = -(m.origin_north_m + h * c)
+        self.rec.log(
+            path, rr.Transform3D(translation=[m.origin_east_m, top, 0.0], scale=[c, c, 1.0]), static=True
+        )
+        self._placed.add(path)
+
+    def _image(
+        self, path: str, n_pos: np.ndarray, n_neg: np.ndarray, m: codecs.ProbMap, d: float, f: float
+    ) -> None:
+        import rerun as rr
+
+        self._place(path, m)
+        rgb = probability_rgb(n_pos, n_neg, d, f, self._lut)
+        self.rec.log(path, rr.Image(np.ascontiguousarray(rgb), color_model="RGB", draw_order=-10.0))
+        self.stats.images += 1
+
+    def _probmap(self, key: str, parts: keys.KeyParts, m: codecs.ProbMap, stamp_ns: int) -> None:
+        self._time(stamp_ns)
+        if parts.kind is keys.Kind.USV:  # a USV's verification-sensor counts: its own image, never fused
+            self._image(key, m.n_pos, m.n_neg, m, self.usv_detect_p, self.usv_false_p)
+            return
+        uav = int(parts.vehicle_id or 0)
+        self._image(key, m.n_pos, m.n_neg, m, self.detect_p, self.false_p)
+        shape = m.shape
+        if any(p.shape != shape for p, _ in self._uav_counts.values()):
+            self._uav_counts.clear()  # a map of another grid: start the fusion over
+        self._uav_counts[uav] = (m.n_pos, m.n_neg)
+        pos = np.max(np.stack([p for p, _ in self._uav_counts.values()]), axis=0)  # Eq. (13), fleet-wide
+        neg = np.max(np.stack([n for _, n in self._uav_counts.values()]), axis=0)
+        self._image(FUSED_MAP, pos, neg, m, self.detect_p, self.false_p)
+        ser = self._scalars[COVERAGE]
+        ser.t_ns.append(stamp_ns)
+        ser.values.append(float(np.mean((pos + neg) > 0)))
+
+    def _truth(self, key: str, m: codecs.TruthTargets, stamp_ns: int) -> None:
+        import rerun as rr
+
+        sig = tuple((t.id, round(t.north_m, 1), round(t.east_m, 1)) for t in m.targets)
+        if sig == self._last_truth:
+            return
+        self._last_truth = sig
+        self._time(stamp_ns)
+        self.rec.log(key, rr.Points2D(
+            [sea_xy(t.north_m, t.east_m) for t in m.targets], colors=[_TRUTH_COLOR], radii=[50.0],
+            labels=[f"T{t.id}" for t in m.targets], show_labels=False, draw_order=35.0))  # fmt: skip
+
+    def _confirmed_target(
+        self, key: str, parts: keys.KeyParts, m: codecs.ConfirmedTarget, stamp_ns: int
+    ) -> None:
+        import rerun as rr
+
+        got = self._confirmed[int(parts.vehicle_id or 0)]
+        got.append(m)
+        self._time(stamp_ns)
+        self.rec.log(key, rr.Points2D(
+            [sea_xy(c.north_m, c.east_m) for c in got], colors=[_CONFIRMED_COLOR], radii=[90.0],
+            labels=[f"confirmed by USV {c.usv_id} at {c.stamp_ns / 1e9:.0f} s" for c in got], draw_order=45.0))  # fmt: skip
+
+    def _plan(self, key: str, m: codecs.UsvPlan, stamp_ns: int) -> None:
+        import rerun as rr
+
+        self._time(stamp_ns)
+        if not m.waypoints:
+            self.rec.log(key, rr.Clear(recursive=False))
+            return
+        v = self._vehicles.get(("usv", int(m.usv_id)))
+        strip = ([sea_xy(v.north_m, v.east_m)] if v is not None else []) + [
+            sea_xy(n, e) for n, e in m.waypoints
+        ]
+        self.rec.log(key, rr.LineStrips2D([strip], colors=[_PLAN_COLOR], radii=[15.0], draw_order=25.0))
+
+    def _request(self, key: str, m: codecs.ChargingRequest, stamp_ns: int) -> None:
+        import rerun as rr
+
+        self._time(stamp_ns)
+        uav = int(m.uav_id)
+        if m.withdrawn:
+            self._requests.pop(uav, None)
+            self.rec.log(key, rr.Clear(recursive=False))
+            self._end_links(uav, stamp_ns)
+            return
+        self._requests[uav] = m
+        self.rec.log(key, rr.Points2D(
+            [sea_xy(m.north_m, m.east_m)], colors=[_REQUEST_COLOR], radii=[110.0],
+            labels=[f"{m.request_id}: {m.energy_wh:.1f} Wh, urgency {m.urgency:.2f}"], show_labels=True,
+            draw_order=30.0))  # fmt: skip
+
+    def _assignment(self, parts: keys.KeyParts, m: codecs.ChargingAssignment, stamp_ns: int) -> None:
+        usv = int(parts.vehicle_id or 0)
+        if m.cancelled:
+            self._assignments[usv].pop(m.request_id, None)
+        else:
+            self._assignments[usv][m.request_id] = m
+        self._log_links(usv, stamp_ns)
+
+    def _log_links(self, usv: int, stamp_ns: int) -> None:
+        import rerun as rr
+
+        path = keys.charge_assignment(usv)
+        self._time(stamp_ns)
+        active = list(self._assignments[usv].values())
+        if not active:
+            self.rec.log(path, rr.Clear(recursive=False))
+            return
+        boat = self._vehicles.get(("usv", usv))
+        strips, labels = [], []
+        for a in active:
+            uav = self._vehicles.get(("uav", int(a.uav_id)))
+            start = sea_xy(uav.north_m, uav.east_m) if uav is not None else None
+            if start is None and int(a.uav_id) in self._requests:
+                r = self._requests[int(a.uav_id)]
+                start = sea_xy(r.north_m, r.east_m)
+            meet = sea_xy(a.rendezvous_north_m, a.rendezvous_east_m)
+            end = sea_xy(boat.north_m, boat.east_m) if boat is not None else meet
+            strips.append([p for p in (start, meet, end) if p is not None])
+            labels.append(f"{a.request_id} -> USV {usv}, ETA {a.eta_stamp_ns / 1e9:.0f} s")
+        self.rec.log(
+            path, rr.LineStrips2D(strips, colors=[_LINK_COLOR], radii=[18.0], labels=labels, draw_order=30.0)
+        )
+
+    def _end_links(self, uav: int, stamp_ns: int) -> None:
+        for usv, active in self._assignments.items():
+            gone = [rid for rid, a in active.items() if int(a.uav_id) == uav]
+            for rid in gone:
+                del active[rid]
+            if gone:
+                self._log_links(usv, stamp_ns)
+
+    def _refresh_links(self, v: _Vehicle, stamp_ns: int) -> None:
+        """Re-draw the links a moving vehicle takes part in (at most every ``track_step_s``)."""
+        if not any(self._assignments.values()) or stamp_ns - v.last_link_ns < self.track_step_ns:
+            return
+        v.last_link_ns = stamp_ns
+        for usv, active in self._assignments.items():
+            mine = v.vid == usv if v.kind == "usv" else any(int(a.uav_id) == v.vid for a in active.values())
+            if active and mine:
+                self._log_links(usv, stamp_ns)
+
+
+def _text_log(m: codecs.Event) -> Any:
+    import rerun as rr
+
+    who = f"[{m.name}] " if m.name else ""
+    return rr.TextLog(f"{who}{m.message}", level=_LEVELS.get(m.level, "INFO"))
+
+
+def is_drawn(key: str) -> bool:
+    """Whether :class:`RerunSink` draws anything for ``key`` (live view can skip decoding the rest)."""
+    try:
+        s = keys.stream_of(key)
+    except keys.KeyFormatError:
+        return False
+    return s not in (keys.Stream.CAMERA, keys.Stream.SENSOR, keys.Stream.CLOCK, keys.Stream.SYNC)

@@ -1,0 +1,229 @@
+"""``seasar sitl`` with agents: the fleet, the simulator's Zenoh hub, the onboard agents, the recorder.
+
+One process runs the fleet, hosts the run's Zenoh hub (a loopback peer on a free port), publishes the
+simulator's streams and records ``sar/**`` to MCAP; the agents run in child processes (one per vehicle, or
+all in one with ``agents="inproc"``) that connect to the hub. At the end every child is stopped, the log is
+closed, and a summary of the mission is printed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sitl.fleet import Fleet, LoopOptions
+from sitl.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class MissionOptions:
+    search: str = "partitioned"
+    planner: str = "greedy"
+    scheduler: str = "assign"
+    agents: str = "proc"  # proc | inproc | none
+    log_path: str | None = None  # None: no log
+    scenario_arg: str = "paper"  # how the agents load the same scenario
+    overrides: tuple[str, ...] = ()  # --uavs/--usvs/--seed flags to pass on
+    rerun: bool = False
+
+
+@dataclass
+class Summary:
+    """What the simulator and the fabric saw during the mission (the log has all of it too)."""
+
+    e_max_wh: float
+    e_th_wh: float
+    lowest_wh: float = float("inf")
+    lowest_uav: int = 0
+    below_th_s: float = 0.0
+    coverage: list[tuple[float, float]] = field(default_factory=list)
+    confirmed: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, usv, row, col)
+    requests: dict[str, float] = field(default_factory=dict)  # request id -> first stamp [s]
+    request_uav: dict[str, int] = field(default_factory=dict)
+    responses: list[float] = field(default_factory=list)
+    answered: set[str] = field(default_factory=set)
+    sessions: list[tuple[int, int, float, float]] = field(default_factory=list)  # uav, usv, t_start, wh
+    open_sessions: dict[int, tuple[int, float, float]] = field(default_factory=dict)
+    usv_energy_wh: float = 0.0
+    delivered_wh: float = 0.0
+    n_pos: Any = None
+    n_neg: Any = None
+
+
+def seen_fraction(n_pos: np.ndarray, n_neg: np.ndarray) -> float:
+    """Coverage: the fraction of cells with at least one look in the fused counts."""
+    return float(((n_pos + n_neg) > 0).mean())
+
+
+def _spawn_agents(sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool) -> list[subprocess.Popen]:
+    base = [sys.executable, "-m", "bridges", "agent", "--scenario", opts.scenario_arg, *opts.overrides, "--hub", hub,
+            "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
+    if not lockstep:
+        base.append("--paced")
+    specs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.vehicles]
+    groups = [specs] if opts.agents == "inproc" else [[s] for s in specs]
+    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    procs = []
+    for g in groups:
+        cmd = base + [a for s in g for a in ("--vehicle", s)]
+        procs.append(subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL))
+    return procs
+
+
+def _stop_all(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + timeout_s
+    for p in procs:
+        try:
+            p.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5)
+
+
+def run_mission(
+    sc: Scenario, duration_s: float, loop: LoopOptions, opts: MissionOptions, stop: Callable[[], bool],
+    quiet: bool = False, on_ready: Callable[[Fleet], None] | None = None,
+) -> Summary:  # fmt: skip
+    """Fly a whole mission; returns its summary (and writes the log if ``opts.log_path``)."""
+    from bridges.zenoh import bus, keys
+    from bridges.zenoh.codecs import ChargingRequest, ConfirmedTarget, ProbMap
+    from bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
+    from sitl.launcher import print_connections, progress_line
+    from sitl.publisher import SimPublisher
+
+    hub = sc.zenoh.listen[0] if sc.zenoh.listen else free_loopback_endpoint()
+    summ = Summary(sc.uav.e_max_wh, sc.uav.e_th_wh)
+    n = sc.n_cells
+    summ.n_pos = np.zeros((n, n), np.int32)
+    summ.n_neg = np.zeros((n, n), np.int32)
+    rec = None
+    procs: list[subprocess.Popen] = []
+    with open_session(hub_settings(hub, sc.zenoh.connect)) as session, Fleet(sc) as fleet:
+        SimPublisher(session, fleet)
+        if opts.log_path:
+            from bridges.recorder import McapRecorder, RunInfo
+
+            Path(opts.log_path).parent.mkdir(parents=True, exist_ok=True)
+            info = RunInfo(scenario=sc.name, seed=sc.seed, mode="lockstep" if loop.lockstep else "paced",
+                           policies={"search": opts.search, "planner": opts.planner, "scheduler": opts.scheduler},
+                           extra={"uavs": str(sc.fleet.uavs), "usvs": str(sc.fleet.usvs),
+                                  "duration_s": f"{duration_s:g}", "dt_s": f"{sc.time.dt_s:g}"})  # fmt: skip
+            rec = McapRecorder(opts.log_path, info)
+            bus.subscribe(session, keys.ALL, rec.write, raw=True, allow_truth=True)
+        # What the summary follows on the fabric.
+        import threading
+
+        lock = threading.Lock()
+
+        def on_map(key: str, msg: ProbMap) -> None:
+            with lock:
+                np.maximum(summ.n_pos, msg.n_pos, out=summ.n_pos)
+                np.maximum(summ.n_neg, msg.n_neg, out=summ.n_neg)
+
+        def on_request(key: str, msg: ChargingRequest) -> None:
+            with lock:
+                if msg.request_id not in summ.requests and not msg.withdrawn:
+                    summ.requests[msg.request_id] = msg.stamp_ns / 1e9
+                    summ.request_uav[msg.request_id] = msg.uav_id
+
+        def on_target(key: str, msg: ConfirmedTarget) -> None:
+            with lock:
+                summ.confirmed.append((msg.stamp_ns / 1e9, msg.usv_id, msg.row, msg.col))
+
+        bus.subscribe(session, keys.all_of_stream("uav", "probmap"), on_map)
+        bus.subscribe(session, keys.all_of_stream("uav", "charge_request"), on_request)
+        bus.subscribe(session, keys.all_of_stream("usv", "target"), on_target)
+
+        w = fleet.world
+
+        def on_step(f: Fleet, events: Any) -> None:
+            e = w.uav_energy_wh
+            if len(e):
+                i = int(np.argmin(e))
+                if e[i] < summ.lowest_wh:
+                    summ.lowest_wh, summ.lowest_uav = float(e[i]), f.uavs[i].sysid
+                if (e < summ.e_th_wh).any():
+                    summ.below_th_s += sc.time.dt_s
+            for i, u in events.touchdown:
+                if u >= 0:
+                    sid = f.uavs[i].sysid
+                    summ.open_sessions[sid] = (f.usvs[u].sysid, w.now_s, float(w.uav_energy_harvested_wh[i]))
+                    with lock:
+                        for r, uid in summ.request_uav.items():
+                            if uid == sid and r not in summ.answered:  # request -> start of charging (Fig. 8)
+                                summ.responses.append(w.now_s - summ.requests[r])
+                                summ.answered.add(r)
+            for i, u in events.liftoff:
+                sid = f.uavs[i].sysid
+                if sid in summ.open_sessions:
+                    usv, t0, h0 = summ.open_sessions.pop(sid)
+                    summ.sessions.append((sid, usv, t0, float(w.uav_energy_harvested_wh[i]) - h0))
+
+        fleet.step_sinks.append(on_step)
+        lockstep = loop.lockstep
+        if opts.agents != "none":
+            procs = _spawn_agents(sc, fleet, hub, opts, lockstep)
+            if lockstep:
+                loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
+        if not quiet:
+            print_connections(fleet)
+            print(f"seasar sitl: Zenoh hub {hub}; agents: {opts.agents} ({opts.search} / {opts.planner} / "
+                  f"{opts.scheduler}); log: {opts.log_path or 'off'}", flush=True)  # fmt: skip
+        if on_ready is not None:
+            on_ready(fleet)
+        def progress(f: Fleet, p: Any) -> None:
+            with lock:
+                cov = seen_fraction(summ.n_pos, summ.n_neg)
+            summ.coverage.append((f.world.now_s, cov))
+            if not quiet:
+                print(progress_line(f, p) + f"  coverage {100 * cov:5.1f} %", flush=True)
+
+        try:
+            fleet.run(duration_s, loop, stop=stop, progress=progress, progress_every_s=max(60.0, duration_s / 30))
+        finally:
+            _stop_all(procs)
+            time.sleep(0.3)
+            for i, ap in enumerate(fleet.uavs):
+                if ap.sysid in summ.open_sessions:
+                    usv, t0, h0 = summ.open_sessions.pop(ap.sysid)
+                    summ.sessions.append((ap.sysid, usv, t0, float(w.uav_energy_harvested_wh[i]) - h0))
+            summ.usv_energy_wh = float(w.usv_energy_used_wh.sum())
+            summ.delivered_wh = float(w.uav_energy_harvested_wh.sum())
+            summ.coverage.append((w.now_s, seen_fraction(summ.n_pos, summ.n_neg)))
+            if rec is not None:
+                rec.close()
+    return summ
+
+
+def print_summary(s: Summary, out=sys.stdout) -> None:  # noqa: ANN001
+    def p(*a: object) -> None:
+        print(*a, file=out)
+
+    p("seasar sitl: mission summary")
+    if s.coverage:
+        marks = [c for c in s.coverage if c[0] > 0]
+        step = max(1, len(marks) // 6)
+        cov = ", ".join(f"{t / 60:.0f} min {100 * c:.1f} %" for t, c in marks[::step][-6:])
+        p(f"  coverage (fused UAV maps): {cov}")
+    p(f"  targets confirmed: {len(s.confirmed)}" + (
+        " at " + ", ".join(f"{t / 60:.1f} min (USV {u})" for t, u, _, _ in s.confirmed[:12]) if s.confirmed else ""))
+    rt = np.array(s.responses)
+    p(f"  charging requests: {len(s.requests)}; sessions: {len(s.sessions)}; response time "
+      + (f"mean {rt.mean():.0f} s, max {rt.max():.0f} s" if len(rt) else "n/a"))
+    per = [wh for *_, wh in s.sessions]
+    p(f"  energy delivered: {s.delivered_wh:.1f} Wh" + (f" ({np.mean(per):.1f} Wh per service)" if per else ""))
+    p(f"  USV energy (Eq. (8)): {s.usv_energy_wh:.1f} Wh")
+    p(f"  lowest UAV battery: {s.lowest_wh:.1f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav}); "
+      f"E_th {s.e_th_wh:.1f} Wh; time below E_th: {s.below_th_s:.0f} s")  # fmt: skip

@@ -1,0 +1,79 @@
+"""The simulator's side of the Zenoh fabric: simulated sensor output, the clock, ground truth, sim events.
+
+Attached to a :class:`sitl.fleet.Fleet` as its sensor, sync and step sinks. Everything goes out from one
+session in the simulation thread, so per-subscriber order is the order of publication: a vehicle's frames
+of a sync period reach its agent before the :class:`Clock` that closes the period.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bridges.zenoh import keys
+from bridges.zenoh.bus import Publisher
+from bridges.zenoh.codecs import CameraDetections, Clock, Event, LogLevel, TruthTarget, TruthTargets
+from sitl.fleet import Fleet
+from sitl.world import CameraFrame, WorldEvents
+
+TRUTH_PERIOD_NS = 60_000_000_000
+
+
+class SimPublisher:
+    """Publishes what the simulator knows: per-vehicle sensor frames, ``sar/sim/clock``, truth, events."""
+
+    def __init__(self, session: Any, fleet: Fleet) -> None:
+        self.fleet = fleet
+        self.session = session
+        sc = fleet.sc
+        self._pubs: dict[str, Publisher] = {}
+        self.camera_keys = [keys.camera(ap.sysid) for ap in fleet.uavs]
+        self.sensor_keys = [keys.sensor(ap.sysid) for ap in fleet.usvs]
+        self.cell_m = sc.area.grid.cell_m
+        self.count = 0
+        self._next_truth_ns = 0
+        fleet.sensor_sinks.append(self.on_frames)
+        fleet.sync_sinks.append(self.on_sync)
+        fleet.step_sinks.append(self.on_step)
+
+    def _pub(self, key: str) -> Publisher:
+        p = self._pubs.get(key)
+        if p is None:
+            p = self._pubs[key] = Publisher(self.session, key)
+        return p
+
+    def put(self, key: str, msg: object) -> None:
+        self._pub(key).put(msg)
+        self.count += 1
+
+    def on_frames(self, kind: str, frames: list[CameraFrame], now_ns: int) -> None:
+        names = self.camera_keys if kind == "uav" else self.sensor_keys
+        for f in frames:
+            alt = f.alt_m
+            msg = CameraDetections(
+                stamp_ns=f.stamp_ns, cells=f.cells, theta=f.theta, north_m=f.pos_m[0], east_m=f.pos_m[1],
+                down_m=-alt, yaw_rad=0.0, cell_m=self.cell_m,
+            )  # fmt: skip
+            self.put(names[f.vehicle], msg)
+
+    def on_sync(self, now_ns: int, live: list[str]) -> None:
+        if now_ns >= self._next_truth_ns:
+            w = self.fleet.world
+            targets = tuple(TruthTarget(i, float(p[0]), float(p[1])) for i, p in enumerate(w.targets_m))
+            self.put(keys.truth_targets(), TruthTargets(now_ns, targets))
+            self._next_truth_ns = now_ns + TRUTH_PERIOD_NS
+        self.put(keys.clock(), Clock(now_ns, tuple(live)))
+
+    def on_step(self, fleet: Fleet, events: WorldEvents) -> None:
+        w = fleet.world
+        now = w.now_ns
+        for i, u in events.touchdown:
+            where = f"USV {fleet.usvs[u].sysid}" if u >= 0 else "the water"
+            self.put(keys.sim_events(), Event(now, f"UAV {fleet.uavs[i].sysid} touched down on {where}",
+                                              LogLevel.INFO, "sim.docking"))  # fmt: skip
+        for i, u in events.liftoff:
+            where = f"USV {fleet.usvs[u].sysid}" if u >= 0 else "the water"
+            self.put(keys.sim_events(), Event(now, f"UAV {fleet.uavs[i].sysid} lifted off {where}",
+                                              LogLevel.INFO, "sim.docking"))  # fmt: skip
+        for i in events.charge_full:
+            self.put(keys.sim_events(), Event(now, f"UAV {fleet.uavs[i].sysid} fully charged", LogLevel.INFO,
+                                              "sim.charging"))  # fmt: skip
