@@ -9,7 +9,9 @@ For every (N waypoints, K USVs, seed) it builds the clustered instance of ``auto
 with SFS, greedy and K-means, and solves the same multi-depot open-path problem with OR-Tools routing
 (guided local search under a time limit; ``pip install -e .[bench]``). It prints, per N (means over K and
 seeds), each method's mean total length (``sum``) or makespan (``max``), its mean gap to OR-Tools, the worst
-gap, and the planning time. Planner times are wall-clock on one core; note the machine load beside them.
+gap, the wall-clock and CPU (process) planning times, mean and worst, and on how many instances SFS beat
+greedy and K-means. The planners are single-threaded; on a loaded machine the CPU time is the better
+estimate of the wall time on a quiet core. The load average is printed before and after.
 """
 
 from __future__ import annotations
@@ -91,12 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--usvs", type=int, nargs="+", default=[2, 3, 4, 5])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--objective", choices=["sum", "max"], default="sum")
-    ap.add_argument("--ortools-s", type=float, default=None, help="OR-Tools time limit (default N/5 s, >= 5)")
+    ap.add_argument("--ortools-s", type=float, default=None, help="OR-Tools time limit (default N/4 s, >= 10)")
     args = ap.parse_args(argv)
     methods = ["sfs", "greedy", "kmeans"]
     print(f"# objective={args.objective} usvs={args.usvs} seeds={args.seeds}; load: {os.getloadavg()}")
-    header = f"{'N':>4} " + " ".join(f"{m + ' mean':>12} {m + ' gap%':>9} {m + ' max%':>9} {m + ' s':>7}" for m in methods)
-    print(header + f" {'ortools mean':>12} {'ortools s':>9}")
+    header = f"{'N':>4} " + " ".join(
+        f"{m + ' mean':>12} {m + ' gap%':>9} {m + ' max%':>9} {m + ' s':>7} {'max s':>7} {'cpu s':>7} {'max cpu':>7}"
+        for m in methods
+    )
+    print(header + f" {'ortools mean':>12} {'ortools s':>9} {'sfs<g/<km':>10}")
     for n in args.sizes:
         rows: dict[str, list[tuple[float, float, float]]] = {m: [] for m in methods + ["ortools"]}
         for k in args.usvs:
@@ -109,20 +114,27 @@ def main(argv: list[str] | None = None) -> int:
                         return float(route_lengths_m(routes, dist).sum())
                     return makespan_s(routes, dist, 5.0, 0.0)
 
-                limit = args.ortools_s if args.ortools_s is not None else max(5.0, n / 5)
+                limit = args.ortools_s if args.ortools_s is not None else max(10.0, n / 4)
                 t0 = time.perf_counter()
                 ref = score(ortools_routes(inst.starts_m, inst.points_m, args.objective, limit))
                 rows["ortools"].append((ref, 0.0, time.perf_counter() - t0))
                 for m in methods:
+                    c0 = time.process_time()
                     p = plan_routes(inst.starts_m, inst.points_m, m, args.objective, seed=seed)
+                    cpu = time.process_time() - c0
                     val = p.length_m if args.objective == "sum" else p.makespan_s
-                    rows[m].append((val, 100.0 * (val / ref - 1.0), p.plan_time_s))
+                    rows[m].append((val, 100.0 * (val / ref - 1.0), p.plan_time_s, cpu))
         cells = []
         for m in methods:
             a = np.array(rows[m])
-            cells.append(f"{a[:, 0].mean():12.0f} {a[:, 1].mean():9.2f} {a[:, 1].max():9.2f} {a[:, 2].mean():7.2f}")
+            cells.append(
+                f"{a[:, 0].mean():12.0f} {a[:, 1].mean():9.2f} {a[:, 1].max():9.2f} {a[:, 2].mean():7.2f}"
+                f" {a[:, 2].max():7.2f} {a[:, 3].mean():7.2f} {a[:, 3].max():7.2f}"
+            )
         o = np.array(rows["ortools"])
-        print(f"{n:>4} " + " ".join(cells) + f" {o[:, 0].mean():12.0f} {o[:, 2].mean():9.1f}", flush=True)
+        s, g, km = (np.array(rows[m])[:, 0] for m in methods)
+        wins = f"{int((s < g).sum())}/{int((s < km).sum())}/{len(s)}"
+        print(f"{n:>4} " + " ".join(cells) + f" {o[:, 0].mean():12.0f} {o[:, 2].mean():9.1f} {wins:>10}", flush=True)
     print(f"# load after: {os.getloadavg()}")
     return 0
 

@@ -101,21 +101,20 @@ def _two_opt_deltas(seq: np.ndarray, arcs: np.ndarray) -> np.ndarray:
 def _oropt_parts(seq: np.ndarray, arcs: np.ndarray, n_points: int, length: int):
     """Removal gain ``[M]``, insertion costs forward/reversed ``[M, M]`` and validity for stretch length L."""
     m = len(seq)
-    f = arcs[seq[:, None], seq[None, :]]
-    e = f[np.arange(m), (np.arange(m) + 1) % m]
-    sh = length - 1
-    prev = np.roll(seq, 1)
+    ar = np.arange(m)
+    nxt = seq[(ar + 1) % m]
+    e = arcs[seq, nxt]
+    prev = seq[(ar - 1) % m]
     first = seq
-    last = np.roll(seq, -sh)
-    after = np.roll(seq, -length)
+    last = seq[(ar + length - 1) % m]
+    after = seq[(ar + length) % m]
     remove = arcs[prev, first] + arcs[last, after] - arcs[prev, after]  # [M] gain of lifting p..p+L-1 out
-    ft = f.T  # ft[p, q] = C[s_q, s_p]
-    fwd = ft + np.roll(np.roll(f, -sh, axis=0), -1, axis=1) - e[None, :]  # C[s_q, first] + C[last, s_{q+1}]
-    rev = np.roll(ft, -sh, axis=0) + np.roll(f, -1, axis=1) - e[None, :]  # C[s_q, last] + C[first, s_{q+1}]
+    fwd = arcs[seq[None, :], first[:, None]] + arcs[last[:, None], nxt[None, :]] - e[None, :]
+    rev = arcs[seq[None, :], last[:, None]] + arcs[first[:, None], nxt[None, :]] - e[None, :]
     isdep = seq >= n_points
     bad = isdep.copy()
     for t in range(1, length):
-        bad |= np.roll(isdep, -t)
+        bad |= isdep[(ar + t) % m]
     valid = _oropt_mask(m, length) & ~bad[:, None]
     return remove, fwd, rev, valid
 
@@ -176,14 +175,20 @@ def _apply_oropt_batch(seq: np.ndarray, moves: list[tuple[int, int, int, bool]])
 
 
 def improve_sum(
-    seq: np.ndarray, arcs: np.ndarray, n_points: int, knn: np.ndarray | None = None, max_iter: int = 100000
+    seq: np.ndarray,
+    arcs: np.ndarray,
+    n_points: int,
+    knn: np.ndarray | None = None,
+    max_iter: int = 100000,
+    intra_only: bool = False,
 ) -> np.ndarray:
     """Local optimum of the total length under 2-opt and or-opt (1-3), from augmented cycle ``seq``.
 
     Moves are drawn from granular candidate lists (Toth and Vigo 2003): a move is tried only if one of the
     arcs it creates joins a node to one of its ``knn [M, k]`` nearest neighbours (all moves when ``knn`` is
     None), or appends to the end of a route. Each round applies a batch of non-overlapping improving 2-opt
-    moves, or the best or-opt move when that gains more. The length never increases.
+    moves, or the best or-opt move when that gains more. The length never increases. With ``intra_only``
+    no waypoint changes route, so no route gets longer (used before ``improve_max``).
     """
     seq = _canonical(np.asarray(seq, dtype=np.int64), n_points)
     m = len(seq)
@@ -206,6 +211,11 @@ def improve_sum(
         b = np.concatenate([nb_pos, (nb_pos - 1) % m], axis=1).ravel()
         ii, jj = np.minimum(a, b), np.maximum(a, b)
         ok = (jj >= ii + 2) & ~((ii == 0) & (jj == m - 1))
+        isdep = seq >= n_points
+        if intra_only:
+            ndep = np.cumsum(isdep)
+            rid = ndep - 1  # route counter of each position (seq[0] is a depot)
+            ok &= ndep[jj] == ndep[ii]
         ii, jj = ii[ok], jj[ok]
         d2 = (
             arcs[seq[ii], seq[jj]]
@@ -218,7 +228,6 @@ def improve_sum(
         best2 = float(d2.min()) if d2.size else 0.0
         # or-opt: stretch p..p+L-1 re-inserted after node q; best q for every (p, L, orientation)
         ends = pos[np.arange(n_points, m)] - 1  # last position of each route (before the next depot)
-        isdep = seq >= n_points
         prev = seq[shift[-1]]
         bad = isdep.copy()
         found: list[tuple[float, int, int, int, bool]] = []
@@ -232,6 +241,8 @@ def improve_sum(
             pf, pl = pos[knn[first]], pos[knn[last]]
             q = np.concatenate([pf, pf - 1, pl, pl - 1, np.broadcast_to(ends, (m, len(ends)))], axis=1) % m
             valid = ((q - ar[:, None] + 1) % m > length) & ~bad[:, None]
+            if intra_only:
+                valid &= rid[q] == rid[:, None]
             sq, sq1, eq = seq[q], nxt[q], e[q] + remove[:, None]
             for reverse in (False, True) if length > 1 else (False,):
                 h, t_ = (last, first) if reverse else (first, last)
@@ -295,6 +306,7 @@ def improve_max(
     n_usvs: int,
     speed_m_s: float,
     dwell_s: float,
+    knn: np.ndarray | None = None,
     max_iter: int = 100000,
 ) -> np.ndarray:
     """Local optimum of (makespan, total length), lexicographically, from augmented cycle ``seq``.
@@ -306,6 +318,10 @@ def improve_max(
     m = len(seq)
     if m < 4:
         return seq
+    if knn is None:
+        knn = nearest_neighbours(arcs + arcs.T, min(10, m - 1))
+    ar = np.arange(m)
+    seq = improve_sum(seq, arcs, n_points, knn, intra_only=True)  # shorter routes, same members: cheap
     for _ in range(max_iter):
         e, isdep, rid, times = _route_state(seq, arcs, n_points, n_usvs, speed_m_s, dwell_s)
         mk = float(times.max())
@@ -328,7 +344,7 @@ def improve_max(
             remove, fwd, rev, valid = _oropt_parts(seq, arcs, n_points, length)
             r1 = rid[:, None]
             r2 = rid[None, :]
-            inner = sum(np.roll(e, -t) for t in range(length - 1)) if length > 1 else np.zeros(m)
+            inner = sum(e[(ar + t) % m] for t in range(length - 1)) if length > 1 else np.zeros(m)
             inner = inner[:, None]  # the stretch's own length travels with it to the other route
             t1_other = times[r1] - (remove[:, None] + inner) / speed_m_s - length * dwell_s
             for reverse, add in ((False, fwd), (True, rev)):
@@ -364,4 +380,4 @@ def improve_max(
             _, k, length, reverse = move
             seq = _apply_oropt(seq, k // m, k % m, length, reverse)
         seq = _canonical(seq, n_points)
-    return seq
+    return improve_sum(seq, arcs, n_points, knn, intra_only=True)

@@ -190,7 +190,7 @@ def sfs_routes(
         else:
             seq = split_max(tour, dist_full, n, k, speed_m_s, dwell_s)
             if cfg.local_search:
-                seq = ls.improve_max(seq, arcs, n, k, speed_m_s, dwell_s)
+                seq = ls.improve_max(seq, arcs, n, k, speed_m_s, dwell_s, knn)
         score = _score(seq)
         tour_back = seq[seq < n] if cfg.local_search else tour
         return tour_back, seq, score
@@ -201,7 +201,8 @@ def sfs_routes(
             return length
         routes = ls.routes_from_cycle(seq, n, k)
         times = [
-            (arcs[np.r_[n + j, r[:-1]], r].sum() if r else 0.0) / speed_m_s + dwell_s * len(r)
+            (arcs[np.asarray([n + j, *r[:-1]], dtype=np.int64), r].sum() if r else 0.0) / speed_m_s
+            + dwell_s * len(r)
             for j, r in enumerate(routes)
         ]
         return max(times) + 1e-9 * length  # makespan, ties broken by length
