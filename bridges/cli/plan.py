@@ -31,6 +31,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed-m-s", type=float, default=5.0, help="USV cruise speed v_s (default 5 m/s)")
     parser.add_argument("--dwell-s", type=float, default=0.0, help="search time t_r per waypoint (default 0 s)")
     parser.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    add_sfs_arguments(parser)
+
+
+def add_sfs_arguments(parser: argparse.ArgumentParser) -> None:
+    """The SFS constants as options (defaults: ``autonomy.plan.sfs.SFSConfig``)."""
+    g = parser.add_argument_group("SFS genetic algorithm")
+    g.add_argument("--population", type=int, default=None, help="plans per generation (N of Algorithm 2)")
+    g.add_argument("--patience", type=int, default=None, help="stop after this many generations without gain")
+    g.add_argument("--generations", type=int, default=None, help="MaxGen of Algorithm 2")
+    g.add_argument("--time-limit-s", type=float, default=None, help="wall-clock cap (not seed-deterministic)")
+
+
+def sfs_config(args: argparse.Namespace):
+    """``SFSConfig`` from the options of ``add_sfs_arguments``; raises ``UsageError`` for bad values."""
+    from dataclasses import replace
+
+    from autonomy.plan import SFSConfig
+    from bridges.cli import UsageError
+
+    cfg = SFSConfig()
+    for flag, field, low in (("population", "population", 2), ("patience", "patience", 1),
+                             ("generations", "max_generations", 0)):
+        value = getattr(args, flag)
+        if value is not None:
+            if value < low:
+                raise UsageError(f"--{flag} must be >= {low}")
+            cfg = replace(cfg, **{field: value})
+    if args.time_limit_s is not None:
+        if not args.time_limit_s > 0:
+            raise UsageError("--time-limit-s must be > 0")
+        cfg = replace(cfg, time_limit_s=args.time_limit_s)
+    return cfg
 
 
 def _read_json(path: Path) -> dict:
@@ -92,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{args.points}: 'points' is empty")
     try:
         plan = plan_routes(
-            starts, points, args.method, args.objective, args.seed, args.speed_m_s, args.dwell_s
+            starts, points, args.method, args.objective, args.seed, args.speed_m_s, args.dwell_s, sfs_config(args)
         )
     except PlanInputError as e:
         raise UsageError(str(e)) from None
