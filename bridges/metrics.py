@@ -32,6 +32,7 @@ import dataclasses
 import math
 import os
 import re
+import struct
 import tomllib
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
@@ -123,13 +124,92 @@ def view_topics(reader: LogReader) -> list[str]:
 
 
 def time_ordered(reader: LogReader, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
-    """Messages in log-time order: as read for a clean (indexed) file, sorted for a crashed one (read in
-    file order). Stable, so messages of one stamp keep their recorded order."""
-    it = reader.messages(topics)
+    """Messages in log-time order (stable: messages of one stamp keep their recorded order).
+
+    A clean (indexed) file is read by :func:`indexed_messages`, which decompresses only the chunks that
+    hold wanted channels and walks their records without building mcap objects (several times faster
+    than mcap's reader); a crashed file is read straight through by ``reader`` (keeping every complete
+    chunk and filling in its loss report) and sorted.
+    """
     if reader.report.indexed:
-        yield from it
-    else:
-        yield from sorted(it, key=lambda m: m.log_time_ns)
+        try:
+            msgs = indexed_messages(reader.path, topics)
+        except Exception:  # anything unexpected in the fast path: the reference reader decides
+            msgs = None
+        if msgs is not None:
+            rep = reader.report
+            rep.messages, rep.complete, rep.bytes_read = len(msgs), True, rep.size_bytes
+            yield from msgs
+            return
+        yield from reader.messages(topics)
+        return
+    yield from sorted(reader.messages(topics), key=lambda m: m.log_time_ns)
+
+
+_CHUNK, _MESSAGE = 0x06, 0x05
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+
+
+def indexed_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) -> list[LogMessage] | None:
+    """Every message of ``topics`` (all if None) of a clean MCAP file, sorted by log time; None when the
+    file has no chunk index (the caller then uses :class:`bridges.mcap_io.LogReader`)."""
+    import warnings
+
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as f, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        summary = SeekingReader(f).get_summary()
+        if summary is None or not summary.chunk_indexes:
+            return None
+        wanted = set(topics) if topics is not None else None
+        chans = {
+            cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
+                  c.message_encoding)
+            for cid, c in summary.channels.items()
+            if wanted is None or c.topic in wanted
+        }  # fmt: skip
+        out: list[LogMessage] = []
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if ci.message_index_offsets and not any(cid in chans for cid in ci.message_index_offsets):
+                continue
+            f.seek(ci.chunk_start_offset)
+            buf = f.read(ci.chunk_length)
+            if buf[0] != _CHUNK:
+                raise ValueError("chunk index does not point at a chunk")
+            o = 9 + 8 + 8 + 8 + 4  # opcode, length, start/end time, uncompressed size, crc
+            (clen,) = _U32.unpack_from(buf, o)
+            compression = buf[o + 4 : o + 4 + clen].decode()
+            o += 4 + clen
+            (rlen,) = _U64.unpack_from(buf, o)
+            raw = buf[o + 8 : o + 8 + rlen]
+            if compression == "zstd":
+                import zstandard
+
+                data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=ci.uncompressed_size)
+            elif compression == "lz4":
+                import lz4.frame
+
+                data = lz4.frame.decompress(raw)
+            elif compression == "":
+                data = raw
+            else:
+                raise ValueError(f"unsupported chunk compression {compression!r}")
+            i, n = 0, len(data)
+            while i < n:
+                op = data[i]
+                (ln,) = _U64.unpack_from(data, i + 1)
+                body = i + 9
+                i = body + ln
+                if op != _MESSAGE:
+                    continue
+                cid, seq, log_time, _ = _MSG_HEAD.unpack_from(data, body)
+                ch = chans.get(cid)
+                if ch is not None:
+                    out.append(LogMessage(ch[0], log_time, bytes(data[body + 22 : i]), seq, ch[1], ch[2]))
+    out.sort(key=lambda m: m.log_time_ns)
+    return out
 
 
 def decoded(messages: Iterable[LogMessage], undecodable: dict[str, int]) -> Iterator[tuple[str, Any, int]]:
@@ -701,7 +781,7 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(14, 7.5), dpi=110)
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.05, 1.0], hspace=0.32, wspace=0.18)
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.05, 1.0], hspace=0.32, wspace=0.32)
     ax_map = fig.add_subplot(gs[:, 0])
     ax_cov = fig.add_subplot(gs[0, 1])
     ax_bat = fig.add_subplot(gs[1, 1], sharex=ax_cov)

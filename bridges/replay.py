@@ -66,13 +66,19 @@ def start_viewer(port: int | None = None, memory_limit: str = "75%", timeout_s: 
     port = port or _free_port()
     cmd = [rerun_executable(), "--bind", BIND, "--port", str(port), "--memory-limit", memory_limit]
     proc = subprocess.Popen(
-        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        cmd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         if proc.poll() is not None:
             err = (proc.stderr.read() if proc.stderr else b"").decode(errors="replace").strip().splitlines()
-            raise ViewerError(f"the rerun viewer exited ({proc.returncode}): {err[-1] if err else 'no output'}")
+            raise ViewerError(
+                f"the rerun viewer exited ({proc.returncode}): {err[-1] if err else 'no output'}"
+            )
         try:
             with socket.create_connection((BIND, port), timeout=0.2):
                 return f"rerun+http://{BIND}:{port}/proxy"
@@ -139,9 +145,8 @@ class ReplayResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def describe(self) -> str:
-        return (
-            f"replayed {self.messages} messages of {self.path} to {self.output} in {self.wall_s:.2f} s"
-            + (f" ({self.undecodable} undecodable skipped)" if self.undecodable else "")
+        return f"replayed {self.messages} messages of {self.path} to {self.output} in {self.wall_s:.2f} s" + (
+            f" ({self.undecodable} undecodable skipped)" if self.undecodable else ""
         )
 
 
@@ -162,7 +167,10 @@ def replay(
     bp = make_blueprint(uavs, usvs, settings.size_m)
     run = reader.metadata().get("seasar.run", {})
     rec = open_recording(
-        save=save, connect_url=connect_url, blueprint=bp, recording_id=f"{Path(path).stem}-{run.get('seed', '')}"
+        save=save,
+        connect_url=connect_url,
+        blueprint=bp,
+        recording_id=f"{Path(path).stem}-{run.get('seed', '')}",
     )
     sink = sink_for(rec, settings)
     undecodable: dict[str, int] = {}

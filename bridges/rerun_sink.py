@@ -29,7 +29,7 @@ The sea area is one 2D space in metres: ``x = east_m``, ``y = -north_m`` (the 2D
 down, so north is up on screen; hovering shows minus the north coordinate). Images carry a
 ``Transform3D`` that places their cells there.
 
-Long series (positions, batteries, coverage) are buffered and sent with ``send_columns``, at
+Long series (positions, batteries, coverage) and the map images are buffered and sent with ``send_columns``, at
 :meth:`RerunSink.flush` (called by :meth:`close`, and every ``flush_every_s`` of simulated time when set,
 which is what live view wants). Camera and sensor frames are not drawn (their effect is the probmaps);
 pass them and they are ignored.
@@ -82,20 +82,22 @@ _LEVELS = {
 
 
 def viridis_lut() -> np.ndarray:
-    """``[256, 3]`` uint8, matplotlib's viridis (the colour map of every probability image)."""
+    """``[257, 3]`` uint8: matplotlib's viridis in rows 0-255 (the colour map of every probability image)
+    and, in row 256, the dark grey of cells never looked at."""
     import matplotlib
 
-    return (matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round().astype(np.uint8)
+    lut = (matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round()
+    return np.vstack([lut, [_UNSEEN_RGB]]).astype(np.uint8)
 
 
 def probability_rgb(
     n_pos: np.ndarray, n_neg: np.ndarray, detect_p: float, false_p: float, lut: np.ndarray
 ) -> np.ndarray:
-    """Counts ``[H, W]`` -> ``[H, W, 3]`` uint8 image, north row first (flipped: row 0 of the grid is south)."""
-    p = probability(n_pos, n_neg, detect_p, false_p)
-    rgb = lut[np.clip((p * 255.0).astype(np.int64), 0, 255)]
-    rgb[(n_pos + n_neg) == 0] = _UNSEEN_RGB
-    return rgb[::-1]
+    """Counts ``[H, W]`` -> ``[H, W, 3]`` uint8 image of P (Eq. (14)) through ``lut`` (:func:`viridis_lut`),
+    north row first (flipped: row 0 of the grid is its south edge)."""
+    idx = (probability(n_pos, n_neg, detect_p, false_p) * 255.0).astype(np.intp)  # P in [0, 1] -> 0..255
+    idx[(n_pos + n_neg) == 0] = 256
+    return np.take(lut, idx[::-1], axis=0)
 
 
 def uav_color(uav_id: int) -> tuple[int, int, int]:
@@ -174,6 +176,9 @@ class _Vehicle:
     next_track_ns: int = 0
     last_track_point_ns: int = -(10**18)
     last_link_ns: int = -(10**18)
+    position: _Series | None = None  # the sink's buffers of this vehicle's series
+    battery_pct: _Series | None = None
+    battery_wh: _Series | None = None
 
 
 @dataclass
@@ -189,7 +194,9 @@ class RerunSink:
     ``detect_p``/``false_p`` turn counts into P (the scenario's camera; USV maps use the same, as the
     replay cannot know better); ``track_period_s`` how often a track is re-drawn (a point is kept every
     ``track_step_s``); ``flush_every_s`` sends buffered series every that much simulated time (None: only
-    at :meth:`flush` / :meth:`close`). Not thread-safe: call from one thread.
+    at :meth:`flush` / :meth:`close`); the fused map is drawn at most every ``fused_period_s`` (its
+    coverage at every update); images go out in batches of ``image_batch``. Not thread-safe: call from
+    one thread.
     """
 
     def __init__(
@@ -203,6 +210,8 @@ class RerunSink:
         track_period_s: float = 60.0,
         track_step_s: float = 10.0,
         flush_every_s: float | None = None,
+        fused_period_s: float = 20.0,
+        image_batch: int = 128,
         blueprint: Any = None,
     ) -> None:
         self.rec = recording
@@ -219,6 +228,12 @@ class RerunSink:
         self._vehicles: dict[tuple[str, int], _Vehicle] = {}
         self._uav_counts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._placed: set[str] = set()  # image entities whose transform is logged
+        self._images: dict[str, _Series] = defaultdict(_Series)
+        self._image_shape: dict[str, tuple[int, int]] = {}
+        self._fused_pending: tuple | None = None
+        self._next_fused_ns = -(10**18)
+        self.fused_period_ns = int(fused_period_s * 1e9)
+        self.image_batch = image_batch
         self._confirmed: dict[int, list[codecs.ConfirmedTarget]] = defaultdict(list)
         self._last_truth: tuple | None = None
         self._requests: dict[int, codecs.ChargingRequest] = {}  # uav -> open request
@@ -276,9 +291,11 @@ class RerunSink:
         self.rec.log(REPORT, rr.TextLog(text, level=level))
 
     def flush(self) -> None:
-        """Send the buffered series (positions, batteries, coverage) with ``send_columns``."""
+        """Send the buffered series (positions, batteries, coverage, images) with ``send_columns``."""
         import rerun as rr
 
+        for path in list(self._images):
+            self._flush_images(path)
         for path, ser in self._scalars.items():
             if ser.t_ns:
                 self.rec.send_columns(
@@ -302,6 +319,7 @@ class RerunSink:
         """Flush the series and draw the final tracks. The recording stays open (its owner closes it)."""
         for v in self._vehicles.values():
             self._log_track(v, self._now_ns)
+        self._emit_fused()
         self.flush()
 
     # -- streams ------------------------------------------------------------------------------------
@@ -323,19 +341,23 @@ class RerunSink:
                 draw_order=40.0), static=True)  # fmt: skip
             self.rec.log(f"{base}/battery_pct", rr.SeriesLines(colors=[color], names=[label]), static=True)
             self.rec.log(f"{base}/battery_wh", rr.SeriesLines(colors=[color], names=[label]), static=True)
+            v.position = self._points[f"{base}/position"]
+            v.battery_pct = self._scalars[f"{base}/battery_pct"]
+            v.battery_wh = self._scalars[f"{base}/battery_wh"]
         return v
 
     def _telemetry(self, key: str, parts: keys.KeyParts, m: codecs.VehicleState, stamp_ns: int) -> None:
         assert parts.kind is not None
         v = self._vehicle(parts.kind.value, int(parts.vehicle_id or 0))
         v.north_m, v.east_m = m.north_m, m.east_m
-        xy = sea_xy(m.north_m, m.east_m)
-        self._points[f"{key}/position"].t_ns.append(stamp_ns)
-        self._points[f"{key}/position"].values.append(xy)
-        for name, value in (("battery_pct", m.battery_pct), ("battery_wh", m.battery_wh)):
-            ser = self._scalars[f"{key}/{name}"]
-            ser.t_ns.append(stamp_ns)
-            ser.values.append(value)
+        xy = (m.east_m, -m.north_m)  # sea_xy
+        assert v.position is not None and v.battery_pct is not None and v.battery_wh is not None
+        v.position.t_ns.append(stamp_ns)
+        v.position.values.append(xy)
+        v.battery_pct.t_ns.append(stamp_ns)
+        v.battery_pct.values.append(m.battery_pct)
+        v.battery_wh.t_ns.append(stamp_ns)
+        v.battery_wh.values.append(m.battery_wh)
         if stamp_ns - v.last_track_point_ns >= self.track_step_ns:
             v.track.append(xy)
             v.last_track_point_ns = stamp_ns
@@ -376,32 +398,75 @@ class RerunSink:
         self._placed.add(path)
 
     def _image(
-        self, path: str, n_pos: np.ndarray, n_neg: np.ndarray, m: codecs.ProbMap, d: float, f: float
+        self,
+        path: str,
+        n_pos: np.ndarray,
+        n_neg: np.ndarray,
+        m: codecs.ProbMap,
+        d: float,
+        f: float,
+        stamp_ns: int,
     ) -> None:
+        """Buffer one image (sent as columns); its format is logged when the entity's grid shape is new."""
         import rerun as rr
 
         self._place(path, m)
-        rgb = probability_rgb(n_pos, n_neg, d, f, self._lut)
-        self.rec.log(path, rr.Image(np.ascontiguousarray(rgb), color_model="RGB", draw_order=-10.0))
+        shape = m.shape
+        if self._image_shape.get(path) != shape:
+            self._flush_images(path)
+            self._time(stamp_ns)
+            fmt = rr.components.ImageFormat(
+                width=shape[1], height=shape[0], color_model="RGB", channel_datatype="U8"
+            )
+            self.rec.log(path, rr.Image.from_fields(format=fmt, draw_order=-10.0))
+            self._image_shape[path] = shape
+        ser = self._images[path]
+        ser.t_ns.append(stamp_ns)
+        ser.values.append(probability_rgb(n_pos, n_neg, d, f, self._lut))
         self.stats.images += 1
+        if len(ser.t_ns) >= self.image_batch:
+            self._flush_images(path)
+
+    def _flush_images(self, path: str) -> None:
+        import rerun as rr
+
+        ser = self._images.get(path)
+        if ser is None or not ser.t_ns:
+            return
+        self.rec.send_columns(
+            path,
+            indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(ser.t_ns, dtype="timedelta64[ns]"))],
+            columns=rr.Image.columns(buffer=np.stack(ser.values).reshape(len(ser.values), -1)),
+        )
+        ser.t_ns.clear()
+        ser.values.clear()
 
     def _probmap(self, key: str, parts: keys.KeyParts, m: codecs.ProbMap, stamp_ns: int) -> None:
-        self._time(stamp_ns)
         if parts.kind is keys.Kind.USV:  # a USV's verification-sensor counts: its own image, never fused
-            self._image(key, m.n_pos, m.n_neg, m, self.usv_detect_p, self.usv_false_p)
+            self._image(key, m.n_pos, m.n_neg, m, self.usv_detect_p, self.usv_false_p, stamp_ns)
             return
         uav = int(parts.vehicle_id or 0)
-        self._image(key, m.n_pos, m.n_neg, m, self.detect_p, self.false_p)
+        self._image(key, m.n_pos, m.n_neg, m, self.detect_p, self.false_p, stamp_ns)
         shape = m.shape
         if any(p.shape != shape for p, _ in self._uav_counts.values()):
             self._uav_counts.clear()  # a map of another grid: start the fusion over
         self._uav_counts[uav] = (m.n_pos, m.n_neg)
         pos = np.max(np.stack([p for p, _ in self._uav_counts.values()]), axis=0)  # Eq. (13), fleet-wide
         neg = np.max(np.stack([n for _, n in self._uav_counts.values()]), axis=0)
-        self._image(FUSED_MAP, pos, neg, m, self.detect_p, self.false_p)
         ser = self._scalars[COVERAGE]
         ser.t_ns.append(stamp_ns)
         ser.values.append(float(np.mean((pos + neg) > 0)))
+        self._fused_pending = (pos, neg, m, stamp_ns)
+        if stamp_ns >= self._next_fused_ns:
+            self._emit_fused()
+
+    def _emit_fused(self) -> None:
+        if self._fused_pending is None:
+            return
+        pos, neg, m, stamp_ns = self._fused_pending
+        self._image(FUSED_MAP, pos, neg, m, self.detect_p, self.false_p, stamp_ns)
+        self._next_fused_ns = stamp_ns + self.fused_period_ns
+        self._fused_pending = None
 
     def _truth(self, key: str, m: codecs.TruthTargets, stamp_ns: int) -> None:
         import rerun as rr

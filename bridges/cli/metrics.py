@@ -1,0 +1,50 @@
+"""``seasar metrics RUN.mcap [--json] [--plot OUT.png]``: the mission's figures from its log alone.
+
+Coverage over time, targets detected and confirmed with the time to each, charging requests with response
+time (Fig. 8) and energy per service (Fig. 7), USV energy (Fig. 6), lowest UAV battery, messages lost
+(definitions in :mod:`bridges.metrics`). ``--plot`` draws the mission at a glance (matplotlib, no display).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "metrics"
+HELP = "Compute a run's metrics from its MCAP log (and draw it with --plot)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
+    parser.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    parser.add_argument("--plot", metavar="OUT.png", help="draw the mission at a glance into a PNG")
+    parser.add_argument(
+        "--epsilon", type=float, default=None, help="P threshold for a detected target (default 0.95)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from bridges.cli import UsageError
+    from bridges.mcap_io import LogError
+    from bridges.metrics import EPSILON_P, metrics_from_log, plot_mission
+
+    eps = EPSILON_P if args.epsilon is None else args.epsilon
+    if not 0.5 < eps < 1.0:
+        raise UsageError("--epsilon must lie in (0.5, 1)")
+    try:
+        m, acc = metrics_from_log(args.log, eps)
+    except LogError as e:
+        raise UsageError(str(e)) from None
+    if args.plot:
+        try:
+            plot_mission(m, acc, args.plot)
+        except OSError as e:
+            raise UsageError(f"cannot write {args.plot}: {e.strerror or e}") from None
+    if args.json:
+        print(json.dumps(m.to_dict(), indent=1))
+    else:
+        print("\n".join(m.summary_lines()))
+        if args.plot:
+            print(f"plot       {args.plot}")
+    return 0

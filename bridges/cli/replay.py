@@ -1,0 +1,56 @@
+"""``seasar replay RUN.mcap``: open a run log in the Rerun viewer, or ``--save OUT.rrd`` headless.
+
+The viewer is spawned bound to 127.0.0.1 (never all interfaces); ``--connect URL`` sends to a viewer that
+is already running instead. A crashed (truncated) log replays up to its last complete chunk, and the
+command says how much was lost. A file that is not MCAP is one line of error, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "replay"
+HELP = "Replay an MCAP run log in the Rerun viewer (or save it as .rrd)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
+    out = parser.add_mutually_exclusive_group()
+    out.add_argument(
+        "--save", metavar="OUT.rrd", help="write a Rerun recording instead of opening the viewer"
+    )
+    out.add_argument(
+        "--connect",
+        metavar="URL",
+        help="send to a running viewer (e.g. rerun+http://127.0.0.1:9876/proxy) instead of spawning one",
+    )
+    parser.add_argument(
+        "--port", type=int, default=None, help="port of the spawned viewer (default: a free one)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from bridges.cli import UsageError
+    from bridges.mcap_io import LogError
+    from bridges.replay import ViewerError, replay, start_viewer
+
+    if args.save is not None and not str(args.save).endswith(".rrd"):
+        raise UsageError(f"--save expects a .rrd path, got {args.save!r}")
+    try:
+        from bridges.mcap_io import LogReader
+
+        LogReader(args.log)  # fail on a bad file before a viewer is spawned
+        url = args.connect
+        if args.save is None and url is None:
+            url = start_viewer(args.port)
+            print(f"seasar replay: viewer on {url}", flush=True)
+        result = replay(args.log, save=args.save, connect_url=None if args.save else url)
+    except LogError as e:
+        raise UsageError(str(e)) from None
+    except ViewerError as e:
+        raise UsageError(f"{e}; use --save OUT.rrd to replay without a display") from None
+    except OSError as e:
+        raise UsageError(f"cannot write {args.save}: {e.strerror or e}") from None
+    print(f"seasar replay: {result.describe()}")
+    print(f"seasar replay: {result.report.describe()}")
+    return 0

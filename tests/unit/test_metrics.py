@@ -1,0 +1,130 @@
+"""Metrics from a log against the hand-computed values of the scripted mini-mission (tests/unit/mini_mission.py),
+the fast indexed reader against mcap's, a truncated log's loss report, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from bridges import metrics
+from bridges.cli import main
+from bridges.mcap_io import LogReader
+from bridges.recorder import Compression
+from tests.unit.mini_mission import EXPECTED, SCENARIO_TOML, mission_messages, write_mission
+
+pytestmark = pytest.mark.timeout(60)
+
+
+@pytest.fixture(scope="module")
+def mini_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("mini") / "mini.mcap"
+    write_mission(path)
+    return path
+
+
+def check_expected(m: metrics.MissionMetrics) -> None:
+    assert [(t, pytest.approx(c)) for t, c in m.coverage] == EXPECTED["coverage"]  # USV map left out
+    assert {t.id: t.detected_s for t in m.targets} == EXPECTED["detected_s"]
+    assert {t.id: t.confirmed_s for t in m.targets} == EXPECTED["confirmed_s"]
+    assert m.targets[0].confirmed_by == 101
+    assert m.false_confirmations == EXPECTED["false_confirmations"]
+    (s,) = m.services
+    assert (s.request_id, s.uav_id, s.request_s, s.assigned_usv, s.assigned_s) == (
+        "uav1-1",
+        1,
+        30.0,
+        101,
+        35.0,
+    )
+    assert (s.usv_id, s.start_s, s.end_s, s.withdrawn_s) == (101, 58.0, 91.0, 92.0)
+    assert s.response_s == pytest.approx(EXPECTED["response_s"])
+    assert s.energy_wh == pytest.approx(EXPECTED["energy_wh"])
+    assert m.mean_response_s == pytest.approx(28.0) and m.mean_energy_per_service_wh == pytest.approx(33.0)
+    (u,) = m.usv_energy
+    assert u.usv_id == 101 and u.consumed_wh == pytest.approx(EXPECTED["usv_consumed_wh"])
+    lo = m.lowest_uav_battery
+    assert lo is not None
+    assert (lo["uav_id"], lo["battery_wh"], lo["t_s"]) == pytest.approx(EXPECTED["lowest"])
+    assert (m.start_s, m.end_s) == (0.0, 120.0)
+
+
+def test_accumulator_pure() -> None:
+    """The pure part: decoded messages in, hand-computed metrics out (no file)."""
+    import tomllib
+
+    from sitl.configlib import from_dict
+    from sitl.scenario import Scenario
+
+    sc = from_dict(Scenario, tomllib.loads(SCENARIO_TOML))
+    acc = metrics.MetricsAccumulator(metrics.LogSettings(sc.camera.detect_p, sc.camera.false_p, 97.58, 100.0))
+    for key, msg in mission_messages():
+        acc.on_message(key, msg, msg.stamp_ns)
+    m = acc.result()
+    check_expected(m)
+    assert m.loss.sync_missing == EXPECTED["sync_missing"]
+
+
+def test_metrics_from_log(mini_log: Path) -> None:
+    m, _ = metrics_from_log_checked(mini_log)
+    check_expected(m)
+    assert (m.scenario, m.seed) == ("mini", "3")
+    assert m.loss.complete and m.loss.bytes_lost == 0 and m.loss.sequence_gaps == 0
+    assert m.loss.sync_missing == 1 and m.loss.messages_lost == 1  # UAV 2's dropped telemetry
+
+
+def metrics_from_log_checked(path: Path) -> tuple[metrics.MissionMetrics, metrics.MetricsAccumulator]:
+    m, acc = metrics.metrics_from_log(path)
+    assert m.loss.describe
+    return m, acc
+
+
+def test_fast_reader_matches_mcap(mini_log: Path) -> None:
+    reader = LogReader(mini_log)
+    topics = metrics.view_topics(reader)
+    assert "sar/sim/uav/1/camera" not in topics and "sar/sim/clock" not in topics
+    assert metrics.indexed_messages(mini_log, topics) == list(reader.messages(topics))
+
+
+def test_cli_json_and_plot(mini_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png = tmp_path / "mission.png"
+    assert main(["metrics", str(mini_log), "--json", "--plot", str(png)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["targets_detected"] == 2 and d["targets_confirmed"] == 1 and d["false_confirmations"] == 1
+    assert d["charging_served"] == 1 and d["mean_response_s"] == pytest.approx(28.0)
+    assert d["mean_energy_per_service_wh"] == pytest.approx(33.0)
+    assert d["usv_energy_total_wh"] == pytest.approx(60.0)
+    assert d["final_coverage"] == pytest.approx(0.19) and d["loss"]["messages_lost"] == 1
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert main(["metrics", str(mini_log)]) == 0
+    out = capsys.readouterr().out
+    assert "2/2 detected" in out and "response 28 s" in out and "log complete" in out
+
+
+def test_truncated_log_reports_loss(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048, compression=Compression.NONE)
+    cut = tmp_path / "cut.mcap"
+    data = full.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    m, _ = metrics.metrics_from_log(cut)
+    assert not m.loss.complete and m.loss.bytes_lost > 0
+    assert 0 < m.loss.messages_read < len(mission_messages())
+    assert "truncated log" in m.loss.describe
+    assert m.end_s < 120.0 and m.coverage[0] == (45.0, pytest.approx(0.05))  # the early part is all there
+
+
+@pytest.mark.parametrize(
+    "content", [b"", b"not an mcap file at all\n" * 20, b"\x89MCAP0\r\n" + b"\x00" * 3, None]
+)
+def test_bad_input_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes | None
+) -> None:
+    path = tmp_path / "bad.mcap"
+    if content is not None:
+        path.write_bytes(content)
+    assert main(["metrics", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("seasar: error: ") and os.fspath(path) in err
