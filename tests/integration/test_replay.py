@@ -1,0 +1,150 @@
+"""``seasar replay``: a scripted mini-mission log into an .rrd that ``rerun rrd verify`` counts as verified,
+with the entities of the name tree; a truncated copy still replays and says what was lost; a file that is
+not MCAP is one line of error, exit 2; the live view (LiveView over Zenoh on loopback) writes the same
+entities as the replay."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from bridges.cli import main
+from bridges.recorder import Compression
+from bridges.replay import rerun_executable
+from tests.unit.mini_mission import mission_messages, write_mission
+
+pytestmark = pytest.mark.timeout(90)
+
+ENTITIES = [
+    "/sar/uav/1/probmap",
+    "/sar/uav/2/probmap",
+    "/sar/usv/101/probmap",
+    "/derived/fused_probmap",
+    "/derived/coverage",
+    "/sar/uav/1/telemetry/position",
+    "/sar/uav/1/telemetry/track",
+    "/sar/uav/1/telemetry/battery_pct",
+    "/sar/usv/101/telemetry/battery_wh",
+    "/sar/usv/101/plan",
+    "/sar/usv/101/target",
+    "/sar/sim/truth/targets",
+    "/sar/uav/1/charge_request",
+    "/sar/usv/101/charge_assignment",
+    "/sar/sim/events",
+    "/sar/uav/1/events",
+]
+
+
+def rerun_cli(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, NO_COLOR="1", RUST_LOG="warn")
+    return subprocess.run([rerun_executable(), *args], capture_output=True, text=True, timeout=60, env=env)
+
+
+def assert_verified(rrd: Path) -> None:
+    """``rerun rrd verify`` exits 0 even for an empty file ("0 files verified"): the count must be ours."""
+    r = rerun_cli("rrd", "verify", str(rrd))
+    out = re.sub(r"\x1b\[[0-9;]*m", "", r.stdout + r.stderr)
+    assert r.returncode == 0, out
+    assert re.search(r"^1 file verified without error\.$", out, re.M), out
+
+
+def entity_paths(rrd: Path) -> str:
+    r = rerun_cli("rrd", "stats", str(rrd))
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+@pytest.fixture(scope="module")
+def mini_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("replay") / "mini.mcap"
+    write_mission(path)
+    return path
+
+
+def test_replay_to_rrd(mini_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rrd = tmp_path / "mini.rrd"
+    assert main(["replay", str(mini_log), "--save", str(rrd)]) == 0
+    out = capsys.readouterr().out
+    assert f"to {rrd}" in out and "nothing lost" in out
+    assert_verified(rrd)
+    stats = entity_paths(rrd)
+    missing = [e for e in ENTITIES if e not in stats]
+    assert not missing, stats
+    assert "/sar/sim/uav/1/camera" not in stats  # camera frames are not drawn
+
+
+def test_empty_rrd_is_not_verified_as_ours(tmp_path: Path) -> None:
+    """The guard above is needed: verify reports success for an empty file, with a count of 0."""
+    empty = tmp_path / "empty.rrd"
+    empty.write_bytes(b"")
+    r = rerun_cli("rrd", "verify", str(empty))
+    assert "0 files verified" in re.sub(r"\x1b\[[0-9;]*m", "", r.stdout + r.stderr)
+
+
+def test_truncated_log_replays_and_reports_loss(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048, compression=Compression.NONE)
+    cut = tmp_path / "crashed.mcap"
+    data = full.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    rrd = tmp_path / "crashed.rrd"
+    assert main(["replay", str(cut), "--save", str(rrd)]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"recovered (\d+) messages in (\d+) complete chunks; lost the last (\d+) bytes", out)
+    assert m, out
+    assert 0 < int(m.group(1)) < len(mission_messages()) and int(m.group(3)) > 0
+    assert_verified(rrd)
+    assert "/derived/log_report" in entity_paths(rrd)  # the loss is a line in the events view too
+
+
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04 a zip, not a log" * 10, None])
+def test_bad_input_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes | None
+) -> None:
+    path = tmp_path / "bad.mcap"
+    if content is not None:
+        path.write_bytes(content)
+    rrd = tmp_path / "out.rrd"
+    assert main(["replay", str(path), "--save", str(rrd)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("seasar: error: ") and str(path) in err
+    assert not rrd.exists()
+
+
+def test_save_needs_rrd_suffix(mini_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(mini_log), "--save", str(tmp_path / "out.png")]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_live_view_over_zenoh(tmp_path: Path) -> None:
+    """The live hook: messages published on the fabric reach a LiveView that writes the same entities."""
+    from bridges.replay import LiveView
+    from bridges.zenoh import bus
+    from bridges.zenoh.config import free_loopback_endpoint, hub_settings, leaf_settings, open_session
+
+    ep = free_loopback_endpoint()
+    rrd = tmp_path / "live.rrd"
+    msgs = mission_messages()
+    with open_session(hub_settings(ep)) as hub, open_session(leaf_settings(ep)) as leaf:
+        live = LiveView(leaf, [1, 2], [101], save=rrd, flush_every_s=10.0).start()
+        pubs: dict[str, bus.Publisher] = {}
+        for key, _ in msgs:
+            if key not in pubs:
+                pubs[key] = bus.Publisher(hub, key)
+        assert pubs[msgs[0][0]].wait_matching(10)
+        for key, msg in msgs:
+            pubs[key].put(msg)
+        deadline = time.monotonic() + 20
+        drawn = sum(1 for k, _ in msgs if "/camera" not in k and "/sync" not in k and k != "sar/sim/clock")
+        while live.sink.stats.messages < drawn and time.monotonic() < deadline:
+            time.sleep(0.05)
+        live.stop()
+    assert live.sink.stats.messages == drawn and live.dropped == 0
+    assert_verified(rrd)
+    stats = entity_paths(rrd)
+    assert all(e in stats for e in ENTITIES), stats
