@@ -81,7 +81,7 @@ class TelemetryBridge:
         """Poll every link once (waiting up to ``timeout_s``) and publish the states that are due."""
         socks = [c.link.sock for _, _, c in self.links]
         select.select(socks, [], [], timeout_s)
-        for kind, sid, c in self.links:
+        for _kind, sid, c in self.links:
             c.poll(0)
             t = c.vehicle_time_ms
             if t < 0 or t - self._last_ms.get(sid, -(10**12)) < self.period_ms:

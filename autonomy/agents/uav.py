@@ -60,6 +60,7 @@ class PeerInfo:
     stamp_ns: int
     docked_on: int = 0
     landed: bool = False
+    energy_wh: float = 0.0
 
 
 @dataclass
@@ -150,7 +151,7 @@ class UAVBrain(Brain):
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
-                                msg.landed_state == 1)  # fmt: skip
+                                msg.landed_state == 1, msg.battery_wh)  # fmt: skip
                 if parts.kind == "usv":
                     self.usvs[msg.system_id] = info
                 elif msg.system_id != me:
@@ -218,7 +219,9 @@ class UAVBrain(Brain):
                 self.phase = Phase.SEARCH
             else:
                 d = math.hypot(target.pos_m[0] - pos[0], target.pos_m[1] - pos[1])
-                if d <= LAND_CAPTURE_M:
+                if d <= LAND_CAPTURE_M and self._deck_taken(self.assigned_usv):
+                    c.goto_local(target.pos_m[0], target.pos_m[1], alt)  # wait above it for the pad
+                elif d <= LAND_CAPTURE_M:
                     self._try(node, now_ns, c.land)
                     self.phase = Phase.LANDING
                     self.landed_since_ns = None
@@ -240,13 +243,35 @@ class UAVBrain(Brain):
                         if self._try(node, now_ns, lambda: self._launch(node)):
                             self.phase = Phase.CLIMB
         elif self.phase is Phase.CHARGING:
-            if energy >= self.constants.charge_to_wh or (not self._charging(node) and energy >= self.sc.uav.e_max_wh - 1.0):
+            full = energy >= self.constants.charge_to_wh or (
+                not self._charging(node) and energy >= self.sc.uav.e_max_wh - 1.0
+            )
+            yield_to = self._waiting_critical(pos, energy)
+            if yield_to is not None:
+                node.log(now_ns, f"yielding the deck to UAV {yield_to} at {energy:.1f} Wh")
+            if full or yield_to is not None:
                 node.log(now_ns, f"charged to {energy:.1f} Wh; taking off")
                 self._withdraw(node, now_ns, pos, energy)
                 if self._try(node, now_ns, lambda: self._launch(node)):
                     node.docked_on = 0
                     self.assigned_usv = None
                     self.phase = Phase.CLIMB
+
+    def _deck_taken(self, usv: int | None) -> bool:
+        """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
+        return usv is not None and any(p.docked_on == usv for p in self.peers.values())
+
+    def _waiting_critical(self, pos: tuple[float, float], energy: float) -> int | None:
+        """A UAV hovering by our deck at critical energy, if we can spare the pad (we hold more than the
+        energy at which we would ask again from here); the deck goes to it."""
+        floor = float(self.constants.request_threshold_wh(np.asarray([0.0]))[0]) + 5.0
+        if energy < floor:
+            return None
+        for sid, p in sorted(self.peers.items()):
+            near = math.hypot(p.pos_m[0] - pos[0], p.pos_m[1] - pos[1]) <= 3 * LAND_CAPTURE_M
+            if near and not p.landed and not p.docked_on and p.energy_wh <= self.constants.critical_wh:
+                return sid
+        return None
 
     def _try(self, node: Node, now_ns: int, fn) -> bool:  # noqa: ANN001
         from bridges.mavlink_client import MavlinkClientError

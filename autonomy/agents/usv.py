@@ -29,7 +29,6 @@ from autonomy.charging import make_scheduler
 from autonomy.charging.base import ChargingRequest as Req
 from autonomy.charging.base import FleetConstants, UAVStatus, USVStatus
 from autonomy.plan import plan_routes
-from autonomy.plan.waypoints import waypoints_from_map
 from autonomy.probmap import probability, scatter_observations
 from bridges.mavlink_client import MavlinkClientError, Waypoint
 from bridges.zenoh import keys

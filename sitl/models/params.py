@@ -102,7 +102,7 @@ class CameraParams:
 class USVSensorParams:
     """Short-range, higher-accuracy USV sensor (camera/sonar) used to confirm targets."""
 
-    range_m: float = _f(60.0, "Detection radius around the hull [m]")
+    range_m: float = _f(75.0, "Detection radius around the hull [m]: covers a 100 m cell seen from its centre")
     detect_p: float = _f(0.98, "Detection probability")
     false_p: float = _f(0.02, "False-alarm probability")
 

@@ -1,0 +1,167 @@
+"""Whole missions: the fleet, one agent per vehicle over MAVLink and Zenoh, the recorder (issue 3)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+
+from bridges.mcap_io import LogReader
+from bridges.zenoh import bus, keys
+from bridges.zenoh.codecs import ChargingAssignment, VehicleState
+from bridges.zenoh.config import leaf_settings, open_session
+from sitl.scenario import load_scenario
+
+SC = load_scenario("paper")
+
+
+def _seasar(*args: str, timeout_s: float = 400) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, "-m", "bridges", *args], capture_output=True, text=True,
+                          timeout=timeout_s, env=env)  # fmt: skip
+
+
+def _by_topic(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    for m in LogReader(path).messages():
+        out[m.topic].append((m.log_time_ns, bytes(m.data)))
+    return out
+
+
+def test_paper_mission_keeps_every_uav_above_reserve(tmp_path: Path):
+    """5 UAVs (batteries from 30 %) and 3 USVs in lockstep for 35 simulated minutes: UAVs ask for charges,
+    land on the USVs, charge and take off again, and none falls below E_th."""
+    log = tmp_path / "paper.mcap"
+    r = _seasar("sitl", "--lockstep", "--duration-s", "2100", "--agents", "inproc", "--log", str(log))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "mission summary" in r.stdout
+    msgs = _by_topic(log)
+    lowest = min(
+        VehicleState.decode(d).battery_wh
+        for k, v in msgs.items() if re.fullmatch(r"sar/uav/\d+/telemetry", k) for _, d in v
+    )  # fmt: skip
+    assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
+    events = [d for _, d in msgs[keys.sim_events()]]
+    from bridges.zenoh.codecs import Event
+
+    texts = [Event.decode(d).message for d in events]
+    landed = [t for t in texts if re.search(r"touched down on USV", t)]
+    assert len(landed) >= 2, texts  # at least two charging landings on decks
+    assert any("lifted off USV" in t for t in texts)  # and a charged UAV back in the air
+    assert any(k.endswith("/probmap") and k.startswith("sar/uav/") for k in msgs)
+    assert any(k.endswith("/charge_assignment") for k in msgs)
+    # Every agent kept its period going to the end (no agent died).
+    for ap in range(1, 6):
+        assert msgs[f"sar/uav/{ap}/sync"][-1][0] >= 2_090_000_000_000
+
+
+def test_lockstep_missions_with_one_seed_publish_identical_messages(tmp_path: Path):
+    logs = []
+    for i in range(2):
+        log = tmp_path / f"run{i}.mcap"
+        r = _seasar("sitl", "--uavs", "2", "--usvs", "1", "--seed", "4", "--lockstep", "--duration-s", "300",
+                    "--log", str(log), "--quiet")  # fmt: skip
+        assert r.returncode == 0, r.stderr[-3000:]
+        logs.append(_by_topic(log))
+    a, b = logs
+    assert sum(map(len, a.values())) > 1000
+    assert set(a) == set(b)
+    for k in a:
+        assert a[k] == b[k], f"{k} differs between runs"
+
+
+def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp_path: Path):
+    log = tmp_path / "kill.mcap"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bridges", "sitl", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
+         "--duration-s", "900", "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )  # fmt: skip
+    try:
+        hub = None
+        for line in proc.stdout:
+            m = re.search(r"Zenoh hub (tcp/127\.0\.0\.1:\d+)", line)
+            if m:
+                hub = m.group(1)
+                break
+        assert hub
+        served: dict[int, ChargingAssignment] = {}
+        got = threading.Event()
+
+        def on_assign(key: str, msg: ChargingAssignment) -> None:
+            if not msg.cancelled and msg.uav_id not in served:
+                served[msg.uav_id] = msg
+                got.set()
+
+        with open_session(leaf_settings(hub)) as s:
+            bus.subscribe(s, keys.all_of_stream("usv", "charge_assignment"), on_assign)
+            assert got.wait(120), "no charging assignment within 2 minutes of wall time"
+            victim = sorted(served)[0]
+            pattern = f"--hub {hub} .*--vehicle uav/{victim}="
+            out = subprocess.run(["pgrep", "-f", "--", pattern], capture_output=True, text=True)
+            pids = [int(p) for p in out.stdout.split()]
+            assert len(pids) == 1
+            os.kill(pids[0], signal.SIGKILL)
+        rest = proc.communicate(timeout=400)[0]
+        assert proc.returncode == 0, rest[-3000:]
+        assert "silent, dropped" in rest  # the simulator noticed and flew on without it
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    msgs = _by_topic(log)
+    req_id = served[victim].request_id
+    cancels = [
+        ChargingAssignment.decode(d)
+        for k, v in msgs.items() if k.endswith("/charge_assignment") for _, d in v
+    ]  # fmt: skip
+    # The USV that was serving the dead UAV agent cancelled its assignment.
+    assert any(c.cancelled and c.request_id == req_id for c in cancels)
+    # Everyone else kept flying to the end.
+    for name in [f"uav/{i}" for i in (1, 2, 3) if i != victim] + ["usv/101", "usv/102"]:
+        assert msgs[f"sar/{name}/sync"][-1][0] >= 890_000_000_000, name
+    assert msgs[f"sar/uav/{victim}/sync"][-1][0] < 890_000_000_000
+
+
+def test_no_agent_listens_to_ground_truth():
+    """Run a mission without a recorder: the simulator's truth publisher must have no subscriber."""
+    import dataclasses
+
+    from sitl.fleet import LoopOptions
+    from sitl.mission import MissionOptions, run_mission
+
+    sc = dataclasses.replace(SC.with_fleet(2, 1), mavlink=dataclasses.replace(SC.mavlink, uav_base_port=0,
+                                                                                 usv_base_port=0))  # fmt: skip
+    seen: dict[str, bool] = {}
+    holder: dict = {}
+
+    def on_ready(fleet) -> None:  # noqa: ANN001
+        holder["pub"] = fleet.sync_sinks[0].__self__
+
+    def check(now_ns: int, live: list[str]) -> None:
+        pub = holder.get("pub")
+        if pub is not None and len(live) == 3 and keys.truth_targets() in pub._pubs:
+            seen["matching"] = seen.get("matching", False) or pub._pubs[keys.truth_targets()].matching
+            seen["checked"] = True
+
+    def on_ready_all(fleet) -> None:  # noqa: ANN001
+        on_ready(fleet)
+        fleet.sync_sinks.append(check)
+
+    opts = MissionOptions(agents="inproc", log_path=None, overrides=("--uavs", "2", "--usvs", "1"))
+    run_mission(sc, 120.0, LoopOptions(lockstep=True), opts, stop=lambda: False, quiet=True, on_ready=on_ready_all)
+    assert seen.get("checked")
+    assert not seen["matching"]
+
+
+@pytest.mark.parametrize("bad", ["--search", "--planner", "--scheduler"])
+def test_unknown_policy_is_one_line(bad: str):
+    r = _seasar("sitl", bad, "nope", "--duration-s", "1", timeout_s=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "choose from" in r.stderr
