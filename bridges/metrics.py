@@ -818,7 +818,7 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
         e = np.asarray(tr.east_m) * km
         n = np.asarray(tr.north_m) * km
         style = {"lw": 0.8, "alpha": 0.9} if kind == "uav" else {"lw": 1.6, "alpha": 0.9, "ls": "-"}
-        color = cmap(i % 10) if kind == "uav" else "white"
+        color = cmap(i % 10) if kind == "uav" else "0.85"
         ax_map.plot(e, n, color=color, label=f"{kind.upper()} {vid}", **style)
         if len(e):
             ax_map.plot(e[-1], n[-1], marker="^" if kind == "uav" else "s", color=color, mec="k", ms=7)
@@ -848,7 +848,7 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     ax_map.set_xlabel("east [km]")
     ax_map.set_ylabel("north [km]")
     ax_map.set_title("final fused map, tracks, routes, targets")
-    ax_map.legend(loc="upper left", fontsize=7, framealpha=0.8, ncol=2)
+    ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
     ax_map.set_aspect("equal")
 
     minutes = 1.0 / 60.0
