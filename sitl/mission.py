@@ -165,7 +165,7 @@ def run_mission(
                             if uid == sid and r not in summ.answered:  # request -> start of charging (Fig. 8)
                                 summ.responses.append(w.now_s - summ.requests[r])
                                 summ.answered.add(r)
-            for i, u in events.liftoff:
+            for i, _u in events.liftoff:
                 sid = f.uavs[i].sysid
                 if sid in summ.open_sessions:
                     usv, t0, h0 = summ.open_sessions.pop(sid)

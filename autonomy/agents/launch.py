@@ -6,8 +6,6 @@ import signal
 from dataclasses import dataclass
 
 from autonomy.agents.node import Node, run_nodes
-from autonomy.agents.uav import UAVBrain
-from autonomy.agents.usv import USVBrain
 from sitl.scenario import Scenario
 
 
@@ -37,12 +35,15 @@ def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
 
 def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool) -> Node:
     uavs, usvs = sysids(sc)
-    if spec.kind == "uav":
+    if spec.kind == "uav":  # imported here: only UAV agents need torch (the search policies run on it)
+        from autonomy.agents.uav import UAVBrain
         from autonomy.train.search_env import SearchEnvConfig, make_grid
 
         grid = make_grid(sc, SearchEnvConfig())
         brain = UAVBrain(sc, grid, uavs.index(spec.sysid), len(uavs), uavs, policies.search)
     else:
+        from autonomy.agents.usv import USVBrain
+
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, sc.uav.e_max_wh, lockstep)
 

@@ -139,7 +139,6 @@ def attitude_from_motion(accel_m_s2: Array, vel_m_s: Array, prev_yaw_rad: Array)
 
 def track_velocity(vel_m_s: Array, vel_cmd_m_s: Array, max_accel_m_s2: float, dt_s: float) -> Array:
     """Change velocity towards ``vel_cmd_m_s`` by at most ``max_accel_m_s2 * dt_s``. ``[B, D] -> [B, D]``."""
-    namespace(vel_m_s)
     dv = vel_cmd_m_s - vel_m_s
     scale = _ceil((max_accel_m_s2 * dt_s) / _floor(_norm(dv), 1e-12), 1.0)
     return vel_m_s + dv * scale[..., None]
