@@ -14,6 +14,21 @@ REPORT_SEED = 20_000  # held-out seeds for the metrics in the sidecar (training 
 REPORT_ENVS = 10
 
 
+def time_to_eval(log_csv: Path, threshold: float) -> dict[str, float] | None:
+    """First checkpoint whose fixed-seed evaluation reached ``threshold`` coverage: round and wall seconds."""
+    import csv
+
+    with log_csv.open() as f:
+        for row in csv.DictReader(f):
+            if row["eval_coverage"] and float(row["eval_coverage"]) >= threshold:
+                return {
+                    "round": int(row["round"]),
+                    "time_s": float(row["time_s"]),
+                    "eval_coverage": float(row["eval_coverage"]),
+                }
+    return None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)"
@@ -88,6 +103,7 @@ def run_training(kind: str, args: argparse.Namespace) -> int:
             "episodes": summary["episodes"],
             "updates": summary["updates"],
             "best_round": summary["best"]["round"],
+            "first_eval_at_98": time_to_eval(run_dir / "log.csv", 0.98),
             "eval_coverage_final": round(summary["best"]["eval_coverage"], 4),
             "eval_seeds": f"{cfg.eval_seed}..{cfg.eval_seed + cfg.eval_envs - 1}",
             "report": report,
