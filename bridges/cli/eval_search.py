@@ -126,6 +126,9 @@ def run(args: argparse.Namespace) -> int:
     fig.savefig(out / "fig3_coverage.png")
     plt.close(fig)
 
+    if args.train_logs:
+        _training_curves(args.train_logs, out / "training_curves.png")
+
     # Fig. 2 -----------------------------------------------------------------------------------------
     try:
         pol = _policy(args.map_policy, args)
@@ -176,3 +179,37 @@ def run(args: argparse.Namespace) -> int:
     plt.close(fig)
     print(f"wrote {out / 'fig3_coverage.png'}, {out / 'fig2_map.png'}, {out / 'coverage.csv'}")
     return 0
+
+
+def _training_curves(spec: str, path: object) -> None:
+    """Eval coverage against wall time and episode return against episodes, from trainers' log.csv."""
+    import csv
+    from pathlib import Path
+
+    import matplotlib.pyplot as plt
+
+    from bridges.cli import UsageError
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110)
+    for item in spec.split(","):
+        name, _, file = item.partition("=")
+        if not file or not Path(file).exists():
+            raise UsageError(f"--train-logs: expected NAME=CSV with an existing file, got {item!r}")
+        with open(file) as f:
+            rows = list(csv.DictReader(f))
+        ev = [(float(r["time_s"]) / 60, 100 * float(r["eval_coverage"])) for r in rows if r["eval_coverage"]]
+        label = LABELS.get(name, name)
+        if ev:
+            ax1.plot(*zip(*ev, strict=True), marker="o", ms=3, label=label)
+        ax2.plot([int(r["env_steps"]) for r in rows], [float(r["return"]) for r in rows], label=label)
+    ax1.axhline(98, color="grey", lw=0.8, ls="--")
+    ax1.set_xlabel("wall time [min] (shared 2-core CPU)")
+    ax1.set_ylabel("coverage at step 300 [%], eval seeds")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel("environment steps (all parallel envs)")
+    ax2.set_ylabel("mean episode return per UAV")
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -90,3 +90,24 @@ def test_actor_acts_per_agent() -> None:
     obs, _ = _batch()
     assert actor(obs).shape == (6, M, A)
     assert torch.equal(actor(obs)[:, 2], actor(obs[:, 2]))  # shared parameters, per-agent input
+
+
+def test_every_trainer_config_field_has_help_and_loads_from_toml(tmp_path) -> None:  # noqa: ANN001
+    from autonomy.train.search_env import SearchEnvConfig
+    from autonomy.train.search_maddpg import SearchMADDPGConfig
+    from sitl.configlib import ConfigError, load_toml
+
+    for cls in (MAACConfig, SearchMADDPGConfig, SearchEnvConfig):
+        for f in dataclasses.fields(cls):
+            assert f.metadata.get("help"), f"{cls.__name__}.{f.name} has no help"
+    p = tmp_path / "c.toml"
+    p.write_text("seed = 3\nrounds = 7\n[env]\nstep_m = 400.0\n")
+    cfg = load_toml(MAACConfig, p)
+    assert (cfg.seed, cfg.rounds, cfg.env.step_m) == (3, 7, 400.0)
+    p.write_text("[env]\nstep_mm = 1.0\n")
+    try:
+        load_toml(MAACConfig, p)
+    except ConfigError as e:
+        assert "env.step_mm" in str(e)
+    else:  # pragma: no cover
+        raise AssertionError("unknown key accepted")
