@@ -113,16 +113,46 @@ def scs_observation(
     return torch.cat([own, nb.reshape(b, n, -1), asg, slots.reshape(b, n, -1)], dim=-1)
 
 
+def reference_unit(obs: torch.Tensor) -> torch.Tensor:
+    """The bearing an action is measured from, ``[B, N, OBS_DIM] -> [B, N, 2]`` unit (north, east).
+
+    Towards the assigned UAV if there is one, else towards the most urgent visible UAV, else north. Read
+    from the observation itself so the env and the onboard scheduler decode actions identically.
+    """
+    a0 = 6 + 3 * N_NEIGHBOURS  # start of the assigned-UAV block
+    o0 = a0 + 5  # start of the first other-UAV slot
+    rel_a, has_a = obs[..., a0 : a0 + 2], obs[..., a0 + 4 : a0 + 5]
+    rel_o, has_o = obs[..., o0 : o0 + 2], obs[..., o0 + 5 : o0 + 6]
+    north = torch.zeros_like(rel_a)
+    north[..., 0] = 1.0
+    ref = torch.where(has_a > 0, rel_a, torch.where(has_o > 0, rel_o, north))
+    n = ref.norm(dim=-1, keepdim=True)
+    return torch.where(n > 1e-9, ref / n.clamp_min(1e-9), north)
+
+
 def action_to_command(
-    action: torch.Tensor, usv_pos_m: torch.Tensor, max_step_m: float, dt_s: float, area_m: float, dead_zone: float = 0.05
+    action: torch.Tensor,
+    usv_pos_m: torch.Tensor,
+    max_step_m: float,
+    dt_s: float,
+    area_m: float,
+    dead_zone: float = 0.05,
+    ref_unit: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. (31): an action ``a = (a_n, a_e)`` in [-1, 1]^2 gives the direction phi = atan2(a_e, a_n) and the
-    distance d = clip((|a| - dead_zone) / (1 - dead_zone), 0, 1) * ``max_step_m``. ``[B,N,2] -> target [B,N,2],
-    speed [B,N]``. The Cartesian encoding has no wrap at +-pi; the small dead zone lets a tanh actor hold
-    still (Eq. (33) rewards a motionless USV while it charges).
+    """Eq. (31): an action ``a = (a_f, a_l)`` in [-1, 1]^2 gives the direction phi = bearing(ref) +
+    atan2(a_l, a_f) and the distance d = clip((|a| - dead_zone) / (1 - dead_zone), 0, 1) * ``max_step_m``.
+    ``[B,N,2] -> target [B,N,2], speed [B,N]``.
+
+    The direction is egocentric: measured from ``ref_unit`` (:func:`reference_unit`; north when None), so
+    "steam at the UAV in focus" is one constant action; the Cartesian encoding has no wrap at +-pi, and the
+    small dead zone lets a tanh actor hold still (Eq. (33) rewards a motionless USV while it charges).
     """
     norm = action.norm(dim=-1)
     dist = ((norm - dead_zone) / (1.0 - dead_zone)).clamp(0.0, 1.0) * max_step_m
-    unit = action / norm.clamp_min(1e-6)[..., None]
+    unit = action / norm.clamp_min(1e-6)[..., None]  # (forward, left) in the reference frame
+    if ref_unit is not None:
+        fwd, lat = unit[..., 0:1], unit[..., 1:2]
+        perp = torch.stack([-ref_unit[..., 1], ref_unit[..., 0]], dim=-1)
+        unit = fwd * ref_unit + lat * perp
     target = (usv_pos_m + unit * dist[..., None]).clamp(0.0, area_m)
     return target, dist / dt_s

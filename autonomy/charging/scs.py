@@ -24,7 +24,7 @@ from autonomy.charging.base import (
     USVCommand,
     USVStatus,
 )
-from autonomy.charging.features import action_to_command, scs_observation
+from autonomy.charging.features import action_to_command, reference_unit, scs_observation
 from autonomy.train.common import mlp
 from sitl.models.energy import usv_energy_step_wh
 from sitl.models.params import UAVParams, USVParams
@@ -137,7 +137,9 @@ class LearnedScheduler:
             self.r_cu_m,
         )
         action = self.actor(obs)  # [1, N, 2]
-        target, speed = action_to_command(action, usv_pos, self.max_step_m, self.dt_s, self.area_m, self.dead_zone)
+        target, speed = action_to_command(
+            action, usv_pos, self.max_step_m, self.dt_s, self.area_m, self.dead_zone, reference_unit(obs)
+        )
         cmds = tuple(
             USVCommand(u.usv_id, (float(target[0, i, 0]), float(target[0, i, 1])), float(speed[0, i]))
             for i, u in enumerate(usvs)

@@ -40,7 +40,7 @@ import torch
 from autonomy.charging.assign import urgency_assignment
 from autonomy.charging.auction import OnlineAuction
 from autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
-from autonomy.charging.features import OBS_DIM, action_to_command, scs_observation
+from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
 from sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
 from sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
 from sitl.models.kinematics import step_point_mass
@@ -276,8 +276,9 @@ class ChargingEnv:
     # ---------------------------------------------------------------- stepping
     def step(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, dict]:
         """Learned mode: ``action [E, N, 2]`` -> obs ``[E, N, D]``, reward ``[E, N]``, done ``[E]``, info."""
+        ref = reference_unit(self.observe())
         target, speed = action_to_command(
-            action.detach().float(), self.usv_pos, self.max_step_m, self.cfg.dt_s, self.cfg.area_m, self.cfg.dead_zone
+            action.detach().float(), self.usv_pos, self.max_step_m, self.cfg.dt_s, self.cfg.area_m, self.cfg.dead_zone, ref
         )
         rew, info = self._advance(target, speed)
         self._assign_internal()

@@ -130,8 +130,11 @@ class MADDPG:
         return torch.stack([critics[i](x[:, i]) [..., 0] for i in range(n)], dim=1)
 
     # ------------------------------------------------------------------ learning
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One critic and one actor step for every agent, then the soft target update (Eqs. (37)-(40))."""
+    def update(self, batch: Batch, update_actor: bool = True) -> dict[str, float]:
+        """One critic and one actor step for every agent, then the soft target update (Eqs. (37)-(40)).
+
+        ``update_actor=False`` trains the critics only (a warm-up for a pre-trained actor).
+        """
         cfg = self.cfg
         with torch.no_grad():
             a_next = self._pi(self.actors_t, batch.next_obs)  # a'_j = mu_theta'_j(o'_j)
@@ -144,6 +147,11 @@ class MADDPG:
         if cfg.grad_clip > 0:
             nn.utils.clip_grad_norm_(self.critics.parameters(), cfg.grad_clip)
         self.critic_opt.step()
+
+        if not update_actor:
+            soft_update(self.critics_t, self.critics, cfg.tau)
+            self.updates += 1
+            return {"critic_loss": critic_loss.item(), "actor_loss": float("nan"), "q": q.mean().item()}
 
         # Eq. (37): for agent i replace a_i by mu_theta_i(o_i), keep the others' replayed actions.
         pre = self._pi(self.actors, batch.obs, pre=True)  # [B, N, a]
@@ -169,6 +177,19 @@ class MADDPG:
         soft_update(self.critics_t, self.critics, cfg.tau)
         self.updates += 1
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "q": q.mean().item()}
+
+    def behaviour_clone(self, obs: torch.Tensor, target_act: torch.Tensor, steps: int, lr: float = 1e-3) -> float:
+        """Fit the actors to ``target_act [B, N, act]`` on ``obs [B, N, obs]`` (MSE, ``steps`` full-batch Adam
+        steps) and copy them into the target actors: a warm start from a demonstrator. Returns the last loss."""
+        opt = torch.optim.Adam(self.actors.parameters(), lr=lr)
+        loss = torch.zeros(())
+        for _ in range(steps):
+            loss = F.mse_loss(self._pi(self.actors, obs), target_act)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        self.actors_t.load_state_dict(self.actors.state_dict())
+        return loss.item()
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:

@@ -39,13 +39,16 @@ def _default_env() -> ChargingEnvConfig:
 class SCSTrainConfig:
     algo: Literal["maddpg", "iddpg"] = _h("maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)")
     seed: int = _h(1, "Seed of python, numpy, torch and the env")
-    total_steps: int = _h(3000, "Env steps (each steps all n_envs worlds)")
+    total_steps: int = _h(1500, "Env steps (each steps all n_envs worlds)")
     learning_starts: int = _h(200, "Env steps of noisy random-ish play before the first update")
     updates_per_step: int = _h(2, "Gradient updates (Algorithm 3 lines 12-17) per env step")
-    noise_start: float = _h(0.4, "Std of the Gaussian exploration noise N(t) at the start")
+    noise_start: float = _h(0.2, "Std of the Gaussian exploration noise N(t) at the start")
     noise_end: float = _h(0.05, "Std at the end (linear decay over total_steps)")
     reward_scale: float = _h(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
     buffer_size: int = _h(200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)")
+    demo_steps: int = _h(200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)")
+    bc_steps: int = _h(400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)")
+    critic_warmup_updates: int = _h(400, "Critic-only updates after cloning, before the actor learns")
     eval_every: int = _h(250, "Env steps between deterministic evaluations / checkpoints")
     eval_seeds: tuple[int, ...] = _h((1001, 1002), "Fixed seeds of the evaluation episodes")
     eval_envs: int = _h(8, "Worlds per evaluation seed")
@@ -58,6 +61,13 @@ class SCSTrainConfig:
         check(0 <= self.learning_starts < self.total_steps, "learning_starts", "must lie in [0, total_steps)")
         check(self.eval_every > 0, "eval_every", "must be > 0")
         check(len(self.eval_seeds) > 0, "eval_seeds", "needs at least one seed")
+
+
+def heuristic_action(obs: torch.Tensor) -> torch.Tensor:
+    """The demonstrator: steam at full speed at the assigned UAV (egocentric action (1, 0)), else hold.
+    ``[B, N, OBS_DIM] -> [B, N, 2]``."""
+    has = obs[..., 16:17]  # assigned-UAV presence flag (autonomy.charging.features)
+    return torch.cat([has, torch.zeros_like(has)], dim=-1)
 
 
 @torch.no_grad()
@@ -126,6 +136,8 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     writer = csv.DictWriter(logf, fieldnames=fields)
     if new_log:
         writer.writeheader()
+    demo_obs: list[torch.Tensor] = []
+    demo_act: list[torch.Tensor] = []
     ep_ret = torch.zeros(env.E, env.N)
     recent: list[float] = []
     losses: dict[str, float] = {}
@@ -140,7 +152,12 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     while step < cfg.total_steps:
         frac = step / cfg.total_steps
         noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
-        if step < refill_until and step < cfg.learning_starts:
+        if step < cfg.demo_steps and step < refill_until:
+            demo = heuristic_action(obs)
+            act = (demo + noise * torch.randn(demo.shape, generator=g)).clamp(-1.0, 1.0)
+            demo_obs.append(obs)
+            demo_act.append(demo)
+        elif step < refill_until and step < cfg.learning_starts:
             act = (torch.rand(env.E, env.N, env.act_dim, generator=g) * 2 - 1)
         else:
             act = learner.act(obs, noise)
@@ -155,9 +172,14 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
             ep_ret.zero_()
             obs = env.reset()
         step += 1
+        if step == cfg.demo_steps and demo_obs and cfg.bc_steps > 0:
+            bc_loss = learner.behaviour_clone(torch.cat(demo_obs), torch.cat(demo_act), cfg.bc_steps)
+            print(f"behaviour cloning: {cfg.bc_steps} steps on {len(demo_obs) * env.E} states, mse {bc_loss:.4f}")
+            demo_obs, demo_act = [], []
         if step >= refill_until and len(rb) >= cfg.learner.batch_size:
             for _ in range(cfg.updates_per_step):
-                losses = learner.update(rb.sample(cfg.learner.batch_size, generator=g))
+                actor_on = learner.updates >= cfg.critic_warmup_updates
+                losses = learner.update(rb.sample(cfg.learner.batch_size, generator=g), update_actor=actor_on)
         wall = wall_before + time.time() - t0
         sps = (step - start_step) * env.E / max(time.time() - t0, 1e-9)
         if step % cfg.eval_every == 0 or step == cfg.total_steps:
@@ -181,7 +203,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                 export_policy(learner, cfg, out / "policy.pt", meta)
             writer.writerow({
                 "step": step, "transitions": step * env.E, "wall_s": round(wall, 1), "sps": round(sps, 1),
-                "train_return": round(float(np.mean(recent)), 3) if recent else "",
+                "train_return": round(recent[-1], 3) if recent else "",
                 "eval_return": round(last_eval["return"], 3),
                 "eval_below_th_steps": round(last_eval["below_th_steps"], 3),
                 "eval_worlds_below_th": round(last_eval["worlds_below_th"], 3),

@@ -1,0 +1,110 @@
+"""Evaluate charging schedulers on the batched env: one fleet size, one method, W worlds, deterministic.
+
+Methods: ``scs`` and ``iddpg`` (shipped actors, batched on the env's own observation), ``auction`` and
+``assign`` (through the :class:`autonomy.charging.Scheduler` interface, world by world, exactly as an
+onboard agent would call them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import torch
+
+from autonomy.charging import make_scheduler
+from autonomy.charging.scs import load_actor, policy_path
+from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+
+METHODS = ("scs", "iddpg", "auction", "assign")
+
+
+def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None) -> ChargingEnvConfig:
+    """The env a method is evaluated in: the policy's training env settings (learned) or the defaults."""
+    base = ChargingEnvConfig()
+    if method in ("scs", "iddpg"):
+        _, payload = load_actor(_policy_file(method, policy_dir))
+        known = {f.name for f in dataclasses.fields(ChargingEnvConfig)}
+        base = ChargingEnvConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known})
+    return dataclasses.replace(base, n_envs=n_worlds, n_uavs=n_uavs, n_uavs_max=0, n_usvs=n_usvs)
+
+
+def _policy_file(method: str, policy_dir: Path | None) -> Path:
+    return (policy_dir / f"{method}.pt") if policy_dir else policy_path(method)
+
+
+@torch.no_grad()
+def run_method(
+    method: str, n_uavs: int, n_usvs: int, n_worlds: int = 10, seed: int = 7000, policy_dir: Path | None = None
+) -> dict:
+    """One episode in each of ``n_worlds`` worlds; returns pooled metrics and the USV energy trace ``[T]``."""
+    cfg = env_config_for(method, n_uavs, n_usvs, n_worlds, policy_dir)
+    cfg = dataclasses.replace(cfg, assigner="assign")
+    env = ChargingEnv(cfg)
+    obs = env.reset(seed=seed)
+    if method in ("scs", "iddpg"):
+        actor, _ = load_actor(_policy_file(method, policy_dir))
+        for _ in range(cfg.episode_steps):
+            obs, _, _, _ = env.step(actor(obs))
+    else:
+        scheds = [make_scheduler(method, env.c) for _ in range(env.E)]
+        for _ in range(cfg.episode_steps):
+            plans = []
+            for e in range(env.E):
+                reqs, usvs, uavs = env.scheduler_inputs(e)
+                plans.append(scheds[e].plan(reqs, usvs, env.t_s, uavs))
+            env.step_plans(plans)
+    s = env.summary()
+    trace = torch.stack(env.usv_energy_trace).sum(-1).mean(-1).numpy()  # [T] fleet Wh per slot, mean over worlds
+    return {
+        "method": method,
+        "n_uavs": n_uavs,
+        "n_usvs": n_usvs,
+        "worlds": n_worlds,
+        "energy_per_service_wh": float(s["session_wh"].sum() / max(s["sessions"].sum(), 1)),
+        "response_s": float(s["response_s"].sum() / max(s["services"].sum(), 1)),
+        "services": float(s["services"].mean()),
+        "usv_wh": float(s["usv_wh"].mean()),
+        "below_th_steps": float(s["below_th_steps"].mean()),
+        "worlds_below_th": int((s["below_th_steps"] > 0).sum()),
+        "min_frac": float(s["min_frac"].min()),
+        "open_at_end": float(s["open_requests"].mean()),
+        "yields": float(s["yields"].mean()),
+        "collisions": float(s["collisions"].mean()),
+        "usv_trace_wh": trace.tolist(),
+    }
+
+
+def sweep(
+    methods: tuple[str, ...], fleets: list[tuple[int, int]], n_worlds: int, seed: int, policy_dir: Path | None = None
+) -> list[dict]:
+    out = []
+    for m_uav, n_usv in fleets:
+        for method in methods:
+            out.append(run_method(method, m_uav, n_usv, n_worlds, seed + 100 * m_uav + n_usv, policy_dir))
+    return out
+
+
+def fleet_grid() -> list[tuple[int, int]]:
+    """Fig. 8's grid (5..11 UAVs x 2, 3, 4 USVs), which contains Figs. 6 and 7 (5, 6, 7 UAVs, 3 USVs)."""
+    return [(m, n) for n in (2, 3, 4) for m in range(5, 12)]
+
+
+def as_table(rows: list[dict], key: str, fmt: str = "{:.1f}") -> str:
+    methods = sorted({r["method"] for r in rows}, key=lambda m: METHODS.index(m) if m in METHODS else 9)
+    fleets = sorted({(r["n_usvs"], r["n_uavs"]) for r in rows})
+    lines = ["| USVs | UAVs | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
+    for n, m in fleets:
+        vals = []
+        for meth in methods:
+            r = next((r for r in rows if r["method"] == meth and r["n_uavs"] == m and r["n_usvs"] == n), None)
+            vals.append(fmt.format(r[key]) if r else "-")
+        lines.append(f"| {n} | {m} | " + " | ".join(vals) + " |")
+    return "\n".join(lines)
+
+
+def summary_arrays(rows: list[dict], key: str) -> dict[tuple[str, int, int], float]:
+    return {(r["method"], r["n_uavs"], r["n_usvs"]): r[key] for r in rows}
+
+
+__all__ = ["METHODS", "as_table", "fleet_grid", "run_method", "summary_arrays", "sweep"]

@@ -1,0 +1,100 @@
+"""CleanRL-style smoke test: ``seasar train scs`` in a subprocess on a tiny config; the return rises.
+
+Also: the shipped policies load and serve a scripted request through the Scheduler interface.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+TINY = """
+algo = "maddpg"
+seed = 3
+total_steps = 100
+learning_starts = 20
+demo_steps = 0
+bc_steps = 0
+critic_warmup_updates = 10
+updates_per_step = 1
+eval_every = 20
+eval_seeds = [5]
+eval_envs = 2
+buffer_size = 5000
+
+[env]
+n_envs = 4
+n_uavs = 3
+n_usvs = 2
+episode_steps = 20
+
+[learner]
+hidden = [32, 32]
+batch_size = 64
+"""
+
+
+def test_train_scs_smoke_return_rises(tmp_path: Path):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    out = tmp_path / "run"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    t0 = time.time()
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )
+    wall = time.time() - t0
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert wall < 60.0
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert [int(r["step"]) for r in rows] == [20, 40, 60, 80, 100]
+    first, last = float(rows[0]["train_return"]), float(rows[-1]["train_return"])
+    assert last > first  # the first episode is random play; the last is the learned actor (with noise)
+    assert (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
+    # resumable: a second call continues from the checkpoint and appends to the log
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress",
+         "--resume", "--steps", "120"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert int(rows[-1]["step"]) == 120 and len(rows) == 6
+
+
+def test_bad_config_is_one_line_usage_error(tmp_path: Path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("total_step = 5\n")
+    proc = subprocess.run([sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "total_step: unknown key" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("name", ["scs", "iddpg"])
+def test_shipped_policy_serves_a_scripted_request(name):
+    from autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+    from autonomy.charging.scs import policy_path
+
+    if not policy_path(name).exists():
+        pytest.skip(f"{name}.pt not shipped")
+    c = FleetConstants.from_params()
+    s = make_scheduler(name)
+    req = ChargingRequest(4, (3000.0, 3000.0), 40.0, float(c.urgency(np.asarray(40.0))), 0.0)
+    usvs = [USVStatus(0, (2000.0, 2000.0)), USVStatus(1, (9000.0, 9000.0)), USVStatus(2, (500.0, 9500.0))]
+    with torch.no_grad():
+        plan = s.plan([req], usvs, 0.0)
+    assert plan.usv_of(4) == 0  # the nearest free USV serves it
+    cmd = {k.usv_id: k for k in plan.commands}
+    assert 0.0 <= cmd[0].speed_m_s <= 5.0 + 1e-6
+    d_before = np.hypot(1000.0, 1000.0)
+    d_after = np.hypot(*np.subtract(cmd[0].target_m, req.pos_m))
+    assert d_after <= d_before + 1e-6  # the serving USV does not steam away from its UAV

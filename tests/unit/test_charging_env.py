@@ -1,0 +1,216 @@
+"""The charging env's use of the models (Eqs. (7), (10)-(12)) and each reward term of Eqs. (32)-(36)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit
+from autonomy.train.charging_env import CHARGING, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
+from sitl.models.params import ChargerParams, UAVParams, USVParams
+
+torch.set_num_threads(1)  # 2 shared cores: oversubscribed BLAS threads are far slower
+
+P_RECV_W = 24.0 * 10.0 * 0.95 * 0.85 * 0.95  # Section 3.3 chain with the default charger
+E_MAX = 97.58
+
+
+def _env(**kw) -> ChargingEnv:
+    cfg = ChargingEnvConfig(n_envs=1, n_uavs=kw.pop("n_uavs", 1), n_usvs=kw.pop("n_usvs", 1), **kw)
+    env = ChargingEnv(cfg)
+    env.reset(seed=0)
+    return env
+
+
+def _park_on_deck(env: ChargingEnv, energy_wh: float) -> None:
+    """UAV 0 charging on USV 0's deck, both at the centre, nothing else going on."""
+    env.usv_pos[:] = 5000.0
+    env.uav_pos[:] = 5000.0
+    env.energy[0, 0] = energy_wh
+    env.mode[0, 0] = CHARGING
+    env.deck_of[0, 0] = 0
+    env.occupant[0, 0] = 0
+    env.requesting[:] = False
+    env.assigned[:] = -1
+
+
+def test_p_recv_is_the_charger_chain():
+    assert ChargerParams().p_recv_w == pytest.approx(P_RECV_W)
+    assert _env().c.p_recv_w == pytest.approx(184.11, abs=0.01)
+
+
+def test_charging_energy_per_slot_matches_eq_11_by_hand():
+    env = _env()
+    _park_on_deck(env, 30.0)
+    env.step_plans([_hold_plan(env)])
+    expected = 30.0 + P_RECV_W * 90.0 / 3600.0  # E_har = P_recv * dt, Eq. (11) below E_max
+    assert float(env.energy[0, 0]) == pytest.approx(expected, abs=1e-3)
+    assert float(env.metrics["delivered_wh"][0]) == pytest.approx(P_RECV_W * 90.0 / 3600.0, abs=1e-3)
+
+
+def test_charge_stops_at_target_level_and_releases_the_deck():
+    env = _env()
+    _park_on_deck(env, 0.9 * E_MAX - 1.0)  # 1 Wh short of the 90 % target
+    env.step_plans([_hold_plan(env)])
+    assert float(env.energy[0, 0]) <= 0.9 * E_MAX + P_RECV_W * 10.0 / 3600.0 + 1e-4
+    assert int(env.occupant[0, 0]) == -1  # deck free again
+    assert float(env.metrics["sessions"][0]) == 1.0
+
+
+def test_urgency_is_eq_12():
+    env = _env()
+    env.energy[0, 0] = 40.0
+    e_th = 0.2 * E_MAX
+    assert float(env.urgency()[0, 0]) == pytest.approx(1.0 - (40.0 - e_th) / E_MAX, abs=1e-5)
+
+
+def test_flight_draw_is_eq_10_at_cruise():
+    env = _env()
+    env.usv_pos[:] = 0.0
+    env.uav_pos[:] = 5000.0
+    env.uav_wp[:] = torch.tensor([9000.0, 5000.0])  # far away: cruises the whole slot
+    env.uav_vel[:] = torch.tensor([40 / 3.6, 0.0])
+    env.energy[0, 0] = 90.0
+    env.step_plans([_hold_plan(env)])
+    from sitl.models.energy import uav_power_w
+
+    p = float(uav_power_w(np.asarray([40 / 3.6]), UAVParams())[0])
+    assert float(env.energy[0, 0]) == pytest.approx(90.0 - p * 90.0 / 3600.0, rel=2e-3)
+
+
+def test_usv_energy_is_eq_7():
+    env = _env()
+    env.usv_pos[:] = 1000.0
+    env.uav_pos[:] = 9000.0
+    env.energy[:] = 90.0
+    target, speed = torch.tensor([[[1000.0, 1300.0]]]), torch.tensor([[5.0]])
+    from autonomy.charging.base import Plan, USVCommand
+
+    env.step_plans([Plan((), (USVCommand(0, (1000.0, 1300.0), 5.0),))])
+    moved = float((env.usv_pos[0, 0] - torch.tensor([1000.0, 1000.0])).norm())
+    p = USVParams()
+    assert float(env.last_cost_wh[0, 0]) == pytest.approx(p.alpha_wh_m * moved + p.r_es_w * 90.0 / 3600.0, rel=1e-4)
+    assert moved == pytest.approx(300.0, abs=1.0)
+    del target, speed
+
+
+def _hold_plan(env):
+    from autonomy.charging.base import Plan, USVCommand
+
+    return Plan((), tuple(USVCommand(i, tuple(env.usv_pos[0, i].tolist()), 0.0) for i in range(env.N)))
+
+
+# ---------------------------------------------------------------- reward terms, hand-made cases
+def _r(env, e_cost, har_usv, zeta_usv, har_uav, below, collide):
+    t = lambda x: torch.tensor([x], dtype=torch.float32)  # noqa: E731
+    return env.reward(t(e_cost), t(har_usv), t(zeta_usv), t(har_uav), torch.tensor([below]), torch.tensor([collide]))
+
+
+def test_reward_charging_term_eqs_33_34():
+    env = _env(n_uavs=1, n_usvs=2, idle_energy_weight=0.0)
+    env.energy[0, 0] = 80.0  # above E_th: no R_l
+    r = _r(env, [2.0, 4.0], [4.6, 0.0], [0.7, 0.0], [4.6], [False], [False, False])
+    k = env.cfg.k_reward_wh
+    assert float(r[0, 0]) == pytest.approx((1 / 2.0) * (4.6 + k) * 0.7, rel=1e-5)  # Re * Rc
+    assert float(r[0, 1]) == pytest.approx(0.0, abs=1e-6)  # no charge: Rc = 0
+
+
+def test_reward_late_penalty_eq_35_is_shared():
+    env = _env(n_uavs=2, n_usvs=2, idle_energy_weight=0.0)
+    env.energy[0] = torch.tensor([15.0, 80.0])  # UAV 0 below E_th = 19.5 Wh
+    zeta = 1.0 - (15.0 - 0.2 * E_MAX) / E_MAX
+    r = _r(env, [2.0, 2.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [True, False], [False, False])
+    expected = -(0.0 + env.cfg.k_reward_wh) * zeta
+    assert torch.allclose(r[0], torch.tensor([expected, expected]), atol=1e-5)
+
+
+def test_reward_collision_eq_36_and_idle_term():
+    env = _env(n_uavs=1, n_usvs=2, idle_energy_weight=0.01)
+    env.energy[0, 0] = 80.0
+    r = _r(env, [10.0, 1.25], [0.0, 0.0], [0.0, 0.0], [0.0], [False], [True, False])
+    assert float(r[0, 0]) == pytest.approx(-10.0 - 0.01 * 10.0, abs=1e-5)
+    assert float(r[0, 1]) == pytest.approx(-0.01 * 1.25, abs=1e-6)
+
+
+def test_collision_detected_below_l_min():
+    env = _env(n_uavs=1, n_usvs=2)
+    env.usv_pos[0] = torch.tensor([[5000.0, 5000.0], [5000.0, 5003.0]])  # 3 m < L_min = 5 m
+    env.uav_pos[:] = 100.0
+    env.energy[:] = 95.0
+    _, _, info = env.step_plans([_hold_plan(env)])
+    assert bool(info["collide"].all())
+
+
+# ---------------------------------------------------------------- mechanics
+def test_request_issued_near_threshold_then_served_and_timed():
+    env = _env(n_uavs=1, n_usvs=1)
+    env.usv_pos[:] = 5000.0
+    env.uav_pos[:] = torch.tensor([5000.0, 5500.0])  # 500 m away
+    thr = float(env.c.request_threshold_wh(np.asarray([500.0]))[0])
+    env.energy[0, 0] = thr - 0.01
+    env.mode[:] = SEARCH
+    env.requesting[:] = False
+    env._refresh_requests()
+    assert bool(env.requesting[0, 0]) and int(env.mode[0, 0]) == TRANSIT
+    from autonomy.charging.assign import UrgencyAssignment
+
+    s = UrgencyAssignment(env.c)
+    for _ in range(4):
+        env.step_plans([s.plan(*env.scheduler_inputs(0)[:2], env.t_s)])
+    m = env.summary()
+    assert m["services"][0] == 1
+    # 500 m closing at 11.1 + 5 m/s (~31 s, sub-stepped at 10 s) plus a ~99 s descent
+    assert 99.0 <= m["response_mean_s"][0] <= 99.0 + 60.0
+    assert float(env.energy[0, 0]) >= env.c.e_th_wh
+
+
+def test_one_uav_per_deck():
+    env = _env(n_uavs=3, n_usvs=1)
+    env.usv_pos[:] = 5000.0
+    env.uav_pos[0] = torch.tensor([[5005.0, 5000.0], [4995.0, 5000.0], [5000.0, 5005.0]])
+    env.energy[0] = torch.tensor([40.0, 45.0, 50.0])
+    env.mode[:] = TRANSIT
+    env.requesting[:] = True
+    env.assigned[:] = 0
+    env.step_plans([_hold_plan(env)])
+    assert int((env.deck_of[0] >= 0).sum()) == 1
+    assert int(env.occupant[0, 0]) == 0  # the lowest energy lands first
+
+
+def test_seeded_reset_is_deterministic():
+    a, b = _env(n_uavs=5, n_usvs=3), _env(n_uavs=5, n_usvs=3)
+    oa, ob = a.reset(seed=42), b.reset(seed=42)
+    assert torch.equal(oa, ob) and oa.shape == (1, 3, OBS_DIM)
+    act = torch.full((1, 3, 2), 0.5)
+    for _ in range(5):
+        oa, ra, _, _ = a.step(act)
+        ob, rb, _, _ = b.step(act)
+    assert torch.equal(oa, ob) and torch.equal(ra, rb)
+
+
+def test_start_energy_in_paper_range():
+    env = ChargingEnv(ChargingEnvConfig(n_envs=64, n_uavs=5, n_usvs=3))
+    env.reset(seed=3)
+    assert float(env.energy.min()) >= 0.30 * E_MAX - 1e-4 and float(env.energy.max()) <= E_MAX + 1e-4
+
+
+def test_action_decoding_is_egocentric():
+    pos = torch.tensor([[[1000.0, 1000.0]]])
+    obs = torch.zeros(1, 1, OBS_DIM)
+    obs[0, 0, 12:14] = torch.tensor([0.0, 1.0])  # assigned UAV due east
+    obs[0, 0, 16] = 1.0
+    ref = reference_unit(obs)
+    tgt, speed = action_to_command(torch.tensor([[[1.0, 0.0]]]), pos, 450.0, 90.0, 10_000.0, 0.05, ref)
+    assert torch.allclose(tgt, torch.tensor([[[1000.0, 1450.0]]]), atol=1e-3) and float(speed) == pytest.approx(5.0)
+    tgt0, speed0 = action_to_command(torch.tensor([[[0.01, 0.0]]]), pos, 450.0, 90.0, 10_000.0, 0.05, ref)
+    assert float(speed0) == 0.0 and torch.equal(tgt0, pos)
+
+
+def test_config_is_frozen_and_documented():
+    cfg = ChargingEnvConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.n_usvs = 4  # type: ignore[misc]
+    assert all(f.metadata.get("help") for f in dataclasses.fields(ChargingEnvConfig))

@@ -1,0 +1,90 @@
+"""Classical schedulers through the Scheduler interface, and the PettingZoo wrapper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+from autonomy.charging.assign import urgency_assignment
+from autonomy.charging.auction import auction_bids
+from autonomy.charging.base import intercept_point, start_estimate
+
+C = FleetConstants.from_params()
+
+
+def _req(i, pos, e, t=0.0):
+    return ChargingRequest(i, pos, e, float(C.urgency(np.asarray(e))), t)
+
+
+def test_constants_come_from_the_models():
+    assert C.p_recv_w == pytest.approx(184.11, abs=0.01)
+    assert C.e_th_wh == pytest.approx(19.516)
+    assert 120.0 < C.p_cruise_w < 127.0 and C.p_hover_w > C.p_cruise_w  # Eq. (9): cruise is cheaper than hover
+    assert C.uav_speed_m_s == pytest.approx(40 / 3.6)
+
+
+def test_start_estimate_free_deck_closes_from_both_sides():
+    t, e = start_estimate(np.array([[0.0, 1610.0]]), np.array([60.0]), np.array([[0.0, 0.0]]), np.array([0.0]), C)
+    closing = C.uav_speed_m_s + C.usv_speed_m_s
+    assert t[0, 0] == pytest.approx(1610.0 / closing + C.land_s)
+    assert e[0, 0] == pytest.approx(60.0 - C.p_cruise_w * (1610.0 / closing) / 3600.0 - C.e_land_wh)
+
+
+def test_intercept_point_on_the_line():
+    p = intercept_point(np.array([0.0, 0.0]), np.array([0.0, 1610.0]), C)
+    assert p[0] == 0.0 and p[1] == pytest.approx(1610.0 * C.usv_speed_m_s / (C.usv_speed_m_s + C.uav_speed_m_s))
+
+
+def test_assignment_sends_the_urgent_uav_to_the_free_deck():
+    # two requests near USV 0; USV 0 busy for a long time, USV 1 free but 3 km away
+    pos = np.array([[0.0, 100.0], [0.0, 200.0]])
+    energy = np.array([30.0, 70.0])
+    usv = np.array([[0.0, 0.0], [0.0, 3000.0]])
+    free = np.array([1500.0, 0.0])
+    idx, _ = urgency_assignment(pos, energy, C.urgency(energy), usv, free, C)
+    assert idx[0] == 1  # the low one cannot wait 1500 s: it goes to the free USV
+    assert set(idx) <= {0, 1}
+
+
+def test_assign_scheduler_plan_contract():
+    s = make_scheduler("assign", C)
+    reqs = [_req(7, (1000.0, 1000.0), 35.0)]
+    usvs = [USVStatus(101, (0.0, 0.0)), USVStatus(102, (9000.0, 9000.0))]
+    plan = s.plan(reqs, usvs, 0.0)
+    assert plan.usv_of(7) == 101 and plan.unassigned == ()
+    cmd = {c.usv_id: c for c in plan.commands}
+    assert cmd[101].speed_m_s == pytest.approx(C.usv_speed_m_s) and cmd[102].speed_m_s == 0.0
+    assert np.hypot(*np.subtract(cmd[101].target_m, (1000.0, 1000.0))) < np.hypot(1000.0, 1000.0)
+
+
+def test_auction_highest_bidder_wins_and_is_online():
+    bids, t = auction_bids(np.array([0.0, 500.0]), 60.0, np.array([[0.0, 0.0], [0.0, 5000.0]]), np.zeros(2), C)
+    assert bids[0] > bids[1] and t[0] < t[1]
+    s = make_scheduler("auction", C)
+    usvs = [USVStatus(0, (0.0, 0.0)), USVStatus(1, (0.0, 5000.0))]
+    p1 = s.plan([_req(1, (0.0, 500.0), 60.0)], usvs, 0.0)
+    assert p1.usv_of(1) == 0
+    # USV 0 now carries the first winner's session: a second request at the same spot goes to USV 1 ...
+    p2 = s.plan([_req(1, (0.0, 500.0), 60.0), _req(2, (0.0, 600.0), 60.0, 1.0)], usvs, 90.0)
+    assert p2.usv_of(1) == 0 and p2.usv_of(2) == 1
+    # ... and the standing winner is never re-auctioned, even after the USVs move
+    moved = [USVStatus(0, (0.0, 9000.0)), USVStatus(1, (0.0, 600.0))]
+    assert s.plan([_req(1, (0.0, 500.0), 60.0)], moved, 180.0).usv_of(1) == 0
+    s.reset()
+    assert s.plan([_req(1, (0.0, 500.0), 60.0)], moved, 180.0).usv_of(1) == 1
+
+
+def test_unknown_scheduler_is_rejected():
+    with pytest.raises(ValueError):
+        make_scheduler("nope")
+
+
+def test_pettingzoo_parallel_api():
+    from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+    from autonomy.train.charging_env import ChargingEnvConfig
+    from autonomy.train.charging_pz import ChargingParallelEnv
+
+    parallel_api_test(ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)), num_cycles=20)
+    parallel_seed_test(lambda: ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)))
