@@ -24,8 +24,11 @@ def state_from_mavlink(
 ) -> VehicleState | None:
     """The vehicle's state from ``client.latest``; None until position and heartbeat have arrived.
 
-    Residual energy is ``battery_remaining`` (%) times ``e_max_wh``; ``docked_on`` (the USV's system id)
-    is what the onboard agent knows, since MAVLink does not say on which deck a UAV sits.
+    ``e_max_wh`` is the vehicle's battery capacity. A UAV's residual energy is ``battery_remaining`` (%)
+    of it (its pack is also charged, so the energy drawn alone does not give the residual); a USV only
+    draws, so its residual is the capacity less ``energy_consumed`` (hJ), exact to 0.03 Wh, where 1 % of a
+    large store would hide a mission's worth of sailing. ``docked_on`` (the USV's system id) is what the
+    onboard agent knows, since MAVLink does not say on which deck a UAV sits.
     """
     lt = client.latest
     gp, lp, hb = lt.get("GLOBAL_POSITION_INT"), lt.get("LOCAL_POSITION_NED"), lt.get("HEARTBEAT")
@@ -33,6 +36,9 @@ def state_from_mavlink(
         return None
     att, batt, ext = lt.get("ATTITUDE"), lt.get("BATTERY_STATUS"), lt.get("EXTENDED_SYS_STATE")
     pct = float(batt.battery_remaining) if batt is not None and batt.battery_remaining >= 0 else 0.0
+    energy_wh = pct / 100.0 * e_max_wh
+    if hb.type == mav.MAV_TYPE_SURFACE_BOAT and batt is not None and batt.energy_consumed >= 0:
+        energy_wh = e_max_wh - batt.energy_consumed / 36.0
     landed = LandedState(ext.landed_state) if ext is not None and ext.landed_state in range(5) else LandedState(0)
     return VehicleState(
         stamp_ns=int(stamp_ns),
@@ -49,7 +55,7 @@ def state_from_mavlink(
         roll_rad=float(att.roll) if att is not None else 0.0,
         pitch_rad=float(att.pitch) if att is not None else 0.0,
         yaw_rad=float(att.yaw) if att is not None else 0.0,
-        battery_wh=pct / 100.0 * e_max_wh,
+        battery_wh=energy_wh,
         battery_pct=pct,
         mode=int(hb.custom_mode),
         mode_name=client.mode_name(),

@@ -33,28 +33,25 @@ class MissionOptions:
     log_path: str | None = None  # None: no log
     scenario_arg: str = "paper"  # how the agents load the same scenario
     overrides: tuple[str, ...] = ()  # --uavs/--usvs/--seed flags to pass on
-    rerun: bool = False
+    rerun: bool = False  # live Rerun view in a spawned viewer (bound to 127.0.0.1)
+    rerun_save: str | None = None  # or stream the live view into this .rrd file
 
 
 @dataclass
 class Summary:
-    """What the simulator and the fabric saw during the mission (the log has all of it too)."""
+    """The simulator's own account of a mission (ground truth); the log's figures come from
+    ``seasar metrics``, which reads the log alone."""
 
     e_max_wh: float
     e_th_wh: float
+    duration_s: float = 0.0
     lowest_wh: float = float("inf")
     lowest_uav: int = 0
     below_th_s: float = 0.0
-    coverage: list[tuple[float, float]] = field(default_factory=list)
-    confirmed: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, usv, row, col)
-    requests: dict[str, float] = field(default_factory=dict)  # request id -> first stamp [s]
-    request_uav: dict[str, int] = field(default_factory=dict)
-    responses: list[float] = field(default_factory=list)
-    answered: set[str] = field(default_factory=set)
-    sessions: list[tuple[int, int, float, float]] = field(default_factory=list)  # uav, usv, t_start, wh
-    open_sessions: dict[int, tuple[int, float, float]] = field(default_factory=dict)
+    deck_landings: int = 0
     usv_energy_wh: float = 0.0
     delivered_wh: float = 0.0
+    coverage: list[tuple[float, float]] = field(default_factory=list)  # from the UAV maps on the fabric
     n_pos: Any = None
     n_neg: Any = None
 
@@ -98,7 +95,7 @@ def run_mission(
 ) -> Summary:  # fmt: skip
     """Fly a whole mission; returns its summary (and writes the log if ``opts.log_path``)."""
     from bridges.zenoh import bus, keys
-    from bridges.zenoh.codecs import ChargingRequest, ConfirmedTarget, ProbMap
+    from bridges.zenoh.codecs import ProbMap
     from bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
     from sitl.launcher import print_connections, progress_line
     from sitl.publisher import SimPublisher
@@ -132,19 +129,7 @@ def run_mission(
                 np.maximum(summ.n_pos, msg.n_pos, out=summ.n_pos)
                 np.maximum(summ.n_neg, msg.n_neg, out=summ.n_neg)
 
-        def on_request(key: str, msg: ChargingRequest) -> None:
-            with lock:
-                if msg.request_id not in summ.requests and not msg.withdrawn:
-                    summ.requests[msg.request_id] = msg.stamp_ns / 1e9
-                    summ.request_uav[msg.request_id] = msg.uav_id
-
-        def on_target(key: str, msg: ConfirmedTarget) -> None:
-            with lock:
-                summ.confirmed.append((msg.stamp_ns / 1e9, msg.usv_id, msg.row, msg.col))
-
         bus.subscribe(session, keys.all_of_stream("uav", "probmap"), on_map)
-        bus.subscribe(session, keys.all_of_stream("uav", "charge_request"), on_request)
-        bus.subscribe(session, keys.all_of_stream("usv", "target"), on_target)
 
         w = fleet.world
 
@@ -156,22 +141,17 @@ def run_mission(
                     summ.lowest_wh, summ.lowest_uav = float(e[i]), f.uavs[i].sysid
                 if (e < summ.e_th_wh).any():
                     summ.below_th_s += sc.time.dt_s
-            for i, u in events.touchdown:
-                if u >= 0:
-                    sid = f.uavs[i].sysid
-                    summ.open_sessions[sid] = (f.usvs[u].sysid, w.now_s, float(w.uav_energy_harvested_wh[i]))
-                    with lock:
-                        for r, uid in summ.request_uav.items():
-                            if uid == sid and r not in summ.answered:  # request -> start of charging (Fig. 8)
-                                summ.responses.append(w.now_s - summ.requests[r])
-                                summ.answered.add(r)
-            for i, _u in events.liftoff:
-                sid = f.uavs[i].sysid
-                if sid in summ.open_sessions:
-                    usv, t0, h0 = summ.open_sessions.pop(sid)
-                    summ.sessions.append((sid, usv, t0, float(w.uav_energy_harvested_wh[i]) - h0))
+            summ.deck_landings += sum(1 for _, u in events.touchdown if u >= 0)
 
         fleet.step_sinks.append(on_step)
+        live = None
+        if opts.rerun or opts.rerun_save:
+            from bridges.replay import LiveView
+
+            live = LiveView(session, [ap.sysid for ap in fleet.uavs], [ap.sysid for ap in fleet.usvs],
+                            detect_p=sc.camera.detect_p, false_p=sc.camera.false_p, size_m=sc.area.grid.size_m,
+                            save=opts.rerun_save)  # fmt: skip
+            live.start()
         lockstep = loop.lockstep
         if opts.agents != "none":
             procs = _spawn_agents(sc, fleet, hub, opts, lockstep)
@@ -195,10 +175,9 @@ def run_mission(
         finally:
             _stop_all(procs)
             time.sleep(0.3)
-            for i, ap in enumerate(fleet.uavs):
-                if ap.sysid in summ.open_sessions:
-                    usv, t0, h0 = summ.open_sessions.pop(ap.sysid)
-                    summ.sessions.append((ap.sysid, usv, t0, float(w.uav_energy_harvested_wh[i]) - h0))
+            if live is not None:
+                live.stop()
+            summ.duration_s = w.now_s
             summ.usv_energy_wh = float(w.usv_energy_used_wh.sum())
             summ.delivered_wh = float(w.uav_energy_harvested_wh.sum())
             summ.coverage.append((w.now_s, seen_fraction(summ.n_pos, summ.n_neg)))
@@ -208,22 +187,9 @@ def run_mission(
 
 
 def print_summary(s: Summary, out=sys.stdout) -> None:  # noqa: ANN001
-    def p(*a: object) -> None:
-        print(*a, file=out)
-
-    p("seasar sitl: mission summary")
-    if s.coverage:
-        marks = [c for c in s.coverage if c[0] > 0]
-        step = max(1, len(marks) // 6)
-        cov = ", ".join(f"{t / 60:.0f} min {100 * c:.1f} %" for t, c in marks[::step][-6:])
-        p(f"  coverage (fused UAV maps): {cov}")
-    p(f"  targets confirmed: {len(s.confirmed)}" + (
-        " at " + ", ".join(f"{t / 60:.1f} min (USV {u})" for t, u, _, _ in s.confirmed[:12]) if s.confirmed else ""))
-    rt = np.array(s.responses)
-    p(f"  charging requests: {len(s.requests)}; sessions: {len(s.sessions)}; response time "
-      + (f"mean {rt.mean():.0f} s, max {rt.max():.0f} s" if len(rt) else "n/a"))
-    per = [wh for *_, wh in s.sessions]
-    p(f"  energy delivered: {s.delivered_wh:.1f} Wh" + (f" ({np.mean(per):.1f} Wh per service)" if per else ""))
-    p(f"  USV energy (Eq. (8)): {s.usv_energy_wh:.1f} Wh")
-    p(f"  lowest UAV battery: {s.lowest_wh:.1f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav}); "
-      f"E_th {s.e_th_wh:.1f} Wh; time below E_th: {s.below_th_s:.0f} s")  # fmt: skip
+    """The simulator's account: ground-truth energy figures the log can only estimate from telemetry."""
+    print("seasar sitl: the simulator's account (ground truth)", file=out)
+    print(f"  {s.duration_s:.0f} s simulated; {s.deck_landings} landings on USV decks; energy delivered "
+          f"{s.delivered_wh:.1f} Wh; USV energy (Eq. (8)) {s.usv_energy_wh:.1f} Wh", file=out)  # fmt: skip
+    print(f"  lowest UAV battery {s.lowest_wh:.2f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav}); "
+          f"E_th {s.e_th_wh:.2f} Wh; time with a UAV below E_th: {s.below_th_s:.0f} s", file=out)  # fmt: skip

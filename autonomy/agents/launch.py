@@ -45,17 +45,24 @@ def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies
         from autonomy.agents.usv import USVBrain
 
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
-    return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, sc.uav.e_max_wh, lockstep)
+    capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
+    return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep)
 
 
 def run_agents(sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool) -> int:
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT."""
+    import os
+
     from bridges.zenoh.config import leaf_settings, open_session
 
     stopped = {"flag": False}
+    parent = os.getppid()
 
     def handler(signum: int, frame: object) -> None:
         stopped["flag"] = True
+
+    def stop() -> bool:  # a signal, or the launcher is gone (killed without a chance to stop us)
+        return stopped["flag"] or os.getppid() != parent
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
@@ -64,7 +71,7 @@ def run_agents(sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies
         for n in nodes:
             n.open()
         try:
-            run_nodes(nodes, lambda: stopped["flag"])
+            run_nodes(nodes, stop)
         finally:
             for n in nodes:
                 n.close()

@@ -289,7 +289,11 @@ class UAVBrain(Brain):
             c.set_mode("GUIDED")
         hb = c.latest.get("HEARTBEAT")
         if hb is None or not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED:
-            c.arm()
+            energy = self._energy_wh(node) or 0.0
+            if energy <= self.sc.uav.e_th_wh:  # stranded below the reserve: override the arming check
+                c.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)  # to reach the deck beside us
+            else:
+                c.arm()
         c.takeoff(self.sc.uav.search_alt_m - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
@@ -298,9 +302,7 @@ class UAVBrain(Brain):
     def _charging_request(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         if not self.usvs:
             return
-        near = self.usvs[self._nearest_usv(pos)]
-        dist = math.hypot(near.pos_m[0] - pos[0], near.pos_m[1] - pos[1])
-        threshold = float(self.constants.request_threshold_wh(np.asarray([dist]))[0])
+        threshold = self._request_threshold_wh(pos)
         if self.request_id is None and energy > threshold:
             return
         if self.request_id is None:
@@ -312,6 +314,21 @@ class UAVBrain(Brain):
             node.publish(keys.charge_request(node.sysid), ChargingRequest(
                 now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency))  # fmt: skip
             self.last_request_ns = now_ns
+
+    def _request_threshold_wh(self, pos: tuple[float, float]) -> float:
+        """Residual energy at which to ask for a charge: the request rule of ``FleetConstants`` (E_th +
+        cruise energy to a charger + a landing + margin) to the charger that can take us soonest, where a
+        deck with a UAV on it is free only once that UAV has charged (its energy from its telemetry): the
+        UAV then hovers nearby for the difference, at hover power."""
+        k = self.constants
+        best = math.inf
+        for sid, u in self.usvs.items():
+            fly_s = math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) / k.uav_speed_m_s
+            busy = [p for p in self.peers.values() if p.docked_on == sid]
+            free_s = max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0)
+            wait_s = max(0.0, free_s - fly_s)
+            best = min(best, (k.p_cruise_w * fly_s + k.p_hover_w * wait_s) / 3600.0)
+        return k.e_th_wh + best + k.e_land_wh + k.request_margin_wh
 
     def _withdraw(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         if self.request_id is None:

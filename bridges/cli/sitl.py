@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g2 = p.add_mutually_exclusive_group()
     g2.add_argument("--log", metavar="PATH", help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap)")
     g2.add_argument("--no-log", action="store_true", help="do not record the run")
+    g3 = p.add_mutually_exclusive_group()
+    g3.add_argument("--rerun", action="store_true", help="show the mission live in a Rerun viewer")
+    g3.add_argument("--rerun-save", metavar="OUT.rrd", help="stream the live Rerun view into a recording file")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -106,14 +109,20 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     from sitl.mission import MissionOptions, print_summary, run_mission
 
     _policy_names(args)
-    log = None
-    if not args.no_log:
+    import tempfile
+
+    tmpdir = None
+    if args.no_log:  # still recorded, to a scratch file, so the summary comes from the log as always
+        tmpdir = tempfile.mkdtemp(prefix="seasar-run-")
+        log = str(Path(tmpdir) / "run.mcap")
+    else:
         log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
     overrides = []
     for flag, v in (("--uavs", args.uavs), ("--usvs", args.usvs), ("--seed", args.seed)):
         if v is not None:
             overrides += [flag, str(v)]
-    mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, args.scenario, tuple(overrides))
+    mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, args.scenario, tuple(overrides),
+                           rerun=args.rerun, rerun_save=args.rerun_save)  # fmt: skip
     stop = StopFlag()
     stop.install()
     try:
@@ -121,7 +130,16 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     finally:
         stop.restore()
     if not args.quiet:
+        from bridges.metrics import metrics_from_log
+
+        m, _ = metrics_from_log(log)
+        print("seasar sitl: mission summary (from the log)")
+        print("\n".join("  " + line for line in m.summary_lines()))
         print_summary(summary)
-        if log:
+        if tmpdir is None:
             print(f"seasar sitl: log written to {log}")
+    if tmpdir is not None:
+        import shutil
+
+        shutil.rmtree(tmpdir, ignore_errors=True)
     return 130 if stop.stopped and stop.reason == "SIGINT" else 0

@@ -24,6 +24,8 @@ SC = load_scenario("paper")
 
 def _seasar(*args: str, timeout_s: float = 400) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if args and args[0] == "sitl":
+        args = ("sitl", "--base-port", "0", *args[1:])
     return subprocess.run([sys.executable, "-m", "bridges", *args], capture_output=True, text=True,
                           timeout=timeout_s, env=env)  # fmt: skip
 
@@ -81,9 +83,9 @@ def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp
     log = tmp_path / "kill.mcap"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bridges", "sitl", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
+        [sys.executable, "-m", "bridges", "sitl", "--base-port", "0", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
          "--duration-s", "900", "--log", str(log)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True,
     )  # fmt: skip
     try:
         hub = None
@@ -115,7 +117,7 @@ def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp
         assert "silent, dropped" in rest  # the simulator noticed and flew on without it
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # the launcher and every agent it started
     msgs = _by_topic(log)
     req_id = served[victim].request_id
     cancels = [
@@ -165,3 +167,41 @@ def test_no_agent_listens_to_ground_truth():
 def test_unknown_policy_is_one_line(bad: str):
     r = _seasar("sitl", bad, "nope", "--duration-s", "1", timeout_s=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "choose from" in r.stderr
+
+
+def test_ctrl_c_stops_the_whole_mission_cleanly(tmp_path: Path):
+    """SIGINT to the launcher: agents stopped, log closed (indexed), every port free again, exit 130."""
+    log = tmp_path / "int.mcap"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bridges", "sitl", "--uavs", "2", "--usvs", "1", "--base-port", "0", "--lockstep",
+         "--duration-s", "100000", "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True,
+    )  # fmt: skip
+    try:
+        ports, hub = [], None
+        for line in proc.stdout:
+            m = re.search(r"udpout:127\.0\.0\.1:(\d+)", line)
+            if m:
+                ports.append(int(m.group(1)))
+            h = re.search(r"Zenoh hub (tcp/127\.0\.0\.1:\d+)", line)
+            if h:
+                hub = h.group(1)
+            if "coverage" in line:  # the first progress line: the mission is flying
+                break
+        assert hub and len(ports) == 3
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=60)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, out[-2000:]
+    assert "mission summary" in out
+    left = subprocess.run(["pgrep", "-f", "--", f"--hub {hub}"], capture_output=True, text=True).stdout.split()
+    assert left == [], f"agents left behind: {left}"
+    import socket
+
+    for p in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", p))
+    assert LogReader(log).report.indexed
