@@ -171,6 +171,32 @@ class SearchEnv:
         """Observation vectors Eq. (16) ``[E, M, obs_dim]`` (``autonomy.search.features.acs_features``)."""
         return acs_features(self.observe() if obs is None else obs)
 
+    STATE_BLOCKS = 10  # the global state's coverage summary: 10 x 10 blocks of 1 km
+
+    @property
+    def state_dim(self) -> int:
+        return 3 * self.M + 1 + self.STATE_BLOCKS**2
+
+    def state(self) -> torch.Tensor:
+        """Global state ``[E, state_dim]`` for centralised critics (Eq. (15), s = {P_M, map, E_m}).
+
+        Every UAV's position / size and energy used / 100 Wh, step / T, and the unseen fraction of the
+        fleet map in 10 x 10 blocks.
+        """
+        E, M = self.E, self.M
+        unseen = ((self.g_pos + self.g_neg) == 0).float()[:, None]  # [E, 1, H, W]
+        k = -(-self.H // self.STATE_BLOCKS)
+        blocks = torch.nn.functional.avg_pool2d(unseen, k, stride=k, ceil_mode=True).reshape(E, -1)
+        return torch.cat(
+            [
+                self.pos_m.reshape(E, 2 * M) / self.grid.size_m,
+                self.energy_used_wh / 100.0,
+                torch.full((E, 1), self.t / self.cfg.episode_steps),
+                blocks,
+            ],
+            -1,
+        )
+
     def coverage(self) -> torch.Tensor:
         """Fleet coverage: fraction of cells seen by any UAV, ``[E]``."""
         return coverage(self.g_pos, self.g_neg)

@@ -3,7 +3,10 @@
 The algorithm is ``autonomy.train.maddpg.MADDPG`` (generic, shared with the SCS charging trainer); this file
 is only its use on search: the actor maps the same observation Eq. (16) as ACS (``acs_features``) to a
 continuous action ``a in [-1, 1]^2`` read as Eq. (17)'s next position, ``p + step_m * a`` (direction and
-distance; ``move`` caps the distance at ``step_m``). Exploration is Gaussian noise on the action, decaying
+distance; ``move`` caps the distance at ``step_m``). The centralised critics see the env's compact global
+state (``SearchEnv.state``: all positions and energies, the step, the fleet map's unseen fraction in
+10 x 10 blocks; Eq. (15)) instead of the five concatenated 420-number observations, which would make
+every critic pass five times dearer on this CPU. Exploration is Gaussian noise on the action, decaying
 linearly over training. The loop (parallel envs, replay, update bursts, fixed-seed evaluation at every
 checkpoint, CSV log, resumable checkpoint) mirrors ``maac.train`` so the two are trained on equal terms.
 """
@@ -98,8 +101,8 @@ def train(cfg: SearchMADDPGConfig, run_dir: Path, resume: bool = False, progress
     run_dir.mkdir(parents=True, exist_ok=True)
     env = SearchEnv(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed)
     E, M = env.E, env.M
-    agent = MADDPG(M, env.obs_dim, 2, cfg.maddpg, generator=gen)
-    buf = ReplayBuffer(cfg.buffer_size, M, env.obs_dim, 2, obs_dtype=torch.float16)
+    agent = MADDPG(M, env.obs_dim, 2, cfg.maddpg, state_dim=env.state_dim, generator=gen)
+    buf = ReplayBuffer(cfg.buffer_size, M, env.obs_dim, 2, state_dim=env.state_dim, obs_dtype=torch.float16)
     start_round, env_steps, elapsed0 = 0, 0, 0.0
     best = {"eval_coverage": -1.0, "round": -1}
     ckpt_path = run_dir / "ckpt.pt"
@@ -124,7 +127,7 @@ def train(cfg: SearchMADDPGConfig, run_dir: Path, resume: bool = False, progress
         frac = rnd / max(cfg.rounds - 1, 1)
         noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
         obs = env.reset(seed=cfg.seed * 1_000_003 + rnd)
-        x = env.features(obs)
+        x, st = env.features(obs), env.state()
         ep_ret = torch.zeros(E, M)
         for _t in range(cfg.env.episode_steps):
             if rnd < cfg.warmup_rounds:
@@ -132,10 +135,10 @@ def train(cfg: SearchMADDPGConfig, run_dir: Path, resume: bool = False, progress
             else:
                 a = agent.act(x, noise_std=noise)
             obs, r, done, info = env.step(waypoints_m=waypoints_from_action(obs.pos_m, a, env.grid.step_m))
-            x2 = env.features(obs)
-            buf.add(x, a, r, x2, torch.full((E,), float(done)))
+            x2, st2 = env.features(obs), env.state()
+            buf.add(x, a, r, x2, torch.full((E,), float(done)), st, st2)
             ep_ret += r
-            x = x2
+            x, st = x2, st2
             env_steps += E
             t_update += E
             if t_update >= cfg.steps_per_update and len(buf) >= cfg.maddpg.batch_size:
