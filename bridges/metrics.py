@@ -139,6 +139,7 @@ def time_ordered(reader: LogReader, topics: Iterable[str] | None = None) -> Iter
         if msgs is not None:
             rep = reader.report
             rep.messages, rep.complete, rep.bytes_read = len(msgs), True, rep.size_bytes
+            rep.chunks = _chunk_count(reader.path)
             yield from msgs
             return
         yield from reader.messages(topics)
@@ -149,6 +150,17 @@ def time_ordered(reader: LogReader, topics: Iterable[str] | None = None) -> Iter
 _CHUNK, _MESSAGE = 0x06, 0x05
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MSG_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+
+
+def _chunk_count(path: str | os.PathLike) -> int:
+    import warnings
+
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as f, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        summary = SeekingReader(f).get_summary()
+    return len(summary.chunk_indexes) if summary is not None else 0
 
 
 def indexed_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) -> list[LogMessage] | None:

@@ -189,6 +189,83 @@ def replay(
     return ReplayResult(str(path), out, n, sum(undecodable.values()), rep, time.perf_counter() - t0)
 
 
+LAVAPIPE_ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"  # Debian's mesa-vulkan-drivers
+
+
+def screenshot(
+    path: str | os.PathLike,
+    png: str | os.PathLike,
+    *,
+    window_size: str = "1600x1000",
+    settle_s: float = 8.0,
+    timeout_s: float = 120.0,
+) -> ReplayResult:
+    """Replay ``path`` into a headless viewer and save a screenshot of the whole window to ``png``.
+
+    Needs a Vulkan adapter: a GPU, or Mesa's lavapipe software rasterizer (Debian ``mesa-vulkan-drivers``;
+    its ICD is selected when ``VK_ICD_FILENAMES`` is unset). The viewer's GL backend does not start on
+    llvmpipe. The viewer is bound to 127.0.0.1 and stopped afterwards. Raises :class:`ViewerError`.
+    """
+    import tempfile
+
+    from rerun.experimental import ViewerClient
+
+    port = _free_port()
+    env = dict(os.environ)
+    args = [rerun_executable(), "--bind", BIND, "--port", str(port), "--headless", "--hide-welcome-screen",
+            "--window-size", window_size, "--memory-limit", "50%"]  # fmt: skip
+    if "VK_ICD_FILENAMES" not in env and Path(LAVAPIPE_ICD).exists():
+        env["VK_ICD_FILENAMES"] = LAVAPIPE_ICD
+        args += ["--renderer", "vulkan"]
+    runtime = tempfile.mkdtemp(prefix="seasar-rerun-")
+    env.setdefault("XDG_RUNTIME_DIR", runtime)
+    out = Path(png).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.exists():
+        out.unlink()
+    log = Path(runtime) / "viewer.log"
+    with open(log, "wb") as lf:
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env)
+    try:
+        url = f"rerun+http://{BIND}:{port}/proxy"
+        t_start = time.monotonic()
+        while True:
+            if proc.poll() is not None:
+                raise ViewerError(f"the headless viewer exited ({proc.returncode}); see {log}")
+            try:
+                with socket.create_connection((BIND, port), timeout=0.2):
+                    break
+            except OSError:
+                if time.monotonic() > t_start + 30:
+                    raise ViewerError(f"the headless viewer did not listen within 30 s; see {log}") from None
+                time.sleep(0.1)
+        result = replay(path, connect_url=url)
+        time.sleep(settle_s)  # let the viewer ingest and lay out (software rendering is slow)
+        t_end = time.monotonic() + timeout_s
+        last = ""
+        while not out.exists():
+            if time.monotonic() > t_end:
+                raise ViewerError(f"no screenshot within {timeout_s:.0f} s ({last}); viewer log: {log}")
+            try:  # each request waits up to 15 s for the viewer; a busy software renderer can miss that
+                ViewerClient.connect(url).save_screenshot(str(out))
+            except Exception as e:  # the client raises its own error types (timeouts, connection)
+                last = str(e).splitlines()[0] if str(e) else type(e).__name__
+            for _ in range(50):
+                if out.exists():
+                    break
+                time.sleep(0.2)
+        time.sleep(0.5)  # the file is written in one go; give it a moment to be complete
+        result.output = str(out)
+        return result
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
 class LiveView:
     """Live Rerun view of a running mission: subscribes to ``sar/**`` and feeds a :class:`RerunSink`.
 

@@ -112,6 +112,7 @@ def sea_xy(north_m: float, east_m: float) -> tuple[float, float]:
 def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float = 10_000.0) -> Any:
     """The layout: the sea area (fused map, vehicles, tracks, routes, targets, links) on the left; the
     coverage curve, batteries and events on the right; every UAV's (and USV's) own map in tabs below."""
+    import rerun as rr
     import rerun.blueprint as rrb
 
     uavs, usvs = sorted(uav_ids), sorted(usv_ids)
@@ -132,17 +133,25 @@ def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float
     map_views = [
         rrb.Spatial2DView(name=f"UAV {u} map", origin=f"/{keys.probmap('uav', u)}") for u in uavs
     ] + [rrb.Spatial2DView(name=f"USV {s} sensor map", origin=f"/{keys.probmap('usv', s)}") for s in usvs]
+    enc = rr.encodings
+    whole = rrb.TimeAxis(view_range=enc.TimeRange(start=enc.TimeRangeBoundary.infinite(),
+                                                  end=enc.TimeRangeBoundary.infinite()))  # fmt: skip
     right = rrb.Vertical(
-        rrb.TimeSeriesView(name="coverage", origin=f"/{COVERAGE}"),
+        rrb.TimeSeriesView(
+            name="coverage", origin=f"/{COVERAGE}", axis_x=whole, axis_y=rrb.ScalarAxis(range=(0.0, 1.0))
+        ),  # fmt: skip
         rrb.TimeSeriesView(
             name="UAV battery [%]",
             origin="/sar/uav",
             contents=[f"+ /{keys.telemetry('uav', u)}/battery_pct" for u in uavs] or "$origin/**/battery_pct",
+            axis_x=whole,
+            axis_y=rrb.ScalarAxis(range=(0.0, 100.0)),
         ),
         rrb.TimeSeriesView(
             name="USV energy [Wh]",
             origin="/sar/usv",
             contents=[f"+ /{keys.telemetry('usv', s)}/battery_wh" for s in usvs] or "$origin/**/battery_wh",
+            axis_x=whole,
         ),
         rrb.TextLogView(
             name="events",
@@ -154,7 +163,7 @@ def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float
         row_shares=[1, 1.2, 1, 1.4],
     )
     top = rrb.Horizontal(sea, right, column_shares=[1.4, 1.0])
-    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[3, 1.3]) if map_views else top
+    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[4, 1.2]) if map_views else top
     return rrb.Blueprint(body, collapse_panels=True)
 
 

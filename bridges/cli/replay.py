@@ -1,7 +1,7 @@
 """``seasar replay RUN.mcap``: open a run log in the Rerun viewer, or ``--save OUT.rrd`` headless.
 
 The viewer is spawned bound to 127.0.0.1 (never all interfaces); ``--connect URL`` sends to a viewer that
-is already running instead. A crashed (truncated) log replays up to its last complete chunk, and the
+is already running instead; ``--screenshot OUT.png`` replays into a headless viewer and saves a picture. A crashed (truncated) log replays up to its last complete chunk, and the
 command says how much was lost. A file that is not MCAP is one line of error, exit code 2.
 """
 
@@ -24,15 +24,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="URL",
         help="send to a running viewer (e.g. rerun+http://127.0.0.1:9876/proxy) instead of spawning one",
     )
+    out.add_argument(
+        "--screenshot",
+        metavar="OUT.png",
+        help="replay into a headless viewer (Vulkan: a GPU or Mesa lavapipe) and save a screenshot",
+    )
     parser.add_argument(
         "--port", type=int, default=None, help="port of the spawned viewer (default: a free one)"
     )
+    parser.add_argument("--window-size", default="1600x1000", help="screenshot size (default 1600x1000)")
 
 
 def run(args: argparse.Namespace) -> int:
     from bridges.cli import UsageError
     from bridges.mcap_io import LogError
-    from bridges.replay import ViewerError, replay, start_viewer
+    from bridges.replay import ViewerError, replay, screenshot, start_viewer
 
     if args.save is not None and not str(args.save).endswith(".rrd"):
         raise UsageError(f"--save expects a .rrd path, got {args.save!r}")
@@ -40,6 +46,10 @@ def run(args: argparse.Namespace) -> int:
         from bridges.mcap_io import LogReader
 
         LogReader(args.log)  # fail on a bad file before a viewer is spawned
+        if args.screenshot:
+            result = screenshot(args.log, args.screenshot, window_size=args.window_size)
+            print(f"seasar replay: screenshot {result.output} ({result.report.describe()})")
+            return 0
         url = args.connect
         if args.save is None and url is None:
             url = start_viewer(args.port)
@@ -50,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     except ViewerError as e:
         raise UsageError(f"{e}; use --save OUT.rrd to replay without a display") from None
     except OSError as e:
-        raise UsageError(f"cannot write {args.save}: {e.strerror or e}") from None
+        raise UsageError(f"cannot write {args.save or args.screenshot}: {e.strerror or e}") from None
     print(f"seasar replay: {result.describe()}")
     print(f"seasar replay: {result.report.describe()}")
     return 0
