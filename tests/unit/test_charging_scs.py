@@ -1,0 +1,34 @@
+"""The onboard SCS scheduler decodes exactly what the training env does (same observation, same action)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from autonomy.charging.features import action_to_command, reference_unit
+from autonomy.charging.scs import LearnedScheduler, load_actor, policy_path
+from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("name", ["scs", "iddpg"])
+def test_scheduler_matches_env_batched_path(name):
+    if not policy_path(name).exists():
+        pytest.skip(f"{name}.pt not shipped")
+    actor, payload = load_actor(policy_path(name))
+    env = ChargingEnv(ChargingEnvConfig(n_envs=3, n_uavs=6, n_usvs=3, e0_min_frac=0.3, e0_max_frac=0.45))
+    obs = env.reset(seed=11)  # low batteries: several open requests at once
+    assert bool(env.pending().any())
+    with torch.no_grad():
+        tgt, spd = action_to_command(actor(obs), env.usv_pos, env.max_step_m, env.cfg.dt_s, env.cfg.area_m,
+                                     env.cfg.dead_zone, reference_unit(obs))
+    for e in range(env.E):
+        sched = LearnedScheduler(actor, payload["env"], name=name, constants=env.c)
+        reqs, usvs, uavs = env.scheduler_inputs(e)
+        plan = sched.plan(reqs, usvs, env.t_s, uavs)
+        for a in plan.assignments:
+            assert a.usv_id == int(env.assigned[e, a.uav_id])
+        for c in plan.commands:
+            assert c.target_m == pytest.approx(tuple(tgt[e, c.usv_id].tolist()), abs=1e-2)
+            assert c.speed_m_s == pytest.approx(float(spd[e, c.usv_id]), abs=1e-4)
