@@ -6,7 +6,8 @@ depot; two depots in a row mean an idle USV. With the arc cost ``C[a, b] = D(a, 
 and ``C[a, depot] = 0`` (the path end is free), the cycle's cost is exactly the total open-path length, so
 the multi-USV problem becomes one asymmetric travelling-salesman cycle. ``seq[0]`` is always a depot.
 
-Moves, each evaluated for every position pair at once as an ``[M, M]`` numpy array:
+Moves, evaluated for all candidates at once with numpy (``improve_sum``: granular candidate lists of the
+nearest neighbours, ``[M, k]``; ``improve_max``: every position pair, ``[M, M]``):
 
 - **2-opt**: reverse ``seq[i+1..j]``. Reversing a stretch that holds depots re-deals waypoints between
   USVs; the asymmetric arcs inside it are corrected with a prefix sum of ``C[b, a] - C[a, b]``.

@@ -2,7 +2,8 @@
 
 Fig. 4: total path length against the number of USVs (2-5), mean and standard deviation over seeded
 clustered instances (``autonomy.plan.instances``). Fig. 5: the three methods' paths on one map. Writes the
-two PNG files into ``--out`` and prints the Fig. 4 table.
+two PNG files into ``--out`` (``fig4_planning_lengths.png``, ``fig5_planning_paths.png``; with
+``--objective max`` the names end in ``_max``) and prints the Fig. 4 table.
 """
 
 from __future__ import annotations
@@ -74,10 +75,11 @@ def run(args: argparse.Namespace) -> int:
     ax.set_xticks(x, [str(k) for k in args.usvs])
     ax.set_xlabel("Number of USVs")
     ax.set_ylabel("Total path length [km]")
-    ax.set_title(f"Fig. 4: path length, {args.points} waypoints, {args.seeds} maps per fleet size")
+    ax.set_title(f"Fig. 4: total length ({args.objective} objective), N = {args.points}, {args.seeds} maps each")
     ax.legend()
     fig.tight_layout()
-    fig4 = args.out / "fig4_planning_lengths.png"
+    suffix = "" if args.objective == "sum" else f"_{args.objective}"
+    fig4 = args.out / f"fig4_planning_lengths{suffix}.png"
     fig.savefig(fig4, dpi=120)
     plt.close(fig)
 
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             ax.plot(path[:, 1], path[:, 0], "-", color=c, lw=1.5, zorder=3,
                     label=f"USV {j + 1}: {p.route_lengths_m[j] / 1000:.1f} km")
             ax.plot(path[0, 1], path[0, 0], "^", color=c, ms=9, mec="k", zorder=4)
-        ax.set_title(f"({tag}) {LABELS[m]}: {p.length_m / 1000:.1f} km total")
+        ax.set_title(f"({tag}) {LABELS[m]}: {p.length_m / 1000:.1f} km total, makespan {p.makespan_s / 60:.0f} min")
         ax.set_xlabel("East [m]")
         ax.legend(loc="upper right", fontsize=8)
         ax.set_xlim(0, SIZE_M)
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     axes[0].set_ylabel("North [m]")
     fig.suptitle(f"Fig. 5: USV search paths, {args.points} waypoints above epsilon (cells of {CELL_M:.0f} m)")
     fig.tight_layout()
-    fig5 = args.out / "fig5_planning_paths.png"
+    fig5 = args.out / f"fig5_planning_paths{suffix}.png"
     fig.savefig(fig5, dpi=110)
     plt.close(fig)
     print(f"wrote {fig4} and {fig5}")
