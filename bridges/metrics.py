@@ -80,6 +80,8 @@ class LogSettings:
     size_m: float = 10_000.0
     scenario: str = ""
     seed: str = ""
+    usv_detect_p: float = 0.98  # the USV's verification sensor (USV maps)
+    usv_false_p: float = 0.02
 
 
 def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
@@ -107,6 +109,8 @@ def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
         size_m=sc.area.grid.size_m,
         scenario=run.get("scenario", sc.name),
         seed=run.get("seed", str(sc.seed)),
+        usv_detect_p=sc.usv_sensor.detect_p,
+        usv_false_p=sc.usv_sensor.false_p,
     )
 
 

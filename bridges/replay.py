@@ -113,10 +113,11 @@ def close_recording(rec: Any) -> None:
 
 
 def sink_for(rec: Any, settings: _m.LogSettings, **kw: Any) -> Any:
-    """A :class:`bridges.rerun_sink.RerunSink` with the log's (or scenario's) camera d/f."""
+    """A :class:`bridges.rerun_sink.RerunSink` with the log's (or scenario's) camera and USV-sensor d/f."""
     from bridges.rerun_sink import RerunSink
 
-    return RerunSink(rec, detect_p=settings.detect_p, false_p=settings.false_p, **kw)
+    return RerunSink(rec, detect_p=settings.detect_p, false_p=settings.false_p, usv_detect_p=settings.usv_detect_p,
+                     usv_false_p=settings.usv_false_p, **kw)  # fmt: skip
 
 
 def fleet_ids(topics: Iterable[str]) -> tuple[list[int], list[int]]:
@@ -270,7 +271,8 @@ class LiveView:
     """Live Rerun view of a running mission: subscribes to ``sar/**`` and feeds a :class:`RerunSink`.
 
     ``session`` a Zenoh session from ``bridges.zenoh.config.open_session``; ``uav_ids``/``usv_ids`` the
-    fleet (for the blueprint); ``connect_url`` a viewer (default: spawn one on 127.0.0.1) or ``save`` an
+    fleet (for the blueprint); ``detect_p``/``false_p`` the UAV camera's and ``usv_detect_p``/``usv_false_p``
+    the USV sensor's d and f (scenario ``camera`` and ``usv_sensor``); ``connect_url`` a viewer (default: spawn one on 127.0.0.1) or ``save`` an
     .rrd. Series go out every ``flush_every_s`` of simulated time. Use as a context manager, or
     :meth:`start` / :meth:`stop`::
 
@@ -290,6 +292,8 @@ class LiveView:
         connect_url: str | None = None,
         save: str | os.PathLike | None = None,
         flush_every_s: float = 2.0,
+        usv_detect_p: float = 0.98,
+        usv_false_p: float = 0.02,
     ) -> None:
         from bridges.rerun_sink import make_blueprint
 
@@ -298,7 +302,13 @@ class LiveView:
         if save is None and connect_url is None:
             connect_url = start_viewer()
         self.rec = open_recording(save=save, connect_url=connect_url, blueprint=bp)
-        settings = _m.LogSettings(detect_p=detect_p, false_p=false_p, size_m=size_m)
+        settings = _m.LogSettings(
+            detect_p=detect_p,
+            false_p=false_p,
+            size_m=size_m,
+            usv_detect_p=usv_detect_p,
+            usv_false_p=usv_false_p,
+        )
         self.sink = sink_for(self.rec, settings, flush_every_s=flush_every_s)
         self._q: queue.Queue = queue.Queue(maxsize=100_000)
         self._sub: Any = None
