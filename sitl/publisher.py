@@ -28,8 +28,10 @@ class SimPublisher:
         self._pubs: dict[str, Publisher] = {}
         self.camera_keys = [keys.camera(ap.sysid) for ap in fleet.uavs]
         self.sensor_keys = [keys.sensor(ap.sysid) for ap in fleet.usvs]
+        self._vehicle_keys = set(self.camera_keys) | set(self.sensor_keys)
         self.cell_m = sc.area.grid.cell_m
         self.count = 0
+        self.counts: dict[str, int] = {}  # per key, published so far (the Clock carries the per-vehicle ones)
         self._next_truth_ns = 0
         fleet.sensor_sinks.append(self.on_frames)
         fleet.sync_sinks.append(self.on_sync)
@@ -44,6 +46,7 @@ class SimPublisher:
     def put(self, key: str, msg: object) -> None:
         self._pub(key).put(msg)
         self.count += 1
+        self.counts[key] = self.counts.get(key, 0) + 1
 
     def on_frames(self, kind: str, frames: list[CameraFrame], now_ns: int) -> None:
         names = self.camera_keys if kind == "uav" else self.sensor_keys
@@ -61,7 +64,8 @@ class SimPublisher:
             targets = tuple(TruthTarget(i, float(p[0]), float(p[1])) for i, p in enumerate(w.targets_m))
             self.put(keys.truth_targets(), TruthTargets(now_ns, targets))
             self._next_truth_ns = now_ns + TRUTH_PERIOD_NS
-        self.put(keys.clock(), Clock(now_ns, tuple(live)))
+        per_vehicle = {k: n for k, n in self.counts.items() if k in self._vehicle_keys}
+        self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle))
 
     def on_step(self, fleet: Fleet, events: WorldEvents) -> None:
         w = fleet.world

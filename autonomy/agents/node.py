@@ -47,7 +47,8 @@ class Inbox:
     lock: threading.Lock = field(default_factory=threading.Lock)
     pending: deque = field(default_factory=deque)  # (stamp_ns, key, seq, msg)
     clocks: dict[int, Clock] = field(default_factory=dict)
-    syncs: dict[str, int] = field(default_factory=dict)  # vehicle -> latest Sync stamp
+    syncs: dict[str, Sync] = field(default_factory=dict)  # vehicle -> its latest Sync
+    received: dict[str, int] = field(default_factory=dict)  # key -> messages received on it
     seq: int = 0
     decode_errors: int = 0
 
@@ -84,10 +85,13 @@ class Inbox:
             if isinstance(msg, Clock):
                 self.clocks[msg.stamp_ns] = msg
             elif isinstance(msg, Sync):
-                self.syncs[msg.vehicle] = max(msg.stamp_ns, self.syncs.get(msg.vehicle, -1))
+                old = self.syncs.get(msg.vehicle)
+                if old is None or msg.stamp_ns > old.stamp_ns:
+                    self.syncs[msg.vehicle] = msg
             else:
                 self.seq += 1
                 self.pending.append((msg.stamp_ns, key, self.seq, msg))
+                self.received[key] = self.received.get(key, 0) + 1
         self._wake()
 
     def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
@@ -142,12 +146,16 @@ class Node:
         self.docked_on = 0
         self.stopped = False
         self.events: list[str] = []
+        self.counts: dict[str, int] = {}  # per key, published so far (our Sync carries them)
+        self._exprs: list[str] = []
+        self._match_cache: dict[str, bool] = {}
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
         exprs = {keys.clock(), keys.all_of_stream("uav", "sync"), keys.all_of_stream("usv", "sync")}
         exprs |= set(self.brain.subscriptions())
-        for expr in sorted(exprs):
+        self._exprs = sorted(exprs)
+        for expr in self._exprs:
             if expr.startswith(keys.TRUTH_PREFIX):
                 raise ValueError(f"agents never subscribe to ground truth ({expr})")
             self._subs.append(
@@ -173,6 +181,8 @@ class Node:
             p = self._pubs[key] = Publisher(self.session, key)
         p.put(msg)
         self.published += 1
+        if not isinstance(msg, Sync):  # a Sync announces the others; it is not counted itself
+            self.counts[key] = self.counts.get(key, 0) + 1
 
     def log(self, now_ns: int, text: str, level: LogLevel = LogLevel.INFO) -> None:
         self.events.append(text)
@@ -196,16 +206,37 @@ class Node:
                 if self.name not in clock.live:  # joined after this period began: let it pass
                     c.answer_sync()
                     return None
+                if not self._have_all(clock.counts):  # our frames of the period, counted by the simulator
+                    return None
                 prev = self.inbox.clocks.get(t - PERIOD_NS)
                 need = set(prev.live if prev is not None else ()) & set(clock.live)
                 need.discard(self.name)
-                if any(self.inbox.syncs.get(v, -1) < t - PERIOD_NS for v in need):
-                    return None
+                for v in need:
+                    sync = self.inbox.syncs.get(v)
+                    if sync is None or sync.stamp_ns < t - PERIOD_NS or not self._have_all(sync.counts):
+                        return None
             return t
         if c.vehicle_time_ms < 0:
             return None
         t = (c.vehicle_time_ms * 1_000_000 // PERIOD_NS) * PERIOD_NS
         return t if t > self.last_period_ns else None
+
+    def _have_all(self, counts: dict[str, int]) -> bool:
+        """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
+        the inbox lock)."""
+        for key, n in counts.items():
+            if self.inbox.received.get(key, 0) < n and self._subscribed(key):
+                return False
+        return True
+
+    def _subscribed(self, key: str) -> bool:
+        hit = self._match_cache.get(key)
+        if hit is None:
+            import zenoh
+
+            k = zenoh.KeyExpr(key)
+            hit = self._match_cache[key] = any(zenoh.KeyExpr(e).intersects(k) for e in self._exprs)
+        return hit
 
     def service(self) -> bool:
         """Receive, and run one period if one is due; True if it ran one."""
@@ -218,7 +249,7 @@ class Node:
         state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
         if state is not None:
             self.publish(keys.telemetry(self.kind, self.sysid), state)
-        self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published))
+        self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
         self.last_period_ns = t
         with self.inbox.lock:  # forget clocks older than the previous period
             for k in [k for k in self.inbox.clocks if k < t - PERIOD_NS]:

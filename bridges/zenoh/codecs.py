@@ -466,33 +466,49 @@ class TruthTargets(_JsonMessage):
 @dataclass(frozen=True)
 class Clock(_JsonMessage):
     """Simulated time (``sar/sim/clock``); ``live`` names the vehicles (``"uav/3"``) whose agents are in
-    lockstep, so the agents know whose :class:`Sync` to wait for."""
+    lockstep, so the agents know whose :class:`Sync` to wait for; ``counts`` how many messages the simulator
+    has published on each of its per-vehicle keys so far, so an agent knows when it has all its frames
+    (callbacks of different subscriptions may run on different threads, out of order)."""
 
     SCHEMA: ClassVar[Schema] = json_schema("seasar.Clock", jsonschemas.CLOCK)
 
     stamp_ns: int
     live: tuple[str, ...] = ()
+    counts: dict[str, int] = field(default_factory=dict)
 
     def _to_dict(self) -> dict[str, Any]:
-        return {"stamp_ns": self.stamp_ns, "live": list(self.live)}
+        return {"stamp_ns": self.stamp_ns, "live": list(self.live), "counts": dict(sorted(self.counts.items()))}
 
     @classmethod
     def decode(cls, data: bytes) -> Clock:
         d = _json_load(data, cls)
         d["live"] = tuple(str(v) for v in d.get("live", ()))
+        d["counts"] = {str(k): int(v) for k, v in d.get("counts", {}).items()}
         return _from_fields(cls, d)
 
 
 @dataclass(frozen=True)
 class Sync(_JsonMessage):
     """An agent's end-of-period marker (``sar/<kind>/<id>/sync``): everything it published for the sync
-    period ending at ``stamp_ns`` went out before this (``published`` messages in all, a check)."""
+    period ending at ``stamp_ns`` went out before this; ``counts`` how many messages it has published on
+    each key so far (``published`` in all), so a receiver knows when it has them all."""
 
     SCHEMA: ClassVar[Schema] = json_schema("seasar.Sync", jsonschemas.SYNC)
 
     stamp_ns: int
     vehicle: str
     published: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def _to_dict(self) -> dict[str, Any]:
+        d = {"stamp_ns": self.stamp_ns, "vehicle": self.vehicle, "published": self.published}
+        return {**d, "counts": dict(sorted(self.counts.items()))}
+
+    @classmethod
+    def decode(cls, data: bytes) -> Sync:
+        d = _json_load(data, cls)
+        d["counts"] = {str(k): int(v) for k, v in d.get("counts", {}).items()}
+        return _from_fields(cls, d)
 
 
 # --------------------------------------------------------------------------------------------- registry

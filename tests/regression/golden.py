@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -36,7 +37,10 @@ def metrics_dict(path: Path) -> dict:
     m, _ = metrics_from_log(path)
     d = dataclasses.asdict(m)
     d.pop("path", None)
-    return d
+    # How the file was chunked depends on when the recorder flushed (wall time), not on the mission.
+    for k in ("describe", "chunks", "chunks_read"):
+        d.get("loss", {}).pop(k, None)
+    return json.loads(json.dumps(d, default=str).replace(str(path), "<log>"))
 
 
 def diff_messages(old: dict, new: dict) -> list[str]:

@@ -103,12 +103,22 @@ TRUTH_TARGETS = _obj(
 CLOCK = _obj(
     "seasar.Clock",
     "Simulated time (sar/sim/clock), published at every lockstep sync period before the vehicles' TIMESYNC "
-    "requests; live lists the vehicles (\"uav/3\") whose onboard agents take part in lockstep.",
-    {"stamp_ns": _STAMP, "live": {"type": "array", "items": {"type": "string"}}},
+    "requests; live lists the vehicles (\"uav/3\") whose onboard agents take part in lockstep; counts gives, "
+    "per key, how many messages the simulator has published on it so far.",
+    {
+        "stamp_ns": _STAMP,
+        "live": {"type": "array", "items": {"type": "string"}},
+        "counts": {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}},
+    },
 )
 
 SYNC = _obj(
     "seasar.Sync",
     "An onboard agent has published everything of the sync period ending at stamp_ns (sar/<kind>/<id>/sync).",
-    {"stamp_ns": _STAMP, "vehicle": {"type": "string"}, "published": {"type": "integer", "minimum": 0}},
+    {
+        "stamp_ns": _STAMP,
+        "vehicle": {"type": "string"},
+        "published": {"type": "integer", "minimum": 0},
+        "counts": {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}},
+    },
 )
