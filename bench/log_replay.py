@@ -22,6 +22,7 @@ import argparse
 import math
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -225,17 +226,23 @@ def synthesize(path: Path, hours: float = 3.0, seed: int = 0) -> int:
     return count
 
 
-def recording_throughput(log: Path, out: Path) -> tuple[float, int, float]:
-    """Re-record every message of ``log`` (payloads read first) through McapRecorder; msg/s, n, B/msg."""
+def recording_throughput(log: Path, out: Path) -> tuple[float, float, int, float]:
+    """Re-record every message of ``log`` (payloads read first) through McapRecorder: msg/s wall, msg/s per
+    CPU second, messages, bytes/message on disk."""
     from bridges.mcap_io import LogReader
 
     msgs = [(m.topic, m.data, m.log_time_ns) for m in LogReader(log).messages()]
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     with McapRecorder(out) as rec:
         for key, data, _stamp in msgs:
             rec.write(key, data)  # stamp read from the payload, as when recording live
-    dt = time.perf_counter() - t
-    return len(msgs) / dt, len(msgs), out.stat().st_size / len(msgs)
+    dt, dc = time.perf_counter() - t, time.process_time() - c
+    return len(msgs) / dt, len(msgs) / dc, len(msgs), out.stat().st_size / len(msgs)
+
+
+def _child_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:
@@ -260,24 +267,24 @@ def main() -> None:
         log = a.log
         print(f"real log {log}: {log.stat().st_size / 1e6:.1f} MB")
 
-    rate, n, bpm = recording_throughput(log, tmp / "rerecorded.mcap")
-    print(f"recording throughput: {rate:8.0f} msg/s through McapRecorder ({n} messages of the log's mix, "
-          f"{bpm:.1f} B/msg on disk)")  # fmt: skip
+    rate, rate_cpu, n, bpm = recording_throughput(log, tmp / "rerecorded.mcap")
+    print(f"recording throughput: {rate:8.0f} msg/s wall, {rate_cpu:8.0f} msg/s per CPU second, through "
+          f"McapRecorder ({n} messages of the log's mix, {bpm:.1f} B/msg on disk)")  # fmt: skip
 
     from bridges.replay import replay
 
     rrd = tmp / "replay.rrd"
+    c = time.process_time()
     res = replay(log, save=rrd)
-    print(f"replay in process:    {res.wall_s:6.2f} s for {res.messages} drawn messages "
-          f"-> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)  [target < 10 s]")  # fmt: skip
+    print(f"replay in process:    {res.wall_s:6.2f} s wall, {time.process_time() - c:6.2f} s CPU, for {res.messages} "
+          f"drawn messages -> {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)  [target < 10 s]")  # fmt: skip
     exe = Path(sys.executable).with_name("seasar")
-    t = time.perf_counter()
-    subprocess.run([str(exe), "replay", str(log), "--save", str(tmp / "replay-cli.rrd")], check=True,
-                   capture_output=True)  # fmt: skip
-    print(f"seasar replay --save: {time.perf_counter() - t:6.2f} s wall (new process, imports included)")
-    t = time.perf_counter()
-    subprocess.run([str(exe), "metrics", str(log), "--json"], check=True, capture_output=True)
-    print(f"seasar metrics:       {time.perf_counter() - t:6.2f} s wall (new process)")
+    for what, args in (("replay --save", ["replay", str(log), "--save", str(tmp / "replay-cli.rrd")]),
+                       ("metrics --json", ["metrics", str(log), "--json"])):  # fmt: skip
+        t, c = time.perf_counter(), _child_cpu_s()
+        subprocess.run([str(exe), *args], check=True, capture_output=True)
+        print(f"seasar {what:14s}: {time.perf_counter() - t:6.2f} s wall, {_child_cpu_s() - c:6.2f} s CPU "
+              "(new process, interpreter start and imports included)")  # fmt: skip
     print(f"load after: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
 
 
