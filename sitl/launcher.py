@@ -1,19 +1,17 @@
-"""``seasar sitl``: start the fleet, print how to connect, run, and stop cleanly.
+"""Process-lifetime helpers of ``seasar sitl`` (the mission itself is :mod:`sitl.mission`).
 
-The launcher owns the process lifetime: it installs SIGINT/SIGTERM handlers that ask the loop to stop at the
-next step, and it closes every socket on the way out, so no process or port is left behind.
+SIGINT/SIGTERM ask the loop to stop at the next step (:class:`StopFlag`); the mission then stops its agents
+and closes every socket and the log on the way out, so no process or port is left behind.
 """
 
 from __future__ import annotations
 
 import signal
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from sitl.clock import Pacer
-from sitl.fleet import Fleet, LoopOptions
-from sitl.scenario import Scenario
+from sitl.fleet import Fleet
 
 
 @dataclass
@@ -55,36 +53,3 @@ def progress_line(fleet: Fleet, pacer: Pacer) -> str:
         pct = 100.0 * w.uav_energy_wh / fleet.sc.uav.e_max_wh
         batt = f"  UAV battery min {pct.min():5.1f} %  airborne {int(w.uav_airborne.sum())}/{len(fleet.uavs)}"
     return f"  t = {w.now_s:8.1f} s sim   {pacer.rtf(w.now_ns):7.1f}x real time{batt}"
-
-
-def run_fleet(
-    sc: Scenario,
-    duration_s: float,
-    opts: LoopOptions,
-    quiet: bool = False,
-    on_ready: Callable[[Fleet], None] | None = None,
-) -> int:
-    """Run the fleet for ``duration_s`` simulated seconds; returns a process exit code."""
-    stop = StopFlag()
-    stop.install()
-    try:
-        with Fleet(sc) as fleet:
-            if not quiet:
-                print_connections(fleet)
-                mode = "lockstep" if opts.lockstep else "paced"
-                speed = f"{opts.speedup:g}x" if opts.speedup else "as fast as possible"
-                print(f"seasar sitl: {mode}, {speed}, dt {sc.time.dt_s:g} s, {duration_s:g} s simulated", flush=True)
-            if on_ready is not None:
-                on_ready(fleet)
-
-            def progress(f: Fleet, p: Pacer) -> None:
-                if not quiet:
-                    print(progress_line(f, p), flush=True)
-
-            pacer = fleet.run(duration_s, opts, stop=stop, progress=progress, progress_every_s=max(10.0, duration_s / 20))
-            if not quiet:
-                how = f"stopped by {stop.reason}" if stop.stopped else "done"
-                print(f"seasar sitl: {how} at t = {fleet.world.now_s:.1f} s ({pacer.rtf(fleet.world.now_ns):.1f}x real time)")
-    finally:
-        stop.restore()
-    return 130 if stop.stopped and stop.reason == "SIGINT" else 0

@@ -171,7 +171,11 @@ def run_mission(
                 print(progress_line(f, p) + f"  coverage {100 * cov:5.1f} %", flush=True)
 
         try:
-            fleet.run(duration_s, loop, stop=stop, progress=progress, progress_every_s=max(60.0, duration_s / 30))
+            pacer = fleet.run(duration_s, loop, stop=stop, progress=progress,
+                              progress_every_s=max(60.0, duration_s / 30))  # fmt: skip
+            if not quiet:
+                how = f"stopped by {stop.reason}" if getattr(stop, "stopped", False) else "done"
+                print(f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time)", flush=True)
         finally:
             _stop_all(procs)
             time.sleep(0.3)

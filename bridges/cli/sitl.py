@@ -59,7 +59,6 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from sitl.fleet import LoopOptions
-    from sitl.launcher import run_fleet
     from sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
@@ -80,8 +79,6 @@ def run(args: argparse.Namespace) -> int:
     from bridges.cli import UsageError
 
     try:
-        if args.agents == "none":
-            return run_fleet(sc, duration, opts, quiet=args.quiet)
         return _mission(args, sc, duration, opts)
     except (OSError, TimeoutError) as e:
         raise UsageError(str(e)) from None

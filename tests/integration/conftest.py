@@ -34,8 +34,11 @@ class SitlProcess:
 
 
 def start_sitl(*args: str, timeout_s: float = 20.0) -> SitlProcess:
-    """Start ``seasar sitl ARGS --base-port 0`` and wait until it has printed every connection string."""
-    cmd = [sys.executable, "-m", "bridges", "sitl", "--base-port", "0", *args]
+    """Start ``seasar sitl ARGS --base-port 0`` and wait until it has printed every connection string.
+
+    Without ``--agents`` in ``args`` the fleet runs bare (``--agents none``): the test is the client."""
+    extra = [] if "--agents" in args else ["--agents", "none", "--no-log"]
+    cmd = [sys.executable, "-m", "bridges", "sitl", "--base-port", "0", *extra, *args]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     vehicles: dict[str, str] = {}
