@@ -65,7 +65,7 @@ class ActorPolicy:
 
 
 class ContinuousActorPolicy:
-    """MADDPG's deterministic actor: ``a = tanh(net(features)) in [-1, 1]^2``, waypoint ``p + step_m * a``."""
+    """MADDPG's deterministic actor: ``a = tanh(net(features))``, heading ``a / |a|`` at the full step."""
 
     def __init__(self, net: torch.nn.Module) -> None:
         self.net = net.eval()
@@ -75,8 +75,10 @@ class ContinuousActorPolicy:
 
     @torch.no_grad()
     def act(self, obs: SearchObs) -> torch.Tensor:
+        from autonomy.train.search_maddpg import waypoints_from_action
+
         a = torch.tanh(self.net(acs_features(obs)))  # [E, M, 2]
-        return obs.pos_m + obs.grid.step_m * a
+        return waypoints_from_action(obs.pos_m, a, obs.grid.step_m)
 
 
 def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy | ContinuousActorPolicy:

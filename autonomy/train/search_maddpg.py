@@ -2,8 +2,8 @@
 
 The algorithm is ``autonomy.train.maddpg.MADDPG`` (generic, shared with the SCS charging trainer); this file
 is only its use on search: the actor maps the same observation Eq. (16) as ACS (``acs_features``) to a
-continuous action ``a in [-1, 1]^2`` read as Eq. (17)'s next position, ``p + step_m * a`` (direction and
-distance; ``move`` caps the distance at ``step_m``). The centralised critics see the env's compact global
+continuous action ``a in [-1, 1]^2`` read as Eq. (17)'s next position in the direction of ``a`` at the full
+step, ``p + step_m * a / |a|`` (see ``waypoints_from_action``). The centralised critics see the env's compact global
 state (``SearchEnv.state``: all positions and energies, the step, the fleet map's unseen fraction in
 10 x 10 blocks; Eq. (15)) instead of the five concatenated 420-number observations, which would make
 every critic pass five times dearer on this CPU. Exploration is Gaussian noise on the action, decaying
@@ -58,8 +58,13 @@ class SearchMADDPGConfig:
 
 
 def waypoints_from_action(pos_m: torch.Tensor, act: torch.Tensor, step_m: float) -> torch.Tensor:
-    """Eq. (17): ``pos [E, M, 2] + step_m * act [E, M, 2] -> next positions [E, M, 2]``."""
-    return pos_m + step_m * act
+    """Eq. (17): a continuous heading. ``pos [E, M, 2] + step_m * act / |act| -> next positions [E, M, 2]``.
+
+    The action's direction is the heading and the move is always the full step, the continuous
+    counterpart of ACS's 8 headings (a tanh actor starts near 0, and reading |a| as the distance made
+    the untrained policy hover).
+    """
+    return pos_m + step_m * act / act.norm(dim=-1, keepdim=True).clamp_min(1e-6)
 
 
 @torch.no_grad()
