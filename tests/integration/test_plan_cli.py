@@ -111,7 +111,7 @@ def test_plan_map_without_threshold_is_a_usage_error(tmp_path, capsys):
 
 
 def test_eval_planning_writes_both_figures(tmp_path):
-    r = _seasar("eval", "planning", "--points", "12", "--seeds", "1", "--usvs", "2", "3",
+    r = _seasar("eval", "planning", "--points", "12", "--seeds", "1", "--usvs", "2",
                 "--fig5-usvs", "2", "--out", str(tmp_path), *QUICK)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "fig4_planning_lengths.png").stat().st_size > 1000

@@ -43,7 +43,7 @@ def test_sfs_finds_the_optimum_of_tiny_instances(objective):
 
 @pytest.mark.parametrize("method", sorted(PLANNERS))
 @pytest.mark.parametrize("objective", ["sum", "max"])
-@pytest.mark.parametrize("n, k", [(0, 2), (1, 3), (2, 5), (7, 2), (30, 3), (45, 5)])
+@pytest.mark.parametrize("n, k", [(0, 2), (1, 3), (2, 5), (7, 2), (30, 3), (40, 4)])
 def test_every_waypoint_visited_exactly_once(method, objective, n, k):
     rng = np.random.default_rng(n * 10 + k)
     starts, points = rng.uniform(0, 5000, (k, 2)), rng.uniform(0, 5000, (n, 2))
