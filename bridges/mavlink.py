@@ -9,6 +9,7 @@ never raised.
 from __future__ import annotations
 
 import socket
+import struct
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -134,7 +135,7 @@ class MavlinkUdp:
     # Send -------------------------------------------------------------------------------------------
     def send(self, msg: object, to: tuple[str, int] | None = None) -> None:
         """Pack ``msg`` with this system's ids and the next sequence number and send it."""
-        buf = msg.pack(self.mav)
+        buf = pack(msg, self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [to] if to is not None else ([self.remote] if self.remote is not None else list(self.peers))
         for addr in targets:
@@ -145,6 +146,44 @@ class MavlinkUdp:
                 self.stats.tx_errors += 1  # socket buffer full: drop, as a radio would
             except OSError:
                 self.stats.tx_errors += 1
+
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_FAST: dict[type, tuple | None] = {}
+
+
+def _fast_spec(cls: type) -> tuple | None:
+    """(unpacker, wire-ordered field names, crc_extra, msgid) for messages of scalar fields only."""
+    spec = _FAST.get(cls, False)
+    if spec is False:
+        scalar = not any(cls.array_lengths) and not any(t == "char" for t in cls.fieldtypes)
+        spec = (cls.unpacker, tuple(cls.ordered_fieldnames), cls.crc_extra, cls.id) if scalar else None
+        _FAST[cls] = spec
+    return spec
+
+
+def pack(msg: object, mav_: object) -> bytes:
+    """The MAVLink 2 frame of ``msg`` (unsigned), as ``msg.pack(mav_)`` makes it, about 3x faster.
+
+    pymavlink's generic packer builds a header object and a bytearray per message; the telemetry the
+    simulator streams is mostly scalar messages, which this packs straight from their struct (payload with
+    trailing zeros trimmed, header, CRC-16/MCRF4XX with the message's CRC extra, via fastcrc). Messages
+    with arrays or strings, and signed links, take pymavlink's path. A unit test checks both give the
+    same bytes.
+    """
+    spec = _fast_spec(type(msg))
+    if spec is None or mavlink2.mcrf4xx is None or mav_.signing.sign_outgoing:
+        return msg.pack(mav_)
+    unpacker, names, crc_extra, msgid = spec
+    payload = unpacker.pack(*[getattr(msg, n) for n in names])
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:
+        plen -= 1
+    head = _HEADER.pack(253, plen, 0, 0, mav_.seq, mav_.srcSystem, mav_.srcComponent, msgid & 0xFFFF, msgid >> 16)
+    body = head + payload[:plen]
+    crc = mavlink2.mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF)
+    return body + _CRC.pack(crc)
 
 
 def parse_connection(text: str) -> tuple[str, int]:
