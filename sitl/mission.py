@@ -146,11 +146,14 @@ def run_mission(
         fleet.step_sinks.append(on_step)
         live = None
         if opts.rerun or opts.rerun_save:
-            from bridges.replay import LiveView
+            from bridges.replay import LiveView, ViewerError
 
-            live = LiveView(session, [ap.sysid for ap in fleet.uavs], [ap.sysid for ap in fleet.usvs],
-                            detect_p=sc.camera.detect_p, false_p=sc.camera.false_p, size_m=sc.area.grid.size_m,
-                            save=opts.rerun_save)  # fmt: skip
+            try:
+                live = LiveView(session, [ap.sysid for ap in fleet.uavs], [ap.sysid for ap in fleet.usvs],
+                                detect_p=sc.camera.detect_p, false_p=sc.camera.false_p, size_m=sc.area.grid.size_m,
+                                save=opts.rerun_save)  # fmt: skip
+            except ViewerError as e:  # no display here: say how to record the view instead
+                raise OSError(f"cannot open the Rerun viewer ({e}); use --rerun-save OUT.rrd") from None
             live.start()
         lockstep = loop.lockstep
         if opts.agents != "none":
