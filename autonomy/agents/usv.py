@@ -107,7 +107,6 @@ class USVBrain(Brain):
 
     # Inputs ----------------------------------------------------------------------------------------------
     def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
-        sc = self.sc
         for key, msg in inputs:
             parts = keys.parse_key(key)
             if isinstance(msg, ProbMap):
@@ -133,7 +132,6 @@ class USVBrain(Brain):
             np.maximum(self.fused_pos, p, out=self.fused_pos)
             np.maximum(self.fused_neg, n, out=self.fused_neg)
         self.uav_maps.clear()
-        del sc
 
     def _verify(self, node: Node, now_ns: int) -> None:
         us = self.sc.usv_sensor
@@ -211,7 +209,11 @@ class USVBrain(Brain):
         if not usvs:
             return
         uavs = [UAVStatus(u, (s.north_m, s.east_m), s.battery_wh, bool(s.docked_on)) for u, s in sorted(self.uav_states.items())]
-        plan = self._scheduler.plan(reqs, usvs, now_s, uavs)
+        try:
+            plan = self._scheduler.plan(reqs, usvs, now_s, uavs)
+        except Exception as e:  # noqa: BLE001 - a scheduler fault must not take the boat's agent down
+            node.log(now_ns, f"scheduler {self.scheduler_name} failed: {e.__class__.__name__}: {e}", LogLevel.ERROR)
+            return
         mine = {a.uav_id: a for a in plan.assignments if a.usv_id == node.sysid}
         for uid, a in mine.items():
             r = self.requests[uid]

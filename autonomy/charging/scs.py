@@ -114,6 +114,8 @@ class LearnedScheduler:
         for q in requests:
             seen[q.uav_id] = (q.pos_m, q.energy_wh)
         ids = sorted(seen)
+        if not ids:  # no UAV known yet (first seconds of a mission): nothing to serve or pre-position for
+            return Plan(asg, ())
         usv_ids = [u.usv_id for u in usvs]
         usv_of = {a.uav_id: usv_ids.index(a.usv_id) for a in asg}
         f32 = torch.float32
