@@ -108,6 +108,21 @@ class UAVBrain(Brain):
 
     def start(self, node: Node) -> None:
         self._policy = make_policy(self.policy_name, seed=self.sc.seed)
+        self._peer_slots = self._trained_peer_slots()
+
+    def _trained_peer_slots(self) -> int | None:
+        """Peer slots of a learned policy's observation (its fleet size at training less one), else None.
+
+        The ACS features hold 3 numbers per peer slot; a learned actor's input width fixes the slots, so
+        the agent fills that many (nearest peers first, the rest invalid) whatever the fleet size."""
+        net = getattr(self._policy, "actor", None) or getattr(self._policy, "net", None)
+        if net is None:
+            return None
+        from autonomy.search.features import acs_features
+
+        first = next(m for m in net.modules() if isinstance(m, torch.nn.Linear))
+        base = acs_features(self._obs((0.0, 0.0), 0.0, slots=1)).shape[-1] - 3
+        return (first.in_features - base) // 3
 
     # Views of the vehicle ------------------------------------------------------------------------------
     @staticmethod
@@ -355,9 +370,16 @@ class UAVBrain(Brain):
         node.publish(keys.probmap("uav", node.sysid), ProbMap(now_ns, self.n_pos.copy(), self.n_neg.copy(),
                                                                self.grid.cell_m))  # fmt: skip
 
-    def _obs(self, pos: tuple[float, float], energy_used_wh: float) -> SearchObs:
+    def _obs(self, pos: tuple[float, float], energy_used_wh: float, slots: int | None = None) -> SearchObs:
         others = [s for s in self.uav_sysids if s != self.uav_sysids[self.uav_index]]
-        p = max(1, len(others))
+        slots = slots if slots is not None else getattr(self, "_peer_slots", None)
+        if slots is not None:  # nearest first, as many as the policy has slots for
+            def d2(sid: int) -> float:
+                i = self.peers.get(sid)
+                return math.inf if i is None else (i.pos_m[0] - pos[0]) ** 2 + (i.pos_m[1] - pos[1]) ** 2
+
+            others = sorted(others, key=lambda sid: (d2(sid), sid))[:slots]
+        p = max(1, len(others) if slots is None else slots)
         peers_pos = torch.zeros((1, 1, p, 2))
         peers_valid = torch.zeros((1, 1, p), dtype=torch.bool)
         for j, sid in enumerate(others):

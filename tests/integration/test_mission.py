@@ -205,3 +205,24 @@ def test_ctrl_c_stops_the_whole_mission_cleanly(tmp_path: Path):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", p))
     assert LogReader(log).report.indexed
+
+
+@pytest.mark.parametrize(
+    ("search", "planner", "scheduler"),
+    [("acs", "sfs", "scs"), ("greedy_ig", "kmeans", "iddpg"), ("lma", "greedy", "auction")],
+)
+def test_every_policy_flies_in_the_sitl(search: str, planner: str, scheduler: str, tmp_path: Path):
+    """Each policy by name, learned ones from their shipped weights, in a short lockstep mission: no agent
+    error, no agent dropped, and the UAVs search (their maps reach the log)."""
+    from bridges.zenoh.codecs import Event
+
+    log = tmp_path / "p.mcap"
+    r = _seasar("sitl", "--uavs", "3", "--usvs", "2", "--seed", "2", "--lockstep", "--duration-s", "240",
+                "--agents", "inproc", "--search", search, "--planner", planner, "--scheduler", scheduler,
+                "--log", str(log))  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "silent, dropped" not in r.stderr + r.stdout
+    msgs = _by_topic(log)
+    errors = [Event.decode(d) for k, v in msgs.items() if k.endswith("/events") for _, d in v]
+    assert not [e.message for e in errors if e.level >= 4]
+    assert sum(len(v) for k, v in msgs.items() if k.startswith("sar/uav/") and k.endswith("/probmap")) >= 6
