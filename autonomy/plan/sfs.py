@@ -192,8 +192,13 @@ def sfs_routes(
             if cfg.local_search:
                 seq = ls.improve_max(seq, arcs, n, k, speed_m_s, dwell_s, knn)
         score = _score(seq)
-        tour_back = seq[seq < n] if cfg.local_search else tour
-        return tour_back, seq, score
+        if not cfg.local_search:
+            return tour, seq, score
+        if objective == "sum":  # the cyclic split does not care where the tour starts or who owns a piece
+            return seq[seq < n], seq, score
+        # the min-max split gives the j-th piece to USV j: write the routes back in USV order
+        routes = ls.routes_from_cycle(seq, n, k)
+        return np.asarray([i for r in routes for i in r], dtype=np.int64), seq, score
 
     def _score(seq: np.ndarray) -> float:
         length = ls.cycle_length(seq, arcs)
