@@ -3,7 +3,7 @@
 Run by hand, not by the test suite::
 
     .venv/bin/python bench/planning.py [--sizes 20 50 100 200] [--usvs 2 3 4 5] [--seeds 3]
-        [--objective sum|max] [--ortools-s SECONDS]
+        [--objective sum|max] [--ortools-s SECONDS] [--no-ortools]
 
 For every (N waypoints, K USVs, seed) it builds the clustered instance of ``autonomy.plan.instances``, plans
 with SFS, greedy and K-means, and solves the same multi-depot open-path problem with OR-Tools routing
@@ -94,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--objective", choices=["sum", "max"], default="sum")
     ap.add_argument("--ortools-s", type=float, default=None, help="OR-Tools time limit (default N/4 s, >= 10)")
+    ap.add_argument("--no-ortools", action="store_true", help="time the planners only (gaps print as nan)")
     args = ap.parse_args(argv)
     methods = ["sfs", "greedy", "kmeans"]
     print(f"# objective={args.objective} usvs={args.usvs} seeds={args.seeds}; load: {os.getloadavg()}")
@@ -116,7 +117,10 @@ def main(argv: list[str] | None = None) -> int:
 
                 limit = args.ortools_s if args.ortools_s is not None else max(10.0, n / 4)
                 t0 = time.perf_counter()
-                ref = score(ortools_routes(inst.starts_m, inst.points_m, args.objective, limit))
+                if args.no_ortools:
+                    ref = float("nan")
+                else:
+                    ref = score(ortools_routes(inst.starts_m, inst.points_m, args.objective, limit))
                 rows["ortools"].append((ref, 0.0, time.perf_counter() - t0))
                 for m in methods:
                     c0 = time.process_time()
