@@ -2,9 +2,12 @@
 
     .venv/bin/python bench/mission.py [--case paper|large|all] [--duration-s 9000]
 
-``paper``: 5 UAVs + 3 USVs, one agent process per vehicle, paced mode as fast as possible, three battery
-endurances (9000 s simulated). ``large``: 50 UAVs + 10 USVs with ``--agents inproc``. Memory is the largest
-sum of resident set sizes of the launcher and all its descendants, sampled every 0.2 s from /proc.
+``paper``: 5 UAVs + 3 USVs, one agent process per vehicle, three battery endurances (9000 s simulated).
+``large``: 50 UAVs + 10 USVs with ``--agents inproc``. Both run as fast as possible in lockstep (the
+simulator waits for the agents, so the mission is the one a slow machine would fly too); ``--paced`` runs
+them in paced mode at no speed cap instead, where agents that cannot keep up fall behind their vehicles.
+Memory is the largest sum of resident set sizes of the launcher and all its descendants, sampled every
+0.2 s from /proc.
 Targets on a 2-core machine: the paper mission under 2 minutes of wall time, the large fleet under 4 GiB.
 """
 
@@ -69,16 +72,19 @@ def main() -> None:
     ap.add_argument("--case", choices=("paper", "large", "all"), default="all")
     ap.add_argument("--duration-s", type=float, default=9000.0, help="simulated seconds (paper case)")
     ap.add_argument("--large-duration-s", type=float, default=1800.0, help="simulated seconds (large case)")
+    ap.add_argument("--paced", action="store_true", help="paced mode, no speed cap, instead of lockstep")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
     tmp = Path(tempfile.mkdtemp(prefix="seasar-bench-"))
+    how, mode = (["--speedup", "0"], "paced, no cap") if a.paced else (["--lockstep"], "lockstep")
+    how = [*how, "--base-port", "0"]
     cases = []
     if a.case in ("paper", "all"):
-        cases.append(("paper 5+3, agents proc, paced max", ["--speedup", "0", "--duration-s", f"{a.duration_s:g}",
-                                                              "--log", str(tmp / "paper.mcap")], a.duration_s))  # fmt: skip
+        cases.append((f"paper 5+3, agents proc, {mode}", [*how, "--duration-s", f"{a.duration_s:g}",
+                                                          "--log", str(tmp / "paper.mcap")], a.duration_s))  # fmt: skip
     if a.case in ("large", "all"):
-        cases.append(("large 50+10, agents inproc, paced max", ["--uavs", "50", "--usvs", "10", "--agents", "inproc",
-                      "--speedup", "0", "--duration-s", f"{a.large_duration_s:g}", "--log", str(tmp / "large.mcap")],
+        cases.append((f"large 50+10, agents inproc, {mode}", ["--uavs", "50", "--usvs", "10", "--agents", "inproc",
+                      *how, "--duration-s", f"{a.large_duration_s:g}", "--log", str(tmp / "large.mcap")],
                       a.large_duration_s))  # fmt: skip
     for name, args, sim_s in cases:
         wall, peak, out = run_case(args)

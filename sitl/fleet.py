@@ -40,7 +40,7 @@ class LoopOptions:
     sync_period_s: float = 1.0
     lockstep_timeout_s: float = 30.0  # wall seconds a participant may stay silent before it counts as dead
     lockstep_peers: int = 0  # lockstep: hold simulated time at 0 until this many participants have joined
-    lockstep_join_timeout_s: float = 60.0
+    lockstep_join_timeout_s: float = 300.0  # wall seconds for every agent to start and join
     usv_sensor_period_s: float = 1.0
 
 

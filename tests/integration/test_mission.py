@@ -105,7 +105,7 @@ def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp
 
         with open_session(leaf_settings(hub)) as s:
             bus.subscribe(s, keys.all_of_stream("usv", "charge_assignment"), on_assign)
-            assert got.wait(120), "no charging assignment within 2 minutes of wall time"
+            assert got.wait(400), "no charging assignment within 400 s of wall time"
             victim = sorted(served)[0]
             pattern = f"--hub {hub} .*--vehicle uav/{victim}="
             out = subprocess.run(["pgrep", "-f", "--", pattern], capture_output=True, text=True)
