@@ -285,6 +285,40 @@ class Autopilot:
         elif t == "TIMESYNC":
             self.on_timesync(m, addr)
 
+    def decode_position_target(self, m: object) -> tuple[str, tuple[float, ...]]:
+        """A SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT in the local frame.
+
+        Returns ``("position", (north_m, east_m, alt_m))`` (altitude above sea level; the current one when
+        z is ignored), ``("velocity", (vn_m_s, ve_m_s))``, or ``("none", ())``. Body frames are rotated by
+        the vehicle's yaw; offset frames are taken from its position.
+        """
+        mask = m.type_mask
+        has_pos = (mask & 0b011) != 0b011
+        has_alt = not mask & 0b100
+        has_vel = (mask & 0b011000) != 0b011000
+        frame = m.coordinate_frame
+        body = frame in (mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED)
+        c, s = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
+        if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            if has_pos:
+                n, e = self.local_from_global(m.lat_int, m.lon_int)
+                rel = frame in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+                alt = (self.home_alt_m + m.alt if rel else m.alt) if has_alt else self.altitude_m()
+                return "position", (n, e, alt)
+            return ("velocity", (m.vx, m.vy)) if has_vel else ("none", ())
+        if has_pos:
+            x, y, z = m.x, m.y, m.z
+            if body:
+                x, y = c * x - s * y, s * x + c * y
+            if body or frame == mav.MAV_FRAME_LOCAL_OFFSET_NED:
+                n0, e0 = self.position_ne()
+                return "position", (n0 + x, e0 + y, self.altitude_m() - z if has_alt else self.altitude_m())
+            return "position", (x, y, -z if has_alt else self.altitude_m())
+        if has_vel:
+            vx, vy = (c * m.vx - s * m.vy, s * m.vx + c * m.vy) if body else (m.vx, m.vy)
+            return "velocity", (vx, vy)
+        return "none", ()
+
     def on_timesync(self, m: object, addr: tuple[str, int]) -> None:
         """TIMESYNC: answer requests (tc1 == 0); responses feed the lockstep barrier (see fleet.py)."""
         if m.tc1 == 0:

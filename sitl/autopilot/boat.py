@@ -113,34 +113,12 @@ class Boat(Autopilot):
         return UNSUPPORTED
 
     def on_position_target(self, m) -> None:  # noqa: ANN001
-        mask = m.type_mask
-        ignore_pos = (mask & 0b011) == 0b011
-        ignore_vel = (mask & 0b011000) == 0b011000
-        if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
-            if not ignore_pos:
-                self.target = self.local_from_global(m.lat_int, m.lon_int)
-                self.vel_target = None
-            elif not ignore_vel:
-                self.vel_target = (m.vx, m.vy, self.world.now_ns)
-                self.target = None
-            return
-        frame = m.coordinate_frame
-        if not ignore_pos:
-            x, y = m.x, m.y
-            if frame in (mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                c, s = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
-                x, y = c * x - s * y, s * x + c * y
-            if frame in (mav.MAV_FRAME_LOCAL_OFFSET_NED, mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                n0, e0 = self.position_ne()
-                x, y = n0 + x, e0 + y
-            self.target = (x, y)
+        kind, v = self.decode_position_target(m)
+        if kind == "position":
+            self.target = (v[0], v[1])
             self.vel_target = None
-        elif not ignore_vel:
-            vx, vy = m.vx, m.vy
-            if frame in (mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                c, s = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
-                vx, vy = c * vx - s * vy, s * vx + c * vy
-            self.vel_target = (vx, vy, self.world.now_ns)
+        elif kind == "velocity":
+            self.vel_target = (v[0], v[1], self.world.now_ns)
             self.target = None
 
     def _write(self, kind: Cmd, n: float, e: float, vel: tuple[float, float] = (0.0, 0.0)) -> None:

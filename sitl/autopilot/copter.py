@@ -227,39 +227,13 @@ class Copter(Autopilot):
         return UNSUPPORTED
 
     def on_position_target(self, m) -> None:  # noqa: ANN001
-        mask = m.type_mask
-        ignore_pos = (mask & 0b111) == 0b111
-        ignore_vel = (mask & 0b111000) == 0b111000
-        if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
-            if not ignore_pos:
-                n, e = self.local_from_global(m.lat_int, m.lon_int)
-                rel = m.coordinate_frame in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-                self.target = (n, e, self.home_alt_m + m.alt if rel else m.alt)
-                self.vel_target = None
-                self.takeoff_alt_m = None
-            elif not ignore_vel:
-                self.vel_target = (m.vx, m.vy, self.world.now_ns)
-                self.target = None
-            return
-        frame = m.coordinate_frame
-        if not ignore_pos:
-            x, y, z = m.x, m.y, m.z
-            if frame in (mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                c, s = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
-                x, y = c * x - s * y, s * x + c * y
-            if frame in (mav.MAV_FRAME_LOCAL_OFFSET_NED, mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                n0, e0 = self.position_ne()
-                self.target = (n0 + x, e0 + y, self.altitude_m() - z)
-            else:
-                self.target = (x, y, -z)
+        kind, v = self.decode_position_target(m)
+        if kind == "position":
+            self.target = (v[0], v[1], v[2])
             self.vel_target = None
             self.takeoff_alt_m = None
-        elif not ignore_vel:
-            vx, vy = m.vx, m.vy
-            if frame in (mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FRAME_BODY_NED):
-                c, s = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
-                vx, vy = c * vx - s * vy, s * vx + c * vy
-            self.vel_target = (vx, vy, self.world.now_ns)
+        elif kind == "velocity":
+            self.vel_target = (v[0], v[1], self.world.now_ns)
             self.target = None
 
     # Control ----------------------------------------------------------------------------------------
