@@ -347,24 +347,23 @@ class World:
         up = self.uav_airborne & (self.uav_alt >= 0.9 * sc.uav.search_alt_m)
         for i in np.nonzero(due & up)[0]:
             half = self.footprint_half(float(self.uav_alt[i]))
-            idx, valid = footprint_cells(self.uav_pos[i : i + 1], sc.area.grid.cell_m, sc.n_cells, half)
-            present = targets_in_cells(self.target_cells, idx)
-            u = self.rng_sensor.random(present.shape)
-            theta = observe(present, u, sc.camera.detect_p, sc.camera.false_p)
-            keep = valid[0]
-            out.append(
-                CameraFrame(
-                    vehicle=int(i),
-                    stamp_ns=self.now_ns,
-                    pos_m=(float(self.uav_pos[i, 0]), float(self.uav_pos[i, 1])),
-                    alt_m=float(self.uav_alt[i]),
-                    cells=idx[0][keep],
-                    theta=theta[0][keep],
-                )
-            )
+            c = sc.camera
+            out.append(self._frame(int(i), self.uav_pos[i], float(self.uav_alt[i]), half, self.target_cells,
+                                   c.detect_p, c.false_p))  # fmt: skip
             self.camera_last_pos[i] = self.uav_pos[i]
             self.camera_last_ns[i] = self.now_ns
         return out
+
+    def _frame(self, vehicle: int, pos_m: np.ndarray, alt_m: float, half: int, target_cells: np.ndarray,
+               detect_p: float, false_p: float) -> CameraFrame:  # fmt: skip
+        """One sensor frame over the block of cells around ``pos_m``: theta by Eq. (1)'s model."""
+        sc = self.sc
+        idx, valid = footprint_cells(pos_m[None], sc.area.grid.cell_m, sc.n_cells, half)
+        present = targets_in_cells(target_cells, idx)
+        theta = observe(present, self.rng_sensor.random(present.shape), detect_p, false_p)
+        keep = valid[0]
+        return CameraFrame(vehicle, self.now_ns, (float(pos_m[0]), float(pos_m[1])), alt_m, idx[0][keep],
+                           theta[0][keep])  # fmt: skip
 
     def usv_sensor_frames(self, period_s: float) -> list[CameraFrame]:
         """The USVs' short-range sensor: cells within ``usv_sensor.range_m`` with its higher (d, f)."""
@@ -372,23 +371,11 @@ class World:
         out: list[CameraFrame] = []
         due = self.now_ns - self.usv_sensor_last_ns >= period_s * 1e9
         half = footprint_half_cells(2.0 * sc.usv_sensor.range_m, sc.area.grid.cell_m)
+        us = sc.usv_sensor
         for u in np.nonzero(due)[0]:
-            idx, valid = footprint_cells(self.usv_pos[u : u + 1], sc.area.grid.cell_m, sc.n_cells, half)
             # Only targets actually within range are seen by the short-range sensor.
-            near = np.sqrt(((self.targets_m - self.usv_pos[u]) ** 2).sum(-1)) <= sc.usv_sensor.range_m
-            present = targets_in_cells(self.target_cells[near], idx)
-            rnd = self.rng_sensor.random(present.shape)
-            theta = observe(present, rnd, sc.usv_sensor.detect_p, sc.usv_sensor.false_p)
-            keep = valid[0]
-            out.append(
-                CameraFrame(
-                    vehicle=int(u),
-                    stamp_ns=self.now_ns,
-                    pos_m=(float(self.usv_pos[u, 0]), float(self.usv_pos[u, 1])),
-                    alt_m=0.0,
-                    cells=idx[0][keep],
-                    theta=theta[0][keep],
-                )
-            )
+            near = np.sqrt(((self.targets_m - self.usv_pos[u]) ** 2).sum(-1)) <= us.range_m
+            out.append(self._frame(int(u), self.usv_pos[u], 0.0, half, self.target_cells[near], us.detect_p,
+                                   us.false_p))  # fmt: skip
             self.usv_sensor_last_ns[u] = self.now_ns
         return out
