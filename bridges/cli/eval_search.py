@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--maddpg", metavar="PT", help="MADDPG weights (default autonomy/policies/maddpg_search.pt)"
     )
+    parser.add_argument(
+        "--train-logs", metavar="NAME=CSV,...", help="also plot training curves from trainers' log.csv files"
+    )
 
 
 def _policy(name: str, args: argparse.Namespace):  # noqa: ANN202
