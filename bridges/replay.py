@@ -226,7 +226,8 @@ def screenshot(
         out.unlink()
     log = Path(runtime) / "viewer.log"
     with open(log, "wb") as lf:
-        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env)
+        # Own process group: the ``rerun`` entry point runs the viewer binary as a child, and both must go.
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env, start_new_session=True)
     try:
         url = f"rerun+http://{BIND}:{port}/proxy"
         t_start = time.monotonic()
@@ -259,12 +260,15 @@ def screenshot(
         result.output = str(out)
         return result
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        import signal
+
+        for sig, wait_s in ((signal.SIGTERM, 10), (signal.SIGKILL, 5)):
+            try:
+                os.killpg(proc.pid, sig)
+                proc.wait(wait_s)
+                break
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                continue
 
 
 class LiveView:
