@@ -56,7 +56,7 @@ class SFSConfig:
     max_generations: int = 1000  # MaxGen of Algorithm 2
     crossover_p: float = 0.9  # P_c: probability a child is an OX child of two parents (else a copy)
     mutation_p: float = 0.3  # P_m: probability a child gets a double-bridge mutation
-    patience: int = 40  # delta: generations without a better best before stopping
+    patience: int = 25  # delta: generations without a better best before stopping
     local_search: bool = True  # memetic step on every child (False: the paper's plain GA)
     init: str = "nn"  # "nn": nearest-neighbour tours from random waypoints; "random": random permutations
     neighbours: int = 10  # granular local search: candidate moves join a node to its nearest few
