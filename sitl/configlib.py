@@ -151,6 +151,16 @@ def load_toml(cls: type[T], path: str | Path) -> T:
         raise ConfigError(f"{p}: {e}") from None
 
 
+def documented(default: Any, help: str) -> Any:  # noqa: A002 - "help" reads best in the declarations
+    """A dataclass field with its help text in ``metadata["help"]`` (every config field carries one).
+
+    A dataclass default (a nested config) becomes a ``default_factory`` so frozen configs can nest.
+    """
+    if dataclasses.is_dataclass(default):
+        return dataclasses.field(default_factory=lambda: default, metadata={"help": help})
+    return dataclasses.field(default=default, metadata={"help": help})
+
+
 def check(cond: bool, key: str, msg: str) -> None:
     """Raise a ConfigError naming ``key`` unless ``cond`` holds (for ``__post_init__`` validation)."""
     if not cond:

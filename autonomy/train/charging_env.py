@@ -31,7 +31,7 @@ E_th of (E_har_m + k) zeta_m shared by all USVs (Eq. (35)), R_d = -10 if another
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -41,6 +41,7 @@ from autonomy.charging.assign import urgency_assignment
 from autonomy.charging.auction import OnlineAuction
 from autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
 from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
+from sitl.configlib import documented as _h
 from sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
 from sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
 from sitl.models.kinematics import step_point_mass
@@ -49,8 +50,6 @@ from sitl.models.params import ChargerParams, UAVParams, USVParams
 SEARCH, TRANSIT, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4
 
 
-def _h(default, help: str):  # noqa: A002
-    return field(default=default, metadata={"help": help})
 
 
 @dataclass(frozen=True)

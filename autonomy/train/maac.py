@@ -28,7 +28,7 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -37,12 +37,7 @@ from torch import nn
 
 from autonomy.train.common import ReplayBuffer, mlp, seed_everything, soft_update
 from autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_headings
-
-
-def _h(default: object, help: str) -> object:  # noqa: A002
-    if dataclasses.is_dataclass(default):
-        return field(default_factory=lambda: default, metadata={"help": help})
-    return field(default=default, metadata={"help": help})
+from sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

@@ -24,17 +24,14 @@ default to 1e-3 for both (``MADDPGConfig``); the choice is recorded in docs/assu
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from autonomy.train.common import Batch, mlp, soft_update
-
-
-def _h(default, help: str):  # noqa: A002
-    return field(default=default, metadata={"help": help})
+from sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

@@ -25,10 +25,7 @@ from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 from autonomy.train.common import ReplayBuffer, seed_everything
 from autonomy.train.maddpg import MADDPG, MADDPGConfig
 from sitl.configlib import check, to_dict
-
-
-def _h(default, help: str):  # noqa: A002
-    return field(default=default, metadata={"help": help})
+from sitl.configlib import documented as _h
 
 
 def _default_env() -> ChargingEnvConfig:

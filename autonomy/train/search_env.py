@@ -30,19 +30,16 @@ Seeded and deterministic: ``reset(seed)`` reseeds the one ``torch.Generator`` th
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 
 from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
 from autonomy.search import SearchGrid, SearchObs, SearchPolicy
 from autonomy.search.features import acs_features, feature_dim, first_occurrence, look_cells, move
+from sitl.configlib import documented as _f
 from sitl.models import footprint_half_cells, observe, uav_energy_step_wh
 from sitl.scenario import Scenario, load_scenario
-
-
-def _f(default: object, help: str) -> object:  # noqa: A002
-    return field(default=default, metadata={"help": help})
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import csv
 import dataclasses
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -25,12 +25,7 @@ import torch
 from autonomy.train.common import ReplayBuffer, seed_everything
 from autonomy.train.maddpg import MADDPG, MADDPGConfig
 from autonomy.train.search_env import SearchEnv, SearchEnvConfig
-
-
-def _h(default: object, help: str) -> object:  # noqa: A002
-    if dataclasses.is_dataclass(default):
-        return field(default_factory=lambda: default, metadata={"help": help})
-    return field(default=default, metadata={"help": help})
+from sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,9 @@ otherwise (``_wh``, ``_deg``, ``_km_h``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-
-def _f(default: float, help: str) -> float:  # noqa: A002 - "help" reads best in the declarations
-    return field(default=default, metadata={"help": help})
+from sitl.configlib import documented as _f
 
 
 @dataclass(frozen=True)
