@@ -226,3 +226,18 @@ def test_every_policy_flies_in_the_sitl(search: str, planner: str, scheduler: st
     errors = [Event.decode(d) for k, v in msgs.items() if k.endswith("/events") for _, d in v]
     assert not [e.message for e in errors if e.level >= 4]
     assert sum(len(v) for k, v in msgs.items() if k.startswith("sar/uav/") and k.endswith("/probmap")) >= 6
+
+
+def test_every_run_is_recorded_by_default(tmp_path: Path):
+    """Without --log or --no-log, a run lands in logs/ as an MCAP file with the run's metadata."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    r = subprocess.run([sys.executable, "-m", "bridges", "sitl", "--base-port", "0", "--uavs", "1", "--usvs", "1",
+                        "--agents", "none", "--lockstep", "--duration-s", "20"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    logs = list((tmp_path / "logs").glob("*.mcap"))
+    assert len(logs) == 1 and f"log written to logs/{logs[0].name}" in r.stdout
+    reader = LogReader(logs[0])
+    meta = reader.metadata()
+    assert meta["seasar.run"]["seed"] == "0" and meta["seasar.run"]["mode"] == "lockstep"
+    assert {"sar/sim/clock", "sar/sim/truth/targets"} <= set(reader.topics())
