@@ -102,6 +102,11 @@ class MavlinkUdp:
                 continue
             # A datagram holds whole frames: parse each on its own, so a truncated or hostile one cannot
             # leave bytes behind that corrupt the next sender's frames.
+            m = decode_frame(data)
+            if m is not None:
+                self.stats.rx_msgs += 1
+                out.append((m, addr))
+                continue
             rx = self.rx
             rx.buf = bytearray()
             rx.buf_index = 0
@@ -184,6 +189,65 @@ def pack(msg: object, mav_: object) -> bytes:
     body = head + payload[:plen]
     crc = mavlink2.mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF)
     return body + _CRC.pack(crc)
+
+
+_RX: dict[int, tuple | None] = {}
+
+
+def _rx_spec(msgid: int) -> tuple | None:
+    """(class, unpacker, wire size, [(index, count)] in constructor order, crc_extra, has chars) of a
+    message id, or None for ids this dialect does not know."""
+    spec = _RX.get(msgid, False)
+    if spec is False:
+        cls = mavlink2.mavlink_map.get(msgid)
+        spec = None
+        if cls is not None:
+            starts = [sum(cls.lengths[:o]) for o in range(len(cls.lengths))]
+            items = tuple((starts[o], cls.lengths[o]) for o in cls.orders)
+            chars = any(t == "char" for t in cls.fieldtypes)
+            spec = (cls, cls.unpacker, cls.unpacker.size, items, cls.crc_extra, chars)
+        _RX[msgid] = spec
+    return spec
+
+
+def decode_frame(data: bytes) -> object | None:
+    """The message of a datagram that is exactly one unsigned MAVLink 2 frame with a good CRC, as
+    pymavlink's parser would build it (fields, header, sequence), or None: then the datagram takes
+    pymavlink's robust parser, which counts what is bad.
+
+    pymavlink parses byte by byte in Python (about 40 us per message); the simulator and every agent
+    parse every telemetry message, so this path (one struct unpack and one C CRC) carries most of the
+    link's load. A unit test checks it against pymavlink on every message the simulator sends.
+    """
+    n = len(data)
+    if n < 12 or data[0] != 253 or data[2] != 0 or n != data[1] + 12 or mavlink2.mcrf4xx is None:
+        return None
+    msgid = data[7] | (data[8] << 8) | (data[9] << 16)
+    spec = _rx_spec(msgid)
+    if spec is None:
+        return None
+    cls, unpacker, size, items, crc_extra, chars = spec
+    crc = data[-2] | (data[-1] << 8)
+    if mavlink2.mcrf4xx(data[1:-2] + bytes((crc_extra,)), 0xFFFF) != crc:
+        return None
+    payload = data[10:-2]
+    if len(payload) < size:
+        payload += bytes(size - len(payload))  # MAVLink 2 trims trailing zeros
+    t = unpacker.unpack(payload[:size])
+    vals = [t[i] if k == 1 else list(t[i : i + k]) for i, k in items]
+    if chars:
+        vals = [v.rstrip(b"\0") if isinstance(v, bytes) else v for v in vals]
+    try:
+        m = cls(*vals)
+    except Exception:  # noqa: BLE001 - let pymavlink's parser judge it
+        return None
+    buf = bytearray(data)
+    m._signed = False
+    m._msgbuf = buf
+    m._payload = buf[6:-2]
+    m._crc = crc
+    m._header = mavlink2.MAVLink_header(msgid, 0, data[3], data[1], data[4], data[5], data[6])
+    return m
 
 
 def parse_connection(text: str) -> tuple[str, int]:

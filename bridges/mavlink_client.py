@@ -229,8 +229,9 @@ class VehicleClient:
             )
         )
 
-    def set_message_interval(self, msg_id: int, interval_s: float) -> None:
-        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_s * 1e6)
+    def set_message_interval(self, msg_id: int, interval_s: float | None) -> None:
+        """Stream message ``msg_id`` every ``interval_s`` seconds (of the vehicle's time); None: stop it."""
+        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1.0 if interval_s is None else interval_s * 1e6)
 
     # Parameters ----------------------------------------------------------------------------------------
     def get_param(self, name: str, timeout_s: float = 5.0) -> float:

@@ -4,7 +4,8 @@ Each loop iteration is one world step of ``dt_s``: every autopilot handles what 
 failsafes and modes and sends due telemetry; then the world integrates physics and produces sensor frames,
 which go to the registered sensor sinks (the launcher publishes them on Zenoh).
 
-Lockstep. Every ``sync_period_s`` of simulated time each vehicle sends a MAVLink TIMESYNC request
+Lockstep. Every sync period (``LoopOptions.sync_period_s``, by default the scenario's ``time.agent_period_s``)
+of simulated time each vehicle sends a MAVLink TIMESYNC request
 (``tc1 = 0``, ``ts1`` = simulated ns) to its peers, and the loop waits until every *participant* has
 answered it (a peer becomes a participant by answering one). A lockstep client sends its commands between
 receiving a request and answering it, so the vehicle sees the same messages at the same simulated instant
@@ -37,7 +38,7 @@ SyncSink = Callable[[int, list[str]], None]  # (now_ns, vehicles with a live loc
 class LoopOptions:
     lockstep: bool = False
     speedup: float | None = None  # None: as fast as possible
-    sync_period_s: float = 1.0
+    sync_period_s: float | None = None  # None: the scenario's time.agent_period_s
     lockstep_timeout_s: float = 30.0  # wall seconds a participant may stay silent before it counts as dead
     lockstep_peers: int = 0  # lockstep: hold simulated time at 0 until this many participants have joined
     lockstep_join_timeout_s: float = 300.0  # wall seconds for every agent to start and join
@@ -92,7 +93,8 @@ class Fleet:
         fds = {s.fileno() for s in ready}
         for ap in self._all:
             ap.tick(now, ap.link.fileno() in fds)
-        sync_ns = int(round(opts.sync_period_s * 1e9))
+        sp = opts.sync_period_s
+        sync_ns = self.sc.time.agent_period_ns if sp is None else int(round(sp * 1e9))
         if sync_ns > 0 and now % sync_ns == 0:
             if self.sync_sinks:
                 live = self.live_agents()

@@ -82,10 +82,18 @@ class TargetsConfig:
 class TimeConfig:
     dt_s: float = 0.2
     duration_s: float = 3600.0
+    agent_period_s: float = 2.0  # the onboard agents' period, and the lockstep sync period of the fleet
 
     def __post_init__(self) -> None:
         check(0.001 <= self.dt_s <= 1.0, "dt_s", "must lie in [0.001, 1.0] s")
         check(self.duration_s > 0, "duration_s", "must be > 0")
+        check(self.dt_s <= self.agent_period_s <= 60.0, "agent_period_s", "must lie in [dt_s, 60] s")
+        steps = self.agent_period_s / self.dt_s
+        check(abs(steps - round(steps)) < 1e-6, "agent_period_s", "must be a whole number of dt_s steps")
+
+    @property
+    def agent_period_ns(self) -> int:
+        return int(round(self.agent_period_s * 1e9))
 
 
 @dataclass(frozen=True)

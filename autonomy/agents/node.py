@@ -1,8 +1,8 @@
 """The onboard node: one vehicle's MAVLink link, the Zenoh fabric, and the lockstep protocol around a brain.
 
 A node reaches its own vehicle only through MAVLink (:class:`bridges.mavlink_client.VehicleClient`) and
-everything else only through Zenoh. It runs its brain once per *period* of simulated time (the simulator's
-sync period, 1 s):
+everything else only through Zenoh. It runs its brain once per *period* of simulated time (the scenario's
+``time.agent_period_s``, which is also the simulator's lockstep sync period; 2 s in the bundled scenarios):
 
 1. A period ends at simulated time T when the vehicle's TIMESYNC request for T has arrived (lockstep) or
    its telemetry has crossed T (paced mode).
@@ -15,6 +15,11 @@ sync period, 1 s):
    then answers the TIMESYNC, which releases the simulator.
 
 So every agent sees the same inputs in every run of a seed, whatever the machine's load: lockstep.
+
+At its first period a node sets its vehicle's telemetry streams (MAV_CMD_SET_MESSAGE_INTERVAL), as a
+companion computer on an ArduPilot vehicle does: what the brains and the published state read comes once
+per period, in phase with the period's end (the vehicle keeps stream phases on multiples of the interval
+in simulated time, so the state at T is the latest when period T runs); what nothing reads is turned off.
 """
 
 from __future__ import annotations
@@ -33,7 +38,12 @@ from bridges.zenoh import keys
 from bridges.zenoh.bus import Publisher
 from bridges.zenoh.codecs import Clock, Event, LogLevel, Sync, decode_key
 
-PERIOD_NS = 1_000_000_000
+DEFAULT_PERIOD_NS = 2_000_000_000  # sitl.scenario.TimeConfig.agent_period_s
+
+STREAMS_PER_PERIOD = (
+    "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "BATTERY_STATUS", "EXTENDED_SYS_STATE", "SYS_STATUS",
+)  # fmt: skip
+STREAMS_OFF = ("GPS_RAW_INT", "VFR_HUD", "SYSTEM_TIME")
 
 
 @dataclass
@@ -125,8 +135,10 @@ class Node:
     """One onboard agent: ``name`` is ``uav/<sysid>`` or ``usv/<sysid>``."""
 
     def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
-                 e_max_wh: float, lockstep: bool = True) -> None:  # fmt: skip
+                 e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS) -> None:  # fmt: skip
         self.kind = kind
+        self.period_ns = int(period_ns)
+        self.streams_set = False
         self.sysid = sysid
         self.name = f"{kind}/{sysid}"
         self.brain = brain
@@ -208,17 +220,17 @@ class Node:
                     return None
                 if not self._have_all(clock.counts):  # our frames of the period, counted by the simulator
                     return None
-                prev = self.inbox.clocks.get(t - PERIOD_NS)
+                prev = self.inbox.clocks.get(t - self.period_ns)
                 need = set(prev.live if prev is not None else ()) & set(clock.live)
                 need.discard(self.name)
                 for v in need:
                     sync = self.inbox.syncs.get(v)
-                    if sync is None or sync.stamp_ns < t - PERIOD_NS or not self._have_all(sync.counts):
+                    if sync is None or sync.stamp_ns < t - self.period_ns or not self._have_all(sync.counts):
                         return None
             return t
         if c.vehicle_time_ms < 0:
             return None
-        t = (c.vehicle_time_ms * 1_000_000 // PERIOD_NS) * PERIOD_NS
+        t = (c.vehicle_time_ms * 1_000_000 // self.period_ns) * self.period_ns
         return t if t > self.last_period_ns else None
 
     def _have_all(self, counts: dict[str, int]) -> bool:
@@ -238,12 +250,27 @@ class Node:
             hit = self._match_cache[key] = any(zenoh.KeyExpr(e).intersects(k) for e in self._exprs)
         return hit
 
+    def set_streams(self) -> None:
+        """Ask the vehicle for the telemetry the node reads, once per period, and nothing it does not read."""
+        from bridges.mavlink_client import MavlinkClientError
+
+        self.streams_set = True
+        period_s = self.period_ns / 1e9
+        for names, interval_s in ((STREAMS_PER_PERIOD, period_s), (STREAMS_OFF, None)):
+            for name in names:
+                try:
+                    self.client.set_message_interval(getattr(mav, f"MAVLINK_MSG_ID_{name}"), interval_s)
+                except MavlinkClientError as e:  # an autopilot without the command streams its defaults
+                    self.events.append(f"stream {name}: {e}")
+
     def service(self) -> bool:
         """Receive, and run one period if one is due; True if it ran one."""
         self.client.poll(0)
         t = self.due_period()
         if t is None:
             return False
+        if not self.streams_set:
+            self.set_streams()
         inputs = self.inbox.take(t, t)
         self.brain.period(self, t, inputs)
         state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
@@ -252,7 +279,7 @@ class Node:
         self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
         self.last_period_ns = t
         with self.inbox.lock:  # forget clocks older than the previous period
-            for k in [k for k in self.inbox.clocks if k < t - PERIOD_NS]:
+            for k in [k for k in self.inbox.clocks if k < t - self.period_ns]:
                 del self.inbox.clocks[k]
         if self.lockstep:
             self.client.answer_sync()

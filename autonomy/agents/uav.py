@@ -1,7 +1,7 @@
 """The UAV's onboard brain: camera -> probability map -> fusion -> search policy -> guided waypoints, and the
 charging cycle (request, fly to the assigned USV, land on its deck, charge, take off, resume).
 
-State machine, one step per period (1 s of simulated time)::
+State machine, one step per period (``time.agent_period_s`` of simulated time, 2 s in the bundled scenarios)::
 
     PREFLIGHT -> CLIMB -> SEARCH <-> (requesting) -> TRANSIT -> LANDING -> CHARGING -> CLIMB -> SEARCH
 
@@ -177,6 +177,8 @@ class UAVBrain(Brain):
                     self.peer_maps[sid] = (np.asarray(msg.n_pos), np.asarray(msg.n_neg))
             elif isinstance(msg, ChargingAssignment):
                 if msg.uav_id == me and msg.request_id == self.request_id:
+                    if self.phase in (Phase.LANDING, Phase.CHARGING):
+                        continue  # committed to the deck below: a late change cannot move us off it
                     if msg.cancelled:
                         if self.assigned_usv == msg.usv_id:
                             self.assigned_usv = None
@@ -247,6 +249,7 @@ class UAVBrain(Brain):
             if self._landed(node):
                 if self._charging(node) or energy >= self.sc.uav.e_max_wh - 0.5:
                     self.phase = Phase.CHARGING
+                    self.assigned_usv = self._deck_below(pos) or self.assigned_usv
                     node.docked_on = self.assigned_usv or 0
                     self.energy_start_wh = energy
                     node.log(now_ns, f"charging on USV {self.assigned_usv} from {energy:.1f} Wh")
@@ -271,6 +274,12 @@ class UAVBrain(Brain):
                     node.docked_on = 0
                     self.assigned_usv = None
                     self.phase = Phase.CLIMB
+
+    def _deck_below(self, pos: tuple[float, float]) -> int | None:
+        """The USV whose deck we sit on: the nearest one by telemetry, if within the landing capture."""
+        near = [(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), sid) for sid, u in self.usvs.items()]
+        d, sid = min(near, default=(math.inf, None))
+        return sid if d <= 3 * LAND_CAPTURE_M else None
 
     def _deck_taken(self, usv: int | None) -> bool:
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
@@ -366,7 +375,11 @@ class UAVBrain(Brain):
         n, e = min(max(n, 0.0), size), min(max(e, 0.0), size)
         node.client.goto_local(n, e, self.sc.uav.search_alt_m)
         self.decisions += 1
-        self.next_decision_ns = now_ns + int(round(self.grid.step_s * 1e9))
+        # Decisions keep the training env's cadence (one per grid.step_s) when step_s is not a whole number of
+        # agent periods: the next is due one step after this one was due, so the slip never accumulates.
+        step = int(round(self.grid.step_s * 1e9))
+        due = self.next_decision_ns + step
+        self.next_decision_ns = due if now_ns < due <= now_ns + step else now_ns + step
         node.publish(keys.probmap("uav", node.sysid), ProbMap(now_ns, self.n_pos.copy(), self.n_neg.copy(),
                                                                self.grid.cell_m))  # fmt: skip
 

@@ -1,6 +1,6 @@
 """The USV's onboard brain: second-phase search over the UAVs' fused map and charging service.
 
-Each period (1 s of simulated time) the USV
+Each period (``time.agent_period_s`` of simulated time, 2 s in the bundled scenarios) the USV
 
 - fuses the UAV maps it receives (Eq. (13), element-wise max of the latest counts of every UAV);
 - updates its verification map from its own short-range sensor and publishes a confirmed target the first
@@ -37,6 +37,7 @@ from bridges.zenoh.codecs import (
     ChargingAssignment,
     ChargingRequest,
     ConfirmedTarget,
+    LandedState,
     LogLevel,
     ProbMap,
     UsvPlan,
@@ -47,6 +48,7 @@ from sitl.scenario import Scenario
 
 STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
 STEADY_SPEED_M_S = 1.0
+COMMIT_M = 50.0  # a UAV descending (or waiting with a request) this close to a USV is that USV's, for good
 
 
 @dataclass
@@ -76,6 +78,7 @@ class USVBrain(Brain):
     live: tuple[str, ...] = ()
     route_cells: tuple = ()
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
+    committed: dict[int, int] = field(default_factory=dict)  # uav -> the USV it is coming down onto
     mode: str = "idle"  # idle | search | serve
     next_plan_ns: int = 0
     next_schedule_ns: int = 0
@@ -181,26 +184,53 @@ class USVBrain(Brain):
         live = [s for s in self.usv_sysids if f"usv/{s}" in self.live or s == node.sysid]
         return [s for s in live if s in self.usv_states or s == node.sysid]
 
+    def _shared_pos(self, node: Node, sid: int) -> tuple[float, float]:
+        """A USV's position as every USV sees it (its telemetry of the last period), for decisions all USVs
+        must take alike; our own fresher fix only until our first telemetry has come back."""
+        st = self.usv_states.get(sid)
+        if st is None:
+            return self._my_pos(node)
+        return st.north_m, st.east_m
+
     def _my_pos(self, node: Node) -> tuple[float, float]:
         lp = node.client.latest["LOCAL_POSITION_NED"]
         return float(lp.x), float(lp.y)
 
     # Charging ------------------------------------------------------------------------------------------
+    def _committed(self, node: Node) -> dict[int, int]:
+        """UAV -> the USV it is landing on (or hovering over with an open request, within COMMIT_M).
+
+        Judged from telemetry alone, so every USV agrees: such a UAV is no longer scheduled (a late
+        reassignment would send it away from the deck under it), and counts as that deck's next occupant.
+        """
+        usv_pos = {s: self._shared_pos(node, s) for s in self._live_usvs(node)}
+        out: dict[int, int] = {}
+        for uid, st in sorted(self.uav_states.items()):
+            r = self.requests.get(uid)
+            asking = r is not None and not r.withdrawn
+            if st.docked_on or not (st.landed_state == LandedState.LANDING or asking) or not usv_pos:
+                continue
+            sid, d = min(((s, math.hypot(p[0] - st.north_m, p[1] - st.east_m)) for s, p in usv_pos.items()),
+                         key=lambda x: (x[1], x[0]))  # fmt: skip
+            if d <= COMMIT_M:
+                out[uid] = sid
+        return out
+
     def _schedule(self, node: Node, now_ns: int) -> None:
         now_s = now_ns / 1e9
         live_uavs = {s for s in self.uav_sysids if f"uav/{s}" in self.live}
+        committed = self.committed = self._committed(node)
         reqs = []
         for uid, r in sorted(self.requests.items()):
             st = self.uav_states.get(uid)
-            if r.withdrawn or uid not in live_uavs or (st is not None and st.docked_on):
+            if r.withdrawn or uid not in live_uavs or (st is not None and st.docked_on) or uid in committed:
                 continue
             pos = (st.north_m, st.east_m) if st is not None else (r.north_m, r.east_m)
             reqs.append(Req(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9))
         usvs = []
         for sid in self._live_usvs(node):
-            st = self.usv_states.get(sid)
-            pos = self._my_pos(node) if sid == node.sysid else (st.north_m, st.east_m)
-            docked = [u for u, s in self.uav_states.items() if s.docked_on == sid]
+            pos = self._shared_pos(node, sid)
+            docked = [u for u, s in self.uav_states.items() if s.docked_on == sid or committed.get(u) == sid]
             free_s = 0.0
             if docked:
                 e = min(self.uav_states[u].battery_wh for u in docked)
@@ -225,6 +255,8 @@ class USVBrain(Brain):
                 node.log(now_ns, f"serving UAV {uid} (request {r.request_id}, eta {a.eta_s:.0f} s)")
                 self.serving[uid] = msg
         for uid in [u for u in self.serving if u not in mine]:
+            if committed.get(uid) == node.sysid:
+                continue  # coming down onto our deck: keep serving it (a steady course) until it docks
             old = self.serving.pop(uid)
             st = self.uav_states.get(uid)
             if st is not None and st.docked_on == node.sysid:
@@ -242,7 +274,8 @@ class USVBrain(Brain):
         waiting = [u for u in self.serving if not (self.uav_states.get(u) and self.uav_states[u].docked_on)]
         try:
             if waiting:
-                uid = min(waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0)
+                landing = [u for u in waiting if self.committed.get(u) == node.sysid]
+                uid = min(landing or waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0)
                 st = self.uav_states.get(uid)
                 d = math.hypot(st.north_m - me[0], st.east_m - me[1]) if st is not None else math.inf
                 if d <= STEADY_COURSE_M:

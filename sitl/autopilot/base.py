@@ -541,8 +541,10 @@ class Autopilot:
             due = nd.get(name, 0)
             if now_ns >= due and (name != "MISSION_CURRENT" or self.mission):
                 self._send_named(name, None)
-                # Keep phase: the next send is one interval after this one's slot.
-                due = nd[name] = max(due, now_ns - interval) + interval
+                # Phase is fixed in simulated time: sends fall on multiples of the interval (the first
+                # one after a rate change comes at once), so a client that samples every k intervals
+                # always reads the state at its own instants.
+                due = nd[name] = (now_ns // interval + 1) * interval
             earliest = min(earliest, due)
         self._earliest_due_ns = earliest
 

@@ -73,6 +73,30 @@ def test_fly_two_km_and_battery_drop_matches_eq_10(sitl):
     assert s.proc.poll() is None
 
 
+def test_stream_intervals_keep_their_phase_in_simulated_time(sitl):
+    """What an onboard agent asks for at its first period: a stream every 2 s lands on the multiples of 2 s
+    of simulated time (so a 2 s period reads the state at its own end), and a stream turned off stops."""
+    s = sitl("--uavs", "1", "--usvs", "0", "--seed", "3", "--speedup", "50", "--duration-s", "3000")
+    with VehicleClient(s.vehicles["uav/1"]) as c:
+        c.connect()
+        c.set_message_interval(mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 2.0)
+        c.set_message_interval(mav.MAVLINK_MSG_ID_VFR_HUD, None)
+        t0 = c.vehicle_time_ms
+        seen: dict[str, list[int]] = {"GLOBAL_POSITION_INT": [], "VFR_HUD": []}
+
+        def record(m):
+            if m.get_type() in seen:
+                seen[m.get_type()].append(m.time_boot_ms if m.get_type() != "VFR_HUD" else c.vehicle_time_ms)
+
+        c.on_message = record
+        c.wait(lambda m: m.time_boot_ms > t0 + 12_000, timeout_s=10, types=("SYSTEM_TIME",))
+    pos = [t for t in seen["GLOBAL_POSITION_INT"] if t > t0 + 1000]
+    assert len(pos) >= 5
+    assert all(t % 2000 == 0 for t in pos), pos
+    assert np.all(np.diff(pos) == 2000), pos
+    assert not [t for t in seen["VFR_HUD"] if t > t0 + 1000]
+
+
 def test_usv_flies_uploaded_mission_in_auto(sitl):
     s = sitl("--uavs", "0", "--usvs", "1", "--seed", "5", "--speedup", "50", "--duration-s", "3000")
     with VehicleClient(s.vehicles["usv/101"]) as c:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import random
 
-from bridges.mavlink import mav, pack
+from bridges.mavlink import MavlinkUdp, decode_frame, mav, pack
 
 
 def _frames(m: mav.MAVLink) -> list:
@@ -24,6 +24,12 @@ def _frames(m: mav.MAVLink) -> list:
         m.battery_status_encode(0, 0, 1, 32767, [22000] + [65535] * 9, 500, 120, 4321, 55, 0, 7),  # arrays
         m.statustext_encode(6, b"Takeoff complete"),  # chars
         m.param_value_encode(b"FS_GCS_TIMEOUT", 15.0, 9, 14, 3),
+        # what clients send
+        m.timesync_encode(123_456_789, 5_000_000_000),
+        m.command_long_encode(1, 1, 400, 0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        m.set_position_target_local_ned_encode(0, 1, 1, 1, 0b110111111000, 2000.0, -300.0, -150.0, 0, 0, 0, 0,
+                                               0, 0, 0, 0),  # fmt: skip
+        m.mission_item_int_encode(101, 1, 3, 6, 16, 0, 1, 0.0, 2.0, 0.0, 0.0, 359_000_000, 1_207_000_000, 0.0),
     ]
 
 
@@ -44,3 +50,62 @@ def test_trailing_zero_payload_bytes_are_trimmed_like_mavlink2():
     m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
     zero = m.local_position_ned_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert len(pack(zero, m)) == len(zero.pack(m)) == 12 + 1  # header 10 + 1 byte payload + CRC 2
+
+
+def _same(a: object, b: object) -> bool:
+    return (
+        a.get_type() == b.get_type()
+        and a.to_dict() == b.to_dict()
+        and bytes(a.get_msgbuf()) == bytes(b.get_msgbuf())
+        and vars(a.get_header()) == vars(b.get_header())
+        and a.get_crc() == b.get_crc()
+    )
+
+
+def test_fast_decode_builds_what_pymavlink_builds():
+    m = mav.MAVLink(None, srcSystem=7, srcComponent=1)
+    rx = mav.MAVLink(None, srcSystem=255, srcComponent=0)
+    for seq in (0, 1, 200, 255):
+        m.seq = seq
+        for msg in _frames(m):
+            frame = pack(msg, m)
+            ours = decode_frame(frame)
+            theirs = rx.parse_buffer(frame)[0]
+            assert ours is not None, msg.get_type()
+            assert _same(ours, theirs), msg.get_type()
+    timesync = pack(m.timesync_encode(0, -1), m)  # the join request: a negative ts1
+    assert decode_frame(timesync).ts1 == -1
+
+
+def test_fast_decode_declines_what_it_cannot_vouch_for():
+    m = mav.MAVLink(None, srcSystem=7, srcComponent=1)
+    frame = pack(m.attitude_encode(100, 0.1, -0.2, 3.1, 0.0, 0.0, 0.0), m)
+    bad_crc = frame[:-1] + bytes(((frame[-1] + 1) % 256,))
+    two = frame + frame
+    unknown = bytes((253, 1, 0, 0, 0, 7, 1, 0xFF, 0xFF, 0x7F, 0)) + b"\0\0"
+    signed = bytes((frame[0], frame[1], 1)) + frame[3:]
+    for data in (b"", frame[:-3], bad_crc, two, unknown, signed, frame.replace(b"\xfd", b"\xfe", 1)):
+        assert decode_frame(data) is None
+
+
+def test_link_counts_the_same_with_either_parser():
+    """A vehicle link takes the fast path for clean frames and pymavlink's for the rest, counting both."""
+    a = MavlinkUdp(1)
+    b = MavlinkUdp(2, remote=("127.0.0.1", a.port))
+    try:
+        frame = pack(b.mav.heartbeat_encode(6, 8, 0, 0, 4), b.mav)
+        for data in (frame, frame[:-1] + b"\0", frame + frame, b"junk"):
+            b.sock.sendto(data, ("127.0.0.1", a.port))
+        import time
+
+        got: list = []
+        for _ in range(100):
+            got += a.recv_all()
+            if a.stats.rx_datagrams == 4:
+                break
+            time.sleep(0.01)
+        assert [m.get_type() for m, _ in got] == ["HEARTBEAT"] * 3
+        assert a.stats.rx_msgs == 3 and a.stats.rx_bad >= 2
+    finally:
+        a.close()
+        b.close()

@@ -41,6 +41,8 @@ def test_world_is_seeded_and_batteries_uniform_in_range():
         ("[camera]\ndetect_p = 1.5\n", "camera.detect_p: must lie in (0, 1)"),
         ("[area]\ngrid = { size_m = 10000.0, cell_m = 300.0 }\n", "area.grid.size_m: must be a whole multiple"),
         ("[time]\ndt_s = 0\n", "time.dt_s"),
+        ("[time]\nagent_period_s = 0.3\n", "time.agent_period_s: must be a whole number of dt_s steps"),
+        ("[time]\nagent_period_s = 0.1\n", "time.agent_period_s: must lie in [dt_s, 60] s"),
         ("[fleet\nuavs = 5\n", "malformed TOML"),
         ("[targets]\nlayout = 'spiral'\n", "targets.layout: expected one of"),
         ("[uav]\ne_max_wh = true\n", "uav.e_max_wh: expected float, got bool"),
