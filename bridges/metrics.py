@@ -717,11 +717,12 @@ class MetricsAccumulator:
         undecodable: int = 0,
     ) -> MissionMetrics:
         lo = None
-        for (kind, vid), tr in self.telemetry.items():
+        for (kind, vid), tr in sorted(self.telemetry.items()):  # ties (1 % telemetry): the earliest, lowest id
             if kind != "uav" or not tr.battery_wh:
                 continue
             i = int(np.argmin(tr.battery_wh))
-            if lo is None or tr.battery_wh[i] < lo["battery_wh"]:
+            better = lo is None or (tr.battery_wh[i], tr.t_s[i]) < (lo["battery_wh"], lo["t_s"])
+            if better:
                 lo = {
                     "uav_id": vid,
                     "battery_wh": tr.battery_wh[i],
