@@ -48,9 +48,15 @@ class FleetConfig:
     uav_start: Literal["random", "deck"] = "random"
     uav_battery_min_frac: float = 0.30
     uav_battery_max_frac: float = 1.00
+    # Explicit UAV start positions [(north, east), ...] in metres, one per UAV, instead of random ones (an
+    # incident to replay, or the start of a training-env episode to fly in the SITL).
+    uav_start_m: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         check(0 <= self.uavs <= 250, "uavs", "must be between 0 and 250")
+        check(not self.uav_start_m or len(self.uav_start_m) == self.uavs, "uav_start_m",
+              "needs one (north, east) pair per UAV")  # fmt: skip
+        check(not self.uav_start_m or self.uav_start == "random", "uav_start_m", "cannot go with uav_start = 'deck'")
         check(0 <= self.usvs <= 100, "usvs", "must be between 0 and 100")
         check(self.uav_start != "deck" or self.usvs > 0, "uav_start", "'deck' needs at least one USV")
         check(0.0 <= self.uav_battery_min_frac <= 1.0, "uav_battery_min_frac", "must lie in [0, 1]")
@@ -66,14 +72,18 @@ class TargetsConfig:
     """Persons or objects in the water: ground truth, known only to the simulator."""
 
     count: int = 12
-    layout: Literal["uniform", "clusters"] = "clusters"
+    layout: Literal["uniform", "clusters", "list"] = "clusters"
     clusters: int = 3
     cluster_sigma_m: float = 600.0
     drift_north_m_s: float = 0.0
     drift_east_m_s: float = 0.0
+    positions_m: tuple[tuple[float, float], ...] = ()  # layout "list": [(north, east), ...] in metres
 
     def __post_init__(self) -> None:
         check(0 <= self.count <= 10_000, "count", "must be between 0 and 10000")
+        check(self.layout != "list" or len(self.positions_m) == self.count, "positions_m",
+              "layout 'list' needs exactly `count` (north, east) pairs")  # fmt: skip
+        check(self.layout == "list" or not self.positions_m, "positions_m", "only with layout = 'list'")
         check(self.clusters >= 1, "clusters", "must be >= 1")
         check(self.cluster_sigma_m > 0, "cluster_sigma_m", "must be > 0")
 
@@ -178,6 +188,9 @@ class Scenario:
         for name in ("eta_boost", "eta_coupling", "eta_rect"):
             check(0.0 < getattr(self.charger, name) <= 1.0, f"charger.{name}", "must lie in (0, 1]")
         check(self.uav.search_alt_m > 0, "uav.search_alt_m", "must be > 0")
+        size = self.area.grid.size_m
+        for key, pts in (("fleet.uav_start_m", self.fleet.uav_start_m), ("targets.positions_m", self.targets.positions_m)):
+            check(all(0.0 <= v <= size for p in pts for v in p), key, f"positions must lie in the area, [0, {size:g}] m")
 
     # Derived values ---------------------------------------------------------------------------------
     @property

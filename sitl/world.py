@@ -103,6 +103,8 @@ def place_targets(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
     size = sc.area.grid.size_m
     if t.count == 0:
         return np.zeros((0, 2))
+    if t.layout == "list":
+        return np.asarray(t.positions_m, dtype=float).reshape(t.count, 2)
     margin = min(500.0, size / 10.0)
     if t.layout == "uniform":
         return rng.uniform(margin, size - margin, size=(t.count, 2))
@@ -149,6 +151,8 @@ class World:
         if sc.fleet.uav_start == "deck" and m > n:
             raise ConfigError("fleet.uav_start: 'deck' needs at least as many USVs as UAVs (one pad each)")
         self.uav_pos = rng_init.uniform(margin, size - margin, size=(m, 2))
+        if sc.fleet.uav_start_m:  # drawn all the same, so the streams after it do not move
+            self.uav_pos = np.asarray(sc.fleet.uav_start_m, dtype=float).reshape(m, 2)
         self.uav_on_deck = np.full(m, -1, dtype=int)
         if sc.fleet.uav_start == "deck":
             for i in range(m):
