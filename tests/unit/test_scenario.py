@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl.configlib import ConfigError, load_toml
@@ -41,6 +42,10 @@ def test_world_is_seeded_and_batteries_uniform_in_range():
         ("[camera]\ndetect_p = 1.5\n", "camera.detect_p: must lie in (0, 1)"),
         ("[area]\ngrid = { size_m = 10000.0, cell_m = 300.0 }\n", "area.grid.size_m: must be a whole multiple"),
         ("[time]\ndt_s = 0\n", "time.dt_s"),
+        ("[fleet]\nuavs = 2\nuav_start_m = [[1.0, 2.0]]\n", "fleet.uav_start_m: needs one (north, east) pair per UAV"),
+        ("[fleet]\nuavs = 1\nuav_start_m = [[1.0, 20000.0]]\n", "fleet.uav_start_m: positions must lie in the area"),
+        ("[targets]\ncount = 1\nlayout = 'list'\n", "targets.positions_m: layout 'list' needs exactly"),
+        ("[targets]\npositions_m = [[1.0, 2.0]]\n", "targets.positions_m: only with layout = 'list'"),
         ("[time]\nagent_period_s = 0.3\n", "time.agent_period_s: must be a whole number of dt_s steps"),
         ("[time]\nagent_period_s = 0.1\n", "time.agent_period_s: must lie in [dt_s, 60] s"),
         ("[fleet\nuavs = 5\n", "malformed TOML"),
@@ -77,3 +82,19 @@ def test_cli_missing_file_and_wrong_flag(tmp_path: Path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--uavs" in r.stderr
     r = _seasar("sitl", "--no-such-flag")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_explicit_starts_and_targets_are_flown_as_given(tmp_path: Path):
+    f = tmp_path / "given.toml"
+    f.write_text("[fleet]\nuavs = 2\nusvs = 1\nuav_start_m = [[1000.0, 2000.0], [3000.0, 4000.0]]\n"
+                 "[targets]\ncount = 2\nlayout = 'list'\npositions_m = [[500.0, 600.0], [9000.0, 8000.0]]\n")  # fmt: skip
+    sc = load_toml(Scenario, f)
+    w = World(sc)
+    assert w.uav_pos.tolist() == [[1000.0, 2000.0], [3000.0, 4000.0]]
+    assert w.targets_m.tolist() == [[500.0, 600.0], [9000.0, 8000.0]]
+    # The random streams after the start positions are the same as without them (same USVs, batteries).
+    plain = tmp_path / "plain.toml"
+    plain.write_text("[fleet]\nuavs = 2\nusvs = 1\n")
+    w0 = World(load_toml(Scenario, plain))
+    assert np.array_equal(w0.usv_pos, w.usv_pos) and np.array_equal(w0.uav_energy_wh, w.uav_energy_wh)
+    assert not np.array_equal(w0.uav_pos, w.uav_pos)
