@@ -275,6 +275,23 @@ class UAVBrain(Brain):
                     self.assigned_usv = None
                     self.phase = Phase.CLIMB
 
+    def _lead(self, pos: tuple[float, float], wp: tuple[float, float], period_s: float) -> tuple[float, float]:
+        """The guided target for a policy waypoint: a full-length leg is extended past the waypoint by the
+        braking distance plus one period of cruise.
+
+        The training env flies every step at cruise speed; a guided-mode target is approached with a stop.
+        Led this way the UAV passes the waypoint at cruise and the next decision, due at the step's end (at
+        most one period late when the step is not a whole number of periods), turns it without braking. A
+        shorter leg (the end of a sweep, a hover) is flown to its point as given.
+        """
+        dn, de = wp[0] - pos[0], wp[1] - pos[1]
+        d = math.hypot(dn, de)
+        if d < 0.9 * self.grid.step_m:
+            return wp
+        v = self.sc.uav.cruise_speed_m_s
+        lead = v * v / (2.0 * self.sc.uav.max_accel_m_s2) + v * period_s
+        return wp[0] + dn / d * lead, wp[1] + de / d * lead
+
     def _deck_below(self, pos: tuple[float, float]) -> int | None:
         """The USV whose deck we sit on: the nearest one by telemetry, if within the landing capture."""
         near = [(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), sid) for sid, u in self.usvs.items()]
@@ -373,7 +390,8 @@ class UAVBrain(Brain):
         n, e = float(wp[0]), float(wp[1])
         size = self.grid.size_m
         n, e = min(max(n, 0.0), size), min(max(e, 0.0), size)
-        node.client.goto_local(n, e, self.sc.uav.search_alt_m)
+        n, e = self._lead(pos, (n, e), node.period_ns / 1e9)
+        node.client.goto_local(min(max(n, 0.0), size), min(max(e, 0.0), size), self.sc.uav.search_alt_m)
         self.decisions += 1
         # Decisions keep the training env's cadence (one per grid.step_s) when step_s is not a whole number of
         # agent periods: the next is due one step after this one was due, so the slip never accumulates.
