@@ -9,6 +9,8 @@ vector.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 
 from autonomy.probmap import probability
@@ -47,6 +49,52 @@ def look_cells(frames_m: torch.Tensor, grid: SearchGrid) -> tuple[torch.Tensor, 
     idx, valid = footprint_cells(frames_m.reshape(b * f, 2), grid.cell_m, grid.n_cells, grid.half_cells)
     k = idx.shape[1]
     return idx.reshape(b, f * k, 2), valid.reshape(b, f * k)
+
+
+def move_looks(frames_m: torch.Tensor, grid: SearchGrid) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The looks of one move's frames as flat cell ids, each cell's first look marked.
+
+    ``frames_m [B, F, 2]`` as :func:`move` takes them (in order, equally spaced on one segment) ->
+    ``flat [B, F*K]`` (row * n_cells + col), ``valid [B, F*K]``, ``first [B, F*K]``: the cells, order and
+    validity of :func:`look_cells`, and ``first == first_occurrence(flat, valid)``, found from the geometry
+    instead of by sorting. Along a segment the frames' centre cells move monotonically on both axes, so
+    the frames that see a given cell are consecutive: a look is that cell's first unless the frame before
+    saw it too. (Read from tables over the centre cell and the step between centres: the tensors here are
+    small in their last dimension, where torch's broadcasting is slow.)
+    """
+    b, f, _ = frames_m.shape
+    n, h = grid.n_cells, grid.half_cells
+    flat_of, valid_of, seen_of, reach = _look_tables(n, h)
+    centre = cell_of(frames_m.reshape(b * f, 2), grid.cell_m, n).reshape(b, f, 2)  # [B, F, 2]
+    at = (centre[..., 0] * n + centre[..., 1]).reshape(-1)  # [B*F]
+    flat = flat_of.index_select(0, at).reshape(b, -1)
+    valid = valid_of.index_select(0, at).reshape(b, -1)
+    step = (centre[:, 1:] - centre[:, :-1]).clamp(-reach, reach) + reach  # [B, F-1, 2]
+    seen = seen_of.index_select(0, (step[..., 0] * (2 * reach + 1) + step[..., 1]).reshape(-1))
+    first = valid.clone()
+    first[:, flat_of.shape[1] :] &= ~seen.reshape(b, -1)
+    return flat, valid, first
+
+
+@functools.cache
+def _look_tables(n: int, h: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+    """For :func:`move_looks` on an ``n x n`` grid with a ``(2h+1)^2`` footprint: the footprint's cell ids
+    (clamped into the grid) ``[n*n, K]`` and validity ``[n*n, K]`` by centre cell, and whether each look is
+    in the previous frame's view ``[(2R+1)^2, K]`` by the step (dr, dc) between centres, each clipped to
+    ``[-R, R]`` with ``R = 2h + 1`` (any longer step shares no cell). Constants: never modify them."""
+    r = torch.arange(-h, h + 1)
+    dr, dc = (x.reshape(-1) for x in torch.meshgrid(r, r, indexing="ij"))  # [K], row-major
+    cells = torch.arange(n)
+    rows = cells.repeat_interleave(n)[:, None] + dr  # [n*n, K]
+    cols = cells.repeat(n)[:, None] + dc
+    flat = rows.clamp(0, n - 1) * n + cols.clamp(0, n - 1)
+    valid = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+    reach = 2 * h + 1
+    s = torch.arange(-reach, reach + 1)
+    sr = s.repeat_interleave(2 * reach + 1)[:, None]  # [(2R+1)^2, 1]
+    sc = s.repeat(2 * reach + 1)[:, None]
+    seen = ((dr + sr).abs() <= h) & ((dc + sc).abs() <= h)  # look (dr, dc) of a frame one step (sr, sc) on
+    return flat, valid, seen, reach
 
 
 def first_occurrence(flat: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

@@ -25,18 +25,31 @@ Rewards per UAV (Eq. (21)): ``beta1 * R_search + beta2 * R_cover + R_p`` with
 
 Seeded and deterministic: ``reset(seed)`` reseeds the one ``torch.Generator`` the environment draws from
 (targets, start positions, sensor noise, in that order).
+
+Cost (``bench/train_env.py``). Each UAV's pair of count maps is one int32 map, N(+) in the low and N(-)
+in the high 16 bits (``n_pos`` and ``n_neg`` are int16 views of it), so one gather or scatter serves both
+counts; the maps are updated in place. Eq. (13) is applied incrementally, with the same result as
+``probmap.fuse_counts`` over the whole grid (``tests/unit/test_search_env_equivalence.py`` checks every
+output against that dense step): max-fusion is idempotent, so after an exchange a receiver holds at
+least the sender's counts everywhere, and at the next exchange between the same two UAVs the sender can
+only exceed it where the sender's map grew since: on the cells it looked at this step, and on those it
+was raised on at the last exchange by a UAV the receiver did not hear then (kept as a list). Only a pair
+that comes into range (or every pair after the maps were set by hand, ``_refresh``) is compared on the
+whole grid. Coverage and the rewards' distinct-cell counts come from the looks' cells too.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
+from autonomy.probmap import neighbours, probability
 from autonomy.search import SearchGrid, SearchObs, SearchPolicy
-from autonomy.search.features import acs_features, feature_dim, first_occurrence, look_cells, move
+from autonomy.search.features import acs_features, feature_dim, move, move_looks
 from sitl.configlib import documented as _f
 from sitl.models import footprint_half_cells, observe, uav_energy_step_wh
 from sitl.scenario import Scenario, load_scenario
@@ -60,6 +73,31 @@ class SearchEnvConfig:
     )
     beta1: float = _f(1.0, "beta_1 of Eq. (21), weight of R_search")
     beta2: float = _f(1.0, "beta_2 of Eq. (21), weight of R_cover")
+
+
+_EMPTY = torch.zeros(0, dtype=torch.long)
+_LOW = 0 if sys.byteorder == "little" else 1  # which int16 half of an int32 holds its low 16 bits
+
+
+def _halves(counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Packed count maps ``[..., W]`` int32 -> their ``(N(+), N(-))`` int16 views, ``[..., W]`` each."""
+    h = counts.view(torch.int16)  # [..., 2W]
+    return h[..., _LOW::2], h[..., 1 - _LOW :: 2]
+
+
+def _looks(rise: torch.Tensor) -> torch.Tensor:
+    """A rise of packed counts -> the looks it holds, N(+) + N(-)."""
+    return (rise & 0xFFFF) + (rise >> 16)
+
+
+def _nonzero(mask: torch.Tensor) -> torch.Tensor:
+    """Flat indices of the True entries of a CPU bool tensor, ``[N]`` long (numpy's is several times faster)."""
+    return torch.from_numpy(np.flatnonzero(mask.numpy()))
+
+
+def _div(x: torch.Tensor, d: int) -> torch.Tensor:
+    """``x // d`` for a CPU long tensor of non-negative values and a constant ``d`` (numpy's is much faster)."""
+    return torch.from_numpy(x.numpy() // d)
 
 
 def make_grid(sc: Scenario, cfg: SearchEnvConfig) -> SearchGrid:
@@ -103,6 +141,11 @@ class SearchEnv:
         self._others = torch.tensor(
             [[j for j in range(m) if j != i] for i in range(m)], dtype=torch.long
         ).reshape(m, max(m - 1, 0))
+        self._rows = torch.arange(m)[:, None]
+        self._uav_index = torch.arange(m)
+        self._off_diag = ~torch.eye(m, dtype=torch.bool)  # [M, M]
+        self._collide_eye = torch.eye(m) * 1e9
+        self._upper = torch.ones((m, m), dtype=torch.bool).triu(1)  # [M, M]: a < b
         self.gen = torch.Generator()
         self.seed = seed
         self.gen.manual_seed(seed)
@@ -135,22 +178,28 @@ class SearchEnv:
             self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
         self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)  # [E, M, 2]
         self.energy_used_wh = torch.zeros((E, M))
-        self.n_pos = torch.zeros((E, M, H, H), dtype=torch.int16)
-        self.n_neg = torch.zeros((E, M, H, H), dtype=torch.int16)
-        self.g_pos = torch.zeros((E, H, H), dtype=torch.int16)  # fleet map: every look by every UAV
-        self.g_neg = torch.zeros((E, H, H), dtype=torch.int16)
+        # Count maps, packed N(+) | N(-) << 16 (see the module docstring), and their int16 views.
+        self._counts = torch.zeros((E, M, H, H), dtype=torch.int32)  # each UAV's fused map
+        self._fleet = torch.zeros((E, H, H), dtype=torch.int32)  # fleet map: every look by every UAV
+        self.n_pos, self.n_neg = _halves(self._counts)  # [E, M, H, W] int16
+        self.g_pos, self.g_neg = _halves(self._fleet)  # [E, H, W] int16
         self.t = 0
-        frames = self.pos_m.reshape(E * M, 1, 2)
-        self._look(frames)
-        self._fuse()
+        self._covered = torch.zeros(E, dtype=torch.long)  # cells of the fleet map seen at least once
+        # All maps are blank before the launch frame, so every pair agrees everywhere: the launch looks
+        # are all the exchange has to visit.
+        self._linked = self._off_diag.expand(E, M, M).clone()
+        self._raised = self._raised_by = _EMPTY
+        flat, _valid, first, _before, _after, own = self._look(self.pos_m.reshape(E * M, 1, 2))
+        self._fuse(flat, first, own)
         return self.observe()
 
     def observe(self) -> SearchObs:
-        """The current ``SearchObs`` (views of the env's tensors; do not modify)."""
+        """The current ``SearchObs``: views of the env's tensors, valid until the next ``step`` or ``reset``
+        (the count maps are updated in place; clone what must outlive the step). Do not modify."""
         adj = self.adj
         others = self._others
         peers_pos = self.pos_m[:, others]  # [E, M, M-1, 2]
-        peers_valid = adj[:, torch.arange(self.M)[:, None], others]  # [E, M, M-1]
+        peers_valid = adj[:, self._rows, others]  # [E, M, M-1]
         return SearchObs(
             pos_m=self.pos_m,
             n_pos=self.n_pos,
@@ -158,7 +207,7 @@ class SearchEnv:
             peers_pos_m=peers_pos,
             peers_valid=peers_valid,
             energy_used_wh=self.energy_used_wh,
-            uav_index=torch.arange(self.M).expand(self.E, self.M),
+            uav_index=self._uav_index.expand(self.E, self.M),
             fleet_size=self.M,
             step=self.t,
             grid=self.grid,
@@ -195,39 +244,139 @@ class SearchEnv:
         )
 
     def coverage(self) -> torch.Tensor:
-        """Fleet coverage: fraction of cells seen by any UAV, ``[E]``."""
-        return coverage(self.g_pos, self.g_neg)
+        """Fleet coverage: fraction of cells seen by any UAV, ``[E]`` (``probmap.coverage`` of the fleet map)."""
+        return self._covered.float() / (self.H * self.H)
 
     def fleet_probability(self) -> torch.Tensor:
         """Target probability of the fleet map (every look by every UAV), ``[E, H, W]``."""
         return probability(self.g_pos, self.g_neg, self.grid.detect_p, self.grid.false_p)
 
     # ------------------------------------------------------------------------------------------------
-    def _look(self, frames_m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Take frames ``[E*M, F, 2]``; update own and fleet counts. Returns flat ids, valid, fleet counts before."""
+    def _look(self, frames_m: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Take frames ``[E*M, F, 2]``: draw the sensor (Eq. (1)), add the looks to the own and fleet counts in
+        place and count the newly covered cells.
+
+        Returns ``flat [B, L]`` cell ids, ``valid [B, L]``, ``first [B, L]`` (a UAV's first look at a cell
+        this step), the packed fleet counts at each look before and after (``[E, M*L]``) and the packed own
+        counts after (``[B, L]``, before the exchange).
+        """
         E, M, H = self.E, self.M, self.H
-        B = E * M
-        idx, valid = look_cells(frames_m, self.grid)  # [B, L, 2], [B, L]
-        L = idx.shape[1]
-        flat = idx[..., 0] * H + idx[..., 1]  # [B, L]
-        flat_e = flat.reshape(E, M * L)
-        present = self.target_map.gather(1, flat_e).reshape(B, L)
+        B, HW = E * M, H * H
+        flat, valid, first = move_looks(frames_m, self.grid)  # [B, L]
+        L = flat.shape[1]
+        flat_e = flat.view(E, M * L)
+        present = self.target_map.gather(1, flat_e).view(B, L)
         u = torch.rand((B, L), generator=self.gen)
         theta = observe(present, u, self.grid.detect_p, self.grid.false_p)  # Eq. (1)
-        before_p = self.g_pos.reshape(E, -1).gather(1, flat_e).reshape(B, L)
-        before_n = self.g_neg.reshape(E, -1).gather(1, flat_e).reshape(B, L)
-        n_pos, n_neg = scatter_observations(
-            self.n_pos.reshape(B, H, H), self.n_neg.reshape(B, H, H), idx, valid, theta
-        )
-        self.n_pos, self.n_neg = n_pos.reshape(E, M, H, H), n_neg.reshape(E, M, H, H)
-        self.g_pos, self.g_neg = scatter_observations(
-            self.g_pos, self.g_neg, idx.reshape(E, M * L, 2), valid.reshape(E, M * L), theta.reshape(E, M * L)
-        )
-        return flat, valid, before_p, before_n
+        inc = valid.to(torch.int32) << ((~theta).to(torch.int32) << 4)  # 1: N(+), 1 << 16: N(-)
+        fleet = self._fleet.view(E, HW)
+        before = fleet.gather(1, flat_e)  # [E, M*L]
+        fleet.scatter_add_(1, flat_e, inc.view(E, M * L))
+        after = fleet.gather(1, flat_e)
+        own = self._counts.view(B, HW)
+        own.scatter_add_(1, flat, inc)
+        # Coverage: each newly seen cell once over the env's looks (after - before = its looks this step).
+        fresh = (valid.view(E, M * L) & (before == 0)).double()
+        self._covered += (fresh / _looks(after - before).clamp_min(1)).sum(-1).round().long()
+        return flat, valid, first, before, after, own.gather(1, flat)
 
-    def _fuse(self) -> None:
-        self.adj = neighbours(self.pos_m, self.cfg.r_cm_m)  # [E, M, M]
-        self.n_pos, self.n_neg = fuse_counts(self.n_pos, self.n_neg, self.adj)  # Eq. (13)
+    def _fuse(self, flat: torch.Tensor | None, first: torch.Tensor | None, own: torch.Tensor | None) -> None:
+        """One exchange of Eq. (13) among the UAVs within R_CM, in place (see "Cost" in the module docstring).
+
+        ``flat, first [B, L]``: the cells every UAV looked at since the last exchange (first looks marked)
+        and ``own [B, L]`` its packed counts there; None for none.
+        """
+        E, M, H = self.E, self.M, self.H
+        B, HW = E * M, H * H
+        adj = neighbours(self.pos_m, self.cfg.r_cm_m)  # [E, M, M], self included
+        link = adj & self._off_diag  # [E, M, M]: i hears j
+        was = self._linked  # the links of the last exchange
+        kept = link & was
+        # A cell that i is raised on by j is worth passing on next time only if some l hears i but not j.
+        relay = (link[:, :, :, None] & ~adj[:, :, None, :]).any(1).view(-1)  # [E*M*M]: (e, i, j)
+        counts = self._counts.view(-1)
+        dst, val, pre, by = [], [], [], []  # receiver cell, sender's counts, receiver's, sender or -1
+        # Pairs still linked: what the sender holds on the cells it looked at since, and on those it was
+        # raised on at the last exchange by a UAV the receiver did not hear then.
+        row, cell, v, k_row = [], [], [], []  # sender e*M + j, cell, its counts, who raised it (B: none)
+        if flat is not None and first is not None and own is not None:
+            n = _nonzero(first)  # b*L + l
+            row.append(_div(n, flat.shape[1]))
+            cell.append(flat.view(-1).index_select(0, n))
+            v.append(own.view(-1).index_select(0, n))
+            k_row.append(torch.full_like(n, B))
+        if self._raised.numel():
+            r = _div(self._raised, HW)
+            row.append(r)
+            cell.append(self._raised - r * HW)
+            v.append(counts.index_select(0, self._raised))
+            k_row.append(self._raised_by)
+        if row and kept.any():
+            row_t, cell_t, v_t, k_t = torch.cat(row), torch.cat(cell), torch.cat(v), torch.cat(k_row)
+            hears = kept.transpose(1, 2).reshape(
+                B, M
+            )  # [e*M + j, i]: i hears j, now and at the last exchange
+            heard = torch.cat(
+                [(was | ~self._off_diag).transpose(1, 2).reshape(B, M), torch.zeros((1, M), dtype=torch.bool)]
+            )  # [e*M + k, i]: i heard k at the last exchange or is k; row B: nobody
+            q = _nonzero(hears.index_select(0, row_t) & ~heard.index_select(0, k_t))  # n*M + i
+            n = _div(q, M)
+            s_row = row_t.index_select(0, n)
+            e_m = _div(s_row, M) * M  # e*M
+            j = s_row - e_m
+            d_row = e_m + q - n * M  # e*M + i
+            dst.append(d_row * HW + cell_t.index_select(0, n))
+            val.append(v_t.index_select(0, n))
+            pre.append(counts.index_select(0, dst[-1]))
+            by.append(torch.where(relay.index_select(0, d_row * M + j), s_row, -1))
+        # Pairs newly in range (both ways): every cell where the two maps differ.
+        p = (link & ~kept & self._upper).view(-1).nonzero().squeeze(1)  # e*M*M + a*M + b, a < b
+        if p.numel():
+            a, b = (p // M) % M, p % M
+            a_row = p // M
+            b_row = a_row - a + b
+            c = self._counts.view(B, HW).numpy()
+            ca, cb = c[a_row.numpy()], c[b_row.numpy()]  # [P, HW] copies, before any write
+            nz = np.flatnonzero(ca != cb)
+            va, vb = torch.from_numpy(ca.reshape(-1)[nz]), torch.from_numpy(cb.reshape(-1)[nz])
+            q = nz // HW
+            q, cell_n = torch.from_numpy(q), torch.from_numpy(nz - q * HW)
+            ar, br = a_row.index_select(0, q), b_row.index_select(0, q)
+            dst += [ar * HW + cell_n, br * HW + cell_n]
+            val += [vb, va]
+            pre += [va, vb]
+            rel_ab = relay.index_select(0, ar * M + b.index_select(0, q))  # (e, a, b): a raised by b
+            rel_ba = relay.index_select(0, br * M + a.index_select(0, q))
+            by += [torch.where(rel_ab, br, -1), torch.where(rel_ba, ar, -1)]
+        self.adj, self._linked = adj, link
+        self._raised = self._raised_by = _EMPTY
+        if not dst:
+            return
+        dst_t, val_t, pre_t = torch.cat(dst), torch.cat(val), torch.cat(pre)
+        k = _nonzero(((val_t & 0xFFFF) > (pre_t & 0xFFFF)) | ((val_t >> 16) > (pre_t >> 16)))
+        if not k.numel():
+            return
+        dst_t, val_t, pre_t = dst_t.index_select(0, k), val_t.index_select(0, k), pre_t.index_select(0, k)
+        by_t = torch.cat(by).index_select(0, k)
+        # Eq. (13), every sender of a listed cell read before this first write. The max of the packed values
+        # has the right N(-) (the high half); N(+) is then raised where two senders' maxima came apart.
+        lo = val_t & 0xFFFF
+        merged = torch.maximum(lo, pre_t & 0xFFFF) | (torch.maximum(val_t >> 16, pre_t >> 16) << 16)
+        counts.scatter_reduce_(0, dst_t, merged, "amax")
+        short = _nonzero((counts.index_select(0, dst_t) & 0xFFFF) < lo)
+        if short.numel():
+            cells, lo = dst_t.index_select(0, short), lo.index_select(0, short).to(torch.int16)
+            self.n_pos.view(-1).scatter_reduce_(0, cells, lo, "amax")
+        k = _nonzero(by_t >= 0)
+        self._raised, self._raised_by = dst_t.index_select(0, k), by_t.index_select(0, k)
+
+    def _refresh(self) -> None:
+        """Rebuild the derived state after ``pos_m`` or the count maps were set by hand: a full exchange of
+        Eq. (13) (every pair compared on the whole grid) and the fleet coverage count."""
+        self._linked = torch.zeros((self.E, self.M, self.M), dtype=torch.bool)
+        self._raised = self._raised_by = _EMPTY
+        self._fuse(None, None, None)
+        self._covered = (self._fleet != 0).view(self.E, -1).sum(-1)
 
     def step(
         self, action: torch.Tensor | None = None, waypoints_m: torch.Tensor | None = None
@@ -254,20 +403,18 @@ class SearchEnv:
             frac_fly * self._e_fly_wh + (1 - frac_fly) * self._e_hover_wh
         ).reshape(E, M)  # Eq. (10)
         self.pos_m = new_pos.reshape(E, M, 2)
-        flat, valid, before_p, before_n = self._look(frames)
-        self._fuse()
+        flat, valid, first, before, after, own = self._look(frames)
+        self._fuse(flat, first, own)
         self.t += 1
+        L = flat.shape[1]
 
+        before, after = before.view(B, L), after.view(B, L)
+        before_p, before_n, after_p, after_n = before & 0xFFFF, before >> 16, after & 0xFFFF, after >> 16
         # Eq. (19): looks that added nothing to the fleet's coverage.
-        first = first_occurrence(flat, valid)  # [B, L]
-        was_unseen = (before_p + before_n) == 0
-        new_cells = (first & was_unseen).sum(-1).float()  # [B]
+        new_cells = (first & (before == 0)).sum(-1).float()  # [B]
         n_visit = (self.look_budget - new_cells).clamp_min(0.0)
         r_cover = -cfg.kappa * n_visit
         # Eq. (18): cells in view whose fleet-map probability crossed epsilon this step.
-        flat_e = flat.reshape(E, M * flat.shape[1])
-        after_p = self.g_pos.reshape(E, -1).gather(1, flat_e).reshape(flat.shape)
-        after_n = self.g_neg.reshape(E, -1).gather(1, flat_e).reshape(flat.shape)
         d, f = self.grid.detect_p, self.grid.false_p
         crossed = (probability(after_p, after_n, d, f) >= cfg.epsilon) & (
             probability(before_p, before_n, d, f) < cfg.epsilon
@@ -275,7 +422,7 @@ class SearchEnv:
         r_search = cfg.lam * (crossed & first).sum(-1).float()
         # Eq. (20): another UAV closer than D_min at the end of the step.
         dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)  # [E, M, M]
-        dd = dd + torch.eye(M) * 1e9
+        dd = dd + self._collide_eye
         r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)  # [E, M]
         r_search, r_cover = r_search.reshape(E, M), r_cover.reshape(E, M)
         reward = cfg.beta1 * r_search + cfg.beta2 * r_cover + r_p  # Eq. (21)

@@ -19,7 +19,7 @@ def _blank(env: SearchEnv, pos_m: list[list[float]]) -> None:
     env.pos_m = torch.tensor([pos_m], dtype=torch.float32)
     for name in ("n_pos", "n_neg", "g_pos", "g_neg"):
         getattr(env, name).zero_()
-    env._fuse()
+    env._refresh()
 
 
 def _far_apart() -> list[list[float]]:

@@ -1,0 +1,227 @@
+"""The fast search env step against a slow dense reference: the same observations, rewards, counts and coverage.
+
+``DenseReferenceEnv`` is the environment's step written the plain way (the implementation before the
+incremental fusion): every look scattered into new count tensors, Eq. (13) over every linked pair on the
+whole grid (``probmap.fuse_counts``), first looks by sorting, coverage from the dense fleet map. The fast
+``SearchEnv`` must give bit-identical outputs for the same seed and actions, over several fleet geometries
+(R_CM short, default, and long enough to link everyone), discrete headings and waypoints (hovers, moves
+against the edges), and across a second episode on the same object.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
+from autonomy.search import make_policy
+from autonomy.search.features import first_occurrence, look_cells, move, move_looks
+from autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from sitl.models import observe
+
+torch.set_num_threads(1)  # 2 shared cores: oversubscribed intra-op threads are far slower
+
+
+class DenseReferenceEnv(SearchEnv):
+    """``SearchEnv`` with the dense reference step (slow; for equivalence tests only)."""
+
+    def reset(self, seed: int | None = None):  # noqa: ANN201 - SearchObs
+        if seed is not None:
+            self.seed = seed
+            self.gen.manual_seed(seed)
+        E, M, H = self.E, self.M, self.H
+        size = self.grid.size_m
+        margin = min(500.0, size / 10.0)
+        tc = self.sc.targets
+        if tc.count == 0:
+            tgt = torch.zeros((E, 0, 2))
+        elif tc.layout == "uniform":
+            tgt = margin + (size - 2 * margin) * torch.rand((E, tc.count, 2), generator=self.gen)
+        else:
+            centres = size * (0.2 + 0.6 * torch.rand((E, tc.clusters, 2), generator=self.gen))
+            which = torch.randint(0, tc.clusters, (E, tc.count), generator=self.gen)
+            noise = tc.cluster_sigma_m * torch.randn((E, tc.count, 2), generator=self.gen)
+            tgt = (centres.gather(1, which[..., None].expand(-1, -1, 2)) + noise).clamp(margin, size - margin)
+        self.targets_m = tgt
+        cells = torch.floor(tgt / self.grid.cell_m).long().clamp(0, H - 1)
+        self.target_map = torch.zeros((E, H * H), dtype=torch.bool)
+        if tc.count:
+            self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
+        self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)
+        self.energy_used_wh = torch.zeros((E, M))
+        self.n_pos = torch.zeros((E, M, H, H), dtype=torch.int16)
+        self.n_neg = torch.zeros((E, M, H, H), dtype=torch.int16)
+        self.g_pos = torch.zeros((E, H, H), dtype=torch.int16)
+        self.g_neg = torch.zeros((E, H, H), dtype=torch.int16)
+        self.t = 0
+        self._dense_look(self.pos_m.reshape(E * M, 1, 2))
+        self._dense_fuse()
+        return self.observe()
+
+    def coverage(self) -> torch.Tensor:
+        return coverage(self.g_pos, self.g_neg)
+
+    def _dense_look(self, frames_m: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        E, M, H = self.E, self.M, self.H
+        B = E * M
+        idx, valid = look_cells(frames_m, self.grid)
+        L = idx.shape[1]
+        flat = idx[..., 0] * H + idx[..., 1]
+        flat_e = flat.reshape(E, M * L)
+        present = self.target_map.gather(1, flat_e).reshape(B, L)
+        u = torch.rand((B, L), generator=self.gen)
+        theta = observe(present, u, self.grid.detect_p, self.grid.false_p)
+        before_p = self.g_pos.reshape(E, -1).gather(1, flat_e).reshape(B, L)
+        before_n = self.g_neg.reshape(E, -1).gather(1, flat_e).reshape(B, L)
+        n_pos, n_neg = scatter_observations(
+            self.n_pos.reshape(B, H, H), self.n_neg.reshape(B, H, H), idx, valid, theta
+        )
+        self.n_pos, self.n_neg = n_pos.reshape(E, M, H, H), n_neg.reshape(E, M, H, H)
+        self.g_pos, self.g_neg = scatter_observations(
+            self.g_pos, self.g_neg, idx.reshape(E, M * L, 2), valid.reshape(E, M * L), theta.reshape(E, M * L)
+        )
+        return flat, valid, before_p, before_n
+
+    def _dense_fuse(self) -> None:
+        self.adj = neighbours(self.pos_m, self.cfg.r_cm_m)
+        self.n_pos, self.n_neg = fuse_counts(self.n_pos, self.n_neg, self.adj)  # Eq. (13)
+
+    def step(self, action=None, waypoints_m=None):  # noqa: ANN001, ANN201
+        E, M = self.E, self.M
+        B = E * M
+        cfg = self.cfg
+        pos = self.pos_m.reshape(B, 2)
+        if waypoints_m is None:
+            target = pos + self.grid.step_m * self.heads[action.reshape(B)]
+        else:
+            target = waypoints_m.reshape(B, 2).to(pos)
+        new_pos, frames, dist = move(pos, target, self.grid)
+        frac_fly = (dist / self.grid.step_m).clamp(0.0, 1.0)
+        self.energy_used_wh = self.energy_used_wh + (
+            frac_fly * self._e_fly_wh + (1 - frac_fly) * self._e_hover_wh
+        ).reshape(E, M)
+        self.pos_m = new_pos.reshape(E, M, 2)
+        flat, valid, before_p, before_n = self._dense_look(frames)
+        self._dense_fuse()
+        self.t += 1
+        first = first_occurrence(flat, valid)
+        was_unseen = (before_p + before_n) == 0
+        new_cells = (first & was_unseen).sum(-1).float()
+        n_visit = (self.look_budget - new_cells).clamp_min(0.0)
+        r_cover = -cfg.kappa * n_visit
+        flat_e = flat.reshape(E, M * flat.shape[1])
+        after_p = self.g_pos.reshape(E, -1).gather(1, flat_e).reshape(flat.shape)
+        after_n = self.g_neg.reshape(E, -1).gather(1, flat_e).reshape(flat.shape)
+        d, f = self.grid.detect_p, self.grid.false_p
+        crossed = (probability(after_p, after_n, d, f) >= cfg.epsilon) & (
+            probability(before_p, before_n, d, f) < cfg.epsilon
+        )
+        r_search = cfg.lam * (crossed & first).sum(-1).float()
+        dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)
+        dd = dd + torch.eye(M) * 1e9
+        r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)
+        r_search, r_cover = r_search.reshape(E, M), r_cover.reshape(E, M)
+        reward = cfg.beta1 * r_search + cfg.beta2 * r_cover + r_p
+        done = self.t >= cfg.episode_steps
+        info = {
+            "coverage": self.coverage(),
+            "new_cells": new_cells.reshape(E, M),
+            "r_search": r_search,
+            "r_cover": r_cover,
+            "r_p": r_p,
+        }
+        return self.observe(), reward, done, info
+
+
+def _snapshot(env: SearchEnv, obs) -> list[torch.Tensor]:  # noqa: ANN001
+    """Everything an env step hands out (copied: the fast env updates its maps in place)."""
+    return [
+        x.clone()
+        for x in (
+            obs.pos_m, obs.n_pos, obs.n_neg, obs.peers_pos_m, obs.peers_valid, obs.energy_used_wh,
+            torch.tensor(obs.step), env.features(obs), env.state(), env.coverage(), env.g_pos, env.g_neg,
+            env.adj,
+        )
+    ]  # fmt: skip
+
+
+def _assert_same(a: list[torch.Tensor], b: list[torch.Tensor], where: str) -> None:
+    assert len(a) == len(b)
+    for k, (x, y) in enumerate(zip(a, b, strict=True)):
+        assert x.dtype == y.dtype and x.shape == y.shape, f"{where}: output {k} dtype/shape"
+        assert torch.equal(x, y), f"{where}: output {k} differs"
+
+
+def _mixed_waypoints(pos_m: torch.Tensor, gen: torch.Generator, size_m: float) -> torch.Tensor:
+    """Waypoints mixing hovers, short and long moves, and targets outside the area (moves against an edge)."""
+    e, m, _ = pos_m.shape
+    kind = torch.randint(0, 4, (e, m, 1), generator=gen)
+    short = pos_m + 300.0 * (torch.rand((e, m, 2), generator=gen) - 0.5)
+    far = -2000.0 + (size_m + 4000.0) * torch.rand((e, m, 2), generator=gen)
+    return torch.where(kind == 0, pos_m, torch.where(kind == 1, short, far))
+
+
+CASES = [
+    # (driver, n_envs, r_cm_m, steps, seed)
+    ("headings", 7, 3000.0, 120, 11),
+    ("headings", 4, 1500.0, 100, 12),  # many links made and broken
+    ("mixed", 3, 2000.0, 100, 13),
+    ("lma", 3, 3000.0, 60, 14),
+    ("greedy_ig", 2, 20_000.0, 40, 15),  # everyone always linked
+    ("headings", 1, 800.0, 80, 16),
+]
+
+
+@pytest.mark.parametrize("driver,n_envs,r_cm_m,steps,seed", CASES)
+def test_fast_step_equals_dense_reference(
+    driver: str, n_envs: int, r_cm_m: float, steps: int, seed: int
+) -> None:
+    cfg = SearchEnvConfig(r_cm_m=r_cm_m, episode_steps=steps)
+    fast, ref = SearchEnv(cfg, n_envs=n_envs, seed=seed), DenseReferenceEnv(cfg, n_envs=n_envs, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    for episode in range(2 if steps <= 60 else 1):
+        obs_f, obs_r = fast.reset(seed=seed + episode), ref.reset(seed=seed + episode)
+        _assert_same(_snapshot(fast, obs_f), _snapshot(ref, obs_r), f"episode {episode} reset")
+        pol = None if driver in ("headings", "mixed") else make_policy(driver)
+        if pol is not None:
+            pol.reset(obs_r)
+        for t in range(steps):
+            if driver == "headings":
+                kw = {"action": torch.randint(0, cfg.n_headings, (n_envs, fast.M), generator=g)}
+            elif driver == "mixed":
+                kw = {"waypoints_m": _mixed_waypoints(obs_r.pos_m, g, fast.grid.size_m)}
+            else:
+                kw = {"waypoints_m": pol.act(obs_r)}
+            obs_f, r_f, done_f, info_f = fast.step(**kw)
+            obs_r, r_r, done_r, info_r = ref.step(**kw)
+            where = f"episode {episode} step {t}"
+            assert done_f == done_r, where
+            _assert_same(
+                [r_f, *(info_f[k] for k in sorted(info_r))],
+                [r_r, *(info_r[k] for k in sorted(info_r))],
+                where,
+            )
+            assert sorted(info_f) == sorted(info_r)
+            _assert_same(_snapshot(fast, obs_f), _snapshot(ref, obs_r), where)
+
+
+def test_move_looks_match_look_cells_and_first_occurrence() -> None:
+    """The table-driven looks of a move: the cells, validity and first looks of the sorting definition."""
+    grid = SearchEnv(SearchEnvConfig(), n_envs=1).grid
+    g = torch.Generator().manual_seed(0)
+    n = 4000
+    pos = grid.size_m * torch.rand((n, 2), generator=g)
+    near_edge = torch.rand((n, 1), generator=g) < 0.3
+    pos = torch.where(near_edge, pos * (torch.rand((n, 2), generator=g) < 0.5) * 0.02, pos)  # corners, edges
+    for wp in (
+        pos,
+        pos + 300.0 * (torch.rand((n, 2), generator=g) - 0.5),
+        _mixed_waypoints(pos[None], g, grid.size_m)[0],
+    ):
+        _, frames, _ = move(pos, wp, grid)
+        for fr in (frames, frames[:, -1:]):  # a whole move, and a single frame (the launch look)
+            idx, valid = look_cells(fr, grid)
+            flat = idx[..., 0] * grid.n_cells + idx[..., 1]
+            got = move_looks(fr, grid)
+            assert torch.equal(got[0], flat) and torch.equal(got[1], valid)
+            assert torch.equal(got[2], first_occurrence(flat, valid))
