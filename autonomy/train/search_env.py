@@ -75,7 +75,8 @@ class SearchEnvConfig:
     beta2: float = _f(1.0, "beta_2 of Eq. (21), weight of R_cover")
 
 
-_EMPTY = torch.zeros(0, dtype=torch.long)
+_EMPTY = np.zeros(0, dtype=np.int64)
+_HIGH = ~0xFFFF  # the N(-) half of a packed count
 _LOW = 0 if sys.byteorder == "little" else 1  # which int16 half of an int32 holds its low 16 bits
 
 
@@ -85,19 +86,11 @@ def _halves(counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return h[..., _LOW::2], h[..., 1 - _LOW :: 2]
 
 
-def _looks(rise: torch.Tensor) -> torch.Tensor:
-    """A rise of packed counts -> the looks it holds, N(+) + N(-)."""
-    return (rise & 0xFFFF) + (rise >> 16)
-
-
-def _nonzero(mask: torch.Tensor) -> torch.Tensor:
-    """Flat indices of the True entries of a CPU bool tensor, ``[N]`` long (numpy's is several times faster)."""
-    return torch.from_numpy(np.flatnonzero(mask.numpy()))
-
-
-def _div(x: torch.Tensor, d: int) -> torch.Tensor:
-    """``x // d`` for a CPU long tensor of non-negative values and a constant ``d`` (numpy's is much faster)."""
-    return torch.from_numpy(x.numpy() // d)
+def _raising(val: np.ndarray, pre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Packed counts ``val, pre [N]`` -> the positions where ``val`` exceeds ``pre`` in N(+) or N(-), and ``pre``
+    there."""
+    k = np.flatnonzero(((val & 0xFFFF) > (pre & 0xFFFF)) | ((val >> 16) > (pre >> 16)))
+    return k, pre[k]
 
 
 def make_grid(sc: Scenario, cfg: SearchEnvConfig) -> SearchGrid:
@@ -125,6 +118,10 @@ class SearchEnv:
         self.sc = load_scenario(cfg.scenario)
         self.grid = make_grid(self.sc, cfg)
         self.E, self.M = int(n_envs), self.sc.fleet.uavs
+        if self.M > 62:
+            raise ValueError(
+                f"fleet.uavs = {self.M}: the search env keeps sets of UAVs in 64-bit masks (62 at most)"
+            )
         self.H = self.grid.n_cells
         self.obs_dim = feature_dim(self.M)
         self.n_actions = cfg.n_headings
@@ -145,7 +142,11 @@ class SearchEnv:
         self._uav_index = torch.arange(m)
         self._off_diag = ~torch.eye(m, dtype=torch.bool)  # [M, M]
         self._collide_eye = torch.eye(m) * 1e9
-        self._upper = torch.ones((m, m), dtype=torch.bool).triu(1)  # [M, M]: a < b
+        self._off_diag_np = self._off_diag.numpy()
+        self._upper_np = np.triu(np.ones((m, m), dtype=bool), 1)  # [M, M]: a < b
+        self._bits = np.left_shift(
+            1, np.arange(m, dtype=np.int64)
+        )  # [M]: a set of UAVs as the bits of an int
         self.gen = torch.Generator()
         self.seed = seed
         self.gen.manual_seed(seed)
@@ -184,10 +185,10 @@ class SearchEnv:
         self.n_pos, self.n_neg = _halves(self._counts)  # [E, M, H, W] int16
         self.g_pos, self.g_neg = _halves(self._fleet)  # [E, H, W] int16
         self.t = 0
-        self._covered = torch.zeros(E, dtype=torch.long)  # cells of the fleet map seen at least once
+        self._covered = np.zeros(E, dtype=np.int64)  # cells of the fleet map seen at least once
         # All maps are blank before the launch frame, so every pair agrees everywhere: the launch looks
         # are all the exchange has to visit.
-        self._linked = self._off_diag.expand(E, M, M).clone()
+        self._linked = np.broadcast_to(self._off_diag_np, (E, M, M)).copy()
         self._raised = self._raised_by = _EMPTY
         flat, _valid, first, _before, _after, own = self._look(self.pos_m.reshape(E * M, 1, 2))
         self._fuse(flat, first, own)
@@ -245,7 +246,7 @@ class SearchEnv:
 
     def coverage(self) -> torch.Tensor:
         """Fleet coverage: fraction of cells seen by any UAV, ``[E]`` (``probmap.coverage`` of the fleet map)."""
-        return self._covered.float() / (self.H * self.H)
+        return torch.from_numpy(self._covered).float() / (self.H * self.H)
 
     def fleet_probability(self) -> torch.Tensor:
         """Target probability of the fleet map (every look by every UAV), ``[E, H, W]``."""
@@ -275,108 +276,110 @@ class SearchEnv:
         after = fleet.gather(1, flat_e)
         own = self._counts.view(B, HW)
         own.scatter_add_(1, flat, inc)
-        # Coverage: each newly seen cell once over the env's looks (after - before = its looks this step).
-        fresh = (valid.view(E, M * L) & (before == 0)).double()
-        self._covered += (fresh / _looks(after - before).clamp_min(1)).sum(-1).round().long()
+        # Coverage: each newly seen cell once over the env's looks (after - before = its looks of it).
+        before_n, after_n = before.numpy().ravel(), after.numpy().ravel()
+        k = np.flatnonzero(valid.numpy().ravel() & (before_n == 0))
+        rise = after_n[k]  # before is 0 there
+        once = 1.0 / ((rise & 0xFFFF) + (rise >> 16))
+        self._covered += np.rint(np.bincount(k // (M * L), once, minlength=E)).astype(np.int64)
         return flat, valid, first, before, after, own.gather(1, flat)
 
     def _fuse(self, flat: torch.Tensor | None, first: torch.Tensor | None, own: torch.Tensor | None) -> None:
         """One exchange of Eq. (13) among the UAVs within R_CM, in place (see "Cost" in the module docstring).
 
         ``flat, first [B, L]``: the cells every UAV looked at since the last exchange (first looks marked)
-        and ``own [B, L]`` its packed counts there; None for none.
+        and ``own [B, L]`` its packed counts there; None for none. Index work in numpy (cheaper calls).
         """
         E, M, H = self.E, self.M, self.H
         B, HW = E * M, H * H
-        adj = neighbours(self.pos_m, self.cfg.r_cm_m)  # [E, M, M], self included
-        link = adj & self._off_diag  # [E, M, M]: i hears j
-        was = self._linked  # the links of the last exchange
+        self.adj = neighbours(self.pos_m, self.cfg.r_cm_m)  # [E, M, M], self included
+        adj = self.adj.numpy()
+        link = adj & self._off_diag_np  # [E, M, M]: i hears j
+        was, self._linked = self._linked, link  # the links of the last exchange, and now
         kept = link & was
         # A cell that i is raised on by j is worth passing on next time only if some l hears i but not j.
-        relay = (link[:, :, :, None] & ~adj[:, :, None, :]).any(1).view(-1)  # [E*M*M]: (e, i, j)
-        counts = self._counts.view(-1)
-        dst, val, pre, by = [], [], [], []  # receiver cell, sender's counts, receiver's, sender or -1
-        # Pairs still linked: what the sender holds on the cells it looked at since, and on those it was
-        # raised on at the last exchange by a UAV the receiver did not hear then.
-        row, cell, v, k_row = [], [], [], []  # sender e*M + j, cell, its counts, who raised it (B: none)
-        if flat is not None and first is not None and own is not None:
-            n = _nonzero(first)  # b*L + l
-            row.append(_div(n, flat.shape[1]))
-            cell.append(flat.view(-1).index_select(0, n))
-            v.append(own.view(-1).index_select(0, n))
-            k_row.append(torch.full_like(n, B))
-        if self._raised.numel():
-            r = _div(self._raised, HW)
-            row.append(r)
-            cell.append(self._raised - r * HW)
-            v.append(counts.index_select(0, self._raised))
-            k_row.append(self._raised_by)
-        if row and kept.any():
-            row_t, cell_t, v_t, k_t = torch.cat(row), torch.cat(cell), torch.cat(v), torch.cat(k_row)
-            hears = kept.transpose(1, 2).reshape(
-                B, M
-            )  # [e*M + j, i]: i hears j, now and at the last exchange
-            heard = torch.cat(
-                [(was | ~self._off_diag).transpose(1, 2).reshape(B, M), torch.zeros((1, M), dtype=torch.bool)]
-            )  # [e*M + k, i]: i heard k at the last exchange or is k; row B: nobody
-            q = _nonzero(hears.index_select(0, row_t) & ~heard.index_select(0, k_t))  # n*M + i
-            n = _div(q, M)
-            s_row = row_t.index_select(0, n)
-            e_m = _div(s_row, M) * M  # e*M
-            j = s_row - e_m
-            d_row = e_m + q - n * M  # e*M + i
-            dst.append(d_row * HW + cell_t.index_select(0, n))
-            val.append(v_t.index_select(0, n))
-            pre.append(counts.index_select(0, dst[-1]))
-            by.append(torch.where(relay.index_select(0, d_row * M + j), s_row, -1))
+        relay = (
+            np.matmul(link.transpose(0, 2, 1).astype(np.float32), ~adj) > 0
+        ).ravel()  # [E*M*M]: (e, i, j)
+        counts = self._counts.numpy().reshape(-1)  # a view
+        # Every listed (receiver cell, sender's counts, receiver's counts, sender or -1) where the sender
+        # holds more; the sender is kept (to pass the cell on next time) where ``relay`` says so.
+        parts = []
+        # Pairs still linked: what the sender holds on the cells it looked at since (its first looks; the
+        # others count 0, which raises nothing) ...
+        p = np.flatnonzero(kept)  # e*M*M + i*M + j
+        if flat is not None and first is not None and own is not None and p.size:
+            d_row = p // M  # e*M + i
+            s_row = d_row - d_row % M + p % M  # e*M + j
+            L = flat.shape[1]
+            d = ((d_row * HW)[:, None] + flat.numpy()[s_row]).ravel()  # [P*L]
+            v = (own.numpy() * first.numpy())[s_row].ravel()
+            k, pre = _raising(v, counts.take(d))
+            parts.append((d[k], v[k], pre, np.where(relay[p], s_row, -1)[k // L]))
+        # ... and on those it was raised on at the last exchange by a UAV the receiver did not hear then.
+        if p.size and self._raised.size:
+            row = self._raised // HW  # the sender, e*M + j
+            bit = self._bits  # 1 << i
+            hears = (
+                kept.transpose(0, 2, 1) @ bit
+            ).ravel()  # [e*M + j]: bits i that hear j, now and last time
+            heard = (
+                (was | ~self._off_diag_np).transpose(0, 2, 1) @ bit
+            ).ravel()  # [e*M + k]: heard k or are k
+            to = hears[row] & ~heard[self._raised_by]  # [K]: receivers to pass each raised cell on to
+            n = [np.flatnonzero(to & b) for b in bit.tolist()]
+            i = np.repeat(np.arange(M), [len(x) for x in n])
+            n = np.concatenate(n)
+            src, s_row = self._raised[n], row[n]
+            e_m = s_row - s_row % M  # e*M
+            d_row = e_m + i  # e*M + i
+            d = src + (d_row - s_row) * HW
+            v = counts.take(src)
+            k, pre = _raising(v, counts.take(d))
+            parts.append((d[k], v[k], pre, np.where(relay[d_row * M + s_row - e_m], s_row, -1)[k]))
         # Pairs newly in range (both ways): every cell where the two maps differ.
-        p = (link & ~kept & self._upper).view(-1).nonzero().squeeze(1)  # e*M*M + a*M + b, a < b
-        if p.numel():
-            a, b = (p // M) % M, p % M
-            a_row = p // M
-            b_row = a_row - a + b
-            c = self._counts.view(B, HW).numpy()
-            ca, cb = c[a_row.numpy()], c[b_row.numpy()]  # [P, HW] copies, before any write
-            nz = np.flatnonzero(ca != cb)
-            va, vb = torch.from_numpy(ca.reshape(-1)[nz]), torch.from_numpy(cb.reshape(-1)[nz])
-            q = nz // HW
-            q, cell_n = torch.from_numpy(q), torch.from_numpy(nz - q * HW)
-            ar, br = a_row.index_select(0, q), b_row.index_select(0, q)
-            dst += [ar * HW + cell_n, br * HW + cell_n]
-            val += [vb, va]
-            pre += [va, vb]
-            rel_ab = relay.index_select(0, ar * M + b.index_select(0, q))  # (e, a, b): a raised by b
-            rel_ba = relay.index_select(0, br * M + a.index_select(0, q))
-            by += [torch.where(rel_ab, br, -1), torch.where(rel_ba, ar, -1)]
-        self.adj, self._linked = adj, link
+        p = np.flatnonzero(link & ~kept & self._upper_np)  # e*M*M + a*M + b, a < b
+        if p.size:
+            a_row = p // M  # e*M + a
+            b_row = a_row - a_row % M + p % M
+            by_ab = np.where(relay[a_row * M + b_row % M], b_row, -1)  # a raised by b
+            by_ba = np.where(relay[b_row * M + a_row % M], a_row, -1)
+            c = counts.reshape(B, HW)
+            cells, va, vb = [], [], []
+            for x, y in zip(a_row.tolist(), b_row.tolist(), strict=True):  # row views: no copies
+                ra, rb = c[x], c[y]
+                cells.append(np.flatnonzero(ra != rb))
+                va.append(ra[cells[-1]])
+                vb.append(rb[cells[-1]])
+            q = np.repeat(np.arange(len(cells)), [len(x) for x in cells])
+            cell, va, vb = np.concatenate(cells), np.concatenate(va), np.concatenate(vb)
+            for rows, v_from, v_to, by_pair in ((a_row, vb, va, by_ab), (b_row, va, vb, by_ba)):
+                k, pre = _raising(v_from, v_to)
+                parts.append((rows[q[k]] * HW + cell[k], v_from[k], pre, by_pair[q[k]]))
         self._raised = self._raised_by = _EMPTY
-        if not dst:
+        if not parts:
             return
-        dst_t, val_t, pre_t = torch.cat(dst), torch.cat(val), torch.cat(pre)
-        k = _nonzero(((val_t & 0xFFFF) > (pre_t & 0xFFFF)) | ((val_t >> 16) > (pre_t >> 16)))
-        if not k.numel():
-            return
-        dst_t, val_t, pre_t = dst_t.index_select(0, k), val_t.index_select(0, k), pre_t.index_select(0, k)
-        by_t = torch.cat(by).index_select(0, k)
+        dst, val, pre, by = (np.concatenate(x) for x in zip(*parts, strict=True))
         # Eq. (13), every sender of a listed cell read before this first write. The max of the packed values
-        # has the right N(-) (the high half); N(+) is then raised where two senders' maxima came apart.
-        lo = val_t & 0xFFFF
-        merged = torch.maximum(lo, pre_t & 0xFFFF) | (torch.maximum(val_t >> 16, pre_t >> 16) << 16)
-        counts.scatter_reduce_(0, dst_t, merged, "amax")
-        short = _nonzero((counts.index_select(0, dst_t) & 0xFFFF) < lo)
-        if short.numel():
-            cells, lo = dst_t.index_select(0, short), lo.index_select(0, short).to(torch.int16)
-            self.n_pos.view(-1).scatter_reduce_(0, cells, lo, "amax")
-        k = _nonzero(by_t >= 0)
-        self._raised, self._raised_by = dst_t.index_select(0, k), by_t.index_select(0, k)
+        # has the right N(-) (the high half); N(+) is then raised by the senders that raise it (few: N(+)
+        # counts positive looks).
+        lo, lo_pre = val & 0xFFFF, pre & 0xFFFF
+        merged = torch.from_numpy(np.maximum(val & _HIGH, pre & _HIGH) | np.maximum(lo, lo_pre))
+        self._counts.view(-1).scatter_reduce_(0, torch.from_numpy(dst), merged, "amax")
+        u = np.flatnonzero(lo > lo_pre)
+        if u.size:
+            lo_u = torch.from_numpy(lo[u].astype(np.int16))
+            self.n_pos.view(-1).scatter_reduce_(0, torch.from_numpy(dst[u]), lo_u, "amax")
+        k = np.flatnonzero(by >= 0)
+        self._raised, self._raised_by = dst[k], by[k]
 
     def _refresh(self) -> None:
         """Rebuild the derived state after ``pos_m`` or the count maps were set by hand: a full exchange of
         Eq. (13) (every pair compared on the whole grid) and the fleet coverage count."""
-        self._linked = torch.zeros((self.E, self.M, self.M), dtype=torch.bool)
+        self._linked = np.zeros((self.E, self.M, self.M), dtype=bool)
         self._raised = self._raised_by = _EMPTY
         self._fuse(None, None, None)
-        self._covered = (self._fleet != 0).view(self.E, -1).sum(-1)
+        self._covered = (self._fleet != 0).view(self.E, -1).sum(-1).numpy()
 
     def step(
         self, action: torch.Tensor | None = None, waypoints_m: torch.Tensor | None = None
