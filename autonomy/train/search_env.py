@@ -40,6 +40,7 @@ whole grid. Coverage and the rewards' distinct-cell counts come from the looks' 
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from autonomy.probmap import neighbours, probability
+from autonomy.probmap import log_odds_step, neighbours, probability
 from autonomy.search import SearchGrid, SearchObs, SearchPolicy
 from autonomy.search.features import acs_features, feature_dim, move, move_looks
 from sitl.configlib import documented as _f
@@ -77,6 +78,7 @@ class SearchEnvConfig:
 
 _EMPTY = np.zeros(0, dtype=np.int64)
 _HIGH = ~0xFFFF  # the N(-) half of a packed count
+_TOPS = np.int32(-0x7FFF8000)  # 0x80008000: the top bit of each half
 _LOW = 0 if sys.byteorder == "little" else 1  # which int16 half of an int32 holds its low 16 bits
 
 
@@ -88,9 +90,28 @@ def _halves(counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 def _raising(val: np.ndarray, pre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Packed counts ``val, pre [N]`` -> the positions where ``val`` exceeds ``pre`` in N(+) or N(-), and ``pre``
-    there."""
-    k = np.flatnonzero(((val & 0xFFFF) > (pre & 0xFFFF)) | ((val >> 16) > (pre >> 16)))
+    there. Both halves at once: with each half's top bit set, ``pre - val`` keeps it exactly where that half
+    of ``pre`` is at least ``val``'s (counts stay below 2^15, so no half borrows from the other)."""
+    k = np.flatnonzero((((pre | _TOPS) - val) & _TOPS) != _TOPS)
     return k, pre[k]
+
+
+def _clear_threshold(up: float, down: float, eps: float, n_max: int) -> float | None:
+    """q* = ln(1/eps - 1), the Q at which P = epsilon, if every count pair ``a + b <= n_max`` has
+    ``Q = a up + b down`` (Eq. (14)) clear of it by more than float32 arithmetic could move Q or P (a
+    generous bound: 2^-20 relative on Q's terms, 2^-18 / (eps (1 - eps)) for P and epsilon); else None."""
+    if not 0.0 < eps < 1.0:
+        return None
+    q_star = math.log(1.0 / eps - 1.0)
+    a = np.arange(n_max + 1, dtype=np.float64)[:, None]
+    if down != 0.0:  # for each a, the b around the crossing
+        b = np.floor((q_star - a * up) / down) + np.arange(-1, 3)
+    else:
+        b = np.zeros_like(a)
+    ok = (b >= 0) & (a + b <= n_max)
+    q = a * up + b * down
+    tau = 2.0**-20 * (np.abs(a * up) + np.abs(b * down) + abs(q_star)) + 2.0**-18 / (eps * (1.0 - eps))
+    return q_star if bool(np.all((np.abs(q - q_star) > tau) | ~ok)) else None
 
 
 def make_grid(sc: Scenario, cfg: SearchEnvConfig) -> SearchGrid:
@@ -127,6 +148,12 @@ class SearchEnv:
         self.n_actions = cfg.n_headings
         self.heads = self.grid.headings()  # [A, 2]
         self.look_budget = (2 * self.grid.half_cells + 1) * self.grid.frames_per_step
+        # Eq. (18) from the counts alone where that is exact (see _crossings): the most looks a fleet-map
+        # cell can hold by the end of an episode is a look per frame per UAV per step, and the launch frame.
+        self._log_odds = log_odds_step(self.grid.detect_p, self.grid.false_p)
+        self._q_star = _clear_threshold(
+            *self._log_odds, cfg.epsilon, self.M * (1 + self.grid.frames_per_step * cfg.episode_steps)
+        )
         uav = self.sc.uav
         v = torch.tensor([uav.cruise_speed_m_s])
         one = torch.ones(1)
@@ -174,18 +201,20 @@ class SearchEnv:
             tgt = (centres.gather(1, which[..., None].expand(-1, -1, 2)) + noise).clamp(margin, size - margin)
         self.targets_m = tgt  # [E, T, 2]
         cells = torch.floor(tgt / self.grid.cell_m).long().clamp(0, H - 1)
-        self.target_map = torch.zeros((E, H * H), dtype=torch.bool)  # ground truth, [E, H*W]
+        self.target_map = torch.from_numpy(np.zeros((E, H * H), bool))  # ground truth, [E, H*W]
         if tc.count:
             self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
         self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)  # [E, M, 2]
         self.energy_used_wh = torch.zeros((E, M))
         # Count maps, packed N(+) | N(-) << 16 (see the module docstring), and their int16 views.
-        self._counts = torch.zeros((E, M, H, H), dtype=torch.int32)  # each UAV's fused map
-        self._fleet = torch.zeros((E, H, H), dtype=torch.int32)  # fleet map: every look by every UAV
+        # (numpy allocations: large ones get transparent huge pages, far fewer TLB misses on scattered looks)
+        self._counts = torch.from_numpy(np.zeros((E, M, H, H), np.int32))  # each UAV's fused map
+        self._fleet = torch.from_numpy(np.zeros((E, H, H), np.int32))  # fleet map: every look by every UAV
         self.n_pos, self.n_neg = _halves(self._counts)  # [E, M, H, W] int16
         self.g_pos, self.g_neg = _halves(self._fleet)  # [E, H, W] int16
         self.t = 0
         self._covered = np.zeros(E, dtype=np.int64)  # cells of the fleet map seen at least once
+        self._counts_bounded = True  # counts only from this episode's looks
         # All maps are blank before the launch frame, so every pair agrees everywhere: the launch looks
         # are all the exchange has to visit.
         self._linked = np.broadcast_to(self._off_diag_np, (E, M, M)).copy()
@@ -344,34 +373,59 @@ class SearchEnv:
             b_row = a_row - a_row % M + p % M
             by_ab = np.where(relay[a_row * M + b_row % M], b_row, -1)  # a raised by b
             by_ba = np.where(relay[b_row * M + a_row % M], a_row, -1)
-            c = counts.reshape(B, HW)
-            cells, va, vb = [], [], []
-            for x, y in zip(a_row.tolist(), b_row.tolist(), strict=True):  # row views: no copies
-                ra, rb = c[x], c[y]
-                cells.append(np.flatnonzero(ra != rb))
-                va.append(ra[cells[-1]])
-                vb.append(rb[cells[-1]])
-            q = np.repeat(np.arange(len(cells)), [len(x) for x in cells])
-            cell, va, vb = np.concatenate(cells), np.concatenate(va), np.concatenate(vb)
+            # Compared two cells at a time (as int64 words) where the row length allows.
+            c = counts.reshape(B, HW).view(np.int64) if HW % 2 == 0 else counts.reshape(B, HW)
+            per = HW // c.shape[1]  # cells per word
+            words = [
+                np.flatnonzero(c[x] != c[y]) for x, y in zip(a_row.tolist(), b_row.tolist(), strict=True)
+            ]
+            n = [len(x) for x in words]
+            w = np.concatenate(words)
+            va, vb = c[np.repeat(a_row, n), w].view(np.int32), c[np.repeat(b_row, n), w].view(np.int32)
+            q = np.repeat(np.arange(len(words)), [per * x for x in n])
+            cell = (per * w[:, None] + np.arange(per)).ravel()
+            both = []  # a from b, b from a
             for rows, v_from, v_to, by_pair in ((a_row, vb, va, by_ab), (b_row, va, vb, by_ba)):
                 k, pre = _raising(v_from, v_to)
-                parts.append((rows[q[k]] * HW + cell[k], v_from[k], pre, by_pair[q[k]]))
-        self._raised = self._raised_by = _EMPTY
-        if not parts:
-            return
-        dst, val, pre, by = (np.concatenate(x) for x in zip(*parts, strict=True))
+                both.append((rows[q[k]] * HW + cell[k], v_from[k], pre, by_pair[q[k]]))
+            parts.append(tuple(np.concatenate(x) for x in zip(*both, strict=True)))
         # Eq. (13), every sender of a listed cell read before this first write. The max of the packed values
-        # has the right N(-) (the high half); N(+) is then raised by the senders that raise it (few: N(+)
-        # counts positive looks).
-        lo, lo_pre = val & 0xFFFF, pre & 0xFFFF
-        merged = torch.from_numpy(np.maximum(val & _HIGH, pre & _HIGH) | np.maximum(lo, lo_pre))
-        self._counts.view(-1).scatter_reduce_(0, torch.from_numpy(dst), merged, "amax")
-        u = np.flatnonzero(lo > lo_pre)
-        if u.size:
-            lo_u = torch.from_numpy(lo[u].astype(np.int16))
-            self.n_pos.view(-1).scatter_reduce_(0, torch.from_numpy(dst[u]), lo_u, "amax")
-        k = np.flatnonzero(by >= 0)
-        self._raised, self._raised_by = dst[k], by[k]
+        # has the right N(-) (the high half); N(+) is then raised where two senders' maxima came apart.
+        flat_counts = self._counts.view(-1)
+        for d, v, pre, _ in parts:
+            merged = np.maximum(v & _HIGH, pre & _HIGH) | np.maximum(v & 0xFFFF, pre & 0xFFFF)
+            flat_counts.scatter_reduce_(0, torch.from_numpy(d), torch.from_numpy(merged), "amax")
+        for d, v, pre, _ in parts:
+            u = np.flatnonzero((v & 0xFFFF) > (pre & 0xFFFF))
+            u = u[(counts.take(d[u]) & 0xFFFF) < (v[u] & 0xFFFF)]
+            if u.size:
+                lo = torch.from_numpy((v[u] & 0xFFFF).astype(np.int16))
+                self.n_pos.view(-1).scatter_reduce_(0, torch.from_numpy(d[u]), lo, "amax")
+        rec = [np.flatnonzero(by >= 0) for *_, by in parts]
+        self._raised = np.concatenate([part[0][k] for part, k in zip(parts, rec, strict=True)] + [_EMPTY])
+        self._raised_by = np.concatenate([part[3][k] for part, k in zip(parts, rec, strict=True)] + [_EMPTY])
+
+    def _crossings(self, first: torch.Tensor, before: torch.Tensor, after: torch.Tensor) -> torch.Tensor:
+        """Eq. (18) per UAV, ``[B]`` float: its first looks at cells whose fleet-map P went from below epsilon
+        to at least epsilon, ``P >= eps`` decided as ``Q <= q*`` from the packed counts ``before, after
+        [B, L]``. ``_clear_threshold`` checked that no reachable count pair has its Q within float32 error
+        of q*, so this gives the float32 test on P its exact answers (that test's roundings depend on where
+        a value sits in its tensor: vectorised and scalar sigmoids differ in the last bit). Only a look
+        whose N(+) rose (N(-) for a sensor with d < f) can lower Q."""
+        up, down = self._log_odds
+        b, a, fi = before.numpy().ravel(), after.numpy().ravel(), first.numpy().ravel()
+        if up < 0:
+            k = np.flatnonzero(fi & ((a & 0xFFFF) > (b & 0xFFFF)))
+        elif down < 0:
+            k = np.flatnonzero(fi & ((a >> 16) > (b >> 16)))
+        else:
+            k = _EMPTY
+        a, b = a[k], b[k]
+        hit = k[
+            ((a & 0xFFFF) * up + (a >> 16) * down <= self._q_star)
+            & ((b & 0xFFFF) * up + (b >> 16) * down > self._q_star)
+        ]
+        return torch.from_numpy(np.bincount(hit // first.shape[1], minlength=first.shape[0])).float()
 
     def _refresh(self) -> None:
         """Rebuild the derived state after ``pos_m`` or the count maps were set by hand: a full exchange of
@@ -380,6 +434,7 @@ class SearchEnv:
         self._raised = self._raised_by = _EMPTY
         self._fuse(None, None, None)
         self._covered = (self._fleet != 0).view(self.E, -1).sum(-1).numpy()
+        self._counts_bounded = False  # any counts: _crossings' bound no longer holds
 
     def step(
         self, action: torch.Tensor | None = None, waypoints_m: torch.Tensor | None = None
@@ -412,17 +467,19 @@ class SearchEnv:
         L = flat.shape[1]
 
         before, after = before.view(B, L), after.view(B, L)
-        before_p, before_n, after_p, after_n = before & 0xFFFF, before >> 16, after & 0xFFFF, after >> 16
         # Eq. (19): looks that added nothing to the fleet's coverage.
         new_cells = (first & (before == 0)).sum(-1).float()  # [B]
         n_visit = (self.look_budget - new_cells).clamp_min(0.0)
         r_cover = -cfg.kappa * n_visit
         # Eq. (18): cells in view whose fleet-map probability crossed epsilon this step.
-        d, f = self.grid.detect_p, self.grid.false_p
-        crossed = (probability(after_p, after_n, d, f) >= cfg.epsilon) & (
-            probability(before_p, before_n, d, f) < cfg.epsilon
-        )
-        r_search = cfg.lam * (crossed & first).sum(-1).float()
+        if self._q_star is not None and self._counts_bounded and self.t <= cfg.episode_steps:
+            r_search = cfg.lam * self._crossings(first, before, after)
+        else:
+            d, f = self.grid.detect_p, self.grid.false_p
+            crossed = (probability(after & 0xFFFF, after >> 16, d, f) >= cfg.epsilon) & (
+                probability(before & 0xFFFF, before >> 16, d, f) < cfg.epsilon
+            )
+            r_search = cfg.lam * (crossed & first).sum(-1).float()
         # Eq. (20): another UAV closer than D_min at the end of the step.
         dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)  # [E, M, M]
         dd = dd + self._collide_eye

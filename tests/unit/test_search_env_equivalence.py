@@ -10,6 +10,8 @@ against the edges), and across a second episode on the same object.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -161,25 +163,13 @@ def _mixed_waypoints(pos_m: torch.Tensor, gen: torch.Generator, size_m: float) -
     return torch.where(kind == 0, pos_m, torch.where(kind == 1, short, far))
 
 
-CASES = [
-    # (driver, n_envs, r_cm_m, steps, seed)
-    ("headings", 7, 3000.0, 120, 11),
-    ("headings", 4, 1500.0, 100, 12),  # many links made and broken
-    ("mixed", 3, 2000.0, 100, 13),
-    ("lma", 3, 3000.0, 60, 14),
-    ("greedy_ig", 2, 20_000.0, 40, 15),  # everyone always linked
-    ("headings", 1, 800.0, 80, 16),
-]
-
-
-@pytest.mark.parametrize("driver,n_envs,r_cm_m,steps,seed", CASES)
-def test_fast_step_equals_dense_reference(
-    driver: str, n_envs: int, r_cm_m: float, steps: int, seed: int
-) -> None:
-    cfg = SearchEnvConfig(r_cm_m=r_cm_m, episode_steps=steps)
+def _compare(cfg: SearchEnvConfig, driver: str, n_envs: int, steps: int, seed: int, episodes: int) -> float:
+    """Run the fast env and the dense reference side by side; every output must match. Returns the summed
+    R_search (to show the test crossed epsilon at all)."""
     fast, ref = SearchEnv(cfg, n_envs=n_envs, seed=seed), DenseReferenceEnv(cfg, n_envs=n_envs, seed=seed)
     g = torch.Generator().manual_seed(seed)
-    for episode in range(2 if steps <= 60 else 1):
+    found = 0.0
+    for episode in range(episodes):
         obs_f, obs_r = fast.reset(seed=seed + episode), ref.reset(seed=seed + episode)
         _assert_same(_snapshot(fast, obs_f), _snapshot(ref, obs_r), f"episode {episode} reset")
         pol = None if driver in ("headings", "mixed") else make_policy(driver)
@@ -196,13 +186,54 @@ def test_fast_step_equals_dense_reference(
             obs_r, r_r, done_r, info_r = ref.step(**kw)
             where = f"episode {episode} step {t}"
             assert done_f == done_r, where
+            assert sorted(info_f) == sorted(info_r)
             _assert_same(
                 [r_f, *(info_f[k] for k in sorted(info_r))],
                 [r_r, *(info_r[k] for k in sorted(info_r))],
                 where,
             )
-            assert sorted(info_f) == sorted(info_r)
             _assert_same(_snapshot(fast, obs_f), _snapshot(ref, obs_r), where)
+            found += float(info_r["r_search"].sum())
+    return found
+
+
+CASES = [
+    # (driver, n_envs, r_cm_m, steps, seed)
+    ("headings", 7, 3000.0, 120, 11),
+    ("headings", 4, 1500.0, 100, 12),  # many links made and broken
+    ("mixed", 3, 2000.0, 100, 13),
+    ("lma", 3, 3000.0, 60, 14),
+    ("greedy_ig", 2, 20_000.0, 40, 15),  # everyone always linked
+    ("headings", 1, 800.0, 80, 16),
+]
+
+
+@pytest.mark.parametrize("driver,n_envs,r_cm_m,steps,seed", CASES)
+def test_fast_step_equals_dense_reference(
+    driver: str, n_envs: int, r_cm_m: float, steps: int, seed: int
+) -> None:
+    cfg = SearchEnvConfig(r_cm_m=r_cm_m, episode_steps=steps)
+    assert SearchEnv(cfg, n_envs=1)._q_star is not None  # Eq. (18) from the counts
+    assert _compare(cfg, driver, n_envs, steps, seed, episodes=2 if steps <= 60 else 1) > 0  # cells marked
+
+
+def test_dense_reference_where_eq18_needs_the_float_test() -> None:
+    """Eq. (18) by the float32 test on P: epsilon at a reachable P (0.9 = P after one more positive look than
+    negatives), and counts past the episode's bound (stepping on after the end)."""
+    cfg = SearchEnvConfig(epsilon=0.9, episode_steps=60)
+    assert SearchEnv(cfg, n_envs=1)._q_star is None
+    assert _compare(cfg, "headings", 3, 60, 21, episodes=1) > 0
+    cfg = SearchEnvConfig(episode_steps=10)
+    _compare(cfg, "headings", 3, 40, 22, episodes=1)
+
+
+def test_dense_reference_with_a_sensor_that_detects_by_negatives(tmp_path: Path) -> None:
+    """d < f: a negative look raises P (Eq. (18) from N(-) rises)."""
+    sc = tmp_path / "inverted.toml"
+    sc.write_text('name = "inverted"\n[camera]\ndetect_p = 0.2\nfalse_p = 0.8\n[targets]\ncount = 40\n')
+    cfg = SearchEnvConfig(scenario=str(sc), episode_steps=60)
+    assert SearchEnv(cfg, n_envs=1)._q_star is not None
+    assert _compare(cfg, "headings", 3, 60, 23, episodes=1) > 0
 
 
 def test_move_looks_match_look_cells_and_first_occurrence() -> None:
