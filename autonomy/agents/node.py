@@ -50,8 +50,10 @@ STREAMS_OFF = ("GPS_RAW_INT", "VFR_HUD", "SYSTEM_TIME")
 class Inbox:
     """Messages delivered by Zenoh callbacks (other threads), kept until a period consumes them.
 
-    Every arrival also writes a byte to :attr:`wake_r`'s pair, so a node can ``select`` on its MAVLink
-    socket and its inbox together.
+    An arrival writes a byte to :attr:`wake_r`'s pair, so a node can ``select`` on its MAVLink socket and
+    its inbox together, while :attr:`want` is set: the node is at a period's end waiting for Zenoh inputs
+    (the simulator's clock, its counted frames, the peers' markers). Otherwise arrivals are only queued;
+    they are taken by their stamps at the period's end, so fewer wake-ups change no input.
     """
 
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -61,6 +63,7 @@ class Inbox:
     received: dict[str, int] = field(default_factory=dict)  # key -> messages received on it
     seq: int = 0
     decode_errors: int = 0
+    want: bool = True  # wake the node on every arrival (set and cleared under the lock)
 
     def __post_init__(self) -> None:
         self.wake_r, self._wake_w = socket.socketpair()
@@ -102,7 +105,9 @@ class Inbox:
                 self.seq += 1
                 self.pending.append((msg.stamp_ns, key, self.seq, msg))
                 self.received[key] = self.received.get(key, 0) + 1
-        self._wake()
+            wake = self.want
+        if wake:
+            self._wake()
 
     def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
         """Remove and return, in a deterministic order, the simulator's messages stamped <= ``sim_upto_ns``
@@ -212,6 +217,7 @@ class Node:
                 c.answer_sync()  # a repeated request (the simulator holding time at 0): just answer
                 return None
             with self.inbox.lock:
+                self.inbox.want = True  # until this period runs, every arrival may be the one it waits for
                 clock = self.inbox.clocks.get(t)
                 if clock is None:
                     return None  # the simulator's clock for t comes over Zenoh: wait for it
@@ -278,7 +284,8 @@ class Node:
             self.publish(keys.telemetry(self.kind, self.sysid), state)
         self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
         self.last_period_ns = t
-        with self.inbox.lock:  # forget clocks older than the previous period
+        with self.inbox.lock:  # forget clocks older than the previous period; sleep until the next request
+            self.inbox.want = not self.lockstep
             for k in [k for k in self.inbox.clocks if k < t - self.period_ns]:
                 del self.inbox.clocks[k]
         if self.lockstep:
