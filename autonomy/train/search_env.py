@@ -219,7 +219,7 @@ class SearchEnv:
         # are all the exchange has to visit.
         self._linked = np.broadcast_to(self._off_diag_np, (E, M, M)).copy()
         self._raised = self._raised_by = _EMPTY
-        flat, _valid, first, _before, _after, own = self._look(self.pos_m.reshape(E * M, 1, 2))
+        flat, first, _before, _after, own, _new = self._look(self.pos_m.reshape(E * M, 1, 2))
         self._fuse(flat, first, own)
         return self.observe()
 
@@ -286,9 +286,9 @@ class SearchEnv:
         """Take frames ``[E*M, F, 2]``: draw the sensor (Eq. (1)), add the looks to the own and fleet counts in
         place and count the newly covered cells.
 
-        Returns ``flat [B, L]`` cell ids, ``valid [B, L]``, ``first [B, L]`` (a UAV's first look at a cell
-        this step), the packed fleet counts at each look before and after (``[E, M*L]``) and the packed own
-        counts after (``[B, L]``, before the exchange).
+        Returns ``flat [B, L]`` cell ids, ``first [B, L]`` (a UAV's first look at a cell this step), the
+        packed fleet counts at each look before and after (``[E, M*L]``), the packed own counts after
+        (``[B, L]``, before the exchange) and each UAV's number of cells new to the fleet ``[B]`` float.
         """
         E, M, H = self.E, self.M, self.H
         B, HW = E * M, H * H
@@ -305,13 +305,14 @@ class SearchEnv:
         after = fleet.gather(1, flat_e)
         own = self._counts.view(B, HW)
         own.scatter_add_(1, flat, inc)
-        # Coverage: each newly seen cell once over the env's looks (after - before = its looks of it).
-        before_n, after_n = before.numpy().ravel(), after.numpy().ravel()
-        k = np.flatnonzero(valid.numpy().ravel() & (before_n == 0))
-        rise = after_n[k]  # before is 0 there
+        # The looks at cells the fleet had not seen: coverage counts each such cell once over the env's looks
+        # (after - before = its looks of it), Eq. (19) once per UAV (its first look).
+        k = np.flatnonzero(valid.numpy().ravel() & (before.numpy().ravel() == 0))
+        rise = after.numpy().ravel()[k]  # before is 0 there
         once = 1.0 / ((rise & 0xFFFF) + (rise >> 16))
         self._covered += np.rint(np.bincount(k // (M * L), once, minlength=E)).astype(np.int64)
-        return flat, valid, first, before, after, own.gather(1, flat)
+        new = np.bincount(k[first.numpy().ravel()[k]] // L, minlength=B)
+        return flat, first, before, after, own.gather(1, flat), torch.from_numpy(new).float()
 
     def _fuse(self, flat: torch.Tensor | None, first: torch.Tensor | None, own: torch.Tensor | None) -> None:
         """One exchange of Eq. (13) among the UAVs within R_CM, in place (see "Cost" in the module docstring).
@@ -383,12 +384,18 @@ class SearchEnv:
             w = np.concatenate(words)
             va, vb = c[np.repeat(a_row, n), w].view(np.int32), c[np.repeat(b_row, n), w].view(np.int32)
             q = np.repeat(np.arange(len(words)), [per * x for x in n])
-            cell = (per * w[:, None] + np.arange(per)).ravel()
-            both = []  # a from b, b from a
-            for rows, v_from, v_to, by_pair in ((a_row, vb, va, by_ab), (b_row, va, vb, by_ba)):
-                k, pre = _raising(v_from, v_to)
-                both.append((rows[q[k]] * HW + cell[k], v_from[k], pre, by_pair[q[k]]))
-            parts.append(tuple(np.concatenate(x) for x in zip(*both, strict=True)))
+            cell = np.empty(per * len(w), dtype=np.int64)
+            for j in range(per):
+                cell[j::per] = per * w + j
+            ka, kb = _raising(vb, va)[0], _raising(va, vb)[0]  # a raised by b, b by a
+            parts.append(
+                (
+                    np.concatenate([a_row[q[ka]] * HW + cell[ka], b_row[q[kb]] * HW + cell[kb]]),
+                    np.concatenate([vb[ka], va[kb]]),
+                    np.concatenate([va[ka], vb[kb]]),
+                    np.concatenate([by_ab[q[ka]], by_ba[q[kb]]]),
+                )
+            )
         # Eq. (13), every sender of a listed cell read before this first write. The max of the packed values
         # has the right N(-) (the high half); N(+) is then raised where two senders' maxima came apart.
         flat_counts = self._counts.view(-1)
@@ -415,9 +422,11 @@ class SearchEnv:
         up, down = self._log_odds
         b, a, fi = before.numpy().ravel(), after.numpy().ravel(), first.numpy().ravel()
         if up < 0:
-            k = np.flatnonzero(fi & ((a & 0xFFFF) > (b & 0xFFFF)))
+            k = np.flatnonzero(
+                fi & (((a - b) & 0xFFFF) != 0)
+            )  # N(+) rose (no half borrows: counts only grow)
         elif down < 0:
-            k = np.flatnonzero(fi & ((a >> 16) > (b >> 16)))
+            k = np.flatnonzero(fi & ((a >> 16) != (b >> 16)))
         else:
             k = _EMPTY
         a, b = a[k], b[k]
@@ -461,14 +470,13 @@ class SearchEnv:
             frac_fly * self._e_fly_wh + (1 - frac_fly) * self._e_hover_wh
         ).reshape(E, M)  # Eq. (10)
         self.pos_m = new_pos.reshape(E, M, 2)
-        flat, valid, first, before, after, own = self._look(frames)
+        flat, first, before, after, own, new_cells = self._look(frames)
         self._fuse(flat, first, own)
         self.t += 1
         L = flat.shape[1]
 
         before, after = before.view(B, L), after.view(B, L)
         # Eq. (19): looks that added nothing to the fleet's coverage.
-        new_cells = (first & (before == 0)).sum(-1).float()  # [B]
         n_visit = (self.look_budget - new_cells).clamp_min(0.0)
         r_cover = -cfg.kappa * n_visit
         # Eq. (18): cells in view whose fleet-map probability crossed epsilon this step.
