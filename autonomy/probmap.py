@@ -106,8 +106,10 @@ def neighbours(pos_m: Array, r_cm_m: float) -> Array:
     The paper's neighbour set Z_m excludes m itself; Eq. (13) then takes the max with m's own counts, so
     including the diagonal here gives the same result in one reduction.
     """
-    d = pos_m[..., :, None, :] - pos_m[..., None, :, :]
-    return (d * d).sum(-1) <= r_cm_m * r_cm_m
+    n, e = pos_m[..., 0], pos_m[..., 1]
+    dn = n[..., :, None] - n[..., None, :]
+    de = e[..., :, None] - e[..., None, :]
+    return dn * dn + de * de <= r_cm_m * r_cm_m  # per axis: the same sum as over the last axis, cheaper
 
 
 def fuse_counts(n_pos: Array, n_neg: Array, adjacency: Array) -> tuple[Array, Array]:

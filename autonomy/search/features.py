@@ -132,19 +132,26 @@ def feature_dim(fleet_size: int) -> int:
     return 4 + 3 * max(fleet_size - 1, 0) + 2 * LOCAL_CELLS * LOCAL_CELLS + sum(n * n for _, n in COARSE)
 
 
+def crop_cells(centre: torch.Tensor, n: int, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The cells of egocentric ``n x n`` crops of ``h x w`` maps around ``centre [B, 2]`` (row, col), row-major:
+    flat ids ``[B, n*n]`` (clamped into the map) and whether each is inside ``[B, n*n]``."""
+    b = centre.shape[0]
+    r = torch.arange(n, device=centre.device) - n // 2
+    rr, cc = centre[:, 0:1] + r, centre[:, 1:2] + r  # [B, n] each (separable: broadcast once at the end)
+    inside = (((rr >= 0) & (rr < h))[:, :, None] & ((cc >= 0) & (cc < w))[:, None, :]).reshape(b, -1)
+    flat = ((rr.clamp(0, h - 1) * w)[:, :, None] + cc.clamp(0, w - 1)[:, None, :]).reshape(b, -1)
+    return flat, inside
+
+
 def crop(x: torch.Tensor, centre: torch.Tensor, n: int) -> torch.Tensor:
     """Egocentric ``n x n`` crops of maps ``x [B, h, w]`` around ``centre [B, 2]`` (row, col); 0 outside. ``-> [B, n*n]``."""
     b, h, w = x.shape
-    r = torch.arange(n, device=x.device) - n // 2
-    rr = centre[:, 0:1, None] + r[None, :, None]  # [B, n, 1]
-    cc = centre[:, 1:2, None] + r[None, None, :]  # [B, 1, n]
-    inside = ((rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)).reshape(b, -1)
-    flat = (rr.clamp(0, h - 1) * w + cc.clamp(0, w - 1)).reshape(b, -1)
+    flat, inside = crop_cells(centre, n, h, w)
     vals = x.reshape(b, h * w).gather(1, flat)
     return torch.where(inside, vals, torch.zeros_like(vals))
 
 
-def acs_features(obs: SearchObs) -> torch.Tensor:
+def acs_features(obs: SearchObs, unseen_blocks: torch.Tensor | None = None) -> torch.Tensor:
     """Observation Eq. (16) for the learned policies. ``SearchObs -> [E, M, feature_dim(fleet_size)]`` float32.
 
     Per UAV: own position / size, energy used (``energy_used_wh / 100``), step / T (4); each peer slot's
@@ -153,6 +160,10 @@ def acs_features(obs: SearchObs) -> torch.Tensor:
     P > 0.5), cells outside the area reading 0 in both; two coarse summaries centred on the UAV's block,
     the unseen fraction of 9 x 9 blocks of 5 x 5 cells (4.5 km) and of 9 x 9 blocks of 25 x 25 cells
     (22.5 km, the whole area from anywhere), blocks outside the area reading 0.
+
+    ``unseen_blocks [E*M, h', w']``, if given, is the first of those: the unseen fraction of each map's
+    ``COARSE[0][0]``-cell blocks exactly as ``avg_pool2d`` gives it (``ceil_mode``), kept up to date by a
+    caller that can (the training env); otherwise it is pooled here from the whole maps.
     """
     g = obs.grid
     e, m, h, w = obs.n_pos.shape
@@ -170,21 +181,30 @@ def acs_features(obs: SearchObs) -> torch.Tensor:
     valid = obs.peers_valid[..., None].float()
     peers = torch.cat([rel * valid, valid], -1).reshape(b, -1)  # [B, 3P]
 
-    n_pos = obs.n_pos.reshape(b, h, w)
-    n_neg = obs.n_neg.reshape(b, h, w)
-    unseen = ((n_pos + n_neg) == 0).to(torch.float32)  # [B, H, W]
+    n_pos = obs.n_pos.reshape(b, h * w)
+    n_neg = obs.n_neg.reshape(b, h * w)
     centre = cell_of(pos, g.cell_m, g.n_cells)  # [B, 2]
-    crop_u = crop(unseen, centre, LOCAL_CELLS)
-    cp = crop(n_pos, centre, LOCAL_CELLS)
-    cn = crop(n_neg, centre, LOCAL_CELLS)
+    flat, inside = crop_cells(centre, LOCAL_CELLS, h, w)
+    zero = torch.zeros((), dtype=n_pos.dtype, device=n_pos.device)
+    cp = torch.where(inside, n_pos.gather(1, flat), zero)
+    cn = torch.where(inside, n_neg.gather(1, flat), zero)
+    crop_u = (inside & ((cp + cn) == 0)).to(torch.float32)  # unseen, 0 outside
     crop_s = (probability(cp, cn, g.detect_p, g.false_p) > 0.5).float() * (cp + cn > 0)
     coarse = []
-    blocks = unseen[:, None]  # [B, 1, H, W], pooled in stages (5 x 5 cells, then 5 x 5 of those)
-    done = 1
-    for side, n in COARSE:
-        k = side // done
-        blocks = torch.nn.functional.avg_pool2d(blocks, k, stride=k, ceil_mode=True)  # unseen fraction
-        done = side
+    if unseen_blocks is None:
+        unseen = ((n_pos + n_neg) == 0).to(torch.float32).reshape(b, 1, h, w)
+        first = COARSE[0][0]
+        blocks = torch.nn.functional.avg_pool2d(unseen, first, stride=first, ceil_mode=True)
+    else:
+        blocks = unseen_blocks[:, None]  # [B, 1, h', w']
+    done = COARSE[0][0]  # blocks pooled in stages (5 x 5 cells, then 5 x 5 of those)
+    for k, (side, n) in enumerate(COARSE):
+        if k:
+            step = side // done
+            blocks = torch.nn.functional.avg_pool2d(
+                blocks, step, stride=step, ceil_mode=True
+            )  # unseen fraction
+            done = side
         coarse.append(crop(blocks[:, 0], centre // side, n))
     out = torch.cat([own, peers, crop_u, crop_s, *coarse], -1)
     return out.reshape(e, m, -1).float()

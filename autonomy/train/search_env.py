@@ -50,7 +50,7 @@ import torch
 
 from autonomy.probmap import log_odds_step, neighbours, probability
 from autonomy.search import SearchGrid, SearchObs, SearchPolicy
-from autonomy.search.features import acs_features, feature_dim, move, move_looks
+from autonomy.search.features import COARSE, acs_features, feature_dim, move, move_looks
 from sitl.configlib import documented as _f
 from sitl.models import footprint_half_cells, observe, uav_energy_step_wh
 from sitl.scenario import Scenario, load_scenario
@@ -165,15 +165,16 @@ class SearchEnv:
         self._others = torch.tensor(
             [[j for j in range(m) if j != i] for i in range(m)], dtype=torch.long
         ).reshape(m, max(m - 1, 0))
-        self._rows = torch.arange(m)[:, None]
+        self._others_at = (torch.arange(m)[:, None] * m + self._others).view(
+            -1
+        )  # (i, j) of the peer slots in [M*M]
         self._uav_index = torch.arange(m)
         self._off_diag = ~torch.eye(m, dtype=torch.bool)  # [M, M]
         self._collide_eye = torch.eye(m) * 1e9
         self._off_diag_np = self._off_diag.numpy()
         self._upper_np = np.triu(np.ones((m, m), dtype=bool), 1)  # [M, M]: a < b
-        self._bits = np.left_shift(
-            1, np.arange(m, dtype=np.int64)
-        )  # [M]: a set of UAVs as the bits of an int
+        self._bits = np.left_shift(1, np.arange(m, dtype=np.int64))  # [M]: a set of UAVs as an int's bits
+        self._init_blocks()
         self.gen = torch.Generator()
         self.seed = seed
         self.gen.manual_seed(seed)
@@ -219,6 +220,9 @@ class SearchEnv:
         # are all the exchange has to visit.
         self._linked = np.broadcast_to(self._off_diag_np, (E, M, M)).copy()
         self._raised = self._raised_by = _EMPTY
+        if self._unseen_of is not None:
+            self._seen_blocks = np.zeros(E * M * self._n_blocks, np.int64)  # seen cells per block
+        self._pending = []  # what changed since the block counts were brought up to date (see features)
         flat, first, _before, _after, own, _new = self._look(self.pos_m.reshape(E * M, 1, 2))
         self._fuse(flat, first, own)
         return self.observe()
@@ -226,10 +230,9 @@ class SearchEnv:
     def observe(self) -> SearchObs:
         """The current ``SearchObs``: views of the env's tensors, valid until the next ``step`` or ``reset``
         (the count maps are updated in place; clone what must outlive the step). Do not modify."""
-        adj = self.adj
-        others = self._others
-        peers_pos = self.pos_m[:, others]  # [E, M, M-1, 2]
-        peers_valid = adj[:, self._rows, others]  # [E, M, M-1]
+        E, M = self.E, self.M
+        peers_pos = self.pos_m.index_select(1, self._others.view(-1)).view(E, M, M - 1, 2)  # [E, M, M-1, 2]
+        peers_valid = self.adj.view(E, M * M).index_select(1, self._others_at).view(E, M, M - 1)
         return SearchObs(
             pos_m=self.pos_m,
             n_pos=self.n_pos,
@@ -244,8 +247,71 @@ class SearchEnv:
         )
 
     def features(self, obs: SearchObs | None = None) -> torch.Tensor:
-        """Observation vectors Eq. (16) ``[E, M, obs_dim]`` (``autonomy.search.features.acs_features``)."""
-        return acs_features(self.observe() if obs is None else obs)
+        """Observation vectors Eq. (16) ``[E, M, obs_dim]`` (``autonomy.search.features.acs_features``).
+
+        For the current observation the coarse unseen fractions come from per-block counts of seen cells
+        kept up to date here (only the blocks of cells that may have turned seen since the last call are
+        recounted), not from pooling every map."""
+        obs = self.observe() if obs is None else obs
+        if self._unseen_of is None or obs.step != self.t or obs.n_pos is not self.n_pos:
+            return acs_features(obs)
+        return acs_features(obs, self._unseen_blocks())
+
+    def _init_blocks(self) -> None:
+        """Constants for the block counts behind ``features``: None where the first coarse level's blocks do
+        not tile the grid (then ``acs_features`` pools the maps itself)."""
+        side, h = COARSE[0][0], self.H
+        self._unseen_of = None
+        if h % side:
+            return
+        nb = h // side
+        self._n_blocks = nb * nb  # per map
+        k = side * side
+        # The unseen fraction of a block with c seen cells, as avg_pool2d gives it (its sum of 0/1 is exact).
+        probe = np.zeros((side, k + 1, side), np.float32)  # block c: c seen cells, the rest unseen
+        for c in range(k + 1):
+            probe[:, c] = (np.arange(k) >= c).reshape(side, side)
+        probe = torch.from_numpy(probe.reshape(1, 1, side, (k + 1) * side))
+        self._unseen_of = torch.nn.functional.avg_pool2d(probe, side, stride=side)[0, 0, 0].numpy()
+        cells = np.arange(h * h)
+        self._block_of = (cells // h // side) * nb + (cells % h) // side  # [H*W]
+        b = np.arange(self._n_blocks)
+        self._block_at = (b // nb) * side * h + (b % nb) * side  # first cell of each block
+        self._block_cells = (np.arange(side)[:, None] * h + np.arange(side)).ravel()  # [side^2] offsets
+        self._block_pick = np.zeros(self.E * self.M * self._n_blocks, np.int64)  # scratch to drop repeats
+
+    def _unseen_blocks(self) -> torch.Tensor:
+        """The first coarse level of ``acs_features``, ``[B, H/side, W/side]``: recount the blocks that may
+        have changed since the last call (those of first looks, and of cells an exchange raised from unseen),
+        or all of them if that record was dropped."""
+        B, HW, nb = self.E * self.M, self.H * self.H, self._n_blocks
+        counts = self._counts.numpy().reshape(-1)
+        if self._pending is None:
+            side = COARSE[0][0]
+            seen = (self._counts.view(B, self.H // side, side, self.H // side, side) != 0).sum((2, 4))
+            self._seen_blocks = seen.reshape(-1).numpy().astype(np.int64)
+        else:
+            keys = []  # map * n_blocks + block
+            for item in self._pending:
+                if isinstance(item, tuple):  # one step's looks
+                    flat, first = item
+                    n = np.flatnonzero(first.numpy())
+                    keys.append(n // flat.shape[1] * nb + self._block_of[flat.numpy().ravel()[n]])
+                else:  # one exchange's raised cells, with the receivers' counts before
+                    for d, pre in item:
+                        d = d[pre == 0]
+                        r = d // HW
+                        keys.append(r * nb + self._block_of[d - r * HW])
+            if keys:
+                keys = np.concatenate(keys)
+                self._block_pick[keys] = np.arange(len(keys))  # one of each repeated key survives
+                keys = keys[self._block_pick[keys] == np.arange(len(keys))]
+                r = keys // nb
+                cells = (r * HW + self._block_at[keys - r * nb])[:, None] + self._block_cells
+                self._seen_blocks[keys] = (counts[cells] != 0).sum(1)
+        self._pending = []
+        side = COARSE[0][0]
+        return torch.from_numpy(self._unseen_of[self._seen_blocks]).view(B, self.H // side, self.H // side)
 
     STATE_BLOCKS = 10  # the global state's coverage summary: 10 x 10 blocks of 1 km
 
@@ -293,6 +359,8 @@ class SearchEnv:
         E, M, H = self.E, self.M, self.H
         B, HW = E * M, H * H
         flat, valid, first = move_looks(frames_m, self.grid)  # [B, L]
+        if self._pending is not None:  # for features; dropped (recount all) if features go unasked too long
+            self._pending = self._pending + [(flat, first)] if len(self._pending) < 16 else None
         L = flat.shape[1]
         flat_e = flat.view(E, M * L)
         present = self.target_map.gather(1, flat_e).view(B, L)
@@ -408,6 +476,8 @@ class SearchEnv:
             if u.size:
                 lo = torch.from_numpy((v[u] & 0xFFFF).astype(np.int16))
                 self.n_pos.view(-1).scatter_reduce_(0, torch.from_numpy(d[u]), lo, "amax")
+        if self._pending is not None:
+            self._pending.append([(d, pre) for d, _, pre, _ in parts])
         rec = [np.flatnonzero(by >= 0) for *_, by in parts]
         self._raised = np.concatenate([part[0][k] for part, k in zip(parts, rec, strict=True)] + [_EMPTY])
         self._raised_by = np.concatenate([part[3][k] for part, k in zip(parts, rec, strict=True)] + [_EMPTY])
@@ -444,6 +514,7 @@ class SearchEnv:
         self._fuse(None, None, None)
         self._covered = (self._fleet != 0).view(self.E, -1).sum(-1).numpy()
         self._counts_bounded = False  # any counts: _crossings' bound no longer holds
+        self._pending = None  # any counts: recount every block
 
     def step(
         self, action: torch.Tensor | None = None, waypoints_m: torch.Tensor | None = None

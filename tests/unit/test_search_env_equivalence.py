@@ -17,7 +17,7 @@ import torch
 
 from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
 from autonomy.search import make_policy
-from autonomy.search.features import first_occurrence, look_cells, move, move_looks
+from autonomy.search.features import acs_features, first_occurrence, look_cells, move, move_looks
 from autonomy.train.search_env import SearchEnv, SearchEnvConfig
 from sitl.models import observe
 
@@ -62,6 +62,9 @@ class DenseReferenceEnv(SearchEnv):
 
     def coverage(self) -> torch.Tensor:
         return coverage(self.g_pos, self.g_neg)
+
+    def features(self, obs=None) -> torch.Tensor:  # noqa: ANN001
+        return acs_features(self.observe() if obs is None else obs)  # pooled from the whole maps
 
     def _dense_look(self, frames_m: torch.Tensor) -> tuple[torch.Tensor, ...]:
         E, M, H = self.E, self.M, self.H
