@@ -559,10 +559,16 @@ class SearchEnv:
                 probability(before & 0xFFFF, before >> 16, d, f) < cfg.epsilon
             )
             r_search = cfg.lam * (crossed & first).sum(-1).float()
-        # Eq. (20): another UAV closer than D_min at the end of the step.
-        dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)  # [E, M, M]
-        dd = dd + self._collide_eye
-        r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)  # [E, M]
+        # Eq. (20): another UAV closer than D_min at the end of the step. The norms only if some pair's squared
+        # distance is within float32 error of D_min^2 or below (usually none is).
+        pn, pe = self.pos_m[..., 0], self.pos_m[..., 1]
+        dn, de = pn[:, :, None] - pn[:, None, :], pe[:, :, None] - pe[:, None, :]
+        if bool(((dn * dn + de * de + self._collide_eye) <= (cfg.d_min_m * (1.0 + 1e-5)) ** 2).any()):
+            dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)  # [E, M, M]
+            dd = dd + self._collide_eye
+            r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)  # [E, M]
+        else:
+            r_p = torch.zeros((E, M))
         r_search, r_cover = r_search.reshape(E, M), r_cover.reshape(E, M)
         reward = cfg.beta1 * r_search + cfg.beta2 * r_cover + r_p  # Eq. (21)
         done = self.t >= cfg.episode_steps

@@ -230,6 +230,11 @@ def test_dense_reference_where_eq18_needs_the_float_test() -> None:
     _compare(cfg, "headings", 3, 40, 22, episodes=1)
 
 
+def test_dense_reference_with_collisions() -> None:
+    """Eq. (20) with a D_min that pairs often come within (the env skips the norms when none is near)."""
+    _compare(SearchEnvConfig(d_min_m=1500.0, episode_steps=40), "headings", 3, 40, 24, episodes=1)
+
+
 def test_dense_reference_with_a_sensor_that_detects_by_negatives(tmp_path: Path) -> None:
     """d < f: a negative look raises P (Eq. (18) from N(-) rises)."""
     sc = tmp_path / "inverted.toml"
