@@ -1,9 +1,10 @@
 """Batched multi-UAV search environment for ACS (Section 4.2.1): E environments x M UAVs as torch tensors.
 
 Built only on the project's models: flight energy ``sitl.models.uav_energy_step_wh`` (Eq. (10)), the camera
-``footprint_cells`` / ``observe`` (Eq. (1)), and the count maps of ``autonomy.probmap`` (scatter, Eq. (13)
-fusion among ``neighbours`` within R_CM, Eq. (14) probability, coverage). The move and frame geometry is
-``autonomy.search.features.move``, shared with the policies.
+``footprint_cells`` / ``observe`` (Eq. (1)), and the count maps of ``autonomy.probmap`` (the counts that
+``scatter_observations`` adds, Eq. (13) fusion as ``fuse_counts`` defines it among ``neighbours`` within
+R_CM, Eq. (14) probability, coverage; computed incrementally here, see "Cost" below). The move and frame
+geometry is ``autonomy.search.features.move``, shared with the policies.
 
 One decision step = one waypoint per UAV: the UAV flies straight towards it at cruise speed for
 ``step_m`` metres at most (``step_s = step_m / v`` seconds, 45 s at 500 m and 40 km/h), taking one camera
@@ -26,16 +27,26 @@ Rewards per UAV (Eq. (21)): ``beta1 * R_search + beta2 * R_cover + R_p`` with
 Seeded and deterministic: ``reset(seed)`` reseeds the one ``torch.Generator`` the environment draws from
 (targets, start positions, sensor noise, in that order).
 
-Cost (``bench/train_env.py``). Each UAV's pair of count maps is one int32 map, N(+) in the low and N(-)
-in the high 16 bits (``n_pos`` and ``n_neg`` are int16 views of it), so one gather or scatter serves both
-counts; the maps are updated in place. Eq. (13) is applied incrementally, with the same result as
-``probmap.fuse_counts`` over the whole grid (``tests/unit/test_search_env_equivalence.py`` checks every
-output against that dense step): max-fusion is idempotent, so after an exchange a receiver holds at
-least the sender's counts everywhere, and at the next exchange between the same two UAVs the sender can
-only exceed it where the sender's map grew since: on the cells it looked at this step, and on those it
-was raised on at the last exchange by a UAV the receiver did not hear then (kept as a list). Only a pair
-that comes into range (or every pair after the maps were set by hand, ``_refresh``) is compared on the
-whole grid. Coverage and the rewards' distinct-cell counts come from the looks' cells too.
+Cost (``bench/train_env.py``). The step touches only the cells looked at and the cells that change, never
+a whole map, and gives exactly the outputs of the plain dense step (``tests/unit/
+test_search_env_equivalence.py`` keeps that step as a reference and compares every output):
+
+* Each UAV's pair of count maps is one int32 map, N(+) in the low and N(-) in the high 16 bits (``n_pos``
+  and ``n_neg`` are int16 views of it), updated in place, so one gather or scatter serves both counts. The
+  maps are numpy allocations, which get transparent huge pages (far fewer TLB misses on scattered looks).
+* Eq. (13) is applied incrementally, with the result of ``probmap.fuse_counts`` over the whole grid.
+  Max-fusion is idempotent: after an exchange a receiver holds at least the sender's counts everywhere,
+  so at the next exchange between the same two UAVs the sender can only exceed it where the sender's map
+  grew since, on the cells it looked at this step and on those it was raised on at the last exchange by
+  a UAV the receiver did not hear then (kept as a list). Only a pair that comes into range (or every pair
+  after the maps were set by hand, ``_refresh``) is compared on the whole grid. The index bookkeeping is
+  numpy (cheaper calls, faster nonzero and division).
+* A UAV's first look at a cell comes from the move's geometry (``features.move_looks``); coverage and the
+  Eq. (19) counts from the looks' cells; Eq. (18) from the counts where no reachable count pair's P is
+  within float32 reach of epsilon (``_clear_threshold``), else by the float test on P as before; Eq. (20)
+  takes norms only when some pair may be within D_min.
+* ``features`` keeps per-block counts of seen cells for the coarse summaries, recounting only the blocks
+  of cells that may have turned seen (``acs_features`` pools whole maps otherwise).
 """
 
 from __future__ import annotations
@@ -165,9 +176,8 @@ class SearchEnv:
         self._others = torch.tensor(
             [[j for j in range(m) if j != i] for i in range(m)], dtype=torch.long
         ).reshape(m, max(m - 1, 0))
-        self._others_at = (torch.arange(m)[:, None] * m + self._others).view(
-            -1
-        )  # (i, j) of the peer slots in [M*M]
+        # where the peer slots (i, j) sit in an [M*M] adjacency
+        self._others_at = (torch.arange(m)[:, None] * m + self._others).view(-1)
         self._uav_index = torch.arange(m)
         self._off_diag = ~torch.eye(m, dtype=torch.bool)  # [M, M]
         self._collide_eye = torch.eye(m) * 1e9
@@ -395,10 +405,9 @@ class SearchEnv:
         link = adj & self._off_diag_np  # [E, M, M]: i hears j
         was, self._linked = self._linked, link  # the links of the last exchange, and now
         kept = link & was
-        # A cell that i is raised on by j is worth passing on next time only if some l hears i but not j.
-        relay = (
-            np.matmul(link.transpose(0, 2, 1).astype(np.float32), ~adj) > 0
-        ).ravel()  # [E*M*M]: (e, i, j)
+        # A cell that i is raised on by j is worth passing on next time only if some l hears i but not j:
+        # relay [E*M*M] at (e, i, j).
+        relay = (np.matmul(link.transpose(0, 2, 1).astype(np.float32), ~adj) > 0).ravel()
         counts = self._counts.numpy().reshape(-1)  # a view
         # Every listed (receiver cell, sender's counts, receiver's counts, sender or -1) where the sender
         # holds more; the sender is kept (to pass the cell on next time) where ``relay`` says so.
@@ -418,12 +427,9 @@ class SearchEnv:
         if p.size and self._raised.size:
             row = self._raised // HW  # the sender, e*M + j
             bit = self._bits  # 1 << i
-            hears = (
-                kept.transpose(0, 2, 1) @ bit
-            ).ravel()  # [e*M + j]: bits i that hear j, now and last time
-            heard = (
-                (was | ~self._off_diag_np).transpose(0, 2, 1) @ bit
-            ).ravel()  # [e*M + k]: heard k or are k
+            # [e*M + j]: the i that hear j, now and last time; [e*M + k]: the i that heard k or are k
+            hears = (kept.transpose(0, 2, 1) @ bit).ravel()
+            heard = ((was | ~self._off_diag_np).transpose(0, 2, 1) @ bit).ravel()
             to = hears[row] & ~heard[self._raised_by]  # [K]: receivers to pass each raised cell on to
             n = [np.flatnonzero(to & b) for b in bit.tolist()]
             i = np.repeat(np.arange(M), [len(x) for x in n])
@@ -491,10 +497,8 @@ class SearchEnv:
         whose N(+) rose (N(-) for a sensor with d < f) can lower Q."""
         up, down = self._log_odds
         b, a, fi = before.numpy().ravel(), after.numpy().ravel(), first.numpy().ravel()
-        if up < 0:
-            k = np.flatnonzero(
-                fi & (((a - b) & 0xFFFF) != 0)
-            )  # N(+) rose (no half borrows: counts only grow)
+        if up < 0:  # N(+) rose (after - before borrows nothing across halves: counts only grow)
+            k = np.flatnonzero(fi & (((a - b) & 0xFFFF) != 0))
         elif down < 0:
             k = np.flatnonzero(fi & ((a >> 16) != (b >> 16)))
         else:
