@@ -721,8 +721,7 @@ class MetricsAccumulator:
             if kind != "uav" or not tr.battery_wh:
                 continue
             i = int(np.argmin(tr.battery_wh))
-            better = lo is None or (tr.battery_wh[i], tr.t_s[i]) < (lo["battery_wh"], lo["t_s"])
-            if better:
+            if lo is None or (tr.battery_wh[i], tr.t_s[i]) < (lo["battery_wh"], lo["t_s"]):
                 lo = {
                     "uav_id": vid,
                     "battery_wh": tr.battery_wh[i],

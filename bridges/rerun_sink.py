@@ -305,21 +305,16 @@ class RerunSink:
 
         for path in list(self._images):
             self._flush_images(path)
-        for path, ser in self._scalars.items():
-            if ser.t_ns:
+        series = [(self._scalars, lambda v: rr.Scalars.columns(scalars=np.asarray(v, dtype=np.float64))),
+                  (self._points, lambda v: rr.Points2D.columns(positions=np.asarray(v, dtype=np.float32)))]  # fmt: skip
+        for table, columns in series:
+            for path, ser in table.items():
+                if not ser.t_ns:
+                    continue
                 self.rec.send_columns(
                     path,
                     indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(ser.t_ns, dtype="timedelta64[ns]"))],
-                    columns=rr.Scalars.columns(scalars=np.asarray(ser.values, dtype=np.float64)),
-                )
-                ser.t_ns.clear()
-                ser.values.clear()
-        for path, ser in self._points.items():
-            if ser.t_ns:
-                self.rec.send_columns(
-                    path,
-                    indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(ser.t_ns, dtype="timedelta64[ns]"))],
-                    columns=rr.Points2D.columns(positions=np.asarray(ser.values, dtype=np.float32)),
+                    columns=columns(ser.values),
                 )
                 ser.t_ns.clear()
                 ser.values.clear()

@@ -14,7 +14,6 @@ the water first and start deciding at search altitude), so step k of both has k 
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 import tomllib
@@ -122,8 +121,4 @@ def log_curve(log: Path, n_cells: int, step_s: float, steps: int) -> tuple[np.nd
     return curve, t0_ns / 1e9
 
 
-def replace_steps(cfg: object, steps: int) -> object:
-    return dataclasses.replace(cfg, episode_steps=steps)
-
-
-__all__ = ["Episode", "env_episode", "episode_scenario", "fly", "log_curve", "replace_steps"]
+__all__ = ["Episode", "env_episode", "episode_scenario", "fly", "log_curve"]

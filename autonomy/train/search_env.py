@@ -196,26 +196,8 @@ class SearchEnv:
         if seed is not None:
             self.seed = seed
             self.gen.manual_seed(seed)
+        self._draw_episode()
         E, M, H = self.E, self.M, self.H
-        size = self.grid.size_m
-        margin = min(500.0, size / 10.0)
-        tc = self.sc.targets
-        # Targets as in the SITL world: uniform, or Gaussian clusters around centres in the middle 60 %.
-        if tc.count == 0:
-            tgt = torch.zeros((E, 0, 2))
-        elif tc.layout == "uniform":
-            tgt = margin + (size - 2 * margin) * torch.rand((E, tc.count, 2), generator=self.gen)
-        else:
-            centres = size * (0.2 + 0.6 * torch.rand((E, tc.clusters, 2), generator=self.gen))
-            which = torch.randint(0, tc.clusters, (E, tc.count), generator=self.gen)
-            noise = tc.cluster_sigma_m * torch.randn((E, tc.count, 2), generator=self.gen)
-            tgt = (centres.gather(1, which[..., None].expand(-1, -1, 2)) + noise).clamp(margin, size - margin)
-        self.targets_m = tgt  # [E, T, 2]
-        cells = torch.floor(tgt / self.grid.cell_m).long().clamp(0, H - 1)
-        self.target_map = torch.from_numpy(np.zeros((E, H * H), bool))  # ground truth, [E, H*W]
-        if tc.count:
-            self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
-        self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)  # [E, M, 2]
         self.energy_used_wh = torch.zeros((E, M))
         # Count maps, packed N(+) | N(-) << 16 (see the module docstring), and their int16 views.
         # (numpy allocations: large ones get transparent huge pages, far fewer TLB misses on scattered looks)
@@ -236,6 +218,32 @@ class SearchEnv:
         flat, first, _before, _after, own, _new = self._look(self.pos_m.reshape(E * M, 1, 2))
         self._fuse(flat, first, own)
         return self.observe()
+
+    def _draw_episode(self) -> None:
+        """Targets (``targets_m``, ``target_map``) and start positions (``pos_m``) of new episodes, from the
+        env's generator in that order."""
+        E, M, H = self.E, self.M, self.H
+        size = self.grid.size_m
+        margin = min(500.0, size / 10.0)
+        tc = self.sc.targets
+        # Targets as in the SITL world: uniform, or Gaussian clusters around centres in the middle 60 %.
+        if tc.count == 0:
+            tgt = torch.zeros((E, 0, 2))
+        elif tc.layout == "list":  # the scenario's own positions, in every env
+            tgt = torch.tensor(tc.positions_m, dtype=torch.float32).expand(E, -1, -1).clone()
+        elif tc.layout == "uniform":
+            tgt = margin + (size - 2 * margin) * torch.rand((E, tc.count, 2), generator=self.gen)
+        else:
+            centres = size * (0.2 + 0.6 * torch.rand((E, tc.clusters, 2), generator=self.gen))
+            which = torch.randint(0, tc.clusters, (E, tc.count), generator=self.gen)
+            noise = tc.cluster_sigma_m * torch.randn((E, tc.count, 2), generator=self.gen)
+            tgt = (centres.gather(1, which[..., None].expand(-1, -1, 2)) + noise).clamp(margin, size - margin)
+        self.targets_m = tgt  # [E, T, 2]
+        cells = torch.floor(tgt / self.grid.cell_m).long().clamp(0, H - 1)
+        self.target_map = torch.from_numpy(np.zeros((E, H * H), bool))  # ground truth, [E, H*W]
+        if tc.count:
+            self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
+        self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)  # [E, M, 2]
 
     def observe(self) -> SearchObs:
         """The current ``SearchObs``: views of the env's tensors, valid until the next ``step`` or ``reset``

@@ -31,25 +31,8 @@ class DenseReferenceEnv(SearchEnv):
         if seed is not None:
             self.seed = seed
             self.gen.manual_seed(seed)
+        self._draw_episode()  # the env's own draw: the reference differs in the maps and the step only
         E, M, H = self.E, self.M, self.H
-        size = self.grid.size_m
-        margin = min(500.0, size / 10.0)
-        tc = self.sc.targets
-        if tc.count == 0:
-            tgt = torch.zeros((E, 0, 2))
-        elif tc.layout == "uniform":
-            tgt = margin + (size - 2 * margin) * torch.rand((E, tc.count, 2), generator=self.gen)
-        else:
-            centres = size * (0.2 + 0.6 * torch.rand((E, tc.clusters, 2), generator=self.gen))
-            which = torch.randint(0, tc.clusters, (E, tc.count), generator=self.gen)
-            noise = tc.cluster_sigma_m * torch.randn((E, tc.count, 2), generator=self.gen)
-            tgt = (centres.gather(1, which[..., None].expand(-1, -1, 2)) + noise).clamp(margin, size - margin)
-        self.targets_m = tgt
-        cells = torch.floor(tgt / self.grid.cell_m).long().clamp(0, H - 1)
-        self.target_map = torch.zeros((E, H * H), dtype=torch.bool)
-        if tc.count:
-            self.target_map.scatter_(1, cells[..., 0] * H + cells[..., 1], True)
-        self.pos_m = margin + (size - 2 * margin) * torch.rand((E, M, 2), generator=self.gen)
         self.energy_used_wh = torch.zeros((E, M))
         self.n_pos = torch.zeros((E, M, H, H), dtype=torch.int16)
         self.n_neg = torch.zeros((E, M, H, H), dtype=torch.int16)
