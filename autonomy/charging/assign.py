@@ -41,10 +41,12 @@ def urgency_assignment(
     c: FleetConstants,
     prev_usv: np.ndarray | None = None,
     switch_cost_s: float = 120.0,
+    req_on_water: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Match requests ``[R]`` to USVs ``[N]``; returns (usv index per request ``[R]`` int, start ``[R]`` s).
 
-    ``prev_usv`` (``[R]``, -1 = none) is the current assignment, for the switching cost.
+    ``prev_usv`` (``[R]``, -1 = none) is the current assignment, for the switching cost; ``req_on_water``
+    (``[R]`` bool) marks UAVs waiting on the water (see :func:`start_estimate`).
     """
     r, n = req_pos_m.shape[0], usv_pos_m.shape[0]
     if r == 0 or n == 0:
@@ -53,7 +55,7 @@ def urgency_assignment(
     slot_s = float(c.session_s(np.asarray(c.e_th_wh + c.request_margin_wh)))
     free = (deck_free_s[None, :] + slot_s * np.arange(k)[:, None]).reshape(-1)  # [K*N], slot-major
     usv_of_col = np.tile(np.arange(n), k)
-    t_start, e_start = start_estimate(req_pos_m, req_energy_wh, usv_pos_m[usv_of_col], free, c)  # [R, K*N]
+    t_start, e_start = start_estimate(req_pos_m, req_energy_wh, usv_pos_m[usv_of_col], free, c, req_on_water)  # [R, K*N]
     cost = req_urgency[:, None] * t_start  # Eq. (12)-weighted start time
     deficit = np.maximum(c.e_th_wh - e_start, 0.0)
     cost = cost + np.where(deficit > 0, INFEASIBLE_COST + 1e3 * deficit, 0.0)
@@ -84,16 +86,16 @@ class UrgencyAssignment:
     def assign(self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]) -> tuple[Assignment, ...]:
         if not requests or not usvs:
             return ()
-        pos, e, z = requests_arrays(requests)
+        pos, e, z, water = requests_arrays(requests)
         upos, free = usvs_arrays(usvs)
         ids = [u.usv_id for u in usvs]
         prev = np.asarray([ids.index(self._last[q.uav_id]) if self._last.get(q.uav_id) in ids else -1 for q in requests])
-        idx, start = urgency_assignment(pos, e, z, upos, free, self.c, prev, self.switch_cost_s)
+        idx, start = urgency_assignment(pos, e, z, upos, free, self.c, prev, self.switch_cost_s, water)
         out = []
         for q, j, t in zip(requests, idx, start, strict=True):
             if j < 0:
                 continue
-            meet = intercept_point(upos[j], np.asarray(q.pos_m), self.c)
+            meet = intercept_point(upos[j], np.asarray(q.pos_m), self.c, q.on_water)
             out.append(Assignment(q.uav_id, ids[j], (float(meet[0]), float(meet[1])), float(t)))
         self._last = {a.uav_id: a.usv_id for a in out}
         return tuple(out)

@@ -41,9 +41,11 @@ def auction_bids(
     committed_free_s: np.ndarray,
     c: FleetConstants,
     tau_s: float = 600.0,
+    on_water: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bids ``[N]`` and start estimates ``[N]`` of every USV for one request at ``req_pos_m [2]``."""
-    t, e = start_estimate(req_pos_m[None, :], np.asarray([req_energy_wh]), usv_pos_m, committed_free_s, c)
+    water = np.asarray([on_water])
+    t, e = start_estimate(req_pos_m[None, :], np.asarray([req_energy_wh]), usv_pos_m, committed_free_s, c, water)
     feasible = np.where(e[0] >= c.e_th_wh, 1.0, 0.01)
     return feasible / (1.0 + t[0] / tau_s), t[0]
 
@@ -74,17 +76,19 @@ class OnlineAuction:
         for q in sorted(requests, key=lambda q: (q.stamp_s, q.uav_id)):
             if q.uav_id in self._won:
                 continue
-            bids, _ = auction_bids(np.asarray(q.pos_m, dtype=float), q.energy_wh, upos, committed, self.c, self.tau_s)
+            bids, _ = auction_bids(
+                np.asarray(q.pos_m, dtype=float), q.energy_wh, upos, committed, self.c, self.tau_s, q.on_water
+            )
             j = int(np.argmax(bids))  # highest bidder wins (ties: lowest index)
             sess = float(self.c.session_s(np.asarray(self.c.e_th_wh + self.c.request_margin_wh)))
             self._won[q.uav_id] = (ids[j], sess)
             committed[j] += sess
-        pos, e, _ = requests_arrays(requests)
+        pos, e, _, water = requests_arrays(requests)
         out = []
-        for q, p, en in zip(requests, pos, e, strict=True):
+        for q, p, en, w in zip(requests, pos, e, water, strict=True):
             j = ids.index(self._won[q.uav_id][0])
-            t, _ = start_estimate(p[None, :], np.asarray([en]), upos[j : j + 1], free[j : j + 1], self.c)
-            meet = intercept_point(upos[j], p, self.c)
+            t, _ = start_estimate(p[None, :], np.asarray([en]), upos[j : j + 1], free[j : j + 1], self.c, w[None])
+            meet = intercept_point(upos[j], p, self.c, bool(w))
             out.append(Assignment(q.uav_id, ids[j], (float(meet[0]), float(meet[1])), float(t[0, 0])))
         return tuple(out)
 

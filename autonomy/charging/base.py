@@ -40,6 +40,7 @@ class FleetConstants:
     charge_to_frac: float = 0.9
     request_margin_wh: float = 12.0
     critical_margin_wh: float = 4.0
+    park_margin_wh: float = 2.0
 
     @classmethod
     def from_params(
@@ -50,6 +51,7 @@ class FleetConstants:
         charge_to_frac: float = 0.9,
         request_margin_wh: float = 12.0,
         critical_margin_wh: float = 4.0,
+        park_margin_wh: float = 2.0,
     ) -> FleetConstants:
         uav = uav or UAVParams()
         usv = usv or USVParams()
@@ -69,12 +71,18 @@ class FleetConstants:
             charge_to_frac=charge_to_frac,
             request_margin_wh=request_margin_wh,
             critical_margin_wh=critical_margin_wh,
+            park_margin_wh=park_margin_wh,
         )
 
     @property
     def e_land_wh(self) -> float:
         """Energy of one descent onto a deck (hover power over the landing time) [Wh]."""
         return self.p_hover_w * self.land_s / 3600.0
+
+    @property
+    def e_climb_wh(self) -> float:
+        """Energy of one take-off to the search altitude (hover power over the climb time) [Wh]."""
+        return self.p_hover_w * self.climb_s / 3600.0
 
     @property
     def charge_to_wh(self) -> float:
@@ -85,14 +93,28 @@ class FleetConstants:
         """Energy at which a UAV waiting at a busy deck must land now (E_th + one landing + margin) [Wh]."""
         return self.e_th_wh + 2.0 * self.e_land_wh + self.critical_margin_wh
 
-    def request_threshold_wh(self, dist_to_charger_m: np.ndarray) -> np.ndarray:
-        """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin, ``[B]``.
+    @property
+    def park_wh(self) -> float:
+        """Energy at which a UAV still waiting for a deck lands on the water to wait there, motors off: E_th +
+        the take-off and landing that later bring it onto the deck + a margin [Wh]."""
+        return self.e_th_wh + self.e_climb_wh + self.e_land_wh + self.park_margin_wh
 
-        "Reach" is the cruise energy to fly ``dist_to_charger_m`` (the nearest USV, assumed stationary: the
-        UAV can always do the flying itself). The UAV onboard agent and the charging env use this one rule.
+    def request_threshold_wh(self, dist_to_charger_m: np.ndarray, deck_free_s: np.ndarray | None = None) -> np.ndarray:
+        """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin.
+
+        "Reach" is the energy to get onto a charger's deck: cruise over ``dist_to_charger_m`` (the USV
+        assumed stationary: the UAV can always do the flying itself) and, when the deck is busy for
+        ``deck_free_s`` (the occupant's remaining landing and charge), hover beside it for what is left of
+        that time on arrival. With ``deck_free_s`` the distances are ``[..., N]`` (every charger) and the
+        charger that takes the UAV soonest counts, ``-> [...]``; without it ``[B] -> [B]`` (free decks).
+        The UAV onboard agent and the charging env use this one rule.
         """
-        reach_wh = self.p_cruise_w * (dist_to_charger_m / self.uav_speed_m_s) / 3600.0
-        return self.e_th_wh + reach_wh + self.e_land_wh + self.request_margin_wh
+        fly_s = np.asarray(dist_to_charger_m, dtype=float) / self.uav_speed_m_s
+        need_wh = self.p_cruise_w * fly_s / 3600.0
+        if deck_free_s is not None:
+            wait_s = np.maximum(np.asarray(deck_free_s, dtype=float) - fly_s, 0.0)
+            need_wh = (need_wh + self.p_hover_w * wait_s / 3600.0).min(-1)
+        return self.e_th_wh + need_wh + self.e_land_wh + self.request_margin_wh
 
     def session_s(self, e_start_wh: np.ndarray) -> np.ndarray:
         """Expected deck time [s] of a UAV that lands with ``e_start_wh``: landing + charge to the target."""
@@ -118,6 +140,7 @@ class ChargingRequest:
     energy_wh: float
     urgency: float  # Eq. (12)
     stamp_s: float  # time the request was first issued
+    on_water: bool = False  # landed on the water to wait (motors off): the USV must come to it
 
 
 @dataclass(frozen=True)
@@ -208,12 +231,15 @@ def start_estimate(
     usv_pos_m: np.ndarray,
     deck_free_s: np.ndarray,
     c: FleetConstants,
+    req_on_water: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Estimated charging start [s from now] and energy at start [Wh] for every request x USV, ``[R, N]``.
 
     A USV with a free deck steams towards the UAV (closing speed v_uav + v_usv); a busy one holds and the
     UAV flies the whole way. Charging starts after the later of arrival and deck-free time plus a landing.
-    The UAV cruises (P_cruise, Eq. (9)) until it lands, circling beside a busy deck.
+    The UAV cruises (P_cruise, Eq. (9)) until it lands, circling beside a busy deck. A UAV on the water
+    (``req_on_water [R]``) draws nothing while it waits: the USV steams to it (also with a UAV on deck) and
+    it takes off and lands on the deck once that is free.
     """
     d = np.linalg.norm(req_pos_m[:, None, :] - usv_pos_m[None, :, :], axis=-1)  # [R, N]
     free = (deck_free_s <= 0.0)[None, :]
@@ -221,20 +247,34 @@ def start_estimate(
     t_arrive = d / closing
     t_wait = np.maximum(t_arrive, deck_free_s[None, :])
     e_start = req_energy_wh[:, None] - c.p_cruise_w * t_wait / 3600.0 - c.e_land_wh
-    return t_wait + c.land_s, e_start
+    t_start = t_wait + c.land_s
+    if req_on_water is not None and np.any(req_on_water):
+        water = np.asarray(req_on_water, dtype=bool)[:, None]
+        t_water = np.maximum(d / c.usv_speed_m_s, deck_free_s[None, :]) + c.climb_s + c.land_s
+        e_water = req_energy_wh[:, None] - c.e_climb_wh - c.e_land_wh
+        t_start = np.where(water, t_water, t_start)
+        e_start = np.where(water, e_water, e_start)
+    return t_start, e_start
 
 
-def intercept_point(usv_pos_m: np.ndarray, uav_pos_m: np.ndarray, c: FleetConstants) -> np.ndarray:
-    """Where a USV and a UAV flying straight at each other meet, ``[..., 2]`` (the rendezvous)."""
+def intercept_point(
+    usv_pos_m: np.ndarray, uav_pos_m: np.ndarray, c: FleetConstants, uav_on_water: bool = False
+) -> np.ndarray:
+    """Where a USV and a UAV flying straight at each other meet, ``[..., 2]`` (the rendezvous); a UAV
+    waiting on the water does not move, so the USV meets it where it floats."""
+    if uav_on_water:
+        return np.asarray(uav_pos_m, dtype=float)
     share = c.usv_speed_m_s / (c.usv_speed_m_s + c.uav_speed_m_s)
     return usv_pos_m + (uav_pos_m - usv_pos_m) * share
 
 
-def requests_arrays(requests: Sequence[ChargingRequest]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def requests_arrays(requests: Sequence[ChargingRequest]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions ``[R, 2]``, energies ``[R]``, urgencies ``[R]`` and on-water flags ``[R]`` of requests."""
     pos = np.asarray([r.pos_m for r in requests], dtype=float).reshape(-1, 2)
     e = np.asarray([r.energy_wh for r in requests], dtype=float)
     z = np.asarray([r.urgency for r in requests], dtype=float)
-    return pos, e, z
+    water = np.asarray([r.on_water for r in requests], dtype=bool)
+    return pos, e, z, water
 
 
 def usvs_arrays(usvs: Sequence[USVStatus]) -> tuple[np.ndarray, np.ndarray]:
@@ -254,7 +294,7 @@ def rendezvous_commands(
         mine = sorted((a for a in assignments if a.usv_id == u.usv_id), key=lambda a: a.eta_s)
         if mine:
             r = by_uav[mine[0].uav_id]
-            tgt = intercept_point(np.asarray(u.pos_m), np.asarray(r.pos_m), c)
+            tgt = intercept_point(np.asarray(u.pos_m), np.asarray(r.pos_m), c, r.on_water)
             cmds.append(USVCommand(u.usv_id, (float(tgt[0]), float(tgt[1])), c.usv_speed_m_s))
         else:
             cmds.append(USVCommand(u.usv_id, u.pos_m, 0.0))

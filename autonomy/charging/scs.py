@@ -77,6 +77,7 @@ class LearnedScheduler:
             charge_to_frac=env_cfg.get("charge_to_frac", 0.9),
             request_margin_wh=env_cfg.get("request_margin_wh", 12.0),
             critical_margin_wh=env_cfg.get("critical_margin_wh", 4.0),
+            park_margin_wh=env_cfg.get("park_margin_wh", 2.0),
         )
         self.dt_s = float(env_cfg.get("dt_s", 90.0))
         self.area_m = float(env_cfg.get("area_m", 10_000.0))

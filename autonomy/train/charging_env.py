@@ -3,11 +3,13 @@
 E parallel worlds, torch tensors, seeded. M UAVs fly random-waypoint search paths at 40 km/h in the
 10 km x 10 km area, drawing energy by Eq. (10) (``uav_energy_step_wh``); a UAV asks for a charge when its
 residual energy reaches E_th + the energy to reach the nearest USV + a landing + a margin
-(``FleetConstants.request_threshold_wh``), then flies to the USV it is assigned to (the nearest one until
-the next slot assigns it), lands (descent at the autopilot's rate, hover power), charges at P_recv
-(``harvested_energy_wh`` / ``residual_energy_wh``, Eq. (11)) to ``charge_to_frac`` of E_max, climbs back
-and resumes its search. One UAV per deck (Psi_{i,m}, Eq. (29)); a UAV waiting beside a busy deck hovers
-and, once down to ``FleetConstants.critical_wh``, makes the charging UAV yield the deck. N USVs move with
+(``FleetConstants.request_threshold_wh``, with the wait for a busy deck), then flies to the USV it is
+assigned to (the nearest one until the next slot assigns it), lands (descent at the autopilot's rate, hover
+power), charges at P_recv (``harvested_energy_wh`` / ``residual_energy_wh``, Eq. (11)) to ``charge_to_frac``
+of E_max, climbs back and resumes its search. One UAV per deck (Psi_{i,m}, Eq. (29)); a UAV waiting beside
+a busy deck circles it, once down to ``FleetConstants.critical_wh`` makes the charging UAV yield the deck,
+and once down to ``FleetConstants.park_wh`` lands on the water where it is (motors off, no draw) until its
+USV comes alongside with a free deck: then it takes off and lands on the deck. N USVs move with
 ``step_point_mass`` and pay Eq. (7) (``usv_travel_distance_m``, ``usv_energy_step_wh``).
 
 A slot (one env step) lasts ``dt_s`` = 90 s, integrated in ``substeps`` = 9 sub-steps of 10 s; an episode
@@ -47,8 +49,7 @@ from sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_trave
 from sitl.models.kinematics import step_point_mass
 from sitl.models.params import ChargerParams, UAVParams, USVParams
 
-SEARCH, TRANSIT, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4
-
+SEARCH, TRANSIT, PARKED, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4, 5
 
 
 
@@ -71,6 +72,9 @@ class ChargingEnvConfig:
     charge_to_frac: float = _h(0.9, "A charge ends at this fraction of E_max (the constant-power model has no CV taper)")
     request_margin_wh: float = _h(12.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]")
     critical_margin_wh: float = _h(4.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]")
+    deck_aware_request: bool = _h(True, "Request rule counts the wait for a busy deck (as the UAV agent does)")
+    park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off)")
+    park_margin_wh: float = _h(2.0, "Reserve above E_th + a take-off + a landing at which a waiting UAV parks [Wh]")
     yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
     e0_max_frac: float = _h(1.00, "See e0_min_frac")
@@ -93,7 +97,8 @@ class ChargingEnv:
         self.usv_p = usv or USVParams()
         self.chg_p = charger or ChargerParams()
         self.c = FleetConstants.from_params(
-            self.uav_p, self.usv_p, self.chg_p, cfg.charge_to_frac, cfg.request_margin_wh, cfg.critical_margin_wh
+            self.uav_p, self.usv_p, self.chg_p, cfg.charge_to_frac, cfg.request_margin_wh, cfg.critical_margin_wh,
+            cfg.park_margin_wh,
         )
         self.E, self.N = cfg.n_envs, cfg.n_usvs
         self.M = max(cfg.n_uavs, cfg.n_uavs_max)
@@ -185,12 +190,12 @@ class ChargingEnv:
 
     def pending(self) -> torch.Tensor:
         """Open requests ``[E, M]``: asked for a charge and not yet on a deck."""
-        return self.requesting & (self.mode <= TRANSIT) & self.active
+        return self.requesting & (self.mode <= PARKED) & self.active
 
     # ---------------------------------------------------------------- observation / state
     def observe(self) -> torch.Tensor:
         """Eq. (30) for every USV ``[E, N, OBS_DIM]``."""
-        visible = self.active & (self.mode <= TRANSIT)
+        visible = self.active & (self.mode <= PARKED)
         return scs_observation(
             self.usv_pos,
             self.occupant >= 0,
@@ -212,8 +217,12 @@ class ChargingEnv:
 
     # ---------------------------------------------------------------- scheduling
     def _refresh_requests(self) -> None:
-        d, _ = self._nearest_usv()
-        thr = torch.as_tensor(self.c.request_threshold_wh(d.numpy()), dtype=self.energy.dtype)
+        if self.cfg.deck_aware_request:
+            d = (self.uav_pos[:, :, None, :] - self.usv_pos[:, None, :, :]).norm(dim=-1)  # [E, M, N]
+            thr = self.c.request_threshold_wh(d.numpy(), self.deck_free_s()[:, None, :].numpy())
+        else:
+            thr = self.c.request_threshold_wh(self._nearest_usv()[0].numpy())
+        thr = torch.as_tensor(thr, dtype=self.energy.dtype)
         new = (self.mode == SEARCH) & ~self.requesting & (self.energy <= thr) & self.active
         self.req_time = torch.where(new, torch.full_like(self.req_time, self.t_s), self.req_time)
         self.requesting = self.requesting | new
@@ -228,6 +237,7 @@ class ChargingEnv:
             return
         free = self.deck_free_s().numpy()
         urg = self.urgency().numpy()
+        water = (self.mode == PARKED).numpy()
         new = torch.full_like(self.assigned, -1)
         for e in np.nonzero(pend.any(-1).numpy())[0]:
             ms = np.nonzero(pend[e].numpy())[0]
@@ -239,6 +249,7 @@ class ChargingEnv:
                 free[e].astype(float),
                 self.c,
                 self.assigned[e, ms].numpy(),
+                req_on_water=water[e, ms],
             )
             new[e, torch.as_tensor(ms)] = torch.as_tensor(idx)
         self.assigned = torch.where(pend, new, torch.full_like(new, -1))
@@ -249,7 +260,7 @@ class ChargingEnv:
         urg = self.urgency()[e]
         reqs = [
             ChargingRequest(m, (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])), float(self.energy[e, m]),
-                            float(urg[m]), float(self.req_time[e, m]))
+                            float(urg[m]), float(self.req_time[e, m]), bool(self.mode[e, m] == PARKED))
             for m in range(self.M) if bool(pend[m])
         ]
         free = self.deck_free_s()[e]
@@ -360,9 +371,11 @@ class ChargingEnv:
             full = (self.mode == CHARGING) & (self.energy >= c.charge_to_wh - 1e-4)
             # a waiting UAV at a busy deck that is critical makes the charging UAV yield
             dist_to = (self.uav_pos - usv_at).norm(dim=-1)
-            at_deck = (self.mode == TRANSIT) & (dist_to <= self.cfg.capture_radius_m) & self.active
+            near = (dist_to <= self.cfg.capture_radius_m) & self.active
+            at_deck = ((self.mode == TRANSIT) | (self.mode == PARKED)) & near  # waiting by the deck, air or water
             occ_j = torch.gather(self.occupant, 1, j_to)  # occupant of the deck each UAV heads to
-            critical = at_deck & (occ_j >= 0) & (self.energy <= c.critical_wh)
+            # (airborne only: a UAV on the water draws nothing and can wait for the session to end)
+            critical = at_deck & (self.mode == TRANSIT) & (occ_j >= 0) & (self.energy <= c.critical_wh)
             yield_usv = torch.zeros(E, N).scatter_add(1, j_to, critical.float()) > 0  # [E, N]
             occ = self.occupant.clamp_min(0)
             occ_mode = torch.gather(self.mode, 1, occ)
@@ -394,11 +407,17 @@ class ChargingEnv:
             got_one = per_usv.min(-1).values < 1e8
             winners = torch.zeros(E, M, dtype=torch.bool)
             winners = winners | ((arangeM[None, None, :] == best_m[..., None]) & got_one[..., None]).any(1)
+            hop = winners & (self.mode == PARKED)  # off the water: take off, then land on the deck
             self.mode = torch.where(winners, LANDING, self.mode)
-            self.timer = torch.where(winners, torch.full_like(self.timer, c.land_s), self.timer)
+            self.timer = torch.where(winners, torch.where(hop, c.climb_s + c.land_s, c.land_s), self.timer)
             self.deck_of = torch.where(winners, j_to, self.deck_of)
             self.occupant = torch.where(got_one, best_m, self.occupant)
             self.uav_vel = torch.where(winners[..., None], 0.0, self.uav_vel)
+            # still waiting and down to the parking reserve: land on the water, motors off
+            if self.cfg.park_on_water:
+                park = (self.mode == TRANSIT) & self.active & (self.energy <= c.park_wh)
+                self.mode = torch.where(park, PARKED, self.mode)
+                self.uav_vel = torch.where(park[..., None], 0.0, self.uav_vel)
             # new requests
             self._refresh_requests()
             act_e = torch.where(self.active, self.energy, torch.full_like(self.energy, c.e_max_wh))

@@ -29,7 +29,7 @@ from sitl.configlib import documented as _h
 
 
 def _default_env() -> ChargingEnvConfig:
-    return ChargingEnvConfig(n_envs=16, n_uavs=4, n_uavs_max=6, n_usvs=3)
+    return ChargingEnvConfig(n_envs=16, n_uavs=4, n_uavs_max=8, n_usvs=3)
 
 
 @dataclass(frozen=True)

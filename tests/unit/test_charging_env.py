@@ -9,7 +9,15 @@ import pytest
 import torch
 
 from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit
-from autonomy.train.charging_env import CHARGING, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
+from autonomy.train.charging_env import (
+    CHARGING,
+    LANDING,
+    PARKED,
+    SEARCH,
+    TRANSIT,
+    ChargingEnv,
+    ChargingEnvConfig,
+)
 from sitl.models.params import ChargerParams, UAVParams, USVParams
 
 torch.set_num_threads(1)  # 2 shared cores: oversubscribed BLAS threads are far slower
@@ -214,3 +222,85 @@ def test_config_is_frozen_and_documented():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.n_usvs = 4  # type: ignore[misc]
     assert all(f.metadata.get("help") for f in dataclasses.fields(ChargingEnvConfig))
+
+
+# ---------------------------------------------------------------- busy decks: the request rule and parking
+def test_request_rule_counts_the_wait_for_a_busy_deck():
+    env = _env(n_uavs=2, n_usvs=1)
+    _park_on_deck(env, 30.0)  # UAV 0 charges from 30 Wh: the deck is busy for ~17 min
+    env.uav_pos[0, 1] = torch.tensor([5000.0, 5500.0])  # UAV 1, 500 m away, searching
+    env.mode[0, 1] = SEARCH
+    free_thr = float(env.c.request_threshold_wh(np.asarray([500.0]))[0])
+    busy_s = float(env.deck_free_s()[0, 0])
+    assert busy_s == pytest.approx((0.9 * E_MAX - 30.0) / P_RECV_W * 3600.0, rel=1e-4)
+    wait_wh = env.c.p_hover_w * (busy_s - 500.0 / env.c.uav_speed_m_s) / 3600.0
+    env.energy[0, 1] = free_thr + 0.5 * wait_wh  # above the free-deck rule, below the busy-deck one
+    env._refresh_requests()
+    assert bool(env.requesting[0, 1])
+    control = _env(n_uavs=2, n_usvs=1, deck_aware_request=False)  # the free-deck rule: not yet
+    _park_on_deck(control, 30.0)
+    control.uav_pos[0, 1] = torch.tensor([5000.0, 5500.0])
+    control.mode[0, 1] = SEARCH
+    control.energy[0, 1] = free_thr + 0.5 * wait_wh
+    control._refresh_requests()
+    assert not bool(control.requesting[0, 1])
+
+
+def _waiting_beside_busy_deck(park: bool) -> ChargingEnv:
+    env = _env(n_uavs=2, n_usvs=1, park_on_water=park)
+    _park_on_deck(env, 30.0)  # a long session: ~18 min
+    env.uav_pos[0, 1] = torch.tensor([5010.0, 5000.0])  # UAV 1 waits 10 m from the deck
+    env.energy[0, 1] = env.c.park_wh + 1.0
+    env.mode[0, 1] = TRANSIT
+    env.requesting[0, 1] = True
+    env.assigned[0, 1] = 0
+    return env
+
+
+def test_a_waiting_uav_parks_on_the_water_and_hops_onto_the_freed_deck():
+    env = _waiting_beside_busy_deck(park=True)
+    c = env.c
+    assert c.park_wh == pytest.approx(c.e_th_wh + c.e_climb_wh + c.e_land_wh + 2.0)
+    env.step_plans([_hold_plan(env)])
+    assert int(env.mode[0, 1]) == PARKED
+    parked_wh = float(env.energy[0, 1])
+    assert c.e_th_wh < parked_wh <= c.park_wh
+    reqs, _, _ = env.scheduler_inputs(0)
+    assert [r.on_water for r in reqs] == [True]
+    for _ in range(10):  # the occupant keeps its deck (no yield to a UAV that draws nothing)
+        env.step_plans([_hold_plan(env)])
+        assert int(env.occupant[0, 0]) == 0 and float(env.energy[0, 1]) == parked_wh
+    while int(env.mode[0, 1]) == PARKED:
+        env.step_plans([_hold_plan(env)])
+    assert int(env.mode[0, 1]) in (LANDING, CHARGING) and int(env.occupant[0, 0]) == 1
+    while int(env.mode[0, 1]) == LANDING:
+        env.step_plans([_hold_plan(env)])
+    hop_wh = c.e_climb_wh + c.e_land_wh  # take off from the water and land on the deck, at hover power
+    assert float(env.metrics["min_frac"][0]) * E_MAX == pytest.approx(parked_wh - hop_wh, abs=0.05)
+    assert float(env.metrics["below_th_steps"][0]) == 0.0
+
+
+def test_without_parking_the_same_wait_ends_below_e_th():
+    env = _waiting_beside_busy_deck(park=False)
+    for _ in range(8):
+        env.step_plans([_hold_plan(env)])
+    assert float(env.metrics["below_th_steps"][0]) > 0.0
+
+
+def test_schedulers_send_the_usv_to_a_uav_on_the_water():
+    from autonomy.charging.assign import UrgencyAssignment
+    from autonomy.charging.base import ChargingRequest, USVStatus
+
+    c = _env().c
+    usv = USVStatus(0, (0.0, 0.0))
+    for water in (False, True):
+        req = ChargingRequest(1, (0.0, 2000.0), 30.0, 0.5, 0.0, on_water=water)
+        plan = UrgencyAssignment(c).plan([req], [usv], 0.0)
+        tgt = plan.commands[0].target_m
+        eta = plan.assignments[0].eta_s
+        if water:  # the UAV stays put: meet where it floats, USV alone at 5 m/s, then take-off + landing
+            assert tgt == pytest.approx((0.0, 2000.0))
+            assert eta == pytest.approx(2000.0 / c.usv_speed_m_s + c.climb_s + c.land_s)
+        else:
+            assert tgt[1] < 1000.0
+            assert eta == pytest.approx(2000.0 / (c.usv_speed_m_s + c.uav_speed_m_s) + c.land_s)
