@@ -96,8 +96,9 @@ class FleetConstants:
     @property
     def park_wh(self) -> float:
         """Energy at which a UAV still waiting for a deck lands on the water to wait there, motors off: E_th +
-        the take-off and landing that later bring it onto the deck + a margin [Wh]."""
-        return self.e_th_wh + self.e_climb_wh + self.e_land_wh + self.park_margin_wh
+        the descent to the water + the take-off and landing that later bring it onto the deck + a margin
+        [Wh]."""
+        return self.e_th_wh + 2.0 * self.e_land_wh + self.e_climb_wh + self.park_margin_wh
 
     def request_threshold_wh(self, dist_to_charger_m: np.ndarray, deck_free_s: np.ndarray | None = None) -> np.ndarray:
         """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin.

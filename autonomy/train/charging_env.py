@@ -8,8 +8,9 @@ assigned to (the nearest one until the next slot assigns it), lands (descent at 
 power), charges at P_recv (``harvested_energy_wh`` / ``residual_energy_wh``, Eq. (11)) to ``charge_to_frac``
 of E_max, climbs back and resumes its search. One UAV per deck (Psi_{i,m}, Eq. (29)); a UAV waiting beside
 a busy deck circles it, once down to ``FleetConstants.critical_wh`` makes the charging UAV yield the deck,
-and once down to ``FleetConstants.park_wh`` lands on the water where it is (motors off, no draw) until its
-USV comes alongside with a free deck: then it takes off and lands on the deck. N USVs move with
+and once down to ``FleetConstants.park_wh`` lands on the water where it is (the descent's energy is drawn at
+once; then motors off, no draw) until its USV comes alongside with a free deck: then it takes off and lands
+on the deck. N USVs move with
 ``step_point_mass`` and pay Eq. (7) (``usv_travel_distance_m``, ``usv_energy_step_wh``).
 
 A slot (one env step) lasts ``dt_s`` = 90 s, integrated in ``substeps`` = 9 sub-steps of 10 s; an episode
@@ -417,6 +418,7 @@ class ChargingEnv:
             if self.cfg.park_on_water:
                 park = (self.mode == TRANSIT) & self.active & (self.energy <= c.park_wh)
                 self.mode = torch.where(park, PARKED, self.mode)
+                self.energy = torch.where(park, self.energy - c.e_land_wh, self.energy)  # the descent to the water
                 self.uav_vel = torch.where(park[..., None], 0.0, self.uav_vel)
             # new requests
             self._refresh_requests()

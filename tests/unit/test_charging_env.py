@@ -247,7 +247,7 @@ def test_request_rule_counts_the_wait_for_a_busy_deck():
 
 
 def _waiting_beside_busy_deck(park: bool) -> ChargingEnv:
-    env = _env(n_uavs=2, n_usvs=1, park_on_water=park)
+    env = _env(n_uavs=2, n_usvs=1, park_on_water=park, yield_min_frac=1.0)  # no deck handover: parking alone
     _park_on_deck(env, 30.0)  # a long session: ~18 min
     env.uav_pos[0, 1] = torch.tensor([5010.0, 5000.0])  # UAV 1 waits 10 m from the deck
     env.energy[0, 1] = env.c.park_wh + 1.0
@@ -260,11 +260,11 @@ def _waiting_beside_busy_deck(park: bool) -> ChargingEnv:
 def test_a_waiting_uav_parks_on_the_water_and_hops_onto_the_freed_deck():
     env = _waiting_beside_busy_deck(park=True)
     c = env.c
-    assert c.park_wh == pytest.approx(c.e_th_wh + c.e_climb_wh + c.e_land_wh + 2.0)
+    assert c.park_wh == pytest.approx(c.e_th_wh + 2.0 * c.e_land_wh + c.e_climb_wh + 2.0)
     env.step_plans([_hold_plan(env)])
     assert int(env.mode[0, 1]) == PARKED
-    parked_wh = float(env.energy[0, 1])
-    assert c.e_th_wh < parked_wh <= c.park_wh
+    parked_wh = float(env.energy[0, 1])  # after the descent to the water
+    assert c.e_th_wh + c.e_climb_wh + c.e_land_wh < parked_wh <= c.park_wh - c.e_land_wh
     reqs, _, _ = env.scheduler_inputs(0)
     assert [r.on_water for r in reqs] == [True]
     for _ in range(10):  # the occupant keeps its deck (no yield to a UAV that draws nothing)
