@@ -4,6 +4,7 @@ charging cycle (request, fly to the assigned USV, land on its deck, charge, take
 State machine, one step per period (``time.agent_period_s`` of simulated time, 2 s in the bundled scenarios)::
 
     PREFLIGHT -> CLIMB -> SEARCH <-> (requesting) -> TRANSIT -> LANDING -> CHARGING -> CLIMB -> SEARCH
+                                                     TRANSIT -> PARKING -> PARKED -> CLIMB -> TRANSIT
 
 While searching, every ``grid.step_s`` seconds (the training env's decision step) the policy picks the next
 waypoint from the UAV's fused map (its own counts, Eq. (13) max-fused with the maps of the UAVs within
@@ -11,6 +12,9 @@ R_CM); the map goes out on ``sar/uav/<id>/probmap`` at each decision. When the r
 :meth:`FleetConstants.request_threshold_wh` (E_th + the cruise energy to the nearest USV + a landing +
 margin) the UAV publishes a charging request with its urgency, Eq. (12), and keeps searching until a USV
 answers; it then flies to that USV, lands on its deck by precision landing, charges and takes off again.
+A UAV still waiting for a deck when its energy is down to :attr:`FleetConstants.park_wh` lands on the water
+clear of the decks' beacons and waits there with its motors off (the request says so), until its USV is
+alongside with a free deck; then it takes off and lands on the deck (the charging env's rule).
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ from sitl.scenario import Scenario
 LAND_CAPTURE_M = 15.0  # start the descent this close to the deck (the beacon is acquired within 25 m)
 REQUEST_REPEAT_NS = 10_000_000_000
 MAX_WAIT_ON_WATER_NS = 20_000_000_000
+PARK_CLEAR_M = 40.0  # park at least this far from any USV (a descent within 25 m acquires its beacon)
+PICKUP_M = 30.0  # take off from the water once the assigned USV is this close and its deck is free
 
 
 class Phase(Enum):
@@ -52,6 +58,8 @@ class Phase(Enum):
     TRANSIT = "transit"
     LANDING = "landing"
     CHARGING = "charging"
+    PARKING = "parking"  # descending onto the water to wait for a deck
+    PARKED = "parked"  # on the water, motors off, request open
 
 
 @dataclass
@@ -86,6 +94,8 @@ class UAVBrain(Brain):
     assigned_usv: int | None = None
     energy_start_wh: float | None = None
     landed_since_ns: int | None = None
+    request_on_water: bool = False
+    picked_up: bool = False
     _policy: Any = None
 
     def __post_init__(self) -> None:
@@ -236,7 +246,14 @@ class UAVBrain(Brain):
                 self.phase = Phase.SEARCH
             else:
                 d = math.hypot(target.pos_m[0] - pos[0], target.pos_m[1] - pos[1])
-                if d <= LAND_CAPTURE_M and self._deck_taken(self.assigned_usv):
+                taken = self._deck_taken(self.assigned_usv)
+                # down to the parking reserve with no free deck below: wait on the water (not again once
+                # picked up from it, unless another UAV took the deck meanwhile)
+                if energy <= self.constants.park_wh and not (d <= LAND_CAPTURE_M and not taken) and (
+                    not self.picked_up or taken
+                ):
+                    self._park(node, now_ns, pos, energy)
+                elif d <= LAND_CAPTURE_M and taken:
                     c.goto_local(target.pos_m[0], target.pos_m[1], alt)  # wait above it for the pad
                 elif d <= LAND_CAPTURE_M:
                     self._try(node, now_ns, c.land)
@@ -248,11 +265,7 @@ class UAVBrain(Brain):
         elif self.phase is Phase.LANDING:
             if self._landed(node):
                 if self._charging(node) or energy >= self.sc.uav.e_max_wh - 0.5:
-                    self.phase = Phase.CHARGING
-                    self.assigned_usv = self._deck_below(pos) or self.assigned_usv
-                    node.docked_on = self.assigned_usv or 0
-                    self.energy_start_wh = energy
-                    node.log(now_ns, f"charging on USV {self.assigned_usv} from {energy:.1f} Wh")
+                    self._on_deck(node, now_ns, pos, energy)
                 else:
                     if self.landed_since_ns is None:
                         self.landed_since_ns = now_ns
@@ -260,6 +273,23 @@ class UAVBrain(Brain):
                         node.log(now_ns, "landed beside the deck; taking off again", LogLevel.WARNING)
                         if self._try(node, now_ns, lambda: self._launch(node)):
                             self.phase = Phase.CLIMB
+        elif self.phase is Phase.PARKING:
+            if self._landed(node):
+                if self._charging(node):  # a USV came alongside and its beacon took us onto the deck
+                    self._on_deck(node, now_ns, pos, energy)
+                else:
+                    self.phase = Phase.PARKED
+                    node.log(now_ns, f"parked on the water at {energy:.1f} Wh, waiting for a deck")
+        elif self.phase is Phase.PARKED:
+            self._charging_request(node, now_ns, pos, energy)
+            u = self.usvs.get(self.assigned_usv) if self.assigned_usv is not None else None
+            if u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M and not self._deck_taken(
+                self.assigned_usv
+            ):
+                node.log(now_ns, f"USV {self.assigned_usv} alongside with a free deck; taking off ({energy:.1f} Wh)")
+                if self._try(node, now_ns, lambda: self._launch(node)):
+                    self.phase = Phase.CLIMB
+                    self.picked_up = True  # below the parking reserve now: straight onto the deck
         elif self.phase is Phase.CHARGING:
             full = energy >= self.constants.charge_to_wh or (
                 not self._charging(node) and energy >= self.sc.uav.e_max_wh - 1.0
@@ -267,6 +297,7 @@ class UAVBrain(Brain):
             yield_to = self._waiting_critical(pos, energy)
             if yield_to is not None:
                 node.log(now_ns, f"yielding the deck to UAV {yield_to} at {energy:.1f} Wh")
+            self.picked_up = False
             if full or yield_to is not None:
                 node.log(now_ns, f"charged to {energy:.1f} Wh; taking off")
                 self._withdraw(node, now_ns, pos, energy)
@@ -350,11 +381,13 @@ class UAVBrain(Brain):
             self.request_seq += 1
             self.request_id = f"uav{node.sysid}-{self.request_seq}"
             node.log(now_ns, f"requesting a charge ({energy:.1f} Wh, threshold {threshold:.1f} Wh)")
-        if now_ns - self.last_request_ns >= REQUEST_REPEAT_NS:
+        parked = self.phase is Phase.PARKED
+        if now_ns - self.last_request_ns >= REQUEST_REPEAT_NS or parked != self.request_on_water:
             urgency = float(charging_urgency(np.asarray([energy]), self.sc.uav)[0])  # Eq. (12)
             node.publish(keys.charge_request(node.sysid), ChargingRequest(
-                now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency))  # fmt: skip
+                now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency, on_water=parked))  # fmt: skip
             self.last_request_ns = now_ns
+            self.request_on_water = parked
 
     def _request_threshold_wh(self, pos: tuple[float, float]) -> float:
         """Residual energy at which to ask for a charge: the request rule of ``FleetConstants`` (E_th +
@@ -362,14 +395,32 @@ class UAVBrain(Brain):
         deck with a UAV on it is free only once that UAV has charged (its energy from its telemetry): the
         UAV then hovers nearby for the difference, at hover power."""
         k = self.constants
-        best = math.inf
+        dist, free = [], []
         for sid, u in self.usvs.items():
-            fly_s = math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) / k.uav_speed_m_s
+            dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
             busy = [p for p in self.peers.values() if p.docked_on == sid]
-            free_s = max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0)
-            wait_s = max(0.0, free_s - fly_s)
-            best = min(best, (k.p_cruise_w * fly_s + k.p_hover_w * wait_s) / 3600.0)
-        return k.e_th_wh + best + k.e_land_wh + k.request_margin_wh
+            free.append(max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0))
+        return float(k.request_threshold_wh(np.asarray(dist), np.asarray(free)))
+
+    def _on_deck(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+        self.phase = Phase.CHARGING
+        self.assigned_usv = self._deck_below(pos) or self.assigned_usv
+        node.docked_on = self.assigned_usv or 0
+        self.energy_start_wh = energy
+        node.log(now_ns, f"charging on USV {self.assigned_usv} from {energy:.1f} Wh")
+
+    def _park(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+        """Land on the water to wait for a deck (motors off, no draw): first clear of every USV's beacon."""
+        near = [(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), u.pos_m) for u in self.usvs.values()]
+        d, at = min(near, default=(math.inf, pos))
+        if d < PARK_CLEAR_M:  # move off along the line from the USV, then come down
+            k = (PARK_CLEAR_M + 10.0) / max(d, 1.0)
+            off = (at[0] + (pos[0] - at[0]) * k, at[1] + (pos[1] - at[1]) * k) if d > 1.0 else (pos[0] + PARK_CLEAR_M + 10.0, pos[1])
+            node.client.goto_local(off[0], off[1], self.sc.uav.search_alt_m)
+            return
+        if self._try(node, now_ns, node.client.land):
+            self.phase = Phase.PARKING
+            node.log(now_ns, f"no deck yet at {energy:.1f} Wh: landing on the water to wait", LogLevel.WARNING)
 
     def _withdraw(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         if self.request_id is None:

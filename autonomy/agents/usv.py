@@ -26,8 +26,8 @@ import numpy as np
 
 from autonomy.agents.node import Brain, Node
 from autonomy.charging import make_scheduler
+from autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVStatus
 from autonomy.charging.base import ChargingRequest as Req
-from autonomy.charging.base import FleetConstants, UAVStatus, USVStatus
 from autonomy.plan import plan_routes
 from autonomy.probmap import probability, scatter_observations
 from bridges.mavlink_client import MavlinkClientError, Waypoint
@@ -49,6 +49,7 @@ from sitl.scenario import Scenario
 STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
 STEADY_SPEED_M_S = 1.0
 COMMIT_M = 50.0  # a UAV descending (or waiting with a request) this close to a USV is that USV's, for good
+ALONGSIDE_M = 10.0  # a USV picking up a UAV from the water stops this close to it
 
 
 @dataclass
@@ -226,7 +227,7 @@ class USVBrain(Brain):
             if r.withdrawn or uid not in live_uavs or (st is not None and st.docked_on) or uid in committed:
                 continue
             pos = (st.north_m, st.east_m) if st is not None else (r.north_m, r.east_m)
-            reqs.append(Req(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9))
+            reqs.append(Req(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9, self._on_water(uid)))
         usvs = []
         for sid in self._live_usvs(node):
             pos = self._shared_pos(node, sid)
@@ -245,6 +246,11 @@ class USVBrain(Brain):
             node.log(now_ns, f"scheduler {self.scheduler_name} failed: {e.__class__.__name__}: {e}", LogLevel.ERROR)
             return
         mine = {a.uav_id: a for a in plan.assignments if a.usv_id == node.sysid}
+        for uid, sid in committed.items():  # ours for good (coming down, or waiting by us): make sure it knows
+            r = self.requests.get(uid)
+            st = self.uav_states.get(uid)
+            if sid == node.sysid and uid not in self.serving and r is not None and not r.withdrawn and st is not None:
+                mine[uid] = Assignment(uid, sid, (st.north_m, st.east_m), 0.0)
         for uid, a in mine.items():
             r = self.requests[uid]
             old = self.serving.get(uid)
@@ -268,6 +274,15 @@ class USVBrain(Brain):
                     old.eta_stamp_ns, cancelled=True))  # fmt: skip
         self._commands = {cmd.usv_id: cmd for cmd in plan.commands}
 
+    def _on_water(self, uid: int) -> bool:
+        """Whether UAV ``uid`` waits on the water for a deck: its open request says so and its telemetry
+        shows it down and not on a deck (once it takes off it is an airborne request again)."""
+        r, st = self.requests.get(uid), self.uav_states.get(uid)
+        return (
+            r is not None and r.on_water and not r.withdrawn and st is not None and not st.docked_on
+            and st.landed_state == LandedState.ON_GROUND
+        )  # fmt: skip
+
     def _steer(self, node: Node, now_ns: int) -> None:
         c = node.client
         me = self._my_pos(node)
@@ -278,7 +293,14 @@ class USVBrain(Brain):
                 uid = min(landing or waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0)
                 st = self.uav_states.get(uid)
                 d = math.hypot(st.north_m - me[0], st.east_m - me[1]) if st is not None else math.inf
-                if d <= STEADY_COURSE_M:
+                if st is not None and self._on_water(uid):  # come alongside, then hold while it takes off
+                    if c.mode_name() != "GUIDED":
+                        c.set_mode("GUIDED")
+                    if d > ALONGSIDE_M:
+                        c.goto_local(st.north_m, st.east_m, 0.0)
+                    else:
+                        c.velocity_local(0.0, 0.0)
+                elif d <= STEADY_COURSE_M:
                     yaw = node.client.latest.get("ATTITUDE")
                     h = yaw.yaw if yaw is not None else 0.0
                     if c.mode_name() != "GUIDED":

@@ -28,7 +28,8 @@ Two ways to drive it:
 
 Reward of USV i per slot, Eq. (32): ``Re_i * Rc_i + R_l + R_d - w_e * E_cost_i`` with Re = 1 / E_cost
 (Eq. (33)), Rc = (E_har + k) zeta_m of the UAV it charged (Eq. (34), 0 if none), R_l = -sum over UAVs below
-E_th of (E_har_m + k) zeta_m shared by all USVs (Eq. (35)), R_d = -10 if another USV is within L_min
+E_th (and, with ``parked_is_late``, those that had to land on the water to wait) of (E_har_m + k) zeta_m
+shared by all USVs (Eq. (35)), R_d = -10 if another USV is within L_min
 (Eq. (36)); the last term (``idle_energy_weight``) is this project's addition (docs/assumptions.md).
 """
 
@@ -76,6 +77,7 @@ class ChargingEnvConfig:
     deck_aware_request: bool = _h(True, "Request rule counts the wait for a busy deck (as the UAV agent does)")
     park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off)")
     park_margin_wh: float = _h(2.0, "Reserve above E_th + a take-off + a landing at which a waiting UAV parks [Wh]")
+    parked_is_late: bool = _h(True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)")
     yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
     e0_max_frac: float = _h(1.00, "See e0_min_frac")
@@ -436,7 +438,8 @@ class ChargingEnv:
         d_uu = (self.usv_pos[:, :, None, :] - self.usv_pos[:, None, :, :]).norm(dim=-1) + torch.eye(N) * 1e9
         collide = (d_uu < self.cfg.l_min_m).any(-1)  # [E, N]
         self.metrics["collisions"] += collide.sum(-1)
-        rew = self.reward(e_cost, har_usv, zeta_usv, har_uav, below, collide)
+        late = below | ((self.mode == PARKED) & self.active) if self.cfg.parked_is_late else below
+        rew = self.reward(e_cost, har_usv, zeta_usv, har_uav, late, collide)
         self.step_count += 1
         info = {"e_cost_wh": e_cost, "har_usv_wh": har_usv, "below": below, "collide": collide}
         return rew, info
@@ -451,7 +454,8 @@ class ChargingEnv:
         collide: torch.Tensor,
     ) -> torch.Tensor:
         """Eq. (32) ``[E, N]`` from the slot's E_cost ``[E,N]``, E_har per USV ``[E,N]``, zeta of the UAV each
-        charged ``[E,N]``, E_har per UAV ``[E,M]``, below-E_th mask ``[E,M]`` and collision mask ``[E,N]``."""
+        charged ``[E,N]``, E_har per UAV ``[E,M]``, the mask of UAVs not charged in time ``[E,M]`` (below E_th,
+        and with ``parked_is_late`` those waiting on the water) and the collision mask ``[E,N]``."""
         k = self.cfg.k_reward_wh
         re = 1.0 / e_cost_wh  # Eq. (33)
         rc = torch.where(har_usv_wh > 0, (har_usv_wh + k) * zeta_usv, torch.zeros_like(har_usv_wh))  # Eq. (34)

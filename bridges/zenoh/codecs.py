@@ -375,6 +375,7 @@ class ChargingRequest(_JsonMessage):
     energy_wh: float
     urgency: float
     withdrawn: bool = False
+    on_water: bool = False  # waiting on the water (motors off) for its USV to come alongside
 
 
 @dataclass(frozen=True)

@@ -125,8 +125,19 @@ def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
     schema = json.loads(codec.schema.data)
     assert schema["title"] == codec.schema.name
     obj = json.loads(codec.encode(sample(stream)))
-    assert list(obj) == list(schema["properties"]) and set(schema["required"]) == set(obj)
+    assert list(obj) == list(schema["properties"]) and set(schema["required"]) <= set(obj)
     assert isinstance(obj["stamp_ns"], int)
+    # a field added later is optional in the schema, and a message written before it still decodes
+    older = {k: v for k, v in obj.items() if k in schema["required"]}
+    assert codec.decode(json.dumps(older).encode()) is not None
+
+
+def test_charging_request_from_before_on_water_decodes_as_airborne() -> None:
+    codec = codecs.codec_for_stream(Stream.CHARGE_REQUEST)
+    schema = json.loads(codec.schema.data)
+    assert "on_water" in schema["properties"] and "on_water" not in schema["required"]
+    old = b'{"stamp_ns":1,"request_id":"uav1-1","uav_id":1,"north_m":0.0,"east_m":0.0,"energy_wh":30.0,"urgency":0.5,"withdrawn":false}'
+    assert codec.decode(old).on_water is False
 
 
 @pytest.mark.parametrize("stream", list(Stream), ids=lambda s: s.value)

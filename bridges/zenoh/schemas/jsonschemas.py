@@ -14,14 +14,16 @@ _SYSID = {"type": "integer", "minimum": 1, "maximum": 255}
 _M = {"type": "number"}
 
 
-def _obj(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
+def _obj(title: str, description: str, props: dict[str, Any], optional: tuple[str, ...] = ()) -> dict[str, Any]:
+    """An object schema; every property is required except ``optional`` (fields added later, whose default
+    the decoder fills in, so older logs still decode)."""
     return {
         "$schema": _DRAFT,
         "title": title,
         "description": description,
         "type": "object",
         "properties": props,
-        "required": list(props),
+        "required": [k for k in props if k not in optional],
         "additionalProperties": False,
     }
 
@@ -38,7 +40,9 @@ CHARGING_REQUEST = _obj(
         "energy_wh": {"type": "number", "description": "residual energy E_rem [Wh]"},
         "urgency": {"type": "number", "description": "charging urgency zeta, Eq. (12)"},
         "withdrawn": {"type": "boolean", "description": "true: the request is cancelled"},
+        "on_water": {"type": "boolean", "description": "true: landed on the water to wait, the USV comes to it"},
     },
+    optional=("on_water",),
 )
 
 CHARGING_ASSIGNMENT = _obj(
