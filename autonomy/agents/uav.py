@@ -280,6 +280,7 @@ class UAVBrain(Brain):
                 else:
                     self.phase = Phase.PARKED
                     node.log(now_ns, f"parked on the water at {energy:.1f} Wh, waiting for a deck")
+                    self._charging_request(node, now_ns, pos, energy)  # tell the USVs at once
         elif self.phase is Phase.PARKED:
             self._charging_request(node, now_ns, pos, energy)
             u = self.usvs.get(self.assigned_usv) if self.assigned_usv is not None else None

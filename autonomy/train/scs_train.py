@@ -36,7 +36,7 @@ def _default_env() -> ChargingEnvConfig:
 class SCSTrainConfig:
     algo: Literal["maddpg", "iddpg"] = _h("maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)")
     seed: int = _h(1, "Seed of python, numpy, torch and the env")
-    total_steps: int = _h(1500, "Env steps (each steps all n_envs worlds)")
+    total_steps: int = _h(3000, "Env steps (each steps all n_envs worlds)")
     learning_starts: int = _h(200, "Env steps of noisy random-ish play before the first update")
     updates_per_step: int = _h(2, "Gradient updates (Algorithm 3 lines 12-17) per env step")
     noise_start: float = _h(0.2, "Std of the Gaussian exploration noise N(t) at the start")
@@ -46,7 +46,7 @@ class SCSTrainConfig:
     demo_steps: int = _h(200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)")
     bc_steps: int = _h(400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)")
     critic_warmup_updates: int = _h(400, "Critic-only updates after cloning, before the actor learns")
-    eval_every: int = _h(250, "Env steps between deterministic evaluations / checkpoints")
+    eval_every: int = _h(100, "Env steps between deterministic evaluations / checkpoints")
     eval_seeds: tuple[int, ...] = _h((1001, 1002), "Fixed seeds of the evaluation episodes")
     eval_envs: int = _h(8, "Worlds per evaluation seed")
     out_dir: str = _h("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")

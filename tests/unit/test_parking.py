@@ -1,0 +1,177 @@
+"""A UAV that cannot get a deck before its parking reserve waits on the water and is picked up (agents)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from autonomy.agents.uav import PARK_CLEAR_M, Phase, PeerInfo, UAVBrain
+from autonomy.agents.usv import ALONGSIDE_M, USVBrain
+from autonomy.train.search_env import SearchEnvConfig, make_grid
+from bridges.mavlink import mav
+from bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
+from sitl.scenario import load_scenario
+
+SC = load_scenario("paper")
+E_MAX = SC.uav.e_max_wh
+
+
+class _Client:
+    """The parts of VehicleClient the brains use, recording the commands."""
+
+    def __init__(self, north: float, east: float, energy_wh: float, alt_m: float = 150.0, landed: bool = False) -> None:
+        self.calls: list[tuple] = []
+        self.mode = "GUIDED"
+        self.latest: dict = {}
+        self.set_state(north, east, energy_wh, alt_m, landed)
+
+    def set_state(self, north: float, east: float, energy_wh: float, alt_m: float, landed: bool, charging: bool = False) -> None:
+        self.latest = {
+            "LOCAL_POSITION_NED": SimpleNamespace(x=north, y=east),
+            "BATTERY_STATUS": SimpleNamespace(
+                battery_remaining=round(100 * energy_wh / E_MAX), energy_consumed=0,
+                charge_state=mav.MAV_BATTERY_CHARGE_STATE_CHARGING if charging else mav.MAV_BATTERY_CHARGE_STATE_OK),
+            "EXTENDED_SYS_STATE": SimpleNamespace(
+                landed_state=mav.MAV_LANDED_STATE_ON_GROUND if landed else mav.MAV_LANDED_STATE_IN_AIR),
+            "GLOBAL_POSITION_INT": SimpleNamespace(relative_alt=int(alt_m * 1000)),
+            "HEARTBEAT": SimpleNamespace(base_mode=0 if landed else mav.MAV_MODE_FLAG_SAFETY_ARMED),
+        }  # fmt: skip
+
+    def mode_name(self) -> str:
+        return self.mode
+
+    def set_mode(self, mode: str) -> None:
+        self.mode = mode
+        self.calls.append(("mode", mode))
+
+    def __getattr__(self, name: str):  # goto_local, land, arm, takeoff, velocity_local, command
+        return lambda *a: self.calls.append((name, *a))
+
+
+class _Node:
+    def __init__(self, sysid: int, client: _Client) -> None:
+        self.sysid = sysid
+        self.client = client
+        self.published: list = []
+        self.docked_on = 0
+        self.period_ns = 2_000_000_000
+
+    def publish(self, key: str, msg: object) -> None:
+        self.published.append((key, msg))
+
+    def log(self, now_ns: int, text: str, level: object = None) -> None:
+        pass
+
+
+def _uav(energy_wh: float, usv_at: tuple[float, float], deck_taken: bool) -> tuple[UAVBrain, _Node]:
+    b = UAVBrain(SC, make_grid(SC, SearchEnvConfig()), 0, 2, (1, 2))
+    node = _Node(1, _Client(5000.0, 5000.0, energy_wh))
+    b.phase = Phase.TRANSIT
+    b.assigned_usv = 101
+    b.request_id = "uav1-1"
+    b.usvs = {101: PeerInfo(usv_at, 0)}
+    b.peers = {2: PeerInfo(usv_at, 0, docked_on=101 if deck_taken else 0, landed=deck_taken, energy_wh=40.0)}
+    return b, node
+
+
+def test_park_reserve_covers_the_descent_and_the_later_hop_onto_the_deck():
+    c = UAVBrain(SC, make_grid(SC, SearchEnvConfig()), 0, 1, (1,)).constants
+    assert c.park_wh == pytest.approx(c.e_th_wh + 2 * c.e_land_wh + c.e_climb_wh + c.park_margin_wh)
+    assert c.e_th_wh < c.park_wh < c.request_threshold_wh([0.0])[0]
+
+
+def test_a_uav_waiting_by_a_busy_deck_at_the_reserve_moves_clear_of_the_beacon_then_lands_on_the_water():
+    b, node = _uav(31.0, (5010.0, 5000.0), deck_taken=True)  # 10 m from the busy USV
+    assert 31.0 <= b.constants.park_wh
+    b.period(node, 10**12, [])
+    goto = [c for c in node.client.calls if c[0] == "goto_local"]
+    assert goto and not any(c[0] == "land" for c in node.client.calls)
+    n, e = goto[-1][1], goto[-1][2]
+    assert ((n - 5010.0) ** 2 + (e - 5000.0) ** 2) ** 0.5 >= PARK_CLEAR_M  # away from the deck's beacon
+    b.usvs = {101: PeerInfo((5060.0, 5000.0), 0)}  # now 60 m off
+    b.period(node, 10**12 + 2 * 10**9, [])
+    assert ("land",) in node.client.calls and b.phase is Phase.PARKING
+    node.client.set_state(5000.0, 5000.0, 26.0, 0.0, landed=True)
+    b.period(node, 10**12 + 4 * 10**9, [])
+    assert b.phase is Phase.PARKED
+    reqs = [m for _, m in node.published if isinstance(m, ChargingRequest)]
+    assert reqs and reqs[-1].on_water and not reqs[-1].withdrawn  # the USVs learn it waits on the water
+
+
+def test_above_the_reserve_or_with_a_free_deck_below_it_does_not_park():
+    b, node = _uav(45.0, (5060.0, 5000.0), deck_taken=True)
+    b.period(node, 10**12, [])
+    assert b.phase is Phase.TRANSIT and ("land",) not in node.client.calls
+    b, node = _uav(30.0, (5005.0, 5000.0), deck_taken=False)  # free deck right below: land on it
+    b.period(node, 10**12, [])
+    assert b.phase is Phase.LANDING
+
+
+def test_a_parked_uav_takes_off_once_its_usv_is_alongside_with_a_free_deck_and_lands_on_it():
+    b, node = _uav(26.0, (5000.0, 5200.0), deck_taken=True)
+    b.phase = Phase.PARKED
+    node.client.set_state(5000.0, 5000.0, 26.0, 0.0, landed=True)
+    b.period(node, 10**12, [])
+    assert b.phase is Phase.PARKED  # its USV is 200 m away
+    b.usvs = {101: PeerInfo((5000.0, 5020.0), 0)}
+    b.period(node, 10**12 + 2 * 10**9, [])
+    assert b.phase is Phase.PARKED  # alongside, but another UAV still charges on the deck
+    b.peers[2] = PeerInfo((5000.0, 5020.0), 0)  # it took off
+    b.period(node, 10**12 + 4 * 10**9, [])
+    assert b.phase is Phase.CLIMB and any(c[0] == "takeoff" for c in node.client.calls)
+    # at altitude, still under the reserve: it goes for the deck and does not park again
+    node.client.set_state(5000.0, 5000.0, 24.0, 150.0, landed=False)
+    b.usvs = {101: PeerInfo((5000.0, 5100.0), 0)}
+    node.client.calls.clear()
+    b.period(node, 10**12 + 60 * 10**9, [])
+    assert b.phase is Phase.TRANSIT and ("land",) not in node.client.calls
+    assert ("goto_local", 5000.0, 5100.0, SC.uav.search_alt_m) in node.client.calls
+
+
+# ---------------------------------------------------------------- the USV side
+def _state(sid: int, n: float, e: float, wh: float = 40.0, landed: LandedState = LandedState.IN_AIR) -> VehicleState:
+    return VehicleState(0, sid, n, e, 0.0, 0.0, 0.0, 0.0, battery_wh=wh, landed_state=landed)
+
+
+def _usv(uav_at: tuple[float, float], on_water: bool) -> tuple[USVBrain, _Node]:
+    client = _Client(1000.0, 1000.0, 40.0)
+    node = _Node(101, client)
+    b = USVBrain(SC, 101, (101, 102), (1, 2))
+    b.start(node)
+    b.live = ("uav/1", "uav/2", "usv/101", "usv/102")
+    b.usv_states = {101: _state(101, 1000.0, 1000.0), 102: _state(102, 8000.0, 8000.0)}
+    landed = LandedState.ON_GROUND if on_water else LandedState.IN_AIR
+    b.uav_states = {1: _state(1, *uav_at, 26.0, landed)}
+    b.requests = {1: ChargingRequest(0, "uav1-1", 1, *uav_at, 26.0, 0.9, on_water=on_water)}
+    return b, node
+
+
+def test_the_usv_steams_to_a_uav_on_the_water_and_holds_alongside():
+    b, node = _usv((1000.0, 1200.0), on_water=True)
+    assert b._on_water(1)
+    b.serving[1] = ChargingAssignment(0, "uav1-1", 1, 101, 1000.0, 1200.0, 0)
+    b.committed = {}
+    b._steer(node, 10**12)
+    assert ("goto_local", 1000.0, 1200.0, 0.0) in node.client.calls  # no steady course past it
+    node.client.calls.clear()
+    node.client.latest["LOCAL_POSITION_NED"] = SimpleNamespace(x=1000.0, y=1200.0 - ALONGSIDE_M / 2)
+    b._steer(node, 10**12)
+    assert ("velocity_local", 0.0, 0.0) in node.client.calls
+
+
+def test_on_water_needs_the_request_and_the_telemetry_to_agree():
+    b, _ = _usv((1000.0, 1200.0), on_water=True)
+    b.uav_states[1] = _state(1, 1000.0, 1200.0, 26.0, LandedState.TAKEOFF)  # it has taken off
+    assert not b._on_water(1)
+    b, _ = _usv((1000.0, 1200.0), on_water=False)
+    b.uav_states[1] = _state(1, 1000.0, 1200.0, 26.0, LandedState.ON_GROUND)
+    assert not b._on_water(1)
+
+
+def test_a_uav_waiting_by_a_usv_is_told_that_usv_is_its_deck():
+    b, node = _usv((1000.0, 1030.0), on_water=True)  # 30 m off: committed to USV 101
+    assert b._committed(node) == {1: 101}
+    b._schedule(node, 10**12)
+    got = [m for _, m in node.published if isinstance(m, ChargingAssignment) and m.uav_id == 1]
+    assert got and got[-1].usv_id == 101 and not got[-1].cancelled and 1 in b.serving
