@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from autonomy.agents.uav import PARK_CLEAR_M, Phase, PeerInfo, UAVBrain
+from autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
 from autonomy.agents.usv import ALONGSIDE_M, USVBrain
 from autonomy.train.search_env import SearchEnvConfig, make_grid
 from bridges.mavlink import mav
