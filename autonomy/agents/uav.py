@@ -220,9 +220,13 @@ class UAVBrain(Brain):
             return
         c = node.client
         ph = self.phase
-        alt = self.sc.uav.search_alt_m
+        # the height to fly at: the search altitude, or the hop height once picked up from the water
+        alt = self.constants.pickup_alt_m if self.picked_up else self.sc.uav.search_alt_m
         if ph is Phase.PREFLIGHT:
-            if self._try(node, now_ns, lambda: self._launch(node)):
+            if energy <= self.constants.park_wh:  # too low to search: wait on the water for a deck
+                self.phase = Phase.PARKED
+                node.log(now_ns, f"starting at {energy:.1f} Wh: waiting on the water for a deck", LogLevel.WARNING)
+            elif self._try(node, now_ns, lambda: self._launch(node)):
                 self.phase = Phase.CLIMB
         elif ph is Phase.CLIMB:
             if self._rel_alt_m(node) >= alt - 1.0:
@@ -252,7 +256,7 @@ class UAVBrain(Brain):
                 if energy <= self.constants.park_wh and not (d <= LAND_CAPTURE_M and not taken) and (
                     not self.picked_up or taken
                 ):
-                    self._park(node, now_ns, pos, energy)
+                    self._park(node, now_ns, pos, energy, alt)
                 elif d <= LAND_CAPTURE_M and taken:
                     c.goto_local(target.pos_m[0], target.pos_m[1], alt)  # wait above it for the pad
                 elif d <= LAND_CAPTURE_M:
@@ -287,19 +291,16 @@ class UAVBrain(Brain):
             if u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M and not self._deck_taken(
                 self.assigned_usv
             ):
-                node.log(now_ns, f"USV {self.assigned_usv} alongside with a free deck; taking off ({energy:.1f} Wh)")
-                if self._try(node, now_ns, lambda: self._launch(node)):
+                node.log(now_ns, f"USV {self.assigned_usv} alongside with a free deck; hopping on ({energy:.1f} Wh)")
+                if self._try(node, now_ns, lambda: self._launch(node, self.constants.pickup_alt_m)):
                     self.phase = Phase.CLIMB
-                    self.picked_up = True  # below the parking reserve now: straight onto the deck
+                    self.picked_up = True  # a low hop, straight onto the deck
         elif self.phase is Phase.CHARGING:
             full = energy >= self.constants.charge_to_wh or (
                 not self._charging(node) and energy >= self.sc.uav.e_max_wh - 1.0
             )
-            yield_to = self._waiting_critical(pos, energy)
-            if yield_to is not None:
-                node.log(now_ns, f"yielding the deck to UAV {yield_to} at {energy:.1f} Wh")
             self.picked_up = False
-            if full or yield_to is not None:
+            if full:
                 node.log(now_ns, f"charged to {energy:.1f} Wh; taking off")
                 self._withdraw(node, now_ns, pos, energy)
                 if self._try(node, now_ns, lambda: self._launch(node)):
@@ -334,18 +335,6 @@ class UAVBrain(Brain):
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
         return usv is not None and any(p.docked_on == usv for p in self.peers.values())
 
-    def _waiting_critical(self, pos: tuple[float, float], energy: float) -> int | None:
-        """A UAV hovering by our deck at critical energy, if we can spare the pad (we hold more than the
-        energy at which we would ask again from here); the deck goes to it."""
-        floor = float(self.constants.request_threshold_wh(np.asarray([0.0]))[0]) + 5.0
-        if energy < floor:
-            return None
-        for sid, p in sorted(self.peers.items()):
-            near = math.hypot(p.pos_m[0] - pos[0], p.pos_m[1] - pos[1]) <= 3 * LAND_CAPTURE_M
-            if near and not p.landed and not p.docked_on and p.energy_wh <= self.constants.critical_wh:
-                return sid
-        return None
-
     def _try(self, node: Node, now_ns: int, fn) -> bool:  # noqa: ANN001
         from bridges.mavlink_client import MavlinkClientError
 
@@ -356,7 +345,8 @@ class UAVBrain(Brain):
             node.log(now_ns, f"command failed: {e}", LogLevel.WARNING)
             return False
 
-    def _launch(self, node: Node) -> None:
+    def _launch(self, node: Node, alt_m: float | None = None) -> None:
+        """Arm (if needed) and take off to ``alt_m`` above the water (default: the search altitude)."""
         c = node.client
         if c.mode_name() != "GUIDED":
             c.set_mode("GUIDED")
@@ -367,7 +357,7 @@ class UAVBrain(Brain):
                 c.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)  # to reach the deck beside us
             else:
                 c.arm()
-        c.takeoff(self.sc.uav.search_alt_m - self._rel_alt_m(node))
+        c.takeoff((self.sc.uav.search_alt_m if alt_m is None else alt_m) - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
         return min(self.usvs, key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s))
@@ -410,14 +400,14 @@ class UAVBrain(Brain):
         self.energy_start_wh = energy
         node.log(now_ns, f"charging on USV {self.assigned_usv} from {energy:.1f} Wh")
 
-    def _park(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
+    def _park(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float, alt_m: float) -> None:
         """Land on the water to wait for a deck (motors off, no draw): first clear of every USV's beacon."""
         near = [(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), u.pos_m) for u in self.usvs.values()]
         d, at = min(near, default=(math.inf, pos))
         if d < PARK_CLEAR_M:  # move off along the line from the USV, then come down
             k = (PARK_CLEAR_M + 10.0) / max(d, 1.0)
             off = (at[0] + (pos[0] - at[0]) * k, at[1] + (pos[1] - at[1]) * k) if d > 1.0 else (pos[0] + PARK_CLEAR_M + 10.0, pos[1])
-            node.client.goto_local(off[0], off[1], self.sc.uav.search_alt_m)
+            node.client.goto_local(off[0], off[1], alt_m)
             return
         if self._try(node, now_ns, node.client.land):
             self.phase = Phase.PARKING

@@ -41,6 +41,8 @@ class FleetConstants:
     request_margin_wh: float = 12.0
     critical_margin_wh: float = 4.0
     park_margin_wh: float = 2.0
+    pickup_alt_m: float = 10.0  # a UAV on the water hops onto the deck beside it at this height
+    hop_s: float = 9.3  # take-off to pickup_alt_m and descent onto the deck (from_params derives it)
 
     @classmethod
     def from_params(
@@ -52,6 +54,7 @@ class FleetConstants:
         request_margin_wh: float = 12.0,
         critical_margin_wh: float = 4.0,
         park_margin_wh: float = 2.0,
+        pickup_alt_m: float = 10.0,
     ) -> FleetConstants:
         uav = uav or UAVParams()
         usv = usv or USVParams()
@@ -72,6 +75,8 @@ class FleetConstants:
             request_margin_wh=request_margin_wh,
             critical_margin_wh=critical_margin_wh,
             park_margin_wh=park_margin_wh,
+            pickup_alt_m=pickup_alt_m,
+            hop_s=pickup_alt_m / uav.climb_rate_m_s + (pickup_alt_m - usv.deck_height_m) / uav.descent_rate_m_s,
         )
 
     @property
@@ -94,11 +99,15 @@ class FleetConstants:
         return self.e_th_wh + 2.0 * self.e_land_wh + self.critical_margin_wh
 
     @property
+    def e_hop_wh(self) -> float:
+        """Energy of the hop from the water onto a deck alongside (hover power over ``hop_s``) [Wh]."""
+        return self.p_hover_w * self.hop_s / 3600.0
+
+    @property
     def park_wh(self) -> float:
         """Energy at which a UAV still waiting for a deck lands on the water to wait there, motors off: E_th +
-        the descent to the water + the take-off and landing that later bring it onto the deck + a margin
-        [Wh]."""
-        return self.e_th_wh + 2.0 * self.e_land_wh + self.e_climb_wh + self.park_margin_wh
+        the descent to the water + the later hop onto the deck + a margin [Wh]."""
+        return self.e_th_wh + self.e_land_wh + self.e_hop_wh + self.park_margin_wh
 
     def request_threshold_wh(self, dist_to_charger_m: np.ndarray, deck_free_s: np.ndarray | None = None) -> np.ndarray:
         """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin.
@@ -240,7 +249,7 @@ def start_estimate(
     UAV flies the whole way. Charging starts after the later of arrival and deck-free time plus a landing.
     The UAV cruises (P_cruise, Eq. (9)) until it lands, circling beside a busy deck. A UAV on the water
     (``req_on_water [R]``) draws nothing while it waits: the USV steams to it (also with a UAV on deck) and
-    it takes off and lands on the deck once that is free.
+    it hops onto the deck (``hop_s``) once that is free.
     """
     d = np.linalg.norm(req_pos_m[:, None, :] - usv_pos_m[None, :, :], axis=-1)  # [R, N]
     free = (deck_free_s <= 0.0)[None, :]
@@ -251,8 +260,8 @@ def start_estimate(
     t_start = t_wait + c.land_s
     if req_on_water is not None and np.any(req_on_water):
         water = np.asarray(req_on_water, dtype=bool)[:, None]
-        t_water = np.maximum(d / c.usv_speed_m_s, deck_free_s[None, :]) + c.climb_s + c.land_s
-        e_water = req_energy_wh[:, None] - c.e_climb_wh - c.e_land_wh
+        t_water = np.maximum(d / c.usv_speed_m_s, deck_free_s[None, :]) + c.hop_s
+        e_water = req_energy_wh[:, None] - c.e_hop_wh
         t_start = np.where(water, t_water, t_start)
         e_start = np.where(water, e_water, e_start)
     return t_start, e_start

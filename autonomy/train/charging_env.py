@@ -7,11 +7,12 @@ residual energy reaches E_th + the energy to reach the nearest USV + a landing +
 assigned to (the nearest one until the next slot assigns it), lands (descent at the autopilot's rate, hover
 power), charges at P_recv (``harvested_energy_wh`` / ``residual_energy_wh``, Eq. (11)) to ``charge_to_frac``
 of E_max, climbs back and resumes its search. One UAV per deck (Psi_{i,m}, Eq. (29)); a UAV waiting beside
-a busy deck circles it, once down to ``FleetConstants.critical_wh`` makes the charging UAV yield the deck,
-and once down to ``FleetConstants.park_wh`` lands on the water where it is (the descent's energy is drawn at
-once; then motors off, no draw) until its USV comes alongside with a free deck: then it takes off and lands
-on the deck. N USVs move with
-``step_point_mass`` and pay Eq. (7) (``usv_travel_distance_m``, ``usv_energy_step_wh``).
+a busy deck circles it and, once down to ``FleetConstants.park_wh``, lands on the water where it is (the
+descent's energy is drawn at once; then motors off, no draw) until its USV comes alongside with a free
+deck: then it hops onto the deck (take-off to ``FleetConstants.pickup_alt_m`` and descent, hover power).
+With ``park_on_water = False`` (the ablation) a waiting UAV at ``FleetConstants.critical_wh`` makes the
+charging UAV yield the deck instead. N USVs move with ``step_point_mass`` and pay Eq. (7)
+(``usv_travel_distance_m``, ``usv_energy_step_wh``).
 
 A slot (one env step) lasts ``dt_s`` = 90 s, integrated in ``substeps`` = 9 sub-steps of 10 s; an episode
 of 100 slots is 9000 s, the three battery endurances of the paper mission (about 2.4 charge cycles per UAV).
@@ -75,8 +76,8 @@ class ChargingEnvConfig:
     request_margin_wh: float = _h(12.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]")
     critical_margin_wh: float = _h(4.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]")
     deck_aware_request: bool = _h(True, "Request rule counts the wait for a busy deck (as the UAV agent does)")
-    park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off)")
-    park_margin_wh: float = _h(2.0, "Reserve above E_th + a take-off + a landing at which a waiting UAV parks [Wh]")
+    park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off); False: deck handovers")
+    park_margin_wh: float = _h(2.0, "Reserve above E_th + the descent + the hop onto a deck at which a waiting UAV parks [Wh]")
     parked_is_late: bool = _h(True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)")
     yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
@@ -379,6 +380,7 @@ class ChargingEnv:
             occ_j = torch.gather(self.occupant, 1, j_to)  # occupant of the deck each UAV heads to
             # (airborne only: a UAV on the water draws nothing and can wait for the session to end)
             critical = at_deck & (self.mode == TRANSIT) & (occ_j >= 0) & (self.energy <= c.critical_wh)
+            critical = critical & (not self.cfg.park_on_water)  # with parking, waiting costs nothing: no handover
             yield_usv = torch.zeros(E, N).scatter_add(1, j_to, critical.float()) > 0  # [E, N]
             occ = self.occupant.clamp_min(0)
             occ_mode = torch.gather(self.mode, 1, occ)
@@ -410,9 +412,9 @@ class ChargingEnv:
             got_one = per_usv.min(-1).values < 1e8
             winners = torch.zeros(E, M, dtype=torch.bool)
             winners = winners | ((arangeM[None, None, :] == best_m[..., None]) & got_one[..., None]).any(1)
-            hop = winners & (self.mode == PARKED)  # off the water: take off, then land on the deck
+            hop = winners & (self.mode == PARKED)  # off the water: a hop onto the deck alongside
             self.mode = torch.where(winners, LANDING, self.mode)
-            self.timer = torch.where(winners, torch.where(hop, c.climb_s + c.land_s, c.land_s), self.timer)
+            self.timer = torch.where(winners, torch.where(hop, c.hop_s, c.land_s), self.timer)
             self.deck_of = torch.where(winners, j_to, self.deck_of)
             self.occupant = torch.where(got_one, best_m, self.occupant)
             self.uav_vel = torch.where(winners[..., None], 0.0, self.uav_vel)

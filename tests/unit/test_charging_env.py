@@ -260,11 +260,11 @@ def _waiting_beside_busy_deck(park: bool) -> ChargingEnv:
 def test_a_waiting_uav_parks_on_the_water_and_hops_onto_the_freed_deck():
     env = _waiting_beside_busy_deck(park=True)
     c = env.c
-    assert c.park_wh == pytest.approx(c.e_th_wh + 2.0 * c.e_land_wh + c.e_climb_wh + 2.0)
+    assert c.park_wh == pytest.approx(c.e_th_wh + c.e_land_wh + c.e_hop_wh + 2.0)
     env.step_plans([_hold_plan(env)])
     assert int(env.mode[0, 1]) == PARKED
     parked_wh = float(env.energy[0, 1])  # after the descent to the water
-    assert c.e_th_wh + c.e_climb_wh + c.e_land_wh < parked_wh <= c.park_wh - c.e_land_wh
+    assert c.e_th_wh + c.e_hop_wh < parked_wh <= c.park_wh - c.e_land_wh
     reqs, _, _ = env.scheduler_inputs(0)
     assert [r.on_water for r in reqs] == [True]
     for _ in range(10):  # the occupant keeps its deck (no yield to a UAV that draws nothing)
@@ -275,7 +275,7 @@ def test_a_waiting_uav_parks_on_the_water_and_hops_onto_the_freed_deck():
     assert int(env.mode[0, 1]) in (LANDING, CHARGING) and int(env.occupant[0, 0]) == 1
     while int(env.mode[0, 1]) == LANDING:
         env.step_plans([_hold_plan(env)])
-    hop_wh = c.e_climb_wh + c.e_land_wh  # take off from the water and land on the deck, at hover power
+    hop_wh = c.e_hop_wh  # off the water and onto the deck alongside, at hover power
     assert float(env.metrics["min_frac"][0]) * E_MAX == pytest.approx(parked_wh - hop_wh, abs=0.05)
     assert float(env.metrics["below_th_steps"][0]) == 0.0
 
@@ -298,9 +298,9 @@ def test_schedulers_send_the_usv_to_a_uav_on_the_water():
         plan = UrgencyAssignment(c).plan([req], [usv], 0.0)
         tgt = plan.commands[0].target_m
         eta = plan.assignments[0].eta_s
-        if water:  # the UAV stays put: meet where it floats, USV alone at 5 m/s, then take-off + landing
+        if water:  # the UAV stays put: meet where it floats, USV alone at 5 m/s, then the hop onto the deck
             assert tgt == pytest.approx((0.0, 2000.0))
-            assert eta == pytest.approx(2000.0 / c.usv_speed_m_s + c.climb_s + c.land_s)
+            assert eta == pytest.approx(2000.0 / c.usv_speed_m_s + c.hop_s)
         else:
             assert tgt[1] < 1000.0
             assert eta == pytest.approx(2000.0 / (c.usv_speed_m_s + c.uav_speed_m_s) + c.land_s)

@@ -77,13 +77,27 @@ def _uav(energy_wh: float, usv_at: tuple[float, float], deck_taken: bool) -> tup
 
 def test_park_reserve_covers_the_descent_and_the_later_hop_onto_the_deck():
     c = UAVBrain(SC, make_grid(SC, SearchEnvConfig()), 0, 1, (1,)).constants
-    assert c.park_wh == pytest.approx(c.e_th_wh + 2 * c.e_land_wh + c.e_climb_wh + c.park_margin_wh)
+    assert c.park_wh == pytest.approx(c.e_th_wh + c.e_land_wh + c.e_hop_wh + c.park_margin_wh)
+    # the hop: up 10 m at 3 m/s, down 9 m onto the 1 m deck at 1.5 m/s, at hover power
+    assert c.hop_s == pytest.approx(10.0 / 3.0 + 9.0 / 1.5)
+    assert c.e_hop_wh == pytest.approx(c.p_hover_w * c.hop_s / 3600.0)
     assert c.e_th_wh < c.park_wh < c.request_threshold_wh([0.0])[0]
 
 
+def test_a_uav_starting_below_the_reserve_waits_on_the_water():
+    b, node = _uav(25.0, (5060.0, 5000.0), deck_taken=False)
+    b.phase = Phase.PREFLIGHT
+    node.client.set_state(5000.0, 5000.0, 25.0, 0.0, landed=True)
+    b.period(node, 10**9, [])
+    assert b.phase is Phase.PARKED and not any(c[0] == "takeoff" for c in node.client.calls)
+    b.period(node, 3 * 10**9, [])
+    reqs = [m for _, m in node.published if isinstance(m, ChargingRequest)]
+    assert reqs and reqs[-1].on_water
+
+
 def test_a_uav_waiting_by_a_busy_deck_at_the_reserve_moves_clear_of_the_beacon_then_lands_on_the_water():
-    b, node = _uav(31.0, (5010.0, 5000.0), deck_taken=True)  # 10 m from the busy USV
-    assert 31.0 <= b.constants.park_wh
+    b, node = _uav(26.0, (5010.0, 5000.0), deck_taken=True)  # 10 m from the busy USV
+    assert 26.0 <= b.constants.park_wh
     b.period(node, 10**12, [])
     goto = [c for c in node.client.calls if c[0] == "goto_local"]
     assert goto and not any(c[0] == "land" for c in node.client.calls)
@@ -92,7 +106,7 @@ def test_a_uav_waiting_by_a_busy_deck_at_the_reserve_moves_clear_of_the_beacon_t
     b.usvs = {101: PeerInfo((5060.0, 5000.0), 0)}  # now 60 m off
     b.period(node, 10**12 + 2 * 10**9, [])
     assert ("land",) in node.client.calls and b.phase is Phase.PARKING
-    node.client.set_state(5000.0, 5000.0, 26.0, 0.0, landed=True)
+    node.client.set_state(5000.0, 5000.0, 22.0, 0.0, landed=True)
     b.period(node, 10**12 + 4 * 10**9, [])
     assert b.phase is Phase.PARKED
     reqs = [m for _, m in node.published if isinstance(m, ChargingRequest)]
@@ -103,15 +117,15 @@ def test_above_the_reserve_or_with_a_free_deck_below_it_does_not_park():
     b, node = _uav(45.0, (5060.0, 5000.0), deck_taken=True)
     b.period(node, 10**12, [])
     assert b.phase is Phase.TRANSIT and ("land",) not in node.client.calls
-    b, node = _uav(30.0, (5005.0, 5000.0), deck_taken=False)  # free deck right below: land on it
+    b, node = _uav(25.0, (5005.0, 5000.0), deck_taken=False)  # free deck right below: land on it
     b.period(node, 10**12, [])
     assert b.phase is Phase.LANDING
 
 
 def test_a_parked_uav_takes_off_once_its_usv_is_alongside_with_a_free_deck_and_lands_on_it():
-    b, node = _uav(26.0, (5000.0, 5200.0), deck_taken=True)
+    b, node = _uav(22.0, (5000.0, 5200.0), deck_taken=True)
     b.phase = Phase.PARKED
-    node.client.set_state(5000.0, 5000.0, 26.0, 0.0, landed=True)
+    node.client.set_state(5000.0, 5000.0, 22.0, 0.0, landed=True)
     b.period(node, 10**12, [])
     assert b.phase is Phase.PARKED  # its USV is 200 m away
     b.usvs = {101: PeerInfo((5000.0, 5020.0), 0)}
@@ -119,14 +133,18 @@ def test_a_parked_uav_takes_off_once_its_usv_is_alongside_with_a_free_deck_and_l
     assert b.phase is Phase.PARKED  # alongside, but another UAV still charges on the deck
     b.peers[2] = PeerInfo((5000.0, 5020.0), 0)  # it took off
     b.period(node, 10**12 + 4 * 10**9, [])
-    assert b.phase is Phase.CLIMB and any(c[0] == "takeoff" for c in node.client.calls)
-    # at altitude, still under the reserve: it goes for the deck and does not park again
-    node.client.set_state(5000.0, 5000.0, 24.0, 150.0, landed=False)
-    b.usvs = {101: PeerInfo((5000.0, 5100.0), 0)}
+    hop = b.constants.pickup_alt_m
+    assert b.phase is Phase.CLIMB and ("takeoff", hop) in node.client.calls  # a low hop, not a climb to 150 m
+    # at the hop height, still under the reserve: it goes for the deck and does not park again
+    node.client.set_state(5000.0, 5000.0, 21.8, hop, landed=False)
+    b.usvs = {101: PeerInfo((5000.0, 5040.0), 0)}
     node.client.calls.clear()
-    b.period(node, 10**12 + 60 * 10**9, [])
+    b.period(node, 10**12 + 8 * 10**9, [])
     assert b.phase is Phase.TRANSIT and ("land",) not in node.client.calls
-    assert ("goto_local", 5000.0, 5100.0, SC.uav.search_alt_m) in node.client.calls
+    assert ("goto_local", 5000.0, 5040.0, hop) in node.client.calls
+    b.usvs = {101: PeerInfo((5000.0, 5010.0), 0)}
+    b.period(node, 10**12 + 10 * 10**9, [])
+    assert b.phase is Phase.LANDING and ("land",) in node.client.calls
 
 
 # ---------------------------------------------------------------- the USV side
