@@ -241,3 +241,35 @@ def test_every_run_is_recorded_by_default(tmp_path: Path):
     meta = reader.metadata()
     assert meta["seasar.run"]["seed"] == "0" and meta["seasar.run"]["mode"] == "lockstep"
     assert {"sar/sim/clock", "sar/sim/truth/targets"} <= set(reader.topics())
+
+
+def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: Path):
+    """Three UAVs at 30-36 % and one USV: the deck is the bottleneck. The UAVs that cannot get it land on the
+    water (motors off) before their reserve runs out, the USV comes alongside, they hop onto the deck; none
+    falls below E_th."""
+    paper = (Path(__file__).parents[2] / "sitl" / "scenarios" / "paper.toml").read_text()
+    toml = paper.replace("uavs = 5", "uavs = 3").replace("usvs = 3", "usvs = 1")
+    toml = toml.replace("uav_battery_max_frac = 1.00", "uav_battery_max_frac = 0.36")
+    assert toml != paper
+    (tmp_path / "one_deck.toml").write_text(toml)
+    log = tmp_path / "one_deck.mcap"
+    r = _seasar("sitl", "--scenario", str(tmp_path / "one_deck.toml"), "--lockstep", "--agents", "inproc",
+                "--duration-s", "2600", "--scheduler", "assign", "--log", str(log), "--quiet")  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    msgs = _by_topic(log)
+    lowest = min(
+        VehicleState.decode(d).battery_wh
+        for k, v in msgs.items() if re.fullmatch(r"sar/uav/\d+/telemetry", k) for _, d in v
+    )  # fmt: skip
+    assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
+    from bridges.zenoh.codecs import ChargingRequest, Event
+
+    on_water = {ChargingRequest.decode(d).uav_id for k, v in msgs.items() if k.endswith("/charge_request")
+                for _, d in v if ChargingRequest.decode(d).on_water}  # fmt: skip
+    assert len(on_water) >= 2  # the two UAVs that had to queue said so
+    texts = [(t, Event.decode(d).message) for t, d in msgs[keys.sim_events()]]
+    # a pickup: lifted off the water after the start, on the deck within a minute
+    pickups = [t for t, m in texts if t > 10**9 and "lifted off the water" in m]
+    assert len(pickups) >= 2, texts
+    for t0 in pickups:
+        assert any(t0 < t < t0 + 60 * 10**9 and "touched down on USV" in m for t, m in texts), texts
