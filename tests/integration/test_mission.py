@@ -37,6 +37,14 @@ def _by_topic(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
+def _lowest_uav_wh(msgs: dict[str, list[tuple[int, bytes]]]) -> float:
+    """The lowest battery any UAV reported in its telemetry over the run [Wh]."""
+    return min(
+        VehicleState.decode(d).battery_wh
+        for k, v in msgs.items() if re.fullmatch(r"sar/uav/\d+/telemetry", k) for _, d in v
+    )  # fmt: skip
+
+
 def test_paper_mission_keeps_every_uav_above_reserve(tmp_path: Path):
     """5 UAVs (batteries from 30 %) and 3 USVs in lockstep for 35 simulated minutes: UAVs ask for charges,
     land on the USVs, charge and take off again, and none falls below E_th."""
@@ -45,10 +53,7 @@ def test_paper_mission_keeps_every_uav_above_reserve(tmp_path: Path):
     assert r.returncode == 0, r.stderr[-3000:]
     assert "mission summary" in r.stdout
     msgs = _by_topic(log)
-    lowest = min(
-        VehicleState.decode(d).battery_wh
-        for k, v in msgs.items() if re.fullmatch(r"sar/uav/\d+/telemetry", k) for _, d in v
-    )  # fmt: skip
+    lowest = _lowest_uav_wh(msgs)
     assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
     events = [d for _, d in msgs[keys.sim_events()]]
     from bridges.zenoh.codecs import Event
@@ -257,10 +262,7 @@ def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: 
                 "--duration-s", "2600", "--scheduler", "assign", "--log", str(log), "--quiet")  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     msgs = _by_topic(log)
-    lowest = min(
-        VehicleState.decode(d).battery_wh
-        for k, v in msgs.items() if re.fullmatch(r"sar/uav/\d+/telemetry", k) for _, d in v
-    )  # fmt: skip
+    lowest = _lowest_uav_wh(msgs)
     assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
     from bridges.zenoh.codecs import ChargingRequest, Event
 
