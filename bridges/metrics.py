@@ -267,6 +267,7 @@ class ChargingService:
     end_s: float | None = None
     battery_start_wh: float | None = None
     battery_end_wh: float | None = None
+    on_water_s: float | None = None  # when the UAV said it waits on the water for a deck (None: never)
 
     @property
     def response_s(self) -> float | None:
@@ -430,9 +431,11 @@ class MissionMetrics:
                 f"  confirmed {f(t.confirmed_s, '.0f')} s"
                 + (f" by USV {t.confirmed_by}" if t.confirmed_by is not None else "")
             )
+        waited = sum(s.on_water_s is not None for s in self.services)
         lines.append(
             f"charging   {len(self.served)}/{len(self.services)} requests served, mean response "
             f"{f(self.mean_response_s, '.0f')} s, mean energy per service {f(self.mean_energy_per_service_wh, '.1f')} Wh"
+            + (f", {waited} waited on the water" if waited else "")
         )
         for s in self.services:
             lines.append(
@@ -443,6 +446,7 @@ class MissionMetrics:
                     if s.start_s is not None
                     else "not served"
                 )
+                + (f", on the water from {s.on_water_s:.0f} s" if s.on_water_s is not None else "")
             )
         lines.append(
             "USV energy "
@@ -626,6 +630,8 @@ class MetricsAccumulator:
             s = self.requests[m.request_id] = ChargingService(m.request_id, int(m.uav_id), t_s)
         if m.withdrawn and s.withdrawn_s is None:
             s.withdrawn_s = t_s
+        if m.on_water and s.on_water_s is None:
+            s.on_water_s = t_s
 
     def _assignment(self, m: codecs.ChargingAssignment, t_s: float) -> None:
         s = self.requests.get(m.request_id)

@@ -275,3 +275,7 @@ def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: 
     assert len(pickups) >= 2, texts
     for t0 in pickups:
         assert any(t0 < t < t0 + 60 * 10**9 and "touched down on USV" in m for t, m in texts), texts
+    r = _seasar("metrics", str(log))  # the report says who waited on the water, and they were served
+    assert r.returncode == 0, r.stderr
+    waited = [ln for ln in r.stdout.splitlines() if "on the water from" in ln]
+    assert len(waited) >= 2 and sum("response" in ln for ln in waited) >= 2, r.stdout
