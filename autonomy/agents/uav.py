@@ -4,7 +4,7 @@ charging cycle (request, fly to the assigned USV, land on its deck, charge, take
 State machine, one step per period (``time.agent_period_s`` of simulated time, 2 s in the bundled scenarios)::
 
     PREFLIGHT -> CLIMB -> SEARCH <-> (requesting) -> TRANSIT -> LANDING -> CHARGING -> CLIMB -> SEARCH
-                                                     TRANSIT -> PARKING -> PARKED -> CLIMB -> TRANSIT
+                                                     TRANSIT -> PARKING -> PARKED -> CLIMB (a 10 m hop) -> TRANSIT -> LANDING
 
 While searching, every ``grid.step_s`` seconds (the training env's decision step) the policy picks the next
 waypoint from the UAV's fused map (its own counts, Eq. (13) max-fused with the maps of the UAVs within
@@ -14,7 +14,8 @@ margin) the UAV publishes a charging request with its urgency, Eq. (12), and kee
 answers; it then flies to that USV, lands on its deck by precision landing, charges and takes off again.
 A UAV still waiting for a deck when its energy is down to :attr:`FleetConstants.park_wh` lands on the water
 clear of the decks' beacons and waits there with its motors off (the request says so), until its USV is
-alongside with a free deck; then it takes off and lands on the deck (the charging env's rule).
+alongside with a free deck; then it hops onto the deck (the charging env's rule). A UAV on a deck charges to
+the target level: a waiting UAV is safe on the water, so there is no handover.
 """
 
 from __future__ import annotations
@@ -275,7 +276,7 @@ class UAVBrain(Brain):
                         self.landed_since_ns = now_ns
                     elif now_ns - self.landed_since_ns > 4e9:  # on the water, not on a deck: try again
                         node.log(now_ns, "landed beside the deck; taking off again", LogLevel.WARNING)
-                        if self._try(node, now_ns, lambda: self._launch(node)):
+                        if self._try(node, now_ns, lambda: self._launch(node, alt)):
                             self.phase = Phase.CLIMB
         elif self.phase is Phase.PARKING:
             if self._landed(node):

@@ -46,6 +46,7 @@ class MADDPGConfig:
     share_params: bool = _h(True, "One actor and one critic for all (homogeneous) agents")
     independent: bool = _h(False, "IDDPG: critics see only their own observation and action")
     action_l2: float = _h(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
+    bc_alpha: float = _h(0.0, "TD3+BC weight alpha: actor loss -alpha Q / mean|Q| + (mu - a_demo)^2 (0 = plain DDPG)")
 
 
 class Actor(nn.Module):
@@ -127,10 +128,15 @@ class MADDPG:
         return torch.stack([critics[i](x[:, i]) [..., 0] for i in range(n)], dim=1)
 
     # ------------------------------------------------------------------ learning
-    def update(self, batch: Batch, update_actor: bool = True) -> dict[str, float]:
+    def update(self, batch: Batch, update_actor: bool = True, demo_act: torch.Tensor | None = None) -> dict[str, float]:
         """One critic and one actor step for every agent, then the soft target update (Eqs. (37)-(40)).
 
-        ``update_actor=False`` trains the critics only (a warm-up for a pre-trained actor).
+        ``update_actor=False`` trains the critics only (a warm-up for a pre-trained actor). With
+        ``cfg.bc_alpha > 0`` and ``demo_act [B, N, act]`` (a demonstrator's actions on ``batch.obs``) the actor
+        step is TD3+BC's (Fujimoto and Gu, "A Minimalist Approach to Offline Reinforcement Learning", NeurIPS
+        2021): the Q term normalised by its mean magnitude and weighted by alpha, plus the squared distance to
+        the demonstrator, so the policy improves on the demonstrator where the critic is sure and stays near
+        it elsewhere.
         """
         cfg = self.cfg
         with torch.no_grad():
@@ -162,7 +168,11 @@ class MADDPG:
                 mask = self.eye[i][None, :, None]  # [1, N, 1]
                 joint = mask * mu + (1.0 - mask) * batch.act
                 losses.append(self._q(self.critics, batch.obs, joint, batch.state)[:, i])
-            actor_loss = -torch.stack(losses, dim=1).mean()
+            q_pi = torch.stack(losses, dim=1)
+            actor_loss = -q_pi.mean()
+        if cfg.bc_alpha > 0 and demo_act is not None:
+            lam = cfg.bc_alpha / (q_pi.abs().mean().detach() + 1e-6)
+            actor_loss = lam * actor_loss + F.mse_loss(mu, demo_act)
         actor_loss = actor_loss + cfg.action_l2 * (pre * pre).mean()
         self.actor_opt.zero_grad()
         actor_loss.backward()

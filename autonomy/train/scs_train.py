@@ -176,7 +176,9 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
         if step >= refill_until and len(rb) >= cfg.learner.batch_size:
             for _ in range(cfg.updates_per_step):
                 actor_on = learner.updates >= cfg.critic_warmup_updates
-                losses = learner.update(rb.sample(cfg.learner.batch_size, generator=g), update_actor=actor_on)
+                batch = rb.sample(cfg.learner.batch_size, generator=g)
+                demo = heuristic_action(batch.obs) if cfg.learner.bc_alpha > 0 else None
+                losses = learner.update(batch, update_actor=actor_on, demo_act=demo)
         wall = wall_before + time.time() - t0
         sps = (step - start_step) * env.E / max(time.time() - t0, 1e-9)
         if step % cfg.eval_every == 0 or step == cfg.total_steps:

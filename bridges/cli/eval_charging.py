@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         for n, color in zip((2, 3, 4), ("C0", "C1", "C2"), strict=True):
             ax.plot(ms, [pick("scs", m, n)["response_s"] for m in ms], "o-", color=color, label=f"SCS, {n} USVs")
             ax.plot(ms, [pick("auction", m, n)["response_s"] for m in ms], "x--", color=color, alpha=0.6, label=f"OA, {n} USVs")
+            ax.plot(ms, [pick("iddpg", m, n)["response_s"] for m in ms], "+:", color=color, alpha=0.6, label=f"IDDPG, {n} USVs")
         ax.set_xlabel("number of UAVs")
         ax.set_ylabel("average charging response time [s]")
         ax.set_title(f"Fig. 8: request to start of charging, {args.worlds} worlds each")
@@ -102,8 +103,18 @@ def run(args: argparse.Namespace) -> int:
         ("usv_wh", "USV energy per episode, all USVs [Wh] (Fig. 6)", "{:.0f}"),
         ("worlds_below_th", f"worlds (of {args.worlds}) in which a UAV fell below E_th", "{:d}"),
         ("min_frac", "lowest UAV battery seen [fraction of E_max]", "{:.3f}"),
+        ("services", "charging services (landings on a deck) per world", "{:.1f}"),
+        ("open_at_end", "requests still open at the episode's end, per world (not in the response mean)", "{:.1f}"),
     ):
         print(f"\n## {title}\n")
         print(as_table(rows, key, fmt))
+    print("\n## SCS against OA and IDDPG\n")
+    for key, better, cells, what in (
+        ("response_s", min, fleets, "shorter response"),
+        ("energy_per_service_wh", max, [f for f in fleets if f[1] == 3 and f[0] <= 7], "more energy per service"),
+    ):
+        wins = [f for f in cells if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))]
+        lost = ", ".join(f"{n} USVs x {m}" for m, n in cells if (m, n) not in wins) or "none"
+        print(f"- {what}: SCS best of the three in {len(wins)} of {len(cells)} fleet sizes (not in: {lost})")
     print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
     return 0

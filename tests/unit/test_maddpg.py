@@ -74,3 +74,20 @@ def test_behaviour_clone_and_state_dict_roundtrip():
     other = MADDPG(2, 3, 2, MADDPGConfig(hidden=(16,)))
     other.load_state_dict(agent.state_dict())
     assert torch.equal(other.act(obs), agent.act(obs))
+
+
+def test_td3_bc_term_pulls_the_actor_towards_the_demonstrator():
+    """With bc_alpha > 0 the actor step adds (mu - a_demo)^2 to the normalised Q term: on a bandit whose
+    optimum is 0.5 obs, a demonstrator at the optimum is reached faster than without it (same seed)."""
+
+    def run(alpha: float) -> float:
+        g = seed_everything(4)
+        cfg = MADDPGConfig(hidden=(32,), batch_size=128, action_l2=0.0, actor_lr=3e-3, critic_lr=3e-3, bc_alpha=alpha)
+        agent = MADDPG(2, 3, 2, cfg, generator=g)
+        test = _bandit_batch(512, 2, 3, None, g)
+        for _ in range(60):
+            b = _bandit_batch(128, 2, 3, None, g)
+            agent.update(b, demo_act=0.5 * b.obs[..., :2])
+        return ((agent.act(test.obs) - 0.5 * test.obs[..., :2]) ** 2).mean().item()
+
+    assert run(2.5) < 0.5 * run(0.0)
