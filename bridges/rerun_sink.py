@@ -522,7 +522,8 @@ class RerunSink:
         self._requests[uav] = m
         self.rec.log(key, rr.Points2D(
             [sea_xy(m.north_m, m.east_m)], colors=[_REQUEST_COLOR], radii=[110.0],
-            labels=[f"{m.request_id}: {m.energy_wh:.1f} Wh, urgency {m.urgency:.2f}"], show_labels=True,
+            labels=[f"{m.request_id}: {m.energy_wh:.1f} Wh, urgency {m.urgency:.2f}" + (", on the water" if m.on_water else "")],
+            show_labels=True,
             draw_order=30.0))  # fmt: skip
 
     def _assignment(self, parts: keys.KeyParts, m: codecs.ChargingAssignment, stamp_ns: int) -> None:
