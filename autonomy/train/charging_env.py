@@ -473,4 +473,8 @@ class ChargingEnv:
         m["response_mean_s"] = m["response_s"] / np.maximum(m["services"], 1)
         pend = self.pending().numpy()
         m["open_requests"] = pend.sum(-1)
+        # requests still open count with their wait so far (a lower bound on their response): a scheduler
+        # cannot look fast by leaving the hard requests unserved
+        m["open_wait_s"] = np.where(pend, self.t_s - self.req_time.numpy(), 0.0).sum(-1)
+        m["response_all_mean_s"] = (m["response_s"] + m["open_wait_s"]) / np.maximum(m["services"] + m["open_requests"], 1)
         return m

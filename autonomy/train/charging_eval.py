@@ -63,6 +63,8 @@ def run_method(
         "worlds": n_worlds,
         "energy_per_service_wh": float(s["session_wh"].sum() / max(s["sessions"].sum(), 1)),
         "response_s": float(s["response_s"].sum() / max(s["services"].sum(), 1)),
+        "response_all_s": float((s["response_s"].sum() + s["open_wait_s"].sum())
+                                / max(s["services"].sum() + s["open_requests"].sum(), 1)),
         "services": float(s["services"].mean()),
         "usv_wh": float(s["usv_wh"].mean()),
         "below_th_steps": float(s["below_th_steps"].mean()),

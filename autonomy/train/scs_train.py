@@ -4,7 +4,8 @@
 evaluated deterministically (no noise) on the fixed ``eval_seeds``, a checkpoint is written (resumable:
 learner, optimisers, counters and generator states; the replay buffer is not saved and is refilled for
 ``learning_starts`` steps on resume), a row is appended to ``log.csv``, and the best actor so far (fewest
-UAV-slots below E_th, then shortest mean response) is exported as ``policy.pt`` + ``policy.json``.
+UAV-slots below E_th, then shortest mean response with the requests still open counted by their wait so far)
+is exported as ``policy.pt`` + ``policy.json``.
 """
 
 from __future__ import annotations
@@ -126,7 +127,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     refill_until = step + cfg.learning_starts
     log_path = out / "log.csv"
     fields = ["step", "transitions", "wall_s", "sps", "train_return", "eval_return", "eval_below_th_steps",
-              "eval_worlds_below_th", "eval_response_s", "eval_energy_per_service_wh", "eval_usv_wh",
+              "eval_worlds_below_th", "eval_response_s", "eval_response_all_s", "eval_energy_per_service_wh", "eval_usv_wh",
               "eval_min_frac", "critic_loss", "actor_loss", "q"]
     new_log = not (resume and log_path.exists())
     logf = open(log_path, "w" if new_log else "a", newline="")  # noqa: SIM115 - closed below
@@ -183,7 +184,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
         sps = (step - start_step) * env.E / max(time.time() - t0, 1e-9)
         if step % cfg.eval_every == 0 or step == cfg.total_steps:
             last_eval = evaluate(learner.actors[0], cfg.env, cfg.eval_seeds, cfg.eval_envs)
-            score = (last_eval["below_th_steps"], last_eval["response_mean_s"])
+            score = (last_eval["below_th_steps"], last_eval["response_all_mean_s"])
             if best is None or score < tuple(best["score"]):
                 best = {"score": list(score), "step": step, "eval": last_eval}
                 meta = {
@@ -207,6 +208,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                 "eval_below_th_steps": round(last_eval["below_th_steps"], 3),
                 "eval_worlds_below_th": round(last_eval["worlds_below_th"], 3),
                 "eval_response_s": round(last_eval["response_mean_s"], 1),
+                "eval_response_all_s": round(last_eval["response_all_mean_s"], 1),
                 "eval_energy_per_service_wh": round(last_eval["energy_per_service_wh"], 2),
                 "eval_usv_wh": round(last_eval["usv_wh"], 1),
                 "eval_min_frac": round(last_eval["min_frac"], 3),
@@ -221,7 +223,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                 bar.set_postfix(sps=f"{sps:.0f}", ret=f"{recent[-1]:.1f}" if recent else "-",
                                 ev_ret=f"{last_eval.get('return', float('nan')):.1f}",
                                 below=f"{last_eval.get('below_th_steps', float('nan')):.2f}",
-                                resp=f"{last_eval.get('response_mean_s', float('nan')):.0f}")
+                                resp=f"{last_eval.get('response_all_mean_s', float('nan')):.0f}")
     if bar is not None:
         bar.close()
     logf.close()

@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     for key, title, fmt in (
         ("energy_per_service_wh", "average charging energy per service [Wh] (Fig. 7)", "{:.1f}"),
         ("response_s", "average response time, request to start of charging [s] (Fig. 8)", "{:.0f}"),
+        ("response_all_s", "average response time with the requests still open at the end counted by their wait so far [s]", "{:.0f}"),
         ("usv_wh", "USV energy per episode, all USVs [Wh] (Fig. 6)", "{:.0f}"),
         ("worlds_below_th", f"worlds (of {args.worlds}) in which a UAV fell below E_th", "{:d}"),
         ("min_frac", "lowest UAV battery seen [fraction of E_max]", "{:.3f}"),
@@ -110,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
         print(as_table(rows, key, fmt))
     print("\n## SCS against OA and IDDPG\n")
     for key, better, cells, what in (
-        ("response_s", min, fleets, "shorter response"),
+        ("response_s", min, fleets, "shorter response (served requests)"),
+        ("response_all_s", min, fleets, "shorter response (open requests counted)"),
         ("energy_per_service_wh", max, [f for f in fleets if f[1] == 3 and f[0] <= 7], "more energy per service"),
     ):
         wins = [f for f in cells if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))]

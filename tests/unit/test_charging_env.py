@@ -304,3 +304,20 @@ def test_schedulers_send_the_usv_to_a_uav_on_the_water():
         else:
             assert tgt[1] < 1000.0
             assert eta == pytest.approx(2000.0 / (c.usv_speed_m_s + c.uav_speed_m_s) + c.land_s)
+
+
+def test_open_requests_count_in_the_full_response_mean():
+    env = _env(n_uavs=2, n_usvs=1)
+    _park_on_deck(env, 30.0)  # UAV 0 holds the deck for the whole test
+    env.uav_pos[0, 1] = torch.tensor([5010.0, 5000.0])
+    env.energy[0, 1] = 60.0
+    env.mode[0, 1] = TRANSIT
+    env.requesting[0, 1] = True
+    env.req_time[0, 1] = env.t_s
+    env.assigned[0, 1] = 0
+    for _ in range(3):
+        env.step_plans([_hold_plan(env)])
+    m = env.summary()
+    assert m["services"][0] == 0 and m["open_requests"][0] == 1
+    assert m["response_mean_s"][0] == 0.0  # nothing served: the served-only mean says nothing
+    assert m["response_all_mean_s"][0] == pytest.approx(3 * 90.0)  # the open request has waited 3 slots
