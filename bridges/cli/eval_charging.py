@@ -82,18 +82,21 @@ def run(args: argparse.Namespace) -> int:
 
     # Fig. 8: response time vs UAVs for 2, 3, 4 USVs (SCS solid, others thin)
     if not args.quick:
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, axes = plt.subplots(1, 2, figsize=(13, 4.5), sharey=True)
         ms = list(range(5, 12))
-        for n, color in zip((2, 3, 4), ("C0", "C1", "C2"), strict=True):
-            ax.plot(ms, [pick("scs", m, n)["response_s"] for m in ms], "o-", color=color, label=f"SCS, {n} USVs")
-            ax.plot(ms, [pick("auction", m, n)["response_s"] for m in ms], "x--", color=color, alpha=0.6, label=f"OA, {n} USVs")
-            ax.plot(ms, [pick("iddpg", m, n)["response_s"] for m in ms], "+:", color=color, alpha=0.6, label=f"IDDPG, {n} USVs")
-        ax.set_xlabel("number of UAVs")
-        ax.set_ylabel("average charging response time [s]")
-        ax.set_title(f"Fig. 8: request to start of charging, {args.worlds} worlds each")
-        ax.legend(fontsize=7, ncol=2)
+        for ax, key, sub in zip(axes, ("response_s", "response_all_s"), ("served requests (the paper's definition)",
+                                "requests still open at the end counted by their wait so far"), strict=True):  # fmt: skip
+            for n, color in zip((2, 3, 4), ("C0", "C1", "C2"), strict=True):
+                for meth, style, name in (("scs", "o-", "SCS"), ("auction", "x--", "OA"), ("iddpg", "+:", "IDDPG")):
+                    ax.plot(ms, [pick(meth, m, n)[key] for m in ms], style, color=color, alpha=1.0 if meth == "scs" else 0.6,
+                            label=f"{name}, {n} USVs")  # fmt: skip
+            ax.set_xlabel("number of UAVs")
+            ax.set_title(sub, fontsize=9)
+        axes[0].set_ylabel("average charging response time [s]")
+        axes[0].legend(fontsize=7, ncol=3)
+        fig.suptitle(f"Fig. 8: request to start of charging, {args.worlds} worlds each")
         fig.tight_layout()
-        fig.savefig(out / "fig8_response_time.png", dpi=120)
+        fig.savefig(out / "fig8_response_time.png", dpi=110)
         plt.close(fig)
 
     print(f"# seasar eval charging: {args.worlds} worlds per cell, seed {args.seed}, {wall:.0f} s")
