@@ -24,8 +24,10 @@ class FleetConstants:
     """Derived, scalar constants of one UAV type, one USV type and one charger (all SI, ``_wh`` for Wh).
 
     ``request_margin_wh`` is the reserve on top of E_th plus the energy to reach a charger at which a UAV
-    asks for a charge; ``critical_margin_wh`` the reserve at which a UAV waiting beside a busy deck makes
-    the charging UAV yield the deck (both argued in docs/assumptions.md, ``## SCS charging``).
+    asks for a charge; ``park_margin_wh`` the reserve on top of E_th, the descent and the hop onto a deck at
+    which a UAV still waiting lands on the water (``park_wh``); ``critical_margin_wh`` the reserve at which
+    a waiting UAV makes the charging UAV yield the deck, in the env's no-parking ablation only (all argued
+    in docs/assumptions.md, ``## SCS charging``).
     """
 
     e_max_wh: float
