@@ -79,6 +79,7 @@ class ChargingEnvConfig:
     park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off); False: deck handovers")
     park_margin_wh: float = _h(2.0, "Reserve above E_th + the descent + the hop onto a deck at which a waiting UAV parks [Wh]")
     parked_is_late: bool = _h(True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)")
+    waiting_is_late: bool = _h(False, "R_l also counts every UAV with an open request (a waiting-time cost; not the paper's)")
     yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
     e0_max_frac: float = _h(1.00, "See e0_min_frac")
@@ -441,6 +442,8 @@ class ChargingEnv:
         collide = (d_uu < self.cfg.l_min_m).any(-1)  # [E, N]
         self.metrics["collisions"] += collide.sum(-1)
         late = below | ((self.mode == PARKED) & self.active) if self.cfg.parked_is_late else below
+        if self.cfg.waiting_is_late:
+            late = late | self.pending()
         rew = self.reward(e_cost, har_usv, zeta_usv, har_uav, late, collide)
         self.step_count += 1
         info = {"e_cost_wh": e_cost, "har_usv_wh": har_usv, "below": below, "collide": collide}

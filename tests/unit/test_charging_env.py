@@ -321,3 +321,26 @@ def test_open_requests_count_in_the_full_response_mean():
     assert m["services"][0] == 0 and m["open_requests"][0] == 1
     assert m["response_mean_s"][0] == 0.0  # nothing served: the served-only mean says nothing
     assert m["response_all_mean_s"][0] == pytest.approx(3 * 90.0)  # the open request has waited 3 slots
+
+
+@pytest.mark.parametrize(("parked", "waiting", "expected_late"), [(True, False, 1), (False, False, 0), (True, True, 2)])
+def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, waiting, expected_late):
+    env = _env(n_uavs=3, n_usvs=1, parked_is_late=parked, waiting_is_late=waiting)
+    _park_on_deck(env, 30.0)  # UAV 0 charging: never late
+    env.uav_pos[0, 1:] = torch.tensor([[5010.0, 5000.0], [9000.0, 9000.0]])
+    env.energy[0, 1:] = torch.tensor([24.0, 60.0])
+    env.mode[0, 1:] = torch.tensor([PARKED, TRANSIT])  # UAV 1 waits on the water, UAV 2 flies to the deck
+    env.requesting[0, 1:] = True
+    rew, _, _ = env.step_plans([_hold_plan(env)])
+    k = env.cfg.k_reward_wh
+    late = [1] + ([2] if expected_late == 2 else []) if expected_late else []
+    r_l = -sum(k * float(env.urgency()[0, m]) for m in late)  # Eq. (35) with E_har = 0 for a waiting UAV
+    no_late = _env(n_uavs=3, n_usvs=1, parked_is_late=False, waiting_is_late=False)
+    # the charging USV's own terms are the same with and without the late UAVs: compare through R_l only
+    _park_on_deck(no_late, 30.0)
+    no_late.uav_pos[0, 1:] = env.uav_pos[0, 1:]
+    no_late.energy[0, 1:] = torch.tensor([24.0, 60.0])
+    no_late.mode[0, 1:] = torch.tensor([PARKED, TRANSIT])
+    no_late.requesting[0, 1:] = True
+    base, _, _ = no_late.step_plans([_hold_plan(no_late)])
+    assert float(rew[0, 0] - base[0, 0]) == pytest.approx(r_l, abs=1e-4)
