@@ -70,6 +70,8 @@ class PeerInfo:
     docked_on: int = 0
     landed: bool = False
     energy_wh: float = 0.0
+    height_m: float = 0.0  # above the water (-down)
+    climb_m_s: float = 0.0  # vertical speed, up positive
 
 
 @dataclass
@@ -177,7 +179,7 @@ class UAVBrain(Brain):
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
-                                msg.landed_state == 1, msg.battery_wh)  # fmt: skip
+                                msg.landed_state == 1, msg.battery_wh, -msg.down_m, -msg.vd_m_s)  # fmt: skip
                 if parts.kind == "usv":
                     self.usvs[msg.system_id] = info
                 elif msg.system_id != me:
@@ -224,7 +226,9 @@ class UAVBrain(Brain):
         # the height to fly at: the search altitude, or the hop height once picked up from the water
         alt = self.constants.pickup_alt_m if self.picked_up else self.sc.uav.search_alt_m
         if ph is Phase.PREFLIGHT:
-            if energy <= self.constants.park_wh:  # too low to search: wait on the water for a deck
+            if self._charging(node):  # started on a charging deck: charge first
+                self._on_deck(node, now_ns, pos, energy)
+            elif energy <= self.constants.park_wh:  # too low to search: wait on the water for a deck
                 self.phase = Phase.PARKED
                 node.log(now_ns, f"starting at {energy:.1f} Wh: waiting on the water for a deck", LogLevel.WARNING)
             elif self._try(node, now_ns, lambda: self._launch(node)):
@@ -233,6 +237,8 @@ class UAVBrain(Brain):
             if self._rel_alt_m(node) >= alt - 1.0:
                 self.phase = Phase.TRANSIT if self.assigned_usv is not None else Phase.SEARCH
                 self.next_decision_ns = now_ns
+                if self.phase is Phase.SEARCH:  # the hop lost its deck: back to the search altitude
+                    self.picked_up = False
         if self.phase is Phase.SEARCH:
             self._charging_request(node, now_ns, pos, energy)
             if self.assigned_usv is not None and self.assigned_usv in self.usvs:
@@ -252,11 +258,10 @@ class UAVBrain(Brain):
             else:
                 d = math.hypot(target.pos_m[0] - pos[0], target.pos_m[1] - pos[1])
                 taken = self._deck_taken(self.assigned_usv)
-                # down to the parking reserve with no free deck below: wait on the water (not again once
-                # picked up from it, unless another UAV took the deck meanwhile)
-                if energy <= self.constants.park_wh and not (d <= LAND_CAPTURE_M and not taken) and (
-                    not self.picked_up or taken
-                ):
+                # down to the parking reserve with no free deck below: wait on the water (not again just
+                # after a hop onto the deck beside us, unless another UAV took that deck meanwhile)
+                hopping = self.picked_up and d <= 3 * PICKUP_M and not taken
+                if energy <= self.constants.park_wh and not (d <= LAND_CAPTURE_M and not taken) and not hopping:
                     self._park(node, now_ns, pos, energy, alt)
                 elif d <= LAND_CAPTURE_M and taken:
                     c.goto_local(target.pos_m[0], target.pos_m[1], alt)  # wait above it for the pad
@@ -274,6 +279,11 @@ class UAVBrain(Brain):
                 else:
                     if self.landed_since_ns is None:
                         self.landed_since_ns = now_ns
+                    elif now_ns - self.landed_since_ns > 4e9 and energy <= self.constants.park_wh:
+                        self.phase = Phase.PARKED  # missed the pad, too low to climb again: wait here
+                        node.log(now_ns, f"landed beside the deck at {energy:.1f} Wh; waiting on the water",
+                                 LogLevel.WARNING)  # fmt: skip
+                        self._charging_request(node, now_ns, pos, energy)
                     elif now_ns - self.landed_since_ns > 4e9:  # on the water, not on a deck: try again
                         node.log(now_ns, "landed beside the deck; taking off again", LogLevel.WARNING)
                         if self._try(node, now_ns, lambda: self._launch(node, alt)):
@@ -287,11 +297,15 @@ class UAVBrain(Brain):
                     node.log(now_ns, f"parked on the water at {energy:.1f} Wh, waiting for a deck")
                     self._charging_request(node, now_ns, pos, energy)  # tell the USVs at once
         elif self.phase is Phase.PARKED:
+            if self._charging(node):  # a deck under us after all (a start on a deck, a drifting pad)
+                self._on_deck(node, now_ns, pos, energy)
+                return
             self._charging_request(node, now_ns, pos, energy)
             u = self.usvs.get(self.assigned_usv) if self.assigned_usv is not None else None
-            if u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M and not self._deck_taken(
-                self.assigned_usv
-            ):
+            if (
+                u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M
+                and not self._deck_taken(self.assigned_usv) and not self._deck_approached(u.pos_m)
+            ):  # fmt: skip
                 node.log(now_ns, f"USV {self.assigned_usv} alongside with a free deck; hopping on ({energy:.1f} Wh)")
                 if self._try(node, now_ns, lambda: self._launch(node, self.constants.pickup_alt_m)):
                     self.phase = Phase.CLIMB
@@ -331,6 +345,16 @@ class UAVBrain(Brain):
         near = [(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), sid) for sid, u in self.usvs.items()]
         d, sid = min(near, default=(math.inf, None))
         return sid if d <= 3 * LAND_CAPTURE_M else None
+
+    def _deck_approached(self, deck_m: tuple[float, float]) -> bool:
+        """Whether another UAV is coming down onto (or hopping to) the deck at ``deck_m``: airborne, below
+        the search altitude and not climbing away, within the landing capture of it."""
+        alt = self.sc.uav.search_alt_m - 5.0
+        return any(
+            not p.landed and not p.docked_on and p.height_m < alt and p.climb_m_s < 0.5
+            and math.hypot(p.pos_m[0] - deck_m[0], p.pos_m[1] - deck_m[1]) <= 2 * LAND_CAPTURE_M
+            for p in self.peers.values()
+        )  # fmt: skip
 
     def _deck_taken(self, usv: int | None) -> bool:
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""

@@ -199,7 +199,8 @@ class USVBrain(Brain):
 
     # Charging ------------------------------------------------------------------------------------------
     def _committed(self, node: Node) -> dict[int, int]:
-        """UAV -> the USV it is landing on (or hovering over with an open request, within COMMIT_M).
+        """UAV -> the USV it is landing on (or hovering over with an open request, within COMMIT_M; a UAV
+        waiting on the water is not committed: the schedule may send any USV for it).
 
         Judged from telemetry alone, so every USV agrees: such a UAV is no longer scheduled (a late
         reassignment would send it away from the deck under it), and counts as that deck's next occupant.
@@ -210,6 +211,8 @@ class USVBrain(Brain):
             r = self.requests.get(uid)
             asking = r is not None and not r.withdrawn
             if st.docked_on or not (st.landed_state == LandedState.LANDING or asking) or not usv_pos:
+                continue
+            if self._on_water(uid):  # waiting on the water: any USV may still come for it (as in the env)
                 continue
             sid, d = min(((s, math.hypot(p[0] - st.north_m, p[1] - st.east_m)) for s, p in usv_pos.items()),
                          key=lambda x: (x[1], x[0]))  # fmt: skip

@@ -131,8 +131,11 @@ def test_a_parked_uav_takes_off_once_its_usv_is_alongside_with_a_free_deck_and_l
     b.usvs = {101: PeerInfo((5000.0, 5020.0), 0)}
     b.period(node, 10**12 + 2 * 10**9, [])
     assert b.phase is Phase.PARKED  # alongside, but another UAV still charges on the deck
-    b.peers[2] = PeerInfo((5000.0, 5020.0), 0)  # it took off
+    b.peers[2] = PeerInfo((5000.0, 5020.0), 0, height_m=30.0)  # it took off: hovering low by the deck
     b.period(node, 10**12 + 4 * 10**9, [])
+    assert b.phase is Phase.PARKED  # it might be coming down onto the deck: wait
+    b.peers[2] = PeerInfo((5000.0, 5020.0), 0, height_m=40.0, climb_m_s=3.0)  # climbing away
+    b.period(node, 10**12 + 6 * 10**9, [])
     hop = b.constants.pickup_alt_m
     assert b.phase is Phase.CLIMB and ("takeoff", hop) in node.client.calls  # a low hop, not a climb to 150 m
     # at the hop height, still under the reserve: it goes for the deck and does not park again
@@ -187,9 +190,40 @@ def test_on_water_needs_the_request_and_the_telemetry_to_agree():
     assert not b._on_water(1)
 
 
-def test_a_uav_waiting_by_a_usv_is_told_that_usv_is_its_deck():
-    b, node = _usv((1000.0, 1030.0), on_water=True)  # 30 m off: committed to USV 101
+def test_a_uav_hovering_by_a_usv_is_told_that_usv_is_its_deck_but_one_on_the_water_stays_schedulable():
+    b, node = _usv((1000.0, 1030.0), on_water=False)  # hovering 30 m off with a request: USV 101's
+    b.usv_states[102] = _state(102, 1000.0, 1100.0)  # a second USV close by, so the schedule could pick it
     assert b._committed(node) == {1: 101}
     b._schedule(node, 10**12)
     got = [m for _, m in node.published if isinstance(m, ChargingAssignment) and m.uav_id == 1]
     assert got and got[-1].usv_id == 101 and not got[-1].cancelled and 1 in b.serving
+    b, node = _usv((1000.0, 1030.0), on_water=True)  # on the water: any USV may come for it
+    assert b._committed(node) == {}
+
+
+def test_a_uav_that_misses_the_pad_at_low_energy_waits_on_the_water_instead_of_climbing():
+    b, node = _uav(24.0, (5000.0, 5030.0), deck_taken=False)
+    b.phase = Phase.LANDING
+    node.client.set_state(5000.0, 5000.0, 24.0, 0.0, landed=True)  # down, but not on the deck
+    b.period(node, 10**12, [])
+    b.period(node, 10**12 + 6 * 10**9, [])
+    assert b.phase is Phase.PARKED and not any(c[0] == "takeoff" for c in node.client.calls)
+    b, node = _uav(60.0, (5000.0, 5030.0), deck_taken=False)  # with energy to spare it tries again
+    b.phase = Phase.LANDING
+    node.client.set_state(5000.0, 5000.0, 60.0, 0.0, landed=True)
+    b.period(node, 10**12, [])
+    b.period(node, 10**12 + 6 * 10**9, [])
+    assert b.phase is Phase.CLIMB
+
+
+def test_a_hop_sent_far_away_parks_again_and_a_deck_start_charges():
+    b, node = _uav(21.8, (7000.0, 7000.0), deck_taken=False)  # after a hop, reassigned to a USV 2.8 km off
+    b.picked_up = True
+    node.client.set_state(5000.0, 5000.0, 21.8, 10.0, landed=False)
+    b.period(node, 10**12, [])
+    assert b.phase is Phase.PARKING and ("land",) in node.client.calls
+    b, node = _uav(25.0, (5000.0, 5000.0), deck_taken=False)
+    b.phase = Phase.PREFLIGHT
+    node.client.set_state(5000.0, 5000.0, 25.0, 1.0, landed=True, charging=True)  # started on a deck
+    b.period(node, 10**9, [])
+    assert b.phase is Phase.CHARGING and node.docked_on == 101
