@@ -374,22 +374,14 @@ class ChargingEnv:
             self.session_wh = torch.where(landed, 0.0, self.session_wh)
             # full -> climb
             full = (self.mode == CHARGING) & (self.energy >= c.charge_to_wh - 1e-4)
-            # a waiting UAV at a busy deck that is critical makes the charging UAV yield
             dist_to = (self.uav_pos - usv_at).norm(dim=-1)
             near = (dist_to <= self.cfg.capture_radius_m) & self.active
             at_deck = ((self.mode == TRANSIT) | (self.mode == PARKED)) & near  # waiting by the deck, air or water
-            occ_j = torch.gather(self.occupant, 1, j_to)  # occupant of the deck each UAV heads to
-            # (airborne only: a UAV on the water draws nothing and can wait for the session to end)
-            critical = at_deck & (self.mode == TRANSIT) & (occ_j >= 0) & (self.energy <= c.critical_wh)
-            critical = critical & (not self.cfg.park_on_water)  # with parking, waiting costs nothing: no handover
-            yield_usv = torch.zeros(E, N).scatter_add(1, j_to, critical.float()) > 0  # [E, N]
-            occ = self.occupant.clamp_min(0)
-            occ_mode = torch.gather(self.mode, 1, occ)
-            occ_e = torch.gather(self.energy, 1, occ)
-            yield_usv = yield_usv & (self.occupant >= 0) & (occ_mode == CHARGING)
-            yield_usv = yield_usv & (occ_e >= self.cfg.yield_min_frac * c.e_max_wh)
-            yielders = torch.zeros(E, M, dtype=torch.bool).scatter_(1, occ, yield_usv) & (self.mode == CHARGING)
-            self.metrics["yields"] += yielders.sum(-1)
+            if self.cfg.park_on_water:  # waiting costs nothing on the water: every session runs to its end
+                yielders = torch.zeros_like(full)
+            else:
+                yielders = self._handovers(at_deck, j_to)
+                self.metrics["yields"] += yielders.sum(-1)
             leave = full | yielders
             self.metrics["sessions"] += leave.sum(-1)
             self.metrics["session_wh"] += torch.where(leave, self.session_wh, 0.0).sum(-1)
@@ -448,6 +440,20 @@ class ChargingEnv:
         self.step_count += 1
         info = {"e_cost_wh": e_cost, "har_usv_wh": har_usv, "below": below, "collide": collide}
         return rew, info
+
+    def _handovers(self, at_deck: torch.Tensor, j_to: torch.Tensor) -> torch.Tensor:
+        """The ablation without parking: a UAV circling by a busy deck at ``FleetConstants.critical_wh``
+        makes the UAV charging there (if above ``yield_min_frac``) take off. Returns the yielders ``[E, M]``."""
+        E, M, N, c = self.E, self.M, self.N, self.c
+        occ_j = torch.gather(self.occupant, 1, j_to)  # occupant of the deck each UAV heads to
+        critical = at_deck & (self.mode == TRANSIT) & (occ_j >= 0) & (self.energy <= c.critical_wh)
+        yield_usv = torch.zeros(E, N).scatter_add(1, j_to, critical.float()) > 0  # [E, N]
+        occ = self.occupant.clamp_min(0)
+        occ_mode = torch.gather(self.mode, 1, occ)
+        occ_e = torch.gather(self.energy, 1, occ)
+        yield_usv = yield_usv & (self.occupant >= 0) & (occ_mode == CHARGING)
+        yield_usv = yield_usv & (occ_e >= self.cfg.yield_min_frac * c.e_max_wh)
+        return torch.zeros(E, M, dtype=torch.bool).scatter_(1, occ, yield_usv) & (self.mode == CHARGING)
 
     def reward(
         self,

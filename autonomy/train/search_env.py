@@ -581,6 +581,13 @@ class SearchEnv:
             r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)  # [E, M]
         else:
             r_p = torch.zeros((E, M))
+        return self._finish_step(r_search, r_cover, r_p, new_cells)
+
+    def _finish_step(
+        self, r_search: torch.Tensor, r_cover: torch.Tensor, r_p: torch.Tensor, new_cells: torch.Tensor
+    ) -> tuple[SearchObs, torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """Eq. (21) from the step's reward terms, and what a step hands out (obs, reward, done, info)."""
+        cfg, E, M = self.cfg, self.E, self.M
         r_search, r_cover = r_search.reshape(E, M), r_cover.reshape(E, M)
         reward = cfg.beta1 * r_search + cfg.beta2 * r_cover + r_p  # Eq. (21)
         done = self.t >= cfg.episode_steps

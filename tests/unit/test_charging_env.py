@@ -323,8 +323,8 @@ def test_open_requests_count_in_the_full_response_mean():
     assert m["response_all_mean_s"][0] == pytest.approx(3 * 90.0)  # the open request has waited 3 slots
 
 
-@pytest.mark.parametrize(("parked", "waiting", "expected_late"), [(True, False, 1), (False, False, 0), (True, True, 2)])
-def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, waiting, expected_late):
+@pytest.mark.parametrize(("parked", "waiting", "late"), [(True, False, [1]), (False, False, []), (True, True, [1, 2])])
+def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, waiting, late):
     env = _env(n_uavs=3, n_usvs=1, parked_is_late=parked, waiting_is_late=waiting)
     _park_on_deck(env, 30.0)  # UAV 0 charging: never late
     env.uav_pos[0, 1:] = torch.tensor([[5010.0, 5000.0], [9000.0, 9000.0]])
@@ -333,7 +333,6 @@ def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, w
     env.requesting[0, 1:] = True
     rew, _, _ = env.step_plans([_hold_plan(env)])
     k = env.cfg.k_reward_wh
-    late = [1] + ([2] if expected_late == 2 else []) if expected_late else []
     r_l = -sum(k * float(env.urgency()[0, m]) for m in late)  # Eq. (35) with E_har = 0 for a waiting UAV
     no_late = _env(n_uavs=3, n_usvs=1, parked_is_late=False, waiting_is_late=False)
     # the charging USV's own terms are the same with and without the late UAVs: compare through R_l only
@@ -344,3 +343,20 @@ def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, w
     no_late.requesting[0, 1:] = True
     base, _, _ = no_late.step_plans([_hold_plan(no_late)])
     assert float(rew[0, 0] - base[0, 0]) == pytest.approx(r_l, abs=1e-4)
+
+
+@pytest.mark.parametrize("park", [False, True])
+def test_deck_handover_only_in_the_no_parking_ablation(park):
+    env = _env(n_uavs=2, n_usvs=1, park_on_water=park)
+    _park_on_deck(env, 50.0)  # above yield_min_frac = 40 % of E_max
+    env.uav_pos[0, 1] = torch.tensor([5010.0, 5000.0])
+    env.energy[0, 1] = env.c.critical_wh - 0.5  # circling by the busy deck at the critical level
+    env.mode[0, 1] = TRANSIT
+    env.requesting[0, 1] = True
+    env.assigned[0, 1] = 0
+    env.step_plans([_hold_plan(env)])
+    if park:  # it keeps waiting (on the water once at the parking reserve), the session goes on
+        assert float(env.metrics["yields"][0]) == 0 and int(env.occupant[0, 0]) == 0
+        assert int(env.mode[0, 1]) in (TRANSIT, PARKED)
+    else:
+        assert float(env.metrics["yields"][0]) == 1 and int(env.occupant[0, 0]) == 1

@@ -108,17 +108,7 @@ class DenseReferenceEnv(SearchEnv):
         dd = (self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]).norm(dim=-1)
         dd = dd + torch.eye(M) * 1e9
         r_p = torch.where((dd < cfg.d_min_m).any(-1), cfg.collision_penalty, 0.0)
-        r_search, r_cover = r_search.reshape(E, M), r_cover.reshape(E, M)
-        reward = cfg.beta1 * r_search + cfg.beta2 * r_cover + r_p
-        done = self.t >= cfg.episode_steps
-        info = {
-            "coverage": self.coverage(),
-            "new_cells": new_cells.reshape(E, M),
-            "r_search": r_search,
-            "r_cover": r_cover,
-            "r_p": r_p,
-        }
-        return self.observe(), reward, done, info
+        return self._finish_step(r_search, r_cover, r_p, new_cells)  # Eq. (21) and the outputs: shared
 
 
 def _snapshot(env: SearchEnv, obs) -> list[torch.Tensor]:  # noqa: ANN001
