@@ -1,17 +1,20 @@
 """The SCS observation, Eq. (30), as one batched torch function used by the training env and the onboard
 SCS scheduler alike (what is trained is what flies).
 
-Per USV i (``OBS_DIM`` = 35 numbers, all O(1)):
+Per USV i (``OBS_DIM`` = 39 numbers, all O(1)):
 
 - own (6): position scaled to [-1, 1] over the area, Psi_i (deck occupied, Eq. (29)), time until the deck
   is free / 1800 s (clipped at 2), last E_cost_i (Eq. (7)) / the cost of a full-speed slot, and whether a
   request is assigned to it;
 - neighbours p'_u (2 x 3): relative position / R_CU and a presence flag of the two nearest other USVs
   within R_CU (Table 1: 100 m), zero otherwise;
-- the UAV assigned to it (5): relative position / 5 km, distance / 5 km, urgency zeta_m (Eq. (12)),
-  presence flag (the lowest-energy one if several);
-- the ``N_UAV_SLOTS`` = 3 most urgent other airborne UAVs (3 x 6): relative position / 5 km, zeta_m,
-  requesting flag, assigned-to-another-USV flag, presence flag.
+- the UAV assigned to it (6): relative position / 5 km, distance / 5 km, urgency zeta_m (Eq. (12)),
+  presence flag (the lowest-energy one if several), waiting-on-the-water flag;
+- the ``N_UAV_SLOTS`` = 3 most urgent other UAVs not on a deck (3 x 7): relative position / 5 km, zeta_m,
+  requesting flag, assigned-to-another-USV flag, presence flag, waiting-on-the-water flag.
+
+The on-water flags (this project's addition to Eq. (30), docs/assumptions.md) tell a UAV that has landed
+to wait, which the USV must reach, from one that flies to the USV itself.
 
 The size does not depend on the number of UAVs or USVs, so one policy serves every fleet size of
 Figs. 7 and 8.
@@ -23,7 +26,11 @@ import torch
 
 N_NEIGHBOURS = 2
 N_UAV_SLOTS = 3
-OBS_DIM = 6 + 3 * N_NEIGHBOURS + 5 + 6 * N_UAV_SLOTS
+ASSIGNED_W = 6  # width of the assigned-UAV block
+SLOT_W = 7  # width of one other-UAV slot
+ASSIGNED_AT = 6 + 3 * N_NEIGHBOURS  # where the assigned-UAV block starts
+SLOTS_AT = ASSIGNED_AT + ASSIGNED_W  # where the first other-UAV slot starts
+OBS_DIM = SLOTS_AT + SLOT_W * N_UAV_SLOTS
 POS_SCALE_M = 5000.0
 
 
@@ -39,11 +46,13 @@ def scs_observation(
     uav_assigned: torch.Tensor,
     area_m: float,
     r_cu_m: float,
+    uav_on_water: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """``[B,N,2], [B,N], [B,N], [B,N], [B,M,2], [B,M], [B,M] bool, [B,M] bool, [B,M] long -> [B,N,OBS_DIM]``.
 
-    ``uav_visible`` marks airborne, active UAVs (docked UAVs are the deck's business, Psi); ``uav_assigned``
-    holds the USV index serving each UAV (-1 none); ``usv_cost_frac`` is E_cost / full-speed E_cost.
+    ``uav_visible`` marks active UAVs not on a deck (docked UAVs are the deck's business, Psi);
+    ``uav_assigned`` holds the USV index serving each UAV (-1 none); ``usv_cost_frac`` is E_cost / full-speed
+    E_cost; ``uav_on_water`` (``[B,M]`` bool, None = nobody) marks UAVs waiting on the water.
     """
     b, n, _ = usv_pos_m.shape
     m = uav_pos_m.shape[1]
@@ -80,6 +89,8 @@ def scs_observation(
     # UAVs relative to each USV [B, N, M, 2]
     rel = (uav_pos_m[:, None, :, :] - usv_pos_m[:, :, None, :]) / POS_SCALE_M
     z = uav_urgency[:, None, :].expand(b, n, m)
+    water = torch.zeros(b, m, dtype=torch.bool, device=dev) if uav_on_water is None else uav_on_water.bool()
+    w = water[:, None, :].expand(b, n, m).to(f32)
 
     # the assigned UAV (lowest energy = highest urgency among mine)
     score_a = torch.where(mine, z, torch.full_like(z, -1e9))
@@ -88,7 +99,11 @@ def scs_observation(
     rel_a = torch.gather(rel, 2, best[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]  # [B, N, 2]
     z_a = torch.gather(z, 2, best[..., None])[..., 0]
     hf = has.to(f32)
-    asg = torch.cat([rel_a * hf[..., None], (rel_a.norm(dim=-1) * hf)[..., None], (z_a * hf)[..., None], hf[..., None]], dim=-1)
+    w_a = torch.gather(w, 2, best[..., None])[..., 0] * hf
+    asg = torch.cat(
+        [rel_a * hf[..., None], (rel_a.norm(dim=-1) * hf)[..., None], (z_a * hf)[..., None], hf[..., None], w_a[..., None]],
+        dim=-1,
+    )
 
     # the most urgent other visible UAVs, requesting ones first
     chosen = torch.zeros(b, n, m, dtype=torch.bool, device=dev)
@@ -97,7 +112,7 @@ def scs_observation(
     vis = uav_visible[:, None, :].expand(b, n, m) & ~chosen
     req = uav_requesting[:, None, :].expand(b, n, m)
     score = torch.where(vis, z + 10.0 * req.to(f32), torch.full_like(z, -1e9))
-    slots = torch.zeros(b, n, N_UAV_SLOTS, 6, dtype=f32, device=dev)
+    slots = torch.zeros(b, n, N_UAV_SLOTS, SLOT_W, dtype=f32, device=dev)
     k_u = min(N_UAV_SLOTS, m)
     if k_u > 0:
         top_s, top_j = torch.topk(score, k_u, dim=-1)  # [B, N, k]
@@ -110,6 +125,7 @@ def scs_observation(
         slots[:, :, :k_u, 3] = torch.gather(req, 2, top_j).to(f32) * ok
         slots[:, :, :k_u, 4] = torch.gather(other, 2, top_j).to(f32) * ok
         slots[:, :, :k_u, 5] = ok
+        slots[:, :, :k_u, 6] = torch.gather(w, 2, top_j) * ok
     return torch.cat([own, nb.reshape(b, n, -1), asg, slots.reshape(b, n, -1)], dim=-1)
 
 
@@ -119,8 +135,7 @@ def reference_unit(obs: torch.Tensor) -> torch.Tensor:
     Towards the assigned UAV if there is one, else towards the most urgent visible UAV, else north. Read
     from the observation itself so the env and the onboard scheduler decode actions identically.
     """
-    a0 = 6 + 3 * N_NEIGHBOURS  # start of the assigned-UAV block
-    o0 = a0 + 5  # start of the first other-UAV slot
+    a0, o0 = ASSIGNED_AT, SLOTS_AT
     rel_a, has_a = obs[..., a0 : a0 + 2], obs[..., a0 + 4 : a0 + 5]
     rel_o, has_o = obs[..., o0 : o0 + 2], obs[..., o0 + 5 : o0 + 6]
     north = torch.zeros_like(rel_a)

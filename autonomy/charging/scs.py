@@ -24,7 +24,7 @@ from autonomy.charging.base import (
     USVCommand,
     USVStatus,
 )
-from autonomy.charging.features import action_to_command, reference_unit, scs_observation
+from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
 from autonomy.train.common import mlp
 from sitl.models.energy import usv_energy_step_wh
 from sitl.models.params import UAVParams, USVParams
@@ -49,6 +49,8 @@ def load_actor(path: str | Path) -> tuple[TanhActor, dict]:
     payload = torch.load(Path(path), map_location="cpu", weights_only=False)
     if payload.get("format") != "seasar-scs-actor/1":
         raise ValueError(f"{path}: not a seasar SCS actor file")
+    if payload.get("obs_dim") != OBS_DIM:
+        raise ValueError(f"{path}: the actor observes {payload.get('obs_dim')} numbers, this version's Eq. (30) has {OBS_DIM}; retrain it")
     actor = TanhActor(payload["obs_dim"], payload["act_dim"], payload["hidden"])
     actor.load_state_dict(payload["actor"])
     actor.eval()
@@ -125,6 +127,8 @@ class LearnedScheduler:
         energy = torch.tensor([[seen[i][1] for i in ids]], dtype=f32).reshape(1, len(ids))
         urgency = torch.as_tensor(self.c.urgency(energy.numpy()), dtype=f32)
         requesting = torch.tensor([[i in req_ids for i in ids]], dtype=torch.bool).reshape(1, len(ids))
+        on_water = {q.uav_id for q in requests if q.on_water}
+        water = torch.tensor([[i in on_water for i in ids]], dtype=torch.bool).reshape(1, len(ids))
         assigned = torch.tensor([[usv_of.get(i, -1) for i in ids]], dtype=torch.long).reshape(1, len(ids))
         obs = scs_observation(
             usv_pos,
@@ -138,6 +142,7 @@ class LearnedScheduler:
             assigned,
             self.area_m,
             self.r_cu_m,
+            water,
         )
         action = self.actor(obs)  # [1, N, 2]
         target, speed = action_to_command(

@@ -213,6 +213,7 @@ class ChargingEnv:
             torch.where(self.pending(), self.assigned, torch.full_like(self.assigned, -1)),
             self.cfg.area_m,
             self.cfg.r_cu_m,
+            (self.mode == PARKED) & self.active,
         )
 
     def state(self, obs: torch.Tensor | None = None) -> torch.Tensor:

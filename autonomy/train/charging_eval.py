@@ -2,7 +2,9 @@
 
 Methods: ``scs`` and ``iddpg`` (shipped actors, batched on the env's own observation), ``auction`` and
 ``assign`` (through the :class:`autonomy.charging.Scheduler` interface, world by world, exactly as an
-onboard agent would call them).
+onboard agent would call them), and ``demo``: the hand-written :class:`autonomy.train.scs_train.Demonstrator`
+the learned actors are behaviour-cloned from before MADDPG (reported beside them, so what training added
+over it is visible).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from autonomy.charging.scs import load_actor, policy_path
 from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 
 METHODS = ("scs", "iddpg", "auction", "assign")
+REFERENCE = "demo"
 
 
 def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None) -> ChargingEnvConfig:
@@ -42,8 +45,13 @@ def run_method(
     cfg = dataclasses.replace(cfg, assigner="assign")
     env = ChargingEnv(cfg)
     obs = env.reset(seed=seed)
-    if method in ("scs", "iddpg"):
-        actor, _ = load_actor(_policy_file(method, policy_dir))
+    if method in ("scs", "iddpg", REFERENCE):
+        if method == REFERENCE:
+            from autonomy.train.scs_train import Demonstrator
+
+            actor = Demonstrator.for_env(env)
+        else:
+            actor, _ = load_actor(_policy_file(method, policy_dir))
         for _ in range(cfg.episode_steps):
             obs, _, _, _ = env.step(actor(obs))
     else:
@@ -93,7 +101,7 @@ def fleet_grid() -> list[tuple[int, int]]:
 
 
 def as_table(rows: list[dict], key: str, fmt: str = "{:.1f}") -> str:
-    methods = sorted({r["method"] for r in rows}, key=lambda m: METHODS.index(m) if m in METHODS else 9)
+    methods = sorted({r["method"] for r in rows}, key=lambda m: METHODS.index(m) if m in METHODS else 9)  # demo last
     fleets = sorted({(r["n_usvs"], r["n_uavs"]) for r in rows})
     lines = ["| USVs | UAVs | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
     for n, m in fleets:
@@ -109,4 +117,4 @@ def summary_arrays(rows: list[dict], key: str) -> dict[tuple[str, int, int], flo
     return {(r["method"], r["n_uavs"], r["n_usvs"]): r[key] for r in rows}
 
 
-__all__ = ["METHODS", "as_table", "fleet_grid", "run_method", "summary_arrays", "sweep"]
+__all__ = ["METHODS", "REFERENCE", "as_table", "fleet_grid", "run_method", "summary_arrays", "sweep"]

@@ -22,6 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from autonomy.charging.features import ASSIGNED_AT, N_UAV_SLOTS, POS_SCALE_M, SLOT_W, SLOTS_AT, reference_unit
 from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 from autonomy.train.common import ReplayBuffer, seed_everything
 from autonomy.train.maddpg import MADDPG, MADDPGConfig
@@ -61,11 +62,64 @@ class SCSTrainConfig:
         check(len(self.eval_seeds) > 0, "eval_seeds", "needs at least one seed")
 
 
-def heuristic_action(obs: torch.Tensor) -> torch.Tensor:
-    """The demonstrator: steam at full speed at the assigned UAV (egocentric action (1, 0)), else hold.
-    ``[B, N, OBS_DIM] -> [B, N, 2]``."""
-    has = obs[..., 16:17]  # assigned-UAV presence flag (autonomy.charging.features)
-    return torch.cat([has, torch.zeros_like(has)], dim=-1)
+@dataclass(frozen=True)
+class Demonstrator:
+    """The heuristic whose actions seed the replay buffer and are behaviour-cloned (``[B, N, OBS_DIM] ->
+    [B, N, 2]``), decoded from the observation alone so it is a policy of the same form as the actor:
+
+    - a USV with an assigned UAV steers for the rendezvous: the intercept point with a UAV flying at it
+      (``share`` = v_usv / (v_usv + v_uav) of the distance), the UAV itself if it waits on the water,
+      capped at one slot's run;
+    - an idle USV pre-positions: it steams towards the most urgent UAV that is not another USV's, at a
+      speed rising with that UAV's urgency from ``prepos_from`` (zeta of Eq. (12)) to full at
+      ``prepos_full``, and holds within ``prepos_hold_m`` of it, so the next request finds a charger near.
+    """
+
+    max_step_m: float
+    dead_zone: float
+    share: float
+    prepos_from: float = 0.5
+    prepos_full: float = 1.0
+    prepos_hold_m: float = 300.0
+
+    @classmethod
+    def for_env(cls, env: ChargingEnv) -> Demonstrator:
+        v_usv, v_uav = env.usv_p.cruise_speed_m_s, env.c.uav_speed_m_s
+        return cls(env.max_step_m, env.cfg.dead_zone, v_usv / (v_usv + v_uav))
+
+    def _action(self, dist_m: torch.Tensor, fwd: torch.Tensor, lat: torch.Tensor) -> torch.Tensor:
+        """An egocentric action that runs ``dist_m`` along the unit (fwd, lat) of the reference frame."""
+        frac = (dist_m / self.max_step_m).clamp(0.0, 1.0)
+        norm = torch.where(frac > 0, self.dead_zone + (1.0 - self.dead_zone) * frac, torch.zeros_like(frac))
+        return torch.stack([fwd * norm, lat * norm], dim=-1)
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        a0, s0 = ASSIGNED_AT, SLOTS_AT
+        ref = reference_unit(obs)
+        perp = torch.stack([-ref[..., 1], ref[..., 0]], dim=-1)
+        # assigned: the reference already points at it (forward); run to the rendezvous
+        d_a = obs[..., a0 + 2] * POS_SCALE_M
+        water_a = obs[..., a0 + 5] > 0.5
+        to_meet = torch.where(water_a, d_a, d_a * self.share)
+        go = self._action(to_meet, torch.ones_like(d_a), torch.zeros_like(d_a))
+        # idle: the most urgent UAV no other USV serves (slots are ordered requesting first, then urgency)
+        rel = torch.zeros(obs.shape[:-1] + (2,), dtype=obs.dtype)
+        z = torch.zeros(obs.shape[:-1], dtype=obs.dtype)
+        got = torch.zeros(obs.shape[:-1], dtype=torch.bool)
+        for k in range(N_UAV_SLOTS):
+            b = s0 + SLOT_W * k
+            cand = (obs[..., b + 5] > 0.5) & (obs[..., b + 4] < 0.5) & ~got
+            rel = torch.where(cand[..., None], obs[..., b : b + 2], rel)
+            z = torch.where(cand, obs[..., b + 2], z)
+            got = got | cand
+        d = rel.norm(dim=-1) * POS_SCALE_M
+        unit = rel / rel.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+        eager = ((z - self.prepos_from) / (self.prepos_full - self.prepos_from)).clamp(0.0, 1.0)
+        run_m = torch.where(got & (d > self.prepos_hold_m), eager * self.max_step_m, torch.zeros_like(d))
+        run_m = torch.minimum(run_m, (d - self.prepos_hold_m).clamp_min(0.0))
+        idle = self._action(run_m, (unit * ref).sum(-1), (unit * perp).sum(-1))
+        has = obs[..., a0 + 4 : a0 + 5] > 0.5
+        return torch.where(has, go, idle)
 
 
 @torch.no_grad()
@@ -115,6 +169,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     lcfg = dataclasses.replace(cfg.learner, independent=(cfg.algo == "iddpg"))
     learner = MADDPG(env.N, env.obs_dim, env.act_dim, lcfg, generator=g)
     rb = ReplayBuffer(cfg.buffer_size, env.N, env.obs_dim, env.act_dim)
+    demonstrator = Demonstrator.for_env(env)
     step, wall_before, best = 0, 0.0, None
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
@@ -151,7 +206,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
         frac = step / cfg.total_steps
         noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
         if step < cfg.demo_steps and step < refill_until:
-            demo = heuristic_action(obs)
+            demo = demonstrator(obs)
             act = (demo + noise * torch.randn(demo.shape, generator=g)).clamp(-1.0, 1.0)
             demo_obs.append(obs)
             demo_act.append(demo)
@@ -178,7 +233,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
             for _ in range(cfg.updates_per_step):
                 actor_on = learner.updates >= cfg.critic_warmup_updates
                 batch = rb.sample(cfg.learner.batch_size, generator=g)
-                demo = heuristic_action(batch.obs) if cfg.learner.bc_alpha > 0 else None
+                demo = demonstrator(batch.obs) if cfg.learner.bc_alpha > 0 else None
                 losses = learner.update(batch, update_actor=actor_on, demo_act=demo)
         wall = wall_before + time.time() - t0
         sps = (step - start_step) * env.E / max(time.time() - t0, 1e-9)

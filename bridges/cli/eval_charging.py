@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import torch
 
-    from autonomy.train.charging_eval import METHODS, as_table, fleet_grid, sweep
+    from autonomy.train.charging_eval import METHODS, REFERENCE, as_table, fleet_grid, sweep
     from bridges.cli import UsageError
 
     torch.set_num_threads(1)
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     fleets = [(m, 3) for m in (5, 6, 7)] if args.quick else fleet_grid()
     t0 = time.time()
-    rows = sweep(METHODS, fleets, args.worlds, args.seed, pol)
+    rows = sweep((*METHODS, REFERENCE), fleets, args.worlds, args.seed, pol)
     wall = time.time() - t0
     (out / "results.json").write_text(json.dumps({"worlds": args.worlds, "seed": args.seed, "rows": rows}, indent=1))
 
@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         plt.close(fig)
 
     print(f"# seasar eval charging: {args.worlds} worlds per cell, seed {args.seed}, {wall:.0f} s")
+    print("(demo: the hand-written demonstrator SCS and IDDPG are behaviour-cloned from before MADDPG)")
     for key, title, fmt in (
         ("energy_per_service_wh", "average charging energy per service [Wh] (Fig. 7)", "{:.1f}"),
         ("response_s", "average response time, request to start of charging [s] (Fig. 8)", "{:.0f}"),
@@ -121,5 +122,9 @@ def run(args: argparse.Namespace) -> int:
         wins = [f for f in cells if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))]
         lost = ", ".join(f"{n} USVs x {m}" for m, n in cells if (m, n) not in wins) or "none"
         print(f"- {what}: SCS best of the three in {len(wins)} of {len(cells)} fleet sizes (not in: {lost})")
+        ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick("assign", *f)[key])]
+        print(f"  {'':{len(what)}}  and ahead of the assignment baseline in {len(ahead)} of {len(cells)}")
+        ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(REFERENCE, *f)[key])]
+        print(f"  {'':{len(what)}}  and ahead of its demonstrator in {len(ahead)} of {len(cells)}")
     print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
     return 0

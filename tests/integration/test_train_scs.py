@@ -98,3 +98,23 @@ def test_shipped_policy_serves_a_scripted_request(name):
     d_before = np.hypot(1000.0, 1000.0)
     d_after = np.hypot(*np.subtract(cmd[0].target_m, req.pos_m))
     assert d_after <= d_before + 1e-6  # the serving USV does not steam away from its UAV
+
+
+def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
+    """``seasar eval charging --quick``: Figs. 6-7 as PNG files, the tables with the demonstrator beside the
+    four methods, and a one-line error for a bad flag."""
+    out = tmp_path / "ev"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "1", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "ahead of its demonstrator" in proc.stdout and "| scs | iddpg | auction | assign | demo |" in proc.stdout
+    assert (out / "fig6_usv_energy.png").stat().st_size > 0 and (out / "fig7_charging_energy.png").stat().st_size > 0
+    import json
+
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    assert sorted({r["method"] for r in rows}) == ["assign", "auction", "demo", "iddpg", "scs"] and len(rows) == 15
+    assert all(r["services"] > 0 for r in rows)
+    bad = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--worlds", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--worlds" in bad.stderr

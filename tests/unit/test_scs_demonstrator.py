@@ -1,0 +1,109 @@
+"""The SCS demonstrator (what is behaviour-cloned before MADDPG) and the observation's on-water flags, on
+hand-made worlds decoded exactly as the env decodes an actor's action."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from autonomy.charging.features import (
+    ASSIGNED_AT,
+    OBS_DIM,
+    SLOT_W,
+    SLOTS_AT,
+    action_to_command,
+    reference_unit,
+)
+from autonomy.train.charging_env import PARKED, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
+from autonomy.train.scs_train import Demonstrator
+
+torch.set_num_threads(1)
+SHARE = 5.0 / (5.0 + 40.0 / 3.6)  # v_usv / (v_usv + v_uav) with the default models
+
+
+def _world(n_uavs: int) -> ChargingEnv:
+    env = ChargingEnv(ChargingEnvConfig(n_envs=1, n_uavs=n_uavs, n_usvs=2))
+    env.reset(seed=0)
+    env.usv_pos[0] = torch.tensor([[5000.0, 5000.0], [500.0, 500.0]])
+    env.energy[:] = 90.0
+    env.mode[:] = SEARCH
+    env.requesting[:] = False
+    env.assigned[:] = -1
+    env.occupant[:] = -1
+    env.deck_of[:] = -1
+    return env
+
+
+def _target(env: ChargingEnv) -> torch.Tensor:
+    """Where the demonstrator sends USV 0 this slot ``[2]``."""
+    obs = env.observe()
+    act = Demonstrator.for_env(env)(obs)
+    tgt, _ = action_to_command(act, env.usv_pos, env.max_step_m, env.cfg.dt_s, env.cfg.area_m, env.cfg.dead_zone,
+                               reference_unit(obs))
+    return tgt[0, 0]
+
+
+def _request(env: ChargingEnv, m: int, pos: tuple[float, float], energy: float, usv: int, water: bool = False) -> None:
+    env.uav_pos[0, m] = torch.tensor(pos)
+    env.energy[0, m] = energy
+    env.requesting[0, m] = True
+    env.mode[0, m] = PARKED if water else TRANSIT
+    env.assigned[0, m] = usv
+
+
+def test_share_matches_the_models():
+    env = _world(1)
+    assert Demonstrator.for_env(env).share == pytest.approx(SHARE)
+
+
+def test_assigned_airborne_uav_is_met_at_the_intercept_point():
+    env = _world(1)
+    _request(env, 0, (5000.0, 6000.0), 40.0, usv=0)  # 1 km east, flying to the USV
+    assert torch.allclose(_target(env), torch.tensor([5000.0, 5000.0 + 1000.0 * SHARE]), atol=1.0)
+
+
+@pytest.mark.parametrize(("east_m", "run_m"), [(300.0, 300.0), (2000.0, 450.0)])
+def test_uav_on_the_water_is_fetched_where_it_floats(east_m, run_m):
+    env = _world(1)
+    _request(env, 0, (5000.0, 5000.0 + east_m), 27.0, usv=0, water=True)
+    obs = env.observe()
+    assert float(obs[0, 0, ASSIGNED_AT + 5]) == 1.0  # the on-water flag
+    assert torch.allclose(_target(env), torch.tensor([5000.0, 5000.0 + run_m]), atol=1.0)
+
+
+def test_idle_usv_pre_positions_towards_an_urgent_uav():
+    env = _world(1)
+    env.uav_pos[0, 0] = torch.tensor([3000.0, 5000.0])  # 2 km south, not requesting yet
+    env.energy[0, 0] = 35.0  # zeta = 1 - (35 - 19.5) / 97.6 = 0.84
+    tgt = _target(env)
+    z = 1.0 - (35.0 - 0.2 * 97.58) / 97.58
+    run = (z - 0.5) / 0.5 * env.max_step_m
+    assert torch.allclose(tgt, torch.tensor([5000.0 - run, 5000.0]), atol=1.0)
+
+
+@pytest.mark.parametrize(
+    "case", ["calm battery", "already near", "another usv's"],
+)
+def test_idle_usv_holds(case):
+    env = _world(1)
+    env.uav_pos[0, 0] = torch.tensor([3000.0, 5000.0])
+    env.energy[0, 0] = 35.0
+    if case == "calm battery":
+        env.energy[0, 0] = 75.0  # zeta below 0.5
+    elif case == "already near":
+        env.uav_pos[0, 0] = torch.tensor([4800.0, 5000.0])
+    else:
+        _request(env, 0, (3000.0, 5000.0), 35.0, usv=1)
+    assert torch.allclose(_target(env), env.usv_pos[0, 0], atol=1e-3)
+
+
+def test_observation_flags_uavs_on_the_water():
+    env = _world(3)
+    _request(env, 0, (5000.0, 7000.0), 27.0, usv=1, water=True)
+    _request(env, 1, (5000.0, 8000.0), 40.0, usv=1)
+    env.uav_pos[0, 2] = torch.tensor([5000.0, 1000.0])  # searching
+    obs = env.observe()
+    assert obs.shape == (1, 2, OBS_DIM)
+    slots = obs[0, 0, SLOTS_AT:].reshape(-1, SLOT_W)
+    water_of = {round(float(s[1]) * 5000.0): float(s[6]) for s in slots if s[5] > 0}
+    assert water_of == {2000: 1.0, 3000: 0.0, -4000: 0.0}
