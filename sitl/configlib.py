@@ -89,8 +89,21 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     return value
 
 
-def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
-    """Build dataclass ``cls`` from ``data``; missing keys take the defaults, unknown keys raise."""
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "", base: Any = None) -> T:
+    """Build dataclass ``cls`` from ``data``; missing keys take the defaults, unknown keys raise.
+
+    A nested table only overrides the keys it names: the rest come from the enclosing field's own default
+    (``base``; e.g. a training config whose default env differs from the env class's defaults), not from the
+    nested class's defaults.
+    """
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for k in data:
@@ -100,9 +113,13 @@ def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
     kwargs = {}
     for name, value in data.items():
         full = f"{prefix}.{name}" if prefix else name
-        kwargs[name] = _convert(hints[name], value, full)
+        sub = getattr(base, name) if base is not None else _field_default(fields[name])
+        if isinstance(value, dict) and dataclasses.is_dataclass(sub) and dataclasses.is_dataclass(hints[name]):
+            kwargs[name] = from_dict(hints[name], value, prefix=full, base=sub)
+        else:
+            kwargs[name] = _convert(hints[name], value, full)
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except ConfigError as e:  # raised by a __post_init__ check, which names its key locally
         raise ConfigError(f"{prefix}.{e}" if prefix else str(e)) from None
     except (TypeError, ValueError) as e:  # a __post_init__ check without a key name

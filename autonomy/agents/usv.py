@@ -50,6 +50,7 @@ STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
 STEADY_SPEED_M_S = 1.0
 COMMIT_M = 50.0  # a UAV descending (or waiting with a request) this close to a USV is that USV's, for good
 ALONGSIDE_M = 10.0  # a USV picking up a UAV from the water stops this close to it
+PREPOSITION_MIN_SPEED_M_S = 1.0  # an idle USV leaves its search route when the scheduler wants it moving this fast
 
 
 @dataclass
@@ -314,11 +315,20 @@ class USVBrain(Brain):
                     tgt = cmd.target_m if cmd is not None else ((st.north_m, st.east_m) if st else me)
                     c.goto_local(tgt[0], tgt[1], 0.0) if c.mode_name() == "GUIDED" else self._guided_to(node, tgt)
                 self.mode = "serve"
-            elif self.mode == "serve" or self.mode == "idle":
+            elif (cmd := getattr(self, "_commands", {}).get(node.sysid)) is not None and cmd.speed_m_s >= PREPOSITION_MIN_SPEED_M_S:
+                # no UAV to serve, but the scheduler (SCS / IDDPG) moves this USV towards a UAV that will ask
+                # soon: charging readiness comes before the second-phase search
+                dn, de = cmd.target_m[0] - me[0], cmd.target_m[1] - me[1]
+                k = cmd.speed_m_s / max(math.hypot(dn, de), 1e-6)  # at the commanded speed, as in the env
+                if c.mode_name() != "GUIDED":
+                    c.set_mode("GUIDED")
+                c.velocity_local(dn * k, de * k)
+                self.mode = "preposition"
+            elif self.mode in ("serve", "idle", "preposition"):
                 if self.route_cells:
                     c.set_mode("AUTO")
                     self.mode = "search"
-                elif self.mode == "serve":
+                elif self.mode in ("serve", "preposition"):
                     c.set_mode("HOLD")
                     self.mode = "idle"
         except MavlinkClientError as e:
@@ -364,7 +374,7 @@ class USVBrain(Brain):
         wps = [Waypoint(*geodetic_from_ned(n, e, o.origin_lat_deg, o.origin_lon_deg), 0.0, hold_s=10.0) for n, e in route]
         try:
             node.client.upload_mission(wps)
-            if self.mode != "serve":
+            if self.mode not in ("serve", "preposition"):
                 node.client.set_mode("AUTO")
                 self.mode = "search"
         except MavlinkClientError as e:

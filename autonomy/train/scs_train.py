@@ -34,6 +34,12 @@ def _default_env() -> ChargingEnvConfig:
     return ChargingEnvConfig(n_envs=16, n_uavs=4, n_uavs_max=8, n_usvs=3)
 
 
+def _default_learner() -> MADDPGConfig:
+    # actor 1e-4: with 1e-3 every seed's evaluation fell below the cloned demonstrator's within 100 slots of
+    # actor updates; with 1e-4 the first evaluations after cloning improved on it (docs/results.md)
+    return MADDPGConfig(actor_lr=1e-4)
+
+
 @dataclass(frozen=True)
 class SCSTrainConfig:
     algo: Literal["maddpg", "iddpg"] = _h("maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)")
@@ -53,7 +59,7 @@ class SCSTrainConfig:
     eval_envs: int = _h(8, "Worlds per evaluation seed")
     out_dir: str = _h("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")
     env: ChargingEnvConfig = field(default_factory=_default_env, metadata={"help": "Charging env (training)"})
-    learner: MADDPGConfig = field(default_factory=MADDPGConfig, metadata={"help": "MADDPG hyper-parameters"})
+    learner: MADDPGConfig = field(default_factory=_default_learner, metadata={"help": "MADDPG hyper-parameters"})
 
     def __post_init__(self) -> None:
         check(self.total_steps > 0, "total_steps", "must be > 0")

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import pytest
 
 from autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
-from autonomy.agents.usv import ALONGSIDE_M, USVBrain
+from autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_MIN_SPEED_M_S, USVBrain
 from autonomy.train.search_env import SearchEnvConfig, make_grid
 from bridges.mavlink import mav
 from bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
@@ -227,3 +227,58 @@ def test_a_hop_sent_far_away_parks_again_and_a_deck_start_charges():
     node.client.set_state(5000.0, 5000.0, 25.0, 1.0, landed=True, charging=True)  # started on a deck
     b.period(node, 10**9, [])
     assert b.phase is Phase.CHARGING and node.docked_on == 101
+
+
+
+class _StubScheduler:
+    """Commands USV 101 east at ``speed`` with no request open (what a learned scheduler does to pre-position)."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def plan(self, requests, usvs, now_s, uavs=()):
+        from autonomy.charging.base import Plan, USVCommand
+
+        return Plan((), (USVCommand(101, (1000.0, 1450.0), self.speed),))
+
+
+def _idle_usv(scheduler: str = "scs") -> tuple[USVBrain, _Node]:
+    node = _Node(101, _Client(1000.0, 1000.0, 40.0))
+    b = USVBrain(SC, 101, (101, 102), (1,), scheduler_name=scheduler)
+    b.start(node)
+    b.live = ("uav/1", "usv/101", "usv/102")
+    b.usv_states = {101: _state(101, 1000.0, 1000.0), 102: _state(102, 8000.0, 8000.0)}
+    b.mode = "search"
+    return b, node
+
+
+@pytest.mark.parametrize(("speed", "moves"), [(3.0, True), (PREPOSITION_MIN_SPEED_M_S, True), (0.5, False), (0.0, False)])
+def test_an_idle_usv_follows_the_scheduler_only_when_it_asks_for_a_real_move(speed, moves):
+    """No request open: a USV leaves its search route for the scheduler's command (at the commanded speed,
+    as in the env) once that asks for at least PREPOSITION_MIN_SPEED_M_S; below that it keeps searching."""
+    b, node = _idle_usv()
+    b._scheduler = _StubScheduler(speed)
+    b._schedule(node, 10**12)
+    b._steer(node, 10**12)
+    vel = [c for c in node.client.calls if c[0] == "velocity_local"]
+    if moves:
+        assert b.mode == "preposition" and len(vel) == 1 and vel[0][1:] == pytest.approx((0.0, speed))
+    else:
+        assert b.mode == "search" and not vel
+    b._scheduler = _StubScheduler(0.0)  # the UAV it went for is near now, or asked and is served
+    b._schedule(node, 2 * 10**12)
+    b._steer(node, 2 * 10**12)
+    assert b.mode == "search" or (b.mode == "idle" and not b.route_cells)
+
+
+@pytest.mark.parametrize(("scheduler", "uav_wh", "fast"), [("scs", 25.0, True), ("scs", 85.0, False), ("assign", 25.0, False)])
+def test_the_shipped_scs_pre_positions_for_a_uav_about_to_ask(scheduler, uav_wh, fast):
+    """The shipped SCS actor moves an idle USV towards a UAV near its request threshold (3 km away) fast
+    enough to leave the search route, not for a calm battery; the classical assignment holds idle USVs."""
+    b, node = _idle_usv(scheduler)
+    b.uav_states = {1: _state(1, 1000.0, 4000.0, uav_wh, LandedState.IN_AIR)}
+    b._schedule(node, 10**12)
+    cmd = b._commands[101]
+    assert (cmd.speed_m_s >= PREPOSITION_MIN_SPEED_M_S) == fast
+    if fast:
+        assert cmd.target_m[1] > 1000.0 + 50.0 and abs(cmd.target_m[0] - 1000.0) < 50.0  # east, towards it
