@@ -50,6 +50,7 @@ class SCSTrainConfig:
     noise_start: float = _h(0.2, "Std of the Gaussian exploration noise N(t) at the start")
     noise_end: float = _h(0.05, "Std at the end (linear decay over total_steps)")
     reward_scale: float = _h(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
+    team_reward: bool = _h(False, "Every USV learns from the fleet's mean Eq. (32) reward instead of its own")
     buffer_size: int = _h(200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)")
     demo_steps: int = _h(200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)")
     bc_steps: int = _h(400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)")
@@ -126,6 +127,12 @@ class Demonstrator:
         idle = self._action(run_m, (unit * ref).sum(-1), (unit * perp).sum(-1))
         has = obs[..., a0 + 4 : a0 + 5] > 0.5
         return torch.where(has, go, idle)
+
+
+def learning_reward(rew: torch.Tensor, team: bool) -> torch.Tensor:
+    """What the critics learn from, ``[E, N] -> [E, N]``: each USV's own Eq. (32) reward, or with ``team``
+    the fleet's mean for every USV (a cooperative reading; tried, did not help: docs/results.md)."""
+    return rew.mean(-1, keepdim=True).expand_as(rew) if team else rew
 
 
 @torch.no_grad()
@@ -223,7 +230,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
         next_obs, rew, done, _ = env.step(act)
         ep_ret += rew
         # episodes end on a time limit only: store done = 0 and bootstrap (truncation, not termination)
-        rb.add(obs, act, rew * cfg.reward_scale, next_obs, torch.zeros(env.E))
+        rb.add(obs, act, learning_reward(rew, cfg.team_reward) * cfg.reward_scale, next_obs, torch.zeros(env.E))
         obs = next_obs
         if bool(done[0]):
             recent.append(float(ep_ret.mean()))

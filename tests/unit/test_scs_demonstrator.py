@@ -15,7 +15,7 @@ from autonomy.charging.features import (
     reference_unit,
 )
 from autonomy.train.charging_env import PARKED, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
-from autonomy.train.scs_train import Demonstrator
+from autonomy.train.scs_train import Demonstrator, learning_reward
 
 torch.set_num_threads(1)
 SHARE = 5.0 / (5.0 + 40.0 / 3.6)  # v_usv / (v_usv + v_uav) with the default models
@@ -107,3 +107,9 @@ def test_observation_flags_uavs_on_the_water():
     slots = obs[0, 0, SLOTS_AT:].reshape(-1, SLOT_W)
     water_of = {round(float(s[1]) * 5000.0): float(s[6]) for s in slots if s[5] > 0}
     assert water_of == {2000: 1.0, 3000: 0.0, -4000: 0.0}
+
+
+def test_team_reward_gives_every_usv_the_fleet_mean():
+    rew = torch.tensor([[1.0, 2.0, 6.0], [0.0, -3.0, 0.0]])
+    assert torch.equal(learning_reward(rew, team=False), rew)
+    assert torch.equal(learning_reward(rew, team=True), torch.tensor([[3.0, 3.0, 3.0], [-1.0, -1.0, -1.0]]))
