@@ -33,12 +33,14 @@ buffer_size = 5000
 [env]
 n_envs = 4
 n_uavs = 3
+n_uavs_max = 0  # 3 UAVs in every world (the trainer's default mixes 4-8)
 n_usvs = 2
 episode_steps = 20
 
 [learner]
 hidden = [32, 32]
 batch_size = 64
+actor_lr = 1e-3  # a 100-slot budget needs the faster rate (the trainer's default is 1e-4)
 """
 
 
