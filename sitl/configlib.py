@@ -113,8 +113,10 @@ def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "", base: Any = 
     kwargs = {}
     for name, value in data.items():
         full = f"{prefix}.{name}" if prefix else name
-        sub = getattr(base, name) if base is not None else _field_default(fields[name])
-        if isinstance(value, dict) and dataclasses.is_dataclass(sub) and dataclasses.is_dataclass(hints[name]):
+        sub = None
+        if isinstance(value, dict):  # a nested table: overlay it on the enclosing field's default
+            sub = getattr(base, name) if base is not None else _field_default(fields[name])
+        if sub is not None and dataclasses.is_dataclass(sub) and dataclasses.is_dataclass(hints[name]):
             kwargs[name] = from_dict(hints[name], value, prefix=full, base=sub)
         else:
             kwargs[name] = _convert(hints[name], value, full)

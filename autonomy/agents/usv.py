@@ -51,6 +51,8 @@ STEADY_SPEED_M_S = 1.0
 COMMIT_M = 50.0  # a UAV descending (or waiting with a request) this close to a USV is that USV's, for good
 ALONGSIDE_M = 10.0  # a USV picking up a UAV from the water stops this close to it
 PREPOSITION_MIN_SPEED_M_S = 1.0  # an idle USV leaves its search route when the scheduler wants it moving this fast
+PREPOSITION_LINGER_S = 60.0  # ... and resumes it once the scheduler has not wanted that for this long
+PREPOSITION_ARRIVED_M = 5.0  # a pre-positioning USV stops this close to the commanded point
 
 
 @dataclass
@@ -78,10 +80,13 @@ class USVBrain(Brain):
     requests: dict[int, ChargingRequest] = field(default_factory=dict)  # latest per UAV
     confirmed: set[tuple[int, int]] = field(default_factory=set)
     live: tuple[str, ...] = ()
-    route_cells: tuple = ()
+    route_cells: tuple = ()  # the fleet's second-phase candidate cells
+    route: tuple = ()  # this USV's own route over them
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
     committed: dict[int, int] = field(default_factory=dict)  # uav -> the USV it is coming down onto
-    mode: str = "idle"  # idle | search | serve
+    mode: str = "idle"  # idle | search | serve | preposition
+    preposition: tuple | None = None  # (USVCommand, stamp ns): the scheduler's command while nothing to serve
+    preposition_wanted_ns: int = 0  # when the scheduler last wanted this USV to pre-position
     next_plan_ns: int = 0
     next_schedule_ns: int = 0
     next_share_ns: int = 0
@@ -248,6 +253,7 @@ class USVBrain(Brain):
             plan = self._scheduler.plan(reqs, usvs, now_s, uavs)
         except Exception as e:  # noqa: BLE001 - a scheduler fault must not take the boat's agent down
             node.log(now_ns, f"scheduler {self.scheduler_name} failed: {e.__class__.__name__}: {e}", LogLevel.ERROR)
+            self._commands, self.preposition = {}, None  # no stale command outlives a failed plan
             return
         mine = {a.uav_id: a for a in plan.assignments if a.usv_id == node.sysid}
         for uid, sid in committed.items():  # ours for good (coming down, or waiting by us): make sure it knows
@@ -277,6 +283,11 @@ class USVBrain(Brain):
                     now_ns, old.request_id, uid, node.sysid, old.rendezvous_north_m, old.rendezvous_east_m,
                     old.eta_stamp_ns, cancelled=True))  # fmt: skip
         self._commands = {cmd.usv_id: cmd for cmd in plan.commands}
+        own = self._commands.get(node.sysid)
+        # a command for a USV with nothing to serve is a pre-positioning one (the classical schedulers hold)
+        self.preposition = (own, now_ns) if own is not None and not mine and own.speed_m_s > 0.0 else None
+        if self.preposition is not None and own.speed_m_s >= PREPOSITION_MIN_SPEED_M_S:
+            self.preposition_wanted_ns = now_ns
 
     def _on_water(self, uid: int) -> bool:
         """Whether UAV ``uid`` waits on the water for a deck: its open request says so and its telemetry
@@ -315,17 +326,24 @@ class USVBrain(Brain):
                     tgt = cmd.target_m if cmd is not None else ((st.north_m, st.east_m) if st else me)
                     c.goto_local(tgt[0], tgt[1], 0.0) if c.mode_name() == "GUIDED" else self._guided_to(node, tgt)
                 self.mode = "serve"
-            elif (cmd := getattr(self, "_commands", {}).get(node.sysid)) is not None and cmd.speed_m_s >= PREPOSITION_MIN_SPEED_M_S:
+            elif self._pre_positioning(now_ns):
                 # no UAV to serve, but the scheduler (SCS / IDDPG) moves this USV towards a UAV that will ask
-                # soon: charging readiness comes before the second-phase search
-                dn, de = cmd.target_m[0] - me[0], cmd.target_m[1] - me[1]
-                k = cmd.speed_m_s / max(math.hypot(dn, de), 1e-6)  # at the commanded speed, as in the env
+                # soon: charging readiness comes before the second-phase search. At the commanded speed, as
+                # in the env, slowing to stop on the point; holding while the scheduler holds (lingering).
+                cmd = self.preposition[0] if self.preposition is not None else None
+                vn = ve = 0.0
+                if cmd is not None:
+                    dn, de = cmd.target_m[0] - me[0], cmd.target_m[1] - me[1]
+                    d = math.hypot(dn, de)
+                    if d > PREPOSITION_ARRIVED_M:
+                        v = min(cmd.speed_m_s, d / (node.period_ns / 1e9))
+                        vn, ve = dn / d * v, de / d * v
                 if c.mode_name() != "GUIDED":
                     c.set_mode("GUIDED")
-                c.velocity_local(dn * k, de * k)
+                c.velocity_local(vn, ve)
                 self.mode = "preposition"
             elif self.mode in ("serve", "idle", "preposition"):
-                if self.route_cells:
+                if self.route:
                     c.set_mode("AUTO")
                     self.mode = "search"
                 elif self.mode in ("serve", "preposition"):
@@ -333,6 +351,17 @@ class USVBrain(Brain):
                     self.mode = "idle"
         except MavlinkClientError as e:
             node.log(now_ns, f"command failed: {e}", LogLevel.WARNING)
+
+    def _pre_positioning(self, now_ns: int) -> bool:
+        """Whether to follow the scheduler's pre-positioning command now: it asked for at least
+        PREPOSITION_MIN_SPEED_M_S within the last PREPOSITION_LINGER_S (entering needs a fresh such command;
+        the linger keeps a USV that has just arrived, or whose UAV has just asked, from flapping between its
+        search route and the command every planning slot)."""
+        pp = self.preposition
+        fresh = pp is not None and now_ns - pp[1] <= 2 * self.schedule_s * 1e9
+        if self.mode != "preposition":
+            return fresh and pp[0].speed_m_s >= PREPOSITION_MIN_SPEED_M_S
+        return now_ns - self.preposition_wanted_ns <= PREPOSITION_LINGER_S * 1e9
 
     def _guided_to(self, node: Node, tgt: tuple[float, float]) -> None:
         node.client.set_mode("GUIDED")
@@ -367,6 +396,7 @@ class USVBrain(Brain):
             mine = plan.routes[live.index(node.sysid)]
             route = [(float(pts[i, 0]), float(pts[i, 1])) for i in mine]
         self.route_cells = cells
+        self.route = tuple(route)
         node.publish(keys.plan(node.sysid), UsvPlan(now_ns, node.sysid, tuple(route)))
         if not route:
             return

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import pytest
 
 from autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
-from autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_MIN_SPEED_M_S, USVBrain
+from autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_LINGER_S, PREPOSITION_MIN_SPEED_M_S, USVBrain
 from autonomy.train.search_env import SearchEnvConfig, make_grid
 from bridges.mavlink import mav
 from bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
@@ -231,15 +231,21 @@ def test_a_hop_sent_far_away_parks_again_and_a_deck_start_charges():
 
 
 class _StubScheduler:
-    """Commands USV 101 east at ``speed`` with no request open (what a learned scheduler does to pre-position)."""
+    """Commands USV 101 east at ``speed`` (with an assignment of UAV 1 to it if ``serve``), or raises."""
 
-    def __init__(self, speed: float) -> None:
-        self.speed = speed
+    def __init__(self, speed: float, serve: bool = False, fail: bool = False) -> None:
+        self.speed, self.serve, self.fail = speed, serve, fail
 
     def plan(self, requests, usvs, now_s, uavs=()):
-        from autonomy.charging.base import Plan, USVCommand
+        from autonomy.charging.base import Assignment, Plan, USVCommand
 
-        return Plan((), (USVCommand(101, (1000.0, 1450.0), self.speed),))
+        if self.fail:
+            raise RuntimeError("scheduler fault")
+        asg = (Assignment(1, 101, (1000.0, 1450.0), 60.0),) if self.serve else ()
+        return Plan(asg, (USVCommand(101, (1000.0, 1450.0), self.speed),))
+
+
+S = 10**9  # ns per s
 
 
 def _idle_usv(scheduler: str = "scs") -> tuple[USVBrain, _Node]:
@@ -248,8 +254,19 @@ def _idle_usv(scheduler: str = "scs") -> tuple[USVBrain, _Node]:
     b.start(node)
     b.live = ("uav/1", "usv/101", "usv/102")
     b.usv_states = {101: _state(101, 1000.0, 1000.0), 102: _state(102, 8000.0, 8000.0)}
+    b.route = ((2000.0, 2000.0),)  # it has a search route of its own
     b.mode = "search"
+    node.client.mode = "AUTO"  # flying it
     return b, node
+
+
+def _tick(b: USVBrain, node: _Node, sched: _StubScheduler, t_s: float) -> list[tuple]:
+    """One planning slot at ``t_s``: schedule, steer; returns the client calls it made."""
+    node.client.calls.clear()
+    b._scheduler = sched
+    b._schedule(node, int(t_s * S))
+    b._steer(node, int(t_s * S))
+    return list(node.client.calls)
 
 
 @pytest.mark.parametrize(("speed", "moves"), [(3.0, True), (PREPOSITION_MIN_SPEED_M_S, True), (0.5, False), (0.0, False)])
@@ -257,18 +274,55 @@ def test_an_idle_usv_follows_the_scheduler_only_when_it_asks_for_a_real_move(spe
     """No request open: a USV leaves its search route for the scheduler's command (at the commanded speed,
     as in the env) once that asks for at least PREPOSITION_MIN_SPEED_M_S; below that it keeps searching."""
     b, node = _idle_usv()
-    b._scheduler = _StubScheduler(speed)
-    b._schedule(node, 10**12)
-    b._steer(node, 10**12)
-    vel = [c for c in node.client.calls if c[0] == "velocity_local"]
+    calls = _tick(b, node, _StubScheduler(speed), 1000.0)
+    vel = [c for c in calls if c[0] == "velocity_local"]
     if moves:
-        assert b.mode == "preposition" and len(vel) == 1 and vel[0][1:] == pytest.approx((0.0, speed))
+        assert b.mode == "preposition" and ("mode", "GUIDED") in calls
+        assert len(vel) == 1 and vel[0][1:] == pytest.approx((0.0, speed))
     else:
-        assert b.mode == "search" and not vel
-    b._scheduler = _StubScheduler(0.0)  # the UAV it went for is near now, or asked and is served
-    b._schedule(node, 2 * 10**12)
-    b._steer(node, 2 * 10**12)
-    assert b.mode == "search" or (b.mode == "idle" and not b.route_cells)
+        assert b.mode == "search" and not vel and not any(c[0] == "mode" for c in calls)
+
+
+def test_pre_positioning_lingers_then_resumes_the_search_route():
+    b, node = _idle_usv()
+    _tick(b, node, _StubScheduler(3.0), 1000.0)
+    calls = _tick(b, node, _StubScheduler(0.0), 1010.0)  # arrived / the UAV asked: the scheduler holds it
+    assert b.mode == "preposition" and ("velocity_local", 0.0, 0.0) in calls
+    calls = _tick(b, node, _StubScheduler(3.0), 1020.0)  # wanted again within the linger: no mode flapping
+    assert b.mode == "preposition" and not any(c[0] == "mode" for c in calls)
+    _tick(b, node, _StubScheduler(0.0), 1030.0)
+    calls = _tick(b, node, _StubScheduler(0.0), 1030.0 + PREPOSITION_LINGER_S + 1.0)
+    assert b.mode == "search" and ("mode", "AUTO") in calls
+    b.route = ()
+    _tick(b, node, _StubScheduler(3.0), 2000.0)
+    calls = _tick(b, node, _StubScheduler(0.0), 2000.0 + PREPOSITION_LINGER_S + 1.0)
+    assert b.mode == "idle" and ("mode", "HOLD") in calls  # no route of its own: it holds, not AUTO
+
+
+def test_pre_positioning_stops_on_its_point():
+    b, node = _idle_usv()
+    node.client.latest["LOCAL_POSITION_NED"] = SimpleNamespace(x=1000.0, y=1446.0)  # 4 m short of it
+    calls = _tick(b, node, _StubScheduler(3.0), 1000.0)
+    assert ("velocity_local", 0.0, 0.0) in calls
+    node.client.latest["LOCAL_POSITION_NED"] = SimpleNamespace(x=1000.0, y=1444.5)  # 5.5 m: slows to arrive
+    calls = _tick(b, node, _StubScheduler(3.0), 1010.0)
+    v = [c for c in calls if c[0] == "velocity_local"][0]
+    assert v[2] == pytest.approx(5.5 / (node.period_ns / S)) and v[2] < 3.0
+
+
+def test_a_failed_plan_or_a_served_uav_is_no_pre_positioning():
+    b, node = _idle_usv()
+    _tick(b, node, _StubScheduler(3.0), 1000.0)
+    calls = _tick(b, node, _StubScheduler(3.0, fail=True), 1010.0)
+    assert b.preposition is None and ("velocity_local", 0.0, 0.0) in calls  # holds, no stale target
+    calls = _tick(b, node, _StubScheduler(3.0, fail=True), 1010.0 + PREPOSITION_LINGER_S)
+    assert b.mode == "search" and ("mode", "AUTO") in calls
+    # a classical rendezvous command (the plan assigns this USV a UAV) is service, not pre-positioning
+    b2, node2 = _idle_usv("assign")
+    b2.requests = {1: ChargingRequest(0, "uav1-1", 1, 1000.0, 1450.0, 40.0, 0.6)}
+    b2.uav_states = {1: _state(1, 1000.0, 1450.0, 40.0, LandedState.IN_AIR)}
+    _tick(b2, node2, _StubScheduler(5.0, serve=True), 1000.0)
+    assert b2.preposition is None and b2.mode == "serve"
 
 
 @pytest.mark.parametrize(("scheduler", "uav_wh", "fast"), [("scs", 25.0, True), ("scs", 85.0, False), ("assign", 25.0, False)])
