@@ -26,7 +26,7 @@ import numpy as np
 
 from autonomy.agents.node import Brain, Node
 from autonomy.charging import make_scheduler
-from autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVStatus
+from autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVCommand, USVStatus
 from autonomy.charging.base import ChargingRequest as Req
 from autonomy.plan import plan_routes
 from autonomy.probmap import probability, scatter_observations
@@ -85,7 +85,7 @@ class USVBrain(Brain):
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
     committed: dict[int, int] = field(default_factory=dict)  # uav -> the USV it is coming down onto
     mode: str = "idle"  # idle | search | serve | preposition
-    preposition: tuple | None = None  # (USVCommand, stamp ns): the scheduler's command while nothing to serve
+    preposition: USVCommand | None = None  # the scheduler's latest command while this USV has nothing to serve
     preposition_wanted_ns: int = 0  # when the scheduler last wanted this USV to pre-position
     next_plan_ns: int = 0
     next_schedule_ns: int = 0
@@ -285,7 +285,7 @@ class USVBrain(Brain):
         self._commands = {cmd.usv_id: cmd for cmd in plan.commands}
         own = self._commands.get(node.sysid)
         # a command for a USV with nothing to serve is a pre-positioning one (the classical schedulers hold)
-        self.preposition = (own, now_ns) if own is not None and not mine and own.speed_m_s > 0.0 else None
+        self.preposition = own if own is not None and not mine and own.speed_m_s > 0.0 else None
         if self.preposition is not None and own.speed_m_s >= PREPOSITION_MIN_SPEED_M_S:
             self.preposition_wanted_ns = now_ns
 
@@ -330,7 +330,7 @@ class USVBrain(Brain):
                 # no UAV to serve, but the scheduler (SCS / IDDPG) moves this USV towards a UAV that will ask
                 # soon: charging readiness comes before the second-phase search. At the commanded speed, as
                 # in the env, slowing to stop on the point; holding while the scheduler holds (lingering).
-                cmd = self.preposition[0] if self.preposition is not None else None
+                cmd = self.preposition
                 vn = ve = 0.0
                 if cmd is not None:
                     dn, de = cmd.target_m[0] - me[0], cmd.target_m[1] - me[1]
@@ -354,13 +354,11 @@ class USVBrain(Brain):
 
     def _pre_positioning(self, now_ns: int) -> bool:
         """Whether to follow the scheduler's pre-positioning command now: it asked for at least
-        PREPOSITION_MIN_SPEED_M_S within the last PREPOSITION_LINGER_S (entering needs a fresh such command;
-        the linger keeps a USV that has just arrived, or whose UAV has just asked, from flapping between its
-        search route and the command every planning slot)."""
-        pp = self.preposition
-        fresh = pp is not None and now_ns - pp[1] <= 2 * self.schedule_s * 1e9
+        PREPOSITION_MIN_SPEED_M_S within the last PREPOSITION_LINGER_S (entering needs the latest plan to ask
+        so; every plan, or a failed one, replaces the command; the linger keeps a USV that has just arrived,
+        or whose UAV has just asked, from flapping between its search route and the command every slot)."""
         if self.mode != "preposition":
-            return fresh and pp[0].speed_m_s >= PREPOSITION_MIN_SPEED_M_S
+            return self.preposition is not None and self.preposition.speed_m_s >= PREPOSITION_MIN_SPEED_M_S
         return now_ns - self.preposition_wanted_ns <= PREPOSITION_LINGER_S * 1e9
 
     def _guided_to(self, node: Node, tgt: tuple[float, float]) -> None:

@@ -17,6 +17,7 @@ import torch
 from autonomy.charging import make_scheduler
 from autonomy.charging.scs import load_actor, policy_path
 from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from autonomy.train.scs_train import Demonstrator
 
 METHODS = ("scs", "iddpg", "auction", "assign")
 REFERENCE = "demo"
@@ -46,12 +47,7 @@ def run_method(
     env = ChargingEnv(cfg)
     obs = env.reset(seed=seed)
     if method in ("scs", "iddpg", REFERENCE):
-        if method == REFERENCE:
-            from autonomy.train.scs_train import Demonstrator
-
-            actor = Demonstrator.for_env(env)
-        else:
-            actor, _ = load_actor(_policy_file(method, policy_dir))
+        actor = Demonstrator.for_env(env) if method == REFERENCE else load_actor(_policy_file(method, policy_dir))[0]
         for _ in range(cfg.episode_steps):
             obs, _, _, _ = env.step(actor(obs))
     else:

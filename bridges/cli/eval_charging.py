@@ -122,9 +122,8 @@ def run(args: argparse.Namespace) -> int:
         wins = [f for f in cells if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))]
         lost = ", ".join(f"{n} USVs x {m}" for m, n in cells if (m, n) not in wins) or "none"
         print(f"- {what}: SCS best of the three in {len(wins)} of {len(cells)} fleet sizes (not in: {lost})")
-        ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick("assign", *f)[key])]
-        print(f"  {'':{len(what)}}  and ahead of the assignment baseline in {len(ahead)} of {len(cells)}")
-        ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(REFERENCE, *f)[key])]
-        print(f"  {'':{len(what)}}  and ahead of its demonstrator in {len(ahead)} of {len(cells)}")
+        for other, name in (("assign", "the assignment baseline"), (REFERENCE, "its demonstrator")):
+            ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(other, *f)[key])]
+            print(f"  {'':{len(what)}}  and ahead of {name} in {len(ahead)} of {len(cells)}")
     print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
     return 0
