@@ -21,6 +21,9 @@ from autonomy.train.scs_train import Demonstrator
 
 METHODS = ("scs", "iddpg", "auction", "assign")
 REFERENCE = "demo"
+# pooled metric -> the per-world metric of ChargingEnv.summary that a paired comparison uses
+PAIRED_KEYS = {"response_s": "response_mean_s", "response_all_s": "response_all_mean_s",
+               "energy_per_service_wh": "energy_per_service_wh"}
 
 
 def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None) -> ChargingEnvConfig:
@@ -78,6 +81,8 @@ def run_method(
         "yields": float(s["yields"].mean()),
         "collisions": float(s["collisions"].mean()),
         "usv_trace_wh": trace.tolist(),
+        # per-world means (world w is the same initial world for every method): paired comparisons below
+        "per_world": {k: s[k].tolist() for k in PAIRED_KEYS.values()},
     }
 
 
@@ -109,8 +114,26 @@ def as_table(rows: list[dict], key: str, fmt: str = "{:.1f}") -> str:
     return "\n".join(lines)
 
 
+def paired_difference(a: dict, b: dict, key: str, level: float = 0.95) -> tuple[float, float, float]:
+    """Method ``a`` minus method ``b`` on metric ``key`` over the same worlds: the mean of the per-world
+    differences and its two-sided ``level`` confidence interval (Student's t on the W paired differences).
+
+    Both runs start from the same W initial worlds (the same seed), so pairing removes the world-to-world
+    spread in difficulty; what remains is how differently the two methods play out in each world.
+    """
+    import numpy as np
+    from scipy import stats
+
+    d = np.asarray(a["per_world"][PAIRED_KEYS[key]]) - np.asarray(b["per_world"][PAIRED_KEYS[key]])
+    if d.size < 2:
+        raise ValueError("a paired comparison needs at least two worlds")
+    half = float(stats.t.ppf(0.5 + level / 2, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size))
+    return float(d.mean()), float(d.mean() - half), float(d.mean() + half)
+
+
 def summary_arrays(rows: list[dict], key: str) -> dict[tuple[str, int, int], float]:
     return {(r["method"], r["n_uavs"], r["n_usvs"]): r[key] for r in rows}
 
 
-__all__ = ["METHODS", "REFERENCE", "as_table", "fleet_grid", "run_method", "summary_arrays", "sweep"]
+__all__ = ["METHODS", "PAIRED_KEYS", "REFERENCE", "as_table", "fleet_grid", "paired_difference", "run_method",
+           "summary_arrays", "sweep"]

@@ -11,9 +11,17 @@ ReLU hidden layers, a tanh actor output (actions in [-1, 1]), a linear critic ou
   actors mu_theta'_j of every agent.
 - Critic i (independent, IDDPG): ``Q_omega_i(o_i, a_i)``, the same losses on local information only.
 - Targets: soft update Eq. (40) with tau.
+- MATD3 (Ackermann et al., "Reducing Overestimation Bias in Multi-Agent Domains Using Double Centralized
+  Critics", 2019; TD3's three changes, Fujimoto et al. 2018, on MADDPG): ``twin_critics`` (the target of
+  Eq. (39) takes the smaller of two critics' values, the actor follows the first), ``target_noise``
+  (smoothing noise on the target actors' actions) and ``policy_delay`` (actor and targets updated every
+  ``policy_delay`` critic steps). All off by default, so the plain algorithm is the paper's.
 
 ``share_params=True`` uses one actor and one critic for all agents (agents homogeneous; the critic gets a
-one-hot agent index), which lets the trained actor run for any number of agents at execution time.
+one-hot agent index), which lets the trained actor run for any number of agents at execution time. With
+``ego_critic`` the shared critic instead takes agent i's observation and action first and the others' after
+them (an ego-centric ordering, as in parameter-shared critics of homogeneous agents), so it does not have to
+learn from a one-hot index which of the N action slots is the one it scores.
 
 Learning rate: Table 1 lists 0.01 ("alpha"). For Adam on these 64-unit nets that is an order of magnitude
 above the usual DDPG/MADDPG range (1e-4 to 1e-3; Lowe et al. used 1e-2 with small particle tasks and
@@ -47,6 +55,12 @@ class MADDPGConfig:
     independent: bool = _h(False, "IDDPG: critics see only their own observation and action")
     action_l2: float = _h(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
     bc_alpha: float = _h(0.0, "TD3+BC weight alpha: actor loss -alpha Q / mean|Q| + (mu - a_demo)^2 (0 = plain DDPG)")
+    twin_critics: bool = _h(False, "MATD3: two critics per agent, the target takes their minimum (clipped double Q)")
+    target_noise: float = _h(0.0, "MATD3 target policy smoothing: std of the noise on the target actions (0 = off)")
+    target_noise_clip: float = _h(0.5, "Clip of that noise")
+    policy_delay: int = _h(1, "Critic updates per actor update (MATD3: 2)")
+    ego_critic: bool = _h(False, "Shared centralised critic sees its own agent's observation and action first "
+                                 "(then the others'), instead of a fixed order and a one-hot index")
 
 
 class Actor(nn.Module):
@@ -83,16 +97,26 @@ class MADDPG:
             q_in = obs_dim + act_dim
         else:
             q_in = (state_dim if state_dim else n_agents * obs_dim) + n_agents * act_dim
-        if cfg.share_params:
+        self.ego = cfg.ego_critic and cfg.share_params and not cfg.independent and not state_dim
+        if cfg.share_params and not self.ego:
             q_in += n_agents  # one-hot agent index
+        # ego ordering: row i lists agent i first, then the others in index order
+        self.ego_order = torch.tensor([[i, *(j for j in range(n_agents) if j != i)] for i in range(n_agents)])
         self.actors = nn.ModuleList(Actor(obs_dim, act_dim, cfg.hidden) for _ in range(n_nets))
         self.critics = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))  # linear output
         self.actors_t = nn.ModuleList(Actor(obs_dim, act_dim, cfg.hidden) for _ in range(n_nets))
         self.critics_t = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))
         self.actors_t.load_state_dict(self.actors.state_dict())
         self.critics_t.load_state_dict(self.critics.state_dict())
+        self.critics2 = self.critics2_t = None
+        critic_params = list(self.critics.parameters())
+        if cfg.twin_critics:
+            self.critics2 = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))
+            self.critics2_t = nn.ModuleList(mlp([q_in, *cfg.hidden, 1]) for _ in range(n_nets))
+            self.critics2_t.load_state_dict(self.critics2.state_dict())
+            critic_params += list(self.critics2.parameters())
         self.actor_opt = torch.optim.Adam(self.actors.parameters(), lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=cfg.critic_lr)
+        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr)
         self.eye = torch.eye(n_agents)
         self.updates = 0
 
@@ -119,6 +143,9 @@ class MADDPG:
         b, n = obs.shape[0], self.n
         if self.cfg.independent:
             x = torch.cat([obs, act], dim=-1)  # [B, N, o + a]
+        elif self.ego:  # agent i's critic input: (o_i, o_others, a_i, a_others)
+            o, a = obs[:, self.ego_order].reshape(b, n, -1), act[:, self.ego_order].reshape(b, n, -1)
+            return critics[0](torch.cat([o, a], dim=-1))[..., 0]
         else:
             g = state if (self.state_dim and state is not None) else obs.reshape(b, -1)
             x = torch.cat([g, act.reshape(b, -1)], dim=-1)[:, None, :].expand(b, n, -1)  # [B, N, x + N a]
@@ -141,19 +168,26 @@ class MADDPG:
         cfg = self.cfg
         with torch.no_grad():
             a_next = self._pi(self.actors_t, batch.next_obs)  # a'_j = mu_theta'_j(o'_j)
+            if cfg.target_noise > 0:
+                eps = cfg.target_noise * torch.randn(a_next.shape, generator=self.gen)
+                a_next = (a_next + eps.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)).clamp(-1.0, 1.0)
             q_next = self._q(self.critics_t, batch.next_obs, a_next, batch.next_state)  # [B, N]
+            if self.critics2_t is not None:
+                q_next = torch.minimum(q_next, self._q(self.critics2_t, batch.next_obs, a_next, batch.next_state))
             y = batch.rew + cfg.gamma * (1.0 - batch.done[:, None]) * q_next  # Eq. (39)
         q = self._q(self.critics, batch.obs, batch.act, batch.state)
         critic_loss = F.mse_loss(q, y)  # Eq. (38)
+        if self.critics2 is not None:
+            critic_loss = critic_loss + F.mse_loss(self._q(self.critics2, batch.obs, batch.act, batch.state), y)
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.critics.parameters(), cfg.grad_clip)
+            nn.utils.clip_grad_norm_(self.critic_opt.param_groups[0]["params"], cfg.grad_clip)
         self.critic_opt.step()
+        self.updates += 1
 
-        if not update_actor:
-            soft_update(self.critics_t, self.critics, cfg.tau)
-            self.updates += 1
+        if not update_actor or self.updates % max(cfg.policy_delay, 1) != 0:
+            self._soft_update_critics()
             return {"critic_loss": critic_loss.item(), "actor_loss": float("nan"), "q": q.mean().item()}
 
         # Eq. (37): for agent i replace a_i by mu_theta_i(o_i), keep the others' replayed actions.
@@ -181,9 +215,13 @@ class MADDPG:
         self.actor_opt.step()
 
         soft_update(self.actors_t, self.actors, cfg.tau)  # Eq. (40)
-        soft_update(self.critics_t, self.critics, cfg.tau)
-        self.updates += 1
+        self._soft_update_critics()
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "q": q.mean().item()}
+
+    def _soft_update_critics(self) -> None:
+        soft_update(self.critics_t, self.critics, self.cfg.tau)
+        if self.critics2 is not None:
+            soft_update(self.critics2_t, self.critics2, self.cfg.tau)
 
     def behaviour_clone(self, obs: torch.Tensor, target_act: torch.Tensor, steps: int, lr: float = 1e-3) -> float:
         """Fit the actors to ``target_act [B, N, act]`` on ``obs [B, N, obs]`` (MSE, ``steps`` full-batch Adam
@@ -200,7 +238,7 @@ class MADDPG:
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:
-        return {
+        sd = {
             "actors": self.actors.state_dict(),
             "critics": self.critics.state_dict(),
             "actors_t": self.actors_t.state_dict(),
@@ -209,6 +247,10 @@ class MADDPG:
             "critic_opt": self.critic_opt.state_dict(),
             "updates": self.updates,
         }
+        if self.critics2 is not None:
+            sd["critics2"] = self.critics2.state_dict()
+            sd["critics2_t"] = self.critics2_t.state_dict()
+        return sd
 
     def load_state_dict(self, sd: dict) -> None:
         self.actors.load_state_dict(sd["actors"])
@@ -217,4 +259,7 @@ class MADDPG:
         self.critics_t.load_state_dict(sd["critics_t"])
         self.actor_opt.load_state_dict(sd["actor_opt"])
         self.critic_opt.load_state_dict(sd["critic_opt"])
+        if self.critics2 is not None:
+            self.critics2.load_state_dict(sd["critics2"])
+            self.critics2_t.load_state_dict(sd["critics2_t"])
         self.updates = int(sd["updates"])

@@ -156,6 +156,49 @@ def evaluate(actor: torch.nn.Module, env_cfg: ChargingEnvConfig, seeds: tuple[in
     return out
 
 
+@dataclass(frozen=True)
+class AgreementProbe:
+    """Where an actor departs from its demonstrator: states of a demonstrator-driven episode, grouped by what
+    the demonstrator does there (``cases``: an ``[S, N]`` mask per case: running to its assigned UAV,
+    pre-positioning while idle, holding still), and its actions ``[S, N, 2]``.
+
+    :meth:`measure` gives, per case, the cosine between the actor's and the demonstrator's action (the
+    direction of Eq. (31)) and the actor's mean action norm (its commanded distance, before the dead zone).
+    Logged at every evaluation of :func:`train`, it shows what MADDPG's updates change in the cloned actor.
+    """
+
+    obs: torch.Tensor
+    demo_act: torch.Tensor
+    cases: dict[str, torch.Tensor]
+
+    @classmethod
+    @torch.no_grad()
+    def collect(cls, env_cfg: ChargingEnvConfig, seed: int, n_envs: int = 8) -> AgreementProbe:
+        env = ChargingEnv(dataclasses.replace(env_cfg, n_envs=n_envs))
+        demo = Demonstrator.for_env(env)
+        obs, seen = env.reset(seed=seed), []
+        for _ in range(env.cfg.episode_steps):
+            seen.append(obs)
+            obs, _, _, _ = env.step(demo(obs))
+        o = torch.cat(seen)
+        a = demo(o)
+        has = o[..., ASSIGNED_AT + 4] > 0.5
+        moves = a.norm(dim=-1) > 0
+        cases = {"assigned": has & moves, "idle_moving": ~has & moves, "holding": ~moves}
+        return cls(o, a, cases)
+
+    @torch.no_grad()
+    def measure(self, actor: torch.nn.Module) -> dict[str, float]:
+        act = actor(self.obs)
+        cos = torch.nn.functional.cosine_similarity(act, self.demo_act, dim=-1)
+        out = {}
+        for name, m in self.cases.items():
+            if name != "holding":  # the demonstrator's action is 0 there: no direction to compare
+                out[f"cos_{name}"] = float(cos[m].mean()) if m.any() else math.nan
+            out[f"norm_{name}"] = float(act[m].norm(dim=-1).mean()) if m.any() else math.nan
+        return out
+
+
 def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) -> None:
     """Write the actor (what flies) as ``path`` (.pt) and a JSON sidecar with the provenance in ``meta``."""
     payload = {
@@ -196,8 +239,13 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     log_path = out / "log.csv"
     fields = ["step", "transitions", "wall_s", "sps", "train_return", "eval_return", "eval_below_th_steps",
               "eval_worlds_below_th", "eval_response_s", "eval_response_all_s", "eval_energy_per_service_wh", "eval_usv_wh",
-              "eval_min_frac", "critic_loss", "actor_loss", "q"]
+              "eval_min_frac", "critic_loss", "actor_loss", "q",
+              "demo_cos_assigned", "demo_cos_idle_moving", "norm_assigned", "norm_idle_moving", "norm_holding"]
+    probe = AgreementProbe.collect(cfg.env, cfg.eval_seeds[0])
     new_log = not (resume and log_path.exists())
+    if not new_log and log_path.open().readline().strip() != ",".join(fields):
+        log_path.rename(log_path.with_suffix(".old.csv"))  # written by an older version: keep it, start afresh
+        new_log = True
     logf = open(log_path, "w" if new_log else "a", newline="")  # noqa: SIM115 - closed below
     writer = csv.DictWriter(logf, fieldnames=fields)
     if new_log:
@@ -281,6 +329,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                 "eval_usv_wh": round(last_eval["usv_wh"], 1),
                 "eval_min_frac": round(last_eval["min_frac"], 3),
                 **{k: round(losses.get(k, math.nan), 4) for k in ("critic_loss", "actor_loss", "q")},
+                **{k if k.startswith("norm") else f"demo_{k}": round(v, 3) for k, v in probe.measure(learner.actors[0]).items()},
             })
             logf.flush()
             torch.save({"learner": learner.state_dict(), "step": step, "wall_s": wall, "best": best,

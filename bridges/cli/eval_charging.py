@@ -125,5 +125,42 @@ def run(args: argparse.Namespace) -> int:
         for other, name in (("assign", "the assignment baseline"), (REFERENCE, "its demonstrator")):
             ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(other, *f)[key])]
             print(f"  {'':{len(what)}}  and ahead of {name} in {len(ahead)} of {len(cells)}")
+    if args.worlds >= 2:
+        _print_paired(rows, fleets, pick, args.worlds)
     print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
     return 0
+
+
+_NAMES = {"auction": "OA", "iddpg": "IDDPG", "assign": "assignment", "demo": "demonstrator"}
+
+
+def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds: int) -> None:
+    """SCS against each method world by world: which differences the evaluation can tell from chance."""
+    from autonomy.train.charging_eval import paired_difference
+
+    others = ("auction", "iddpg", "assign", "demo")
+    print(f"\n## SCS minus each method, paired over the same {worlds} worlds (mean and 95 % CI)\n")
+    print("A cell counts as ahead or behind only where the interval excludes 0; otherwise the two are level.\n")
+    for key, sign, cells, what in (
+        ("response_all_s", -1, fleets, "response, open requests counted [s]"),
+        ("response_s", -1, fleets, "response, served requests [s]"),
+        ("energy_per_service_wh", 1, [f for f in fleets if f[1] == 3 and f[0] <= 7], "energy per service [Wh]"),
+    ):
+        counts = []
+        for o in others:
+            tally = {"ahead": 0, "level": 0, "behind": 0}
+            for f in cells:
+                _, lo, hi = paired_difference(pick("scs", *f), pick(o, *f), key)
+                better, worse = (hi < 0, lo > 0) if sign < 0 else (lo > 0, hi < 0)
+                tally["ahead" if better else "behind" if worse else "level"] += 1
+            counts.append(f"{_NAMES[o]} {tally['ahead']}/{tally['level']}/{tally['behind']}")
+        print(f"- {what}: ahead/level/behind in {len(cells)} fleet sizes against " + ", ".join(counts))
+    print("\n| USVs | UAVs | " + " | ".join(f"SCS - {_NAMES[o]}" for o in others) + " |")
+    print("|---|---|" + "---|" * len(others))
+    for m, n in sorted(fleets, key=lambda f: (f[1], f[0])):
+        cells = []
+        for o in others:
+            mean, lo, hi = paired_difference(pick("scs", m, n), pick(o, m, n), "response_all_s")
+            cells.append(f"{mean:+.0f} [{lo:+.0f}, {hi:+.0f}]")
+        print(f"| {n} | {m} | " + " | ".join(cells) + " |")
+    print("(response with open requests counted, seconds; negative = SCS faster)")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import subprocess
 import sys
 import time
@@ -59,6 +60,8 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     assert wall < 60.0
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [int(r["step"]) for r in rows] == [20, 40, 60, 80, 100]
+    # the demonstrator-agreement probe: the cloned actor points where the demonstrator does
+    assert all(-1.0 <= float(r["demo_cos_assigned"]) <= 1.0 and float(r["norm_holding"]) >= 0 for r in rows)
     first, last = float(rows[0]["train_return"]), float(rows[-1]["train_return"])
     assert last > first  # the first episode is random play; the last is the learned actor (with noise)
     assert (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
@@ -107,10 +110,15 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     four methods, and a one-line error for a bad flag."""
     out = tmp_path / "ev"
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "1", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "2", "--out", str(out)],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "ahead of its demonstrator" in proc.stdout and "| scs | iddpg | auction | assign | demo |" in proc.stdout
+    # the paired comparison: every method's ahead/level/behind counts add up to the three fleet sizes
+    paired = proc.stdout.split("paired over the same 2 worlds")[1]
+    tallies = re.findall(r"(OA|IDDPG|assignment|demonstrator) (\d+)/(\d+)/(\d+)", paired)
+    assert len(tallies) == 12 and all(int(a) + int(b) + int(c) == 3 for _, a, b, c in tallies)
+    assert paired.count("| 3 | ") == 3 and "SCS - demonstrator" in paired
     assert (out / "fig6_usv_energy.png").stat().st_size > 0 and (out / "fig7_charging_energy.png").stat().st_size > 0
     import json
 

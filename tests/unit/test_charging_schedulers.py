@@ -88,3 +88,27 @@ def test_pettingzoo_parallel_api():
 
     parallel_api_test(ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)), num_cycles=20)
     parallel_seed_test(lambda: ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)))
+
+
+def test_paired_difference_is_the_paired_t_interval():
+    """The eval's SCS-minus-method interval: the mean per-world difference and Student's t interval, so it
+    excludes 0 exactly where scipy's paired t-test rejects at 5 %."""
+    from scipy import stats
+
+    from autonomy.train.charging_eval import paired_difference
+
+    def row(vals):
+        return {"per_world": {"response_all_mean_s": list(vals)}}
+
+    rng = np.random.default_rng(3)
+    for shift in (0.0, 5.0, 30.0, -30.0):
+        base = rng.uniform(300, 900, 10)  # world difficulty, shared by both methods
+        a, b = base + shift + rng.normal(0, 20, 10), base + rng.normal(0, 20, 10)
+        mean, lo, hi = paired_difference(row(a), row(b), "response_all_s")
+        assert mean == pytest.approx(float((a - b).mean()))
+        assert lo < mean < hi
+        assert (lo > 0 or hi < 0) == (stats.ttest_rel(a, b).pvalue < 0.05)
+    same = paired_difference(row([1, 2, 3]), row([0, 1, 2]), "response_all_s")
+    assert same == pytest.approx((1.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="two worlds"):
+        paired_difference(row([1.0]), row([2.0]), "response_all_s")

@@ -91,3 +91,69 @@ def test_td3_bc_term_pulls_the_actor_towards_the_demonstrator():
         return ((agent.act(test.obs) - 0.5 * test.obs[..., :2]) ** 2).mean().item()
 
     assert run(2.5) < 0.5 * run(0.0)
+
+
+def _expected_critic_loss(agent: MADDPG, b: Batch) -> float:
+    """Eqs. (38)-(39) by hand: y from the target actors and target critics on the *next* obs and state."""
+    with torch.no_grad():
+        a_next = agent._pi(agent.actors_t, b.next_obs)
+        q_next = agent._q(agent.critics_t, b.next_obs, a_next, b.next_state)
+        if agent.critics2_t is not None:
+            q_next = torch.minimum(q_next, agent._q(agent.critics2_t, b.next_obs, a_next, b.next_state))
+        y = b.rew + agent.cfg.gamma * (1.0 - b.done[:, None]) * q_next
+        loss = torch.nn.functional.mse_loss(agent._q(agent.critics, b.obs, b.act, b.state), y)
+        if agent.critics2 is not None:
+            loss = loss + torch.nn.functional.mse_loss(agent._q(agent.critics2, b.obs, b.act, b.state), y)
+    return loss.item()
+
+
+@pytest.mark.parametrize("twin", [False, True])
+def test_td_target_uses_the_next_global_state(twin):
+    g = seed_everything(5)
+    agent = MADDPG(2, 4, 2, MADDPGConfig(hidden=(16,), batch_size=8, twin_critics=twin), state_dim=6, generator=g)
+    b = _bandit_batch(8, 2, 4, None, g)
+    b.done = torch.zeros(8)  # bootstrap, so the next state matters
+    b.state, b.next_state = torch.randn(8, 6, generator=g), 10.0 * torch.randn(8, 6, generator=g)
+    expected = _expected_critic_loss(agent, b)
+    assert agent.update(b)["critic_loss"] == pytest.approx(expected, rel=1e-5)
+
+
+def test_matd3_twin_critics_learn_the_bandit_and_delay_the_actor():
+    g = seed_everything(6)
+    cfg = MADDPGConfig(hidden=(32,), batch_size=128, action_l2=0.0, actor_lr=3e-3, critic_lr=3e-3,
+                       twin_critics=True, target_noise=0.2, policy_delay=2)
+    agent = MADDPG(2, 3, 2, cfg, generator=g)
+    assert agent.critics2 is not None and agent.critics2[0][0].in_features == agent.critics[0][0].in_features
+    test = _bandit_batch(512, 2, 3, None, g)
+    err0 = ((agent.act(test.obs) - 0.5 * test.obs[..., :2]) ** 2).mean().item()
+    actor_steps = 0
+    for _ in range(400):
+        out = agent.update(_bandit_batch(128, 2, 3, None, g))
+        actor_steps += out["actor_loss"] == out["actor_loss"]  # NaN on critic-only steps
+    assert actor_steps == 200  # one actor step per two critic steps
+    err = ((agent.act(test.obs) - 0.5 * test.obs[..., :2]) ** 2).mean().item()
+    assert err < 0.3 * err0
+    other = MADDPG(2, 3, 2, cfg)
+    other.load_state_dict(agent.state_dict())
+    x = torch.cat([test.obs[:4].reshape(4, -1), test.act[:4].reshape(4, -1)], -1)
+    x = torch.cat([x[:, None].expand(4, 2, -1), torch.eye(2)[None].expand(4, -1, -1)], -1)
+    assert torch.equal(other.critics2[0](x), agent.critics2[0](x))
+
+
+def test_ego_critic_puts_each_agent_first_and_is_permutation_equivariant():
+    """With ``ego_critic`` agent i's critic input is (o_i, others' o, a_i, others' a) with no one-hot, so
+    relabelling the agents relabels their Q values (the others keep their relative order), and agent i's
+    value reacts to its own action through the first action slot."""
+    g = seed_everything(7)
+    agent = MADDPG(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True), generator=g)
+    assert agent.critics[0][0].in_features == 3 * 4 + 3 * 2
+    obs, act = torch.randn(5, 3, 4, generator=g), torch.rand(5, 3, 2, generator=g) * 2 - 1
+    with torch.no_grad():
+        q = agent._q(agent.critics, obs, act, None)
+        swap = torch.tensor([1, 0, 2])  # agents 0 and 1 trade labels; for agent 2 the others' order flips
+        q_sw = agent._q(agent.critics, obs[:, swap], act[:, swap], None)
+        x2 = torch.cat([obs[:, [2, 0, 1]].reshape(5, -1), act[:, [2, 0, 1]].reshape(5, -1)], -1)
+        assert torch.allclose(agent.critics[0](x2)[..., 0], q[:, 2])
+    assert torch.allclose(q_sw[:, 0], q[:, 1]) and torch.allclose(q_sw[:, 1], q[:, 0])
+    # ignored where it cannot apply: independent critics, or a global state
+    assert make_iddpg(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True)).critics[0][0].in_features == 4 + 2 + 3

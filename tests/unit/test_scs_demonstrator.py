@@ -15,7 +15,7 @@ from autonomy.charging.features import (
     reference_unit,
 )
 from autonomy.train.charging_env import PARKED, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
-from autonomy.train.scs_train import Demonstrator, learning_reward
+from autonomy.train.scs_train import AgreementProbe, Demonstrator, learning_reward
 
 torch.set_num_threads(1)
 SHARE = 5.0 / (5.0 + 40.0 / 3.6)  # v_usv / (v_usv + v_uav) with the default models
@@ -113,3 +113,20 @@ def test_team_reward_gives_every_usv_the_fleet_mean():
     rew = torch.tensor([[1.0, 2.0, 6.0], [0.0, -3.0, 0.0]])
     assert torch.equal(learning_reward(rew, team=False), rew)
     assert torch.equal(learning_reward(rew, team=True), torch.tensor([[3.0, 3.0, 3.0], [-1.0, -1.0, -1.0]]))
+
+
+def test_agreement_probe_scores_the_demonstrator_and_its_opposite():
+    """The training log's probe: the demonstrator agrees with itself (cosine 1, holds where it holds), its
+    negation points the other way (cosine -1) with the same norms, and the cases cover every state."""
+    cfg = ChargingEnvConfig(n_envs=2, n_uavs=5, n_usvs=3, episode_steps=40)
+    probe = AgreementProbe.collect(cfg, seed=3, n_envs=2)
+    assert probe.obs.shape == (80, 3, OBS_DIM) and probe.demo_act.shape == (80, 3, 2)
+    covered = sum(m.long() for m in probe.cases.values())
+    assert torch.equal(covered, torch.ones_like(covered))  # each state in exactly one case
+    assert all(int(m.sum()) > 0 for m in probe.cases.values())
+    demo = Demonstrator.for_env(ChargingEnv(cfg))
+    same = probe.measure(demo)
+    assert same["cos_assigned"] == pytest.approx(1.0) and same["cos_idle_moving"] == pytest.approx(1.0)
+    assert same["norm_holding"] == 0.0 and same["norm_assigned"] > 0.0
+    flipped = probe.measure(lambda o: -demo(o))
+    assert flipped["cos_assigned"] == pytest.approx(-1.0) and flipped["norm_assigned"] == pytest.approx(same["norm_assigned"])
