@@ -199,6 +199,22 @@ class AgreementProbe:
         return out
 
 
+def source_version() -> dict[str, object]:
+    """The git commit the code runs from and whether the working tree had changes (policy provenance);
+    ``{"commit": None}`` outside a git checkout."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10,
+                                check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
+                               text=True, timeout=10, check=True).stdout.strip() != ""
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None}
+    return {"commit": commit, "dirty": dirty}
+
+
 def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) -> None:
     """Write the actor (what flies) as ``path`` (.pt) and a JSON sidecar with the provenance in ``meta``."""
     payload = {
@@ -242,6 +258,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
               "eval_min_frac", "critic_loss", "actor_loss", "q",
               "demo_cos_assigned", "demo_cos_idle_moving", "norm_assigned", "norm_idle_moving", "norm_holding"]
     probe = AgreementProbe.collect(cfg.env, cfg.eval_seeds[0])
+    source = source_version()
     new_log = not (resume and log_path.exists())
     if not new_log and log_path.open().readline().strip() != ",".join(fields):
         log_path.rename(log_path.with_suffix(".old.csv"))  # written by an older version: keep it, start afresh
@@ -314,6 +331,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                     "eval": {k: round(v, 4) for k, v in last_eval.items()},
                     "config": to_dict(cfg),
                     "torch": torch.__version__,
+                    "source": source,
                     "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 }
                 export_policy(learner, cfg, out / "policy.pt", meta)

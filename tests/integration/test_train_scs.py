@@ -65,6 +65,10 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     first, last = float(rows[0]["train_return"]), float(rows[-1]["train_return"])
     assert last > first  # the first episode is random play; the last is the learned actor (with noise)
     assert (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
+    import json
+
+    source = json.loads((out / "policy.json").read_text())["source"]  # provenance: the commit trained from
+    assert source["commit"] is None or (len(source["commit"]) == 40 and isinstance(source["dirty"], bool))
     # resumable: a second call continues from the checkpoint and appends to the log
     proc = subprocess.run(
         [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress",
