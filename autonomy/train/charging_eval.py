@@ -82,8 +82,18 @@ def run_method(
         "collisions": float(s["collisions"].mean()),
         "usv_trace_wh": trace.tolist(),
         # per-world means (world w is the same initial world for every method): paired comparisons below
-        "per_world": {k: s[k].tolist() for k in PAIRED_KEYS.values()},
+        "per_world": _per_world(s),
     }
+
+
+def _per_world(s: dict) -> dict[str, list[float]]:
+    """The paired metrics per world, NaN in a world with nothing to average (no service, no request, no
+    session) rather than the summary's 0, so a comparison never pairs a real mean with an empty one."""
+    import numpy as np
+
+    counts = {"response_mean_s": s["services"], "response_all_mean_s": s["services"] + s["open_requests"],
+              "energy_per_service_wh": s["sessions"]}
+    return {k: np.where(counts[k] > 0, s[k], np.nan).tolist() for k in PAIRED_KEYS.values()}
 
 
 def sweep(
@@ -119,14 +129,16 @@ def paired_difference(a: dict, b: dict, key: str, level: float = 0.95) -> tuple[
     differences and its two-sided ``level`` confidence interval (Student's t on the W paired differences).
 
     Both runs start from the same W initial worlds (the same seed), so pairing removes the world-to-world
-    spread in difficulty; what remains is how differently the two methods play out in each world.
+    spread in difficulty; what remains is how differently the two methods play out in each world. A world
+    where either method has no value (NaN) is left out of the pairing.
     """
     import numpy as np
     from scipy import stats
 
-    d = np.asarray(a["per_world"][PAIRED_KEYS[key]]) - np.asarray(b["per_world"][PAIRED_KEYS[key]])
+    d = np.asarray(a["per_world"][PAIRED_KEYS[key]], float) - np.asarray(b["per_world"][PAIRED_KEYS[key]], float)
+    d = d[np.isfinite(d)]  # worlds where either method had nothing to average drop out of the pairing
     if d.size < 2:
-        raise ValueError("a paired comparison needs at least two worlds")
+        raise ValueError("a paired comparison needs at least two worlds with a value for both methods")
     half = float(stats.t.ppf(0.5 + level / 2, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size))
     return float(d.mean()), float(d.mean() - half), float(d.mean() + half)
 

@@ -112,3 +112,21 @@ def test_paired_difference_is_the_paired_t_interval():
     assert same == pytest.approx((1.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="two worlds"):
         paired_difference(row([1.0]), row([2.0]), "response_all_s")
+    # a world without a value for one method leaves the pairing instead of counting as 0 s
+    gap = paired_difference(row([10.0, 20.0, float("nan"), 40.0]), row([9.0, 19.0, 500.0, 39.0]), "response_all_s")
+    assert gap == pytest.approx((1.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="two worlds"):
+        paired_difference(row([1.0, float("nan")]), row([2.0, 3.0]), "response_all_s")
+
+
+def test_per_world_metrics_are_nan_where_a_world_has_nothing_to_average():
+    from autonomy.train.charging_eval import _per_world
+
+    s = {"services": np.array([0.0, 2.0]), "open_requests": np.array([0.0, 1.0]), "sessions": np.array([0.0, 2.0]),
+         "response_mean_s": np.array([0.0, 300.0]), "response_all_mean_s": np.array([0.0, 400.0]),
+         "energy_per_service_wh": np.array([0.0, 56.0])}
+    pw = _per_world(s)
+    assert np.isnan(pw["response_mean_s"][0]) and pw["response_mean_s"][1] == 300.0
+    assert np.isnan(pw["response_all_mean_s"][0]) and np.isnan(pw["energy_per_service_wh"][0])
+    s["open_requests"] = np.array([1.0, 1.0])  # an open request counts for the open-counted mean
+    assert _per_world(s)["response_all_mean_s"][0] == 0.0
