@@ -39,6 +39,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from autonomy.train.common import Batch, mlp, soft_update
+from sitl.configlib import ConfigError, check
 from sitl.configlib import documented as _h
 
 
@@ -61,6 +62,12 @@ class MADDPGConfig:
     policy_delay: int = _h(1, "Critic updates per actor update (MATD3: 2)")
     ego_critic: bool = _h(False, "Shared centralised critic sees its own agent's observation and action first "
                                  "(then the others'), instead of a fixed order and a one-hot index")
+
+
+    def __post_init__(self) -> None:
+        check(self.policy_delay >= 1, "policy_delay", "must be >= 1")
+        check(self.target_noise >= 0.0, "target_noise", "must be >= 0")
+        check(self.target_noise_clip > 0.0, "target_noise_clip", "must be > 0")
 
 
 class Actor(nn.Module):
@@ -97,7 +104,10 @@ class MADDPG:
             q_in = obs_dim + act_dim
         else:
             q_in = (state_dim if state_dim else n_agents * obs_dim) + n_agents * act_dim
-        self.ego = cfg.ego_critic and cfg.share_params and not cfg.independent and not state_dim
+        if cfg.ego_critic and (cfg.independent or not cfg.share_params or state_dim):
+            raise ConfigError("ego_critic: needs a shared (share_params) centralised critic on the observations "
+                              "(not independent, no global state)")
+        self.ego = cfg.ego_critic
         if cfg.share_params and not self.ego:
             q_in += n_agents  # one-hot agent index
         # ego ordering: row i lists agent i first, then the others in index order
@@ -182,12 +192,16 @@ class MADDPG:
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.critic_opt.param_groups[0]["params"], cfg.grad_clip)
+            for critics in (self.critics, self.critics2):
+                if critics is not None:  # each critic clipped on its own, as a single critic would be
+                    nn.utils.clip_grad_norm_(critics.parameters(), cfg.grad_clip)
         self.critic_opt.step()
         self.updates += 1
 
-        if not update_actor or self.updates % max(cfg.policy_delay, 1) != 0:
+        if not update_actor:  # critic warm-up: the critic targets follow every step
             self._soft_update_critics()
+            return {"critic_loss": critic_loss.item(), "actor_loss": float("nan"), "q": q.mean().item()}
+        if self.updates % cfg.policy_delay != 0:  # MATD3: actor and all targets wait for the delayed step
             return {"critic_loss": critic_loss.item(), "actor_loss": float("nan"), "q": q.mean().item()}
 
         # Eq. (37): for agent i replace a_i by mu_theta_i(o_i), keep the others' replayed actions.

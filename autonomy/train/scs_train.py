@@ -26,7 +26,7 @@ from autonomy.charging.features import ASSIGNED_AT, N_UAV_SLOTS, POS_SCALE_M, SL
 from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 from autonomy.train.common import ReplayBuffer, seed_everything
 from autonomy.train.maddpg import MADDPG, MADDPGConfig
-from sitl.configlib import check, to_dict
+from sitl.configlib import ConfigError, check, to_dict
 from sitl.configlib import documented as _h
 
 
@@ -199,20 +199,17 @@ class AgreementProbe:
         return out
 
 
-def source_version() -> dict[str, object]:
-    """The git commit the code runs from and whether the working tree had changes (policy provenance);
-    ``{"commit": None}`` outside a git checkout."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10,
-                                check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
-                               text=True, timeout=10, check=True).stdout.strip() != ""
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None}
-    return {"commit": commit, "dirty": dirty}
+def _check_resume_config(saved: dict, now: dict, path: str = "") -> None:
+    """A checkpoint resumes only under the configuration it was written with (the learner's networks and
+    optimiser state depend on it); ``total_steps`` and ``out_dir`` may change. One-line error naming the key."""
+    for k in sorted(set(saved) & set(now)):  # a key only one side knows is an option added or dropped since
+        if path == "" and k in ("total_steps", "out_dir"):
+            continue
+        a, b = saved.get(k), now.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            _check_resume_config(a, b, f"{path}{k}.")
+        elif a != b:
+            raise ConfigError(f"{path}{k}: the checkpoint was written with {a!r}, this run asks for {b!r} (resume needs the same config)")
 
 
 def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) -> None:
@@ -231,8 +228,11 @@ def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) 
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
 
 
-def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, command: str = "") -> dict:
-    """Run training; returns the last evaluation and the path of the exported policy."""
+def train(
+    cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, command: str = "", source: dict | None = None
+) -> dict:
+    """Run training; returns the last evaluation and the path of the exported policy. ``command`` and
+    ``source`` (e.g. the git commit, from the CLI) go into the policy's provenance sidecar."""
     torch.set_num_threads(1)
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -246,6 +246,7 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
         sd = torch.load(ckpt, weights_only=False)
+        _check_resume_config(sd.get("config", {}), to_dict(cfg))
         learner.load_state_dict(sd["learner"])
         step, wall_before, best = sd["step"], sd["wall_s"], sd.get("best")
         g.set_state(sd["gen"])
@@ -258,11 +259,17 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
               "eval_min_frac", "critic_loss", "actor_loss", "q",
               "demo_cos_assigned", "demo_cos_idle_moving", "norm_assigned", "norm_idle_moving", "norm_holding"]
     probe = AgreementProbe.collect(cfg.env, cfg.eval_seeds[0])
-    source = source_version()
     new_log = not (resume and log_path.exists())
-    if not new_log and log_path.open().readline().strip() != ",".join(fields):
-        log_path.rename(log_path.with_suffix(".old.csv"))  # written by an older version: keep it, start afresh
-        new_log = True
+    if not new_log:
+        with log_path.open() as f:
+            header = f.readline().strip()
+        if header != ",".join(fields):  # written by an older version: keep it under a free name, start afresh
+            k = 1
+            while (old_log := log_path.with_name(f"log.old{k}.csv")).exists():
+                k += 1
+            log_path.rename(old_log)
+            print(f"{log_path}: columns differ from this version's; kept as {old_log.name}, a new log follows")
+            new_log = True
     logf = open(log_path, "w" if new_log else "a", newline="")  # noqa: SIM115 - closed below
     writer = csv.DictWriter(logf, fieldnames=fields)
     if new_log:
@@ -329,9 +336,9 @@ def train(cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, comm
                     "train_wall_s": round(wall, 1),
                     "eval_seeds": list(cfg.eval_seeds),
                     "eval": {k: round(v, 4) for k, v in last_eval.items()},
-                    "config": to_dict(cfg),
+                    "config": to_dict(dataclasses.replace(cfg, learner=lcfg)),  # as trained (iddpg: independent)
                     "torch": torch.__version__,
-                    "source": source,
+                    "source": source or {},
                     "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 }
                 export_policy(learner, cfg, out / "policy.pt", meta)

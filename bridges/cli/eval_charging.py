@@ -136,11 +136,14 @@ _NAMES = {"auction": "OA", "iddpg": "IDDPG", "assign": "assignment", "demo": "de
 
 def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds: int) -> None:
     """SCS against each method world by world: which differences the evaluation can tell from chance."""
+    import math
+
     from autonomy.train.charging_eval import paired_difference
 
     others = ("auction", "iddpg", "assign", "demo")
     print(f"\n## SCS minus each method, paired over the same {worlds} worlds (mean and 95 % CI)\n")
-    print("A cell counts as ahead or behind only where the interval excludes 0; otherwise the two are level.\n")
+    print("A cell counts as ahead or behind only where the interval excludes 0; otherwise the two are level "
+          "(also where fewer than two worlds have a value for both methods).\n")
     for key, sign, cells, what in (
         ("response_all_s", -1, fleets, "response, open requests counted [s]"),
         ("response_s", -1, fleets, "response, served requests [s]"),
@@ -150,7 +153,10 @@ def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds:
         for o in others:
             tally = {"ahead": 0, "level": 0, "behind": 0}
             for f in cells:
-                _, lo, hi = paired_difference(pick("scs", *f), pick(o, *f), key)
+                try:
+                    _, lo, hi = paired_difference(pick("scs", *f), pick(o, *f), key)
+                except ValueError:  # fewer than two worlds with a value for both: no interval, so level
+                    lo, hi = -math.inf, math.inf
                 better, worse = (hi < 0, lo > 0) if sign < 0 else (lo > 0, hi < 0)
                 tally["ahead" if better else "behind" if worse else "level"] += 1
             counts.append(f"{_NAMES[o]} {tally['ahead']}/{tally['level']}/{tally['behind']}")
@@ -160,7 +166,10 @@ def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds:
     for m, n in sorted(fleets, key=lambda f: (f[1], f[0])):
         cells = []
         for o in others:
-            mean, lo, hi = paired_difference(pick("scs", m, n), pick(o, m, n), "response_all_s")
-            cells.append(f"{mean:+.0f} [{lo:+.0f}, {hi:+.0f}]")
+            try:
+                mean, lo, hi = paired_difference(pick("scs", m, n), pick(o, m, n), "response_all_s")
+                cells.append(f"{mean:+.0f} [{lo:+.0f}, {hi:+.0f}]")
+            except ValueError:
+                cells.append("n/a (< 2 paired worlds)")
         print(f"| {n} | {m} | " + " | ".join(cells) + " |")
     print("(response with open requests counted, seconds; negative = SCS faster)")

@@ -60,8 +60,10 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     assert wall < 60.0
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [int(r["step"]) for r in rows] == [20, 40, 60, 80, 100]
-    # the demonstrator-agreement probe: the cloned actor points where the demonstrator does
-    assert all(-1.0 <= float(r["demo_cos_assigned"]) <= 1.0 and float(r["norm_holding"]) >= 0 for r in rows)
+    # the demonstrator-agreement probe's columns are written at every evaluation (what they measure is tested
+    # in tests/unit/test_scs_demonstrator.py; this config clones nothing, so no value is expected here)
+    probe = ("demo_cos_assigned", "demo_cos_idle_moving", "norm_assigned", "norm_idle_moving", "norm_holding")
+    assert all(r[k] != "" and np.isfinite(float(r[k])) for r in rows for k in probe)
     first, last = float(rows[0]["train_return"]), float(rows[-1]["train_return"])
     assert last > first  # the first episode is random play; the last is the learned actor (with noise)
     assert (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
@@ -78,6 +80,22 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert int(rows[-1]["step"]) == 120 and len(rows) == 6
+    # a log from an older version (other columns) is kept under a free name and a new one started
+    log = out / "log.csv"
+    lines = log.read_text().splitlines()
+    log.write_text("\n".join([lines[0].rsplit(",", 1)[0], *lines[1:]]) + "\n")
+    resume = [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress",
+              "--resume", "--steps", "140"]
+    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (out / "log.old1.csv").read_text().splitlines()[1:] == lines[1:]  # nothing written is lost
+    assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
+    # resuming under another learner is refused in one line naming the key, before anything is written
+    cfg.write_text(TINY.replace("hidden = [32, 32]", "hidden = [16, 16]"))
+    resume[-1] = "160"
+    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "learner.hidden" in proc.stderr, proc.stderr
+    assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
 
 
 def test_bad_config_is_one_line_usage_error(tmp_path: Path):

@@ -137,7 +137,43 @@ def test_matd3_twin_critics_learn_the_bandit_and_delay_the_actor():
     other.load_state_dict(agent.state_dict())
     x = torch.cat([test.obs[:4].reshape(4, -1), test.act[:4].reshape(4, -1)], -1)
     x = torch.cat([x[:, None].expand(4, 2, -1), torch.eye(2)[None].expand(4, -1, -1)], -1)
-    assert torch.equal(other.critics2[0](x), agent.critics2[0](x))
+    for mine, theirs in ((agent.critics2, other.critics2), (agent.critics2_t, other.critics2_t)):
+        assert torch.equal(theirs[0](x), mine[0](x))
+    fresh = MADDPG(2, 3, 2, cfg)  # the second critic was trained, not left at its initialisation
+    assert not torch.allclose(fresh.critics2[0](x), agent.critics2[0](x))
+
+
+def test_matd3_delays_the_actor_and_every_target():
+    """policy_delay = 2: on the odd critic step neither the actor nor any target moves; on the even one the
+    actor steps and the actor and both critic targets follow by Eq. (40)."""
+    g = seed_everything(8)
+    cfg = MADDPGConfig(hidden=(8,), batch_size=16, twin_critics=True, policy_delay=2, tau=0.1)
+    agent = MADDPG(2, 3, 2, cfg, generator=g)
+
+    def snap() -> list[torch.Tensor]:
+        return [p.clone() for m in (agent.actors, agent.actors_t, agent.critics_t, agent.critics2_t) for p in m.parameters()]
+
+    before = snap()
+    out = agent.update(_bandit_batch(16, 2, 3, None, g))
+    assert out["actor_loss"] != out["actor_loss"]  # NaN: a critic-only step
+    assert agent.updates == 1 and all(torch.equal(a, b) for a, b in zip(before, snap(), strict=True))
+    out = agent.update(_bandit_batch(16, 2, 3, None, g))
+    assert out["actor_loss"] == out["actor_loss"]  # an actor step (not NaN)
+    assert all(not torch.equal(a, b) for a, b in zip(before, snap(), strict=True))
+
+
+def test_bad_matd3_and_ego_options_are_one_line_config_errors():
+    from sitl.configlib import ConfigError
+
+    for bad in ({"policy_delay": 0}, {"target_noise": -0.1}, {"target_noise_clip": 0.0}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            MADDPGConfig(**bad)
+    with pytest.raises(ConfigError, match="ego_critic"):
+        make_iddpg(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True))
+    with pytest.raises(ConfigError, match="ego_critic"):
+        MADDPG(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True), state_dim=7)
+    with pytest.raises(ConfigError, match="ego_critic"):
+        MADDPG(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True, share_params=False))
 
 
 def test_ego_critic_puts_each_agent_first_and_is_permutation_equivariant():
@@ -155,5 +191,3 @@ def test_ego_critic_puts_each_agent_first_and_is_permutation_equivariant():
         x2 = torch.cat([obs[:, [2, 0, 1]].reshape(5, -1), act[:, [2, 0, 1]].reshape(5, -1)], -1)
         assert torch.allclose(agent.critics[0](x2)[..., 0], q[:, 2])
     assert torch.allclose(q_sw[:, 0], q[:, 1]) and torch.allclose(q_sw[:, 1], q[:, 0])
-    # ignored where it cannot apply: independent critics, or a global state
-    assert make_iddpg(3, 4, 2, MADDPGConfig(hidden=(16,), ego_critic=True)).critics[0][0].in_features == 4 + 2 + 3
