@@ -21,7 +21,8 @@ Two ways to drive it:
 
 - **learned** (:meth:`ChargingEnv.step`): actions ``[E, N, 2]`` in [-1, 1] (Eq. (31), decoded by
   :func:`autonomy.charging.features.action_to_command`); requests are matched to USVs by the urgency-
-  weighted assignment (``assigner="assign"``, or ``"auction"``) at the start of every slot and the
+  weighted assignment (``assigner="assign"``, or ``"auction"``; ``"none"`` leaves every request unmatched, so
+  each UAV flies to its nearest USV and the actors' motion alone decides who serves whom) at the start of every slot and the
   observation Eq. (30) shows each USV its assigned UAV;
 - **scheduler** (:meth:`ChargingEnv.step_plans`): one :class:`autonomy.charging.Plan` per world from any
   :class:`autonomy.charging.Scheduler`, built from :meth:`ChargingEnv.scheduler_inputs` (the same request
@@ -83,7 +84,11 @@ class ChargingEnvConfig:
     yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
     e0_max_frac: float = _h(1.00, "See e0_min_frac")
-    assigner: Literal["assign", "auction"] = _h("assign", "Matching used in learned mode: urgency assignment or auction")
+    assigner: Literal["assign", "auction", "none"] = _h(
+        "assign",
+        "Matching used in learned mode: urgency assignment, auction, or none (each UAV flies to its nearest USV; "
+        "the USVs' motion alone decides who serves whom)",
+    )
     dead_zone: float = _h(0.05, "Action-norm dead zone below which a USV holds still")
 
 
@@ -237,6 +242,9 @@ class ChargingEnv:
     def _assign_internal(self) -> None:
         """Match open requests to USVs in every world (learned mode)."""
         pend = self.pending()
+        if self.cfg.assigner == "none":  # no matching: a requesting UAV heads for whichever USV is nearest
+            self.assigned = torch.full_like(self.assigned, -1)
+            return
         if self.cfg.assigner == "auction":
             plans = [self._auctions[e].plan(*self.scheduler_inputs(e)[:2], self.t_s) for e in range(self.E)]
             self._apply_assignments(plans)

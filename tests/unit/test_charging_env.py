@@ -360,3 +360,24 @@ def test_deck_handover_only_in_the_no_parking_ablation(park):
         assert int(env.mode[0, 1]) in (TRANSIT, PARKED)
     else:
         assert float(env.metrics["yields"][0]) == 1 and int(env.occupant[0, 0]) == 1
+
+
+def test_without_matching_a_request_goes_to_the_nearest_usv_and_is_served_there():
+    """assigner = "none": no request is matched to a USV; the requesting UAV flies to whichever USV is
+    nearest (here the one 600 m away, not the one 4 km away) and lands on it, with the USVs holding still."""
+    env = _env(n_uavs=1, n_usvs=2, assigner="none")
+    env.usv_pos[0] = torch.tensor([[5000.0, 5600.0], [1000.0, 1000.0]])
+    env.uav_pos[:] = torch.tensor([5000.0, 5000.0])
+    env.energy[0, 0] = float(env.c.request_threshold_wh(np.asarray([600.0]))[0]) - 0.01
+    env.mode[:] = SEARCH
+    env.requesting[:] = False
+    env._refresh_requests()
+    assert bool(env.requesting[0, 0])
+    hold = torch.zeros(1, 2, 2)
+    served = False
+    for _ in range(4):
+        env.step(hold)
+        assert int(env.assigned[0, 0]) == -1  # never matched
+        served = served or int(env.deck_of[0, 0]) == 0
+    assert served and env.summary()["services"][0] == 1
+    assert float((env.uav_pos[0, 0] - env.usv_pos[0, 0]).norm()) < 1.0  # on USV 0's deck
