@@ -92,6 +92,9 @@ class LearnedScheduler:
     @classmethod
     def from_policy(cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
         actor, payload = load_actor(path or policy_path(name))
+        if payload.get("env", {}).get("assigner") == "none":  # it learned to choose whom to serve by steering
+            raise ValueError(f"{path or policy_path(name)}: trained without a matching step (assigner = \"none\"); "
+                             "the onboard scheduler matches requests first, so it would not fly as trained")
         return cls(actor, payload.get("env", {}), name=name, constants=constants)
 
     def reset(self) -> None:

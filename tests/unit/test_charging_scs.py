@@ -32,3 +32,17 @@ def test_scheduler_matches_env_batched_path(name):
         for c in plan.commands:
             assert c.target_m == pytest.approx(tuple(tgt[e, c.usv_id].tolist()), abs=1e-2)
             assert c.speed_m_s == pytest.approx(float(spd[e, c.usv_id]), abs=1e-4)
+
+
+def test_a_policy_trained_without_matching_is_refused_onboard(tmp_path):
+    """An actor trained with ``assigner = "none"`` chose whom to serve by steering; the onboard scheduler
+    matches first, so loading it for flight is a one-line error (the eval may still load it)."""
+    payload = torch.load(policy_path("scs"), weights_only=False)
+    payload["env"] = dict(payload["env"], assigner="none")
+    f = tmp_path / "none.pt"
+    torch.save(payload, f)
+    load_actor(f)  # fine for evaluation
+    with pytest.raises(ValueError, match="without a matching step") as err:
+        LearnedScheduler.from_policy(path=f)
+    assert "\n" not in str(err.value)
+    assert LearnedScheduler.from_policy("scs").name == "scs"  # the shipped one loads
