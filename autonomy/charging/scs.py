@@ -57,6 +57,17 @@ def load_actor(path: str | Path) -> tuple[TanhActor, dict]:
     return actor, payload
 
 
+def check_flyable(payload: dict, path: str | Path) -> None:
+    """Raise a one-line ValueError unless the actor was trained on the matching the onboard scheduler uses
+    (the urgency assignment): one trained with ``assigner = "none"`` chose whom to serve by steering, one
+    trained on the auction was shown other assignments, so neither would fly as trained."""
+    assigner = payload.get("env", {}).get("assigner", "assign")
+    if assigner != "assign":
+        what = "without a matching step" if assigner == "none" else f"on the {assigner!r} matching"
+        raise ValueError(f"{path}: trained {what} (assigner = {assigner!r}); the onboard scheduler matches requests "
+                         "by the urgency assignment first, so it would not fly as trained")
+
+
 class LearnedScheduler:
     """Scheduler ``scs`` / ``iddpg``."""
 
@@ -92,9 +103,7 @@ class LearnedScheduler:
     @classmethod
     def from_policy(cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
         actor, payload = load_actor(path or policy_path(name))
-        if payload.get("env", {}).get("assigner") == "none":  # it learned to choose whom to serve by steering
-            raise ValueError(f"{path or policy_path(name)}: trained without a matching step (assigner = \"none\"); "
-                             "the onboard scheduler matches requests first, so it would not fly as trained")
+        check_flyable(payload, path or policy_path(name))
         return cls(actor, payload.get("env", {}), name=name, constants=constants)
 
     def reset(self) -> None:

@@ -27,12 +27,15 @@ PAIRED_KEYS = {"response_s": "response_mean_s", "response_all_s": "response_all_
 
 
 def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None) -> ChargingEnvConfig:
-    """The env a method is evaluated in: the policy's training env settings (learned) or the defaults."""
+    """The env a method is evaluated in: the policy's training env settings, its matching included (learned;
+    the demonstrator runs in SCS's), or the defaults (classical)."""
     base = ChargingEnvConfig()
     if method in ("scs", "iddpg", REFERENCE):  # the demonstrator runs in the world SCS was cloned in
         _, payload = load_actor(_policy_file("scs" if method == REFERENCE else method, policy_dir))
         known = {f.name for f in dataclasses.fields(ChargingEnvConfig)}
         base = ChargingEnvConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known})
+    else:  # classical schedulers plan themselves; the env's matching is unused
+        base = dataclasses.replace(base, assigner="assign")
     return dataclasses.replace(base, n_envs=n_worlds, n_uavs=n_uavs, n_uavs_max=0, n_usvs=n_usvs)
 
 
@@ -46,8 +49,6 @@ def run_method(
 ) -> dict:
     """One episode in each of ``n_worlds`` worlds; returns pooled metrics and the USV energy trace ``[T]``."""
     cfg = env_config_for(method, n_uavs, n_usvs, n_worlds, policy_dir)
-    if method not in ("scs", "iddpg", REFERENCE):  # classical schedulers plan themselves; the matching is unused
-        cfg = dataclasses.replace(cfg, assigner="assign")
     env = ChargingEnv(cfg)
     obs = env.reset(seed=seed)
     if method in ("scs", "iddpg", REFERENCE):

@@ -96,6 +96,21 @@ def _policy_names(args: argparse.Namespace) -> None:
         v = getattr(args, what)
         if v not in names:
             raise UsageError(f"--{what} {v!r}: choose from {', '.join(names)}")
+    check_learned_scheduler(args.scheduler)
+
+
+def check_learned_scheduler(name: str) -> None:
+    """Load a learned scheduler's policy once here, so a file that cannot fly is one line from the launcher,
+    not a traceback in every USV agent process."""
+    from bridges.cli import UsageError
+
+    if name in ("scs", "iddpg"):
+        from autonomy.charging import make_scheduler
+
+        try:
+            make_scheduler(name)
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--scheduler {name}: {e}") from None
 
 
 def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noqa: ANN001

@@ -66,6 +66,12 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
     res = train(cfg, resume=args.resume, progress=not args.no_progress, command=command, source=source_version())
     print(json.dumps({"policy": res["policy"], "wall_s": round(res["wall_s"], 1), "best": res["best"]}, indent=2, default=float))
     if args.ship:
+        from autonomy.charging.scs import check_flyable, load_actor
+
+        try:
+            check_flyable(load_actor(res["policy"])[1], res["policy"])
+        except ValueError as e:
+            raise UsageError(f"--ship: {e}; kept in {res['policy']}, not shipped") from None
         name = "scs" if algo == "maddpg" else "iddpg"
         dst = policy_path(name)
         shutil.copyfile(res["policy"], dst)

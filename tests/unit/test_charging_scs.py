@@ -45,4 +45,40 @@ def test_a_policy_trained_without_matching_is_refused_onboard(tmp_path):
     with pytest.raises(ValueError, match="without a matching step") as err:
         LearnedScheduler.from_policy(path=f)
     assert "\n" not in str(err.value)
+    payload["env"]["assigner"] = "auction"  # shown the auction's assignments: the onboard one differs
+    torch.save(payload, f)
+    with pytest.raises(ValueError, match="'auction' matching"):
+        LearnedScheduler.from_policy(path=f)
     assert LearnedScheduler.from_policy("scs").name == "scs"  # the shipped one loads
+
+
+def test_the_launcher_reports_a_policy_that_cannot_fly_in_one_line(tmp_path, monkeypatch):
+    """``seasar sitl`` / ``seasar agent`` load the learned scheduler once before spawning agents, so a
+    policy that cannot fly is a usage error, not a traceback in every USV process."""
+    import autonomy.charging.scs as scs
+    from bridges.cli import UsageError
+    from bridges.cli.sitl import check_learned_scheduler
+
+    payload = torch.load(policy_path("scs"), weights_only=False)
+    payload["env"] = dict(payload["env"], assigner="none")
+    torch.save(payload, tmp_path / "scs.pt")
+    monkeypatch.setattr(scs, "policy_path", lambda name: tmp_path / f"{name}.pt")
+    with pytest.raises(UsageError, match="--scheduler scs: .*without a matching step") as err:
+        check_learned_scheduler("scs")
+    assert "\n" not in str(err.value)
+    with pytest.raises(UsageError, match="--scheduler iddpg"):  # no such file there
+        check_learned_scheduler("iddpg")
+    check_learned_scheduler("assign")  # classical: nothing to load
+
+
+def test_eval_runs_learned_policies_and_the_demonstrator_in_the_policy_world(tmp_path):
+    from autonomy.train.charging_eval import env_config_for
+
+    for name in ("scs", "iddpg"):
+        payload = torch.load(policy_path(name), weights_only=False)
+        payload["env"] = dict(payload["env"], assigner="none")
+        torch.save(payload, tmp_path / f"{name}.pt")
+    for method, want in (("scs", "none"), ("iddpg", "none"), ("demo", "none"), ("auction", "assign"), ("assign", "assign")):
+        cfg = env_config_for(method, 6, 3, 2, tmp_path)
+        assert cfg.assigner == want and (cfg.n_uavs, cfg.n_usvs, cfg.n_envs, cfg.n_uavs_max) == (6, 3, 2, 0)
+    assert env_config_for("demo", 5, 3, 2).assigner == "assign"  # the shipped SCS was trained with matching
