@@ -150,3 +150,20 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     bad = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--worlds", "0"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--worlds" in bad.stderr
+
+
+def test_ship_refuses_a_policy_trained_without_matching(tmp_path: Path, monkeypatch, capsys):
+    """``--ship`` copies only a policy the onboard scheduler can fly: one trained with ``assigner = "none"``
+    stays in its run directory with a one-line error (the shipped files are redirected to tmp_path here, so
+    a regression cannot overwrite the real ones)."""
+    import autonomy.charging.scs as scs
+    from bridges.cli import main
+
+    cfg = tmp_path / "none.toml"
+    cfg.write_text(TINY.replace("[env]\n", '[env]\nassigner = "none"\n'))
+    monkeypatch.setattr(scs, "policy_path", lambda name: tmp_path / "shipped" / f"{name}.pt")
+    out = tmp_path / "run"
+    rc = main(["train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress", "--ship"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "without a matching step" in err and "not shipped" in err and err.count("\n") == 1
+    assert (out / "policy.pt").exists() and not (tmp_path / "shipped").exists()
