@@ -145,6 +145,16 @@ def reference_unit(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(n > 1e-9, ref / n.clamp_min(1e-9), north)
 
 
+def encode_action(dist_m: torch.Tensor, fwd: torch.Tensor, lat: torch.Tensor, max_step_m: float,
+                  dead_zone: float = 0.05) -> torch.Tensor:
+    """The inverse of :func:`action_to_command`'s distance decoding: the egocentric action that runs
+    ``dist_m`` (clipped to one slot's ``max_step_m``; 0 = hold) along the unit ``(fwd, lat)`` of the reference
+    frame. ``[...], [...], [...] -> [..., 2]``."""
+    frac = (dist_m / max_step_m).clamp(0.0, 1.0)
+    norm = torch.where(frac > 0, dead_zone + (1.0 - dead_zone) * frac, torch.zeros_like(frac))
+    return torch.stack([fwd * norm, lat * norm], dim=-1)
+
+
 def action_to_command(
     action: torch.Tensor,
     usv_pos_m: torch.Tensor,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from autonomy.charging import make_scheduler
@@ -34,8 +35,6 @@ def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_
         _, payload = load_actor(_policy_file("scs" if method == REFERENCE else method, policy_dir))
         known = {f.name for f in dataclasses.fields(ChargingEnvConfig)}
         base = ChargingEnvConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known})
-    else:  # classical schedulers plan themselves; the env's matching is unused
-        base = dataclasses.replace(base, assigner="assign")
     return dataclasses.replace(base, n_envs=n_worlds, n_uavs=n_uavs, n_uavs_max=0, n_usvs=n_usvs)
 
 
@@ -91,8 +90,6 @@ def run_method(
 def _per_world(s: dict) -> dict[str, list[float]]:
     """The paired metrics per world, NaN in a world with nothing to average (no service, no request, no
     session) rather than the summary's 0, so a comparison never pairs a real mean with an empty one."""
-    import numpy as np
-
     counts = {"response_mean_s": s["services"], "response_all_mean_s": s["services"] + s["open_requests"],
               "energy_per_service_wh": s["sessions"]}
     return {k: np.where(counts[k] > 0, s[k], np.nan).tolist() for k in PAIRED_KEYS.values()}
@@ -134,7 +131,6 @@ def paired_difference(a: dict, b: dict, key: str, level: float = 0.95) -> tuple[
     spread in difficulty; what remains is how differently the two methods play out in each world. A world
     where either method has no value (NaN) is left out of the pairing.
     """
-    import numpy as np
     from scipy import stats
 
     d = np.asarray(a["per_world"][PAIRED_KEYS[key]], float) - np.asarray(b["per_world"][PAIRED_KEYS[key]], float)

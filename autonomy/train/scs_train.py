@@ -22,7 +22,15 @@ from typing import Literal
 import numpy as np
 import torch
 
-from autonomy.charging.features import ASSIGNED_AT, N_UAV_SLOTS, POS_SCALE_M, SLOT_W, SLOTS_AT, reference_unit
+from autonomy.charging.features import (
+    ASSIGNED_AT,
+    N_UAV_SLOTS,
+    POS_SCALE_M,
+    SLOT_W,
+    SLOTS_AT,
+    encode_action,
+    reference_unit,
+)
 from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 from autonomy.train.common import ReplayBuffer, seed_everything
 from autonomy.train.maddpg import MADDPG, MADDPGConfig
@@ -94,12 +102,6 @@ class Demonstrator:
         v_usv, v_uav = env.usv_p.cruise_speed_m_s, env.c.uav_speed_m_s
         return cls(env.max_step_m, env.cfg.dead_zone, v_usv / (v_usv + v_uav))
 
-    def _action(self, dist_m: torch.Tensor, fwd: torch.Tensor, lat: torch.Tensor) -> torch.Tensor:
-        """An egocentric action that runs ``dist_m`` along the unit (fwd, lat) of the reference frame."""
-        frac = (dist_m / self.max_step_m).clamp(0.0, 1.0)
-        norm = torch.where(frac > 0, self.dead_zone + (1.0 - self.dead_zone) * frac, torch.zeros_like(frac))
-        return torch.stack([fwd * norm, lat * norm], dim=-1)
-
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         a0, s0 = ASSIGNED_AT, SLOTS_AT
         ref = reference_unit(obs)
@@ -108,7 +110,7 @@ class Demonstrator:
         d_a = obs[..., a0 + 2] * POS_SCALE_M
         water_a = obs[..., a0 + 5] > 0.5
         to_meet = torch.where(water_a, d_a, d_a * self.share)
-        go = self._action(to_meet, torch.ones_like(d_a), torch.zeros_like(d_a))
+        go = encode_action(to_meet, torch.ones_like(d_a), torch.zeros_like(d_a), self.max_step_m, self.dead_zone)
         # idle: the most urgent UAV no other USV serves (slots are ordered requesting first, then urgency)
         rel = torch.zeros(obs.shape[:-1] + (2,), dtype=obs.dtype)
         z = torch.zeros(obs.shape[:-1], dtype=obs.dtype)
@@ -124,7 +126,7 @@ class Demonstrator:
         eager = ((z - self.prepos_from) / (self.prepos_full - self.prepos_from)).clamp(0.0, 1.0)
         run_m = torch.where(got & (d > self.prepos_hold_m), eager * self.max_step_m, torch.zeros_like(d))
         run_m = torch.minimum(run_m, (d - self.prepos_hold_m).clamp_min(0.0))
-        idle = self._action(run_m, (unit * ref).sum(-1), (unit * perp).sum(-1))
+        idle = encode_action(run_m, (unit * ref).sum(-1), (unit * perp).sum(-1), self.max_step_m, self.dead_zone)
         has = obs[..., a0 + 4 : a0 + 5] > 0.5
         return torch.where(has, go, idle)
 

@@ -130,3 +130,21 @@ def test_agreement_probe_scores_the_demonstrator_and_its_opposite():
     assert same["norm_holding"] == 0.0 and same["norm_assigned"] > 0.0
     flipped = probe.measure(lambda o: -demo(o))
     assert flipped["cos_assigned"] == pytest.approx(-1.0) and flipped["norm_assigned"] == pytest.approx(same["norm_assigned"])
+
+
+def test_encode_action_inverts_the_decoded_distance_and_direction():
+    """features.encode_action is action_to_command's inverse: the commanded run comes back as the distance
+    asked (clipped to one slot), along the asked direction of the reference frame; 0 m is a hold."""
+    from autonomy.charging.features import encode_action
+
+    step, dz = 450.0, 0.05
+    dist = torch.tensor([0.0, 10.0, 200.0, 450.0, 900.0])
+    ang = torch.tensor([0.0, 0.5, -1.0, 2.0, 3.0])
+    act = encode_action(dist, torch.cos(ang), torch.sin(ang), step, dz)
+    pos = torch.full((5, 2), 5000.0)
+    ref = torch.tensor([[0.0, 1.0]]).expand(5, 2)  # reference pointing east
+    tgt, speed = action_to_command(act, pos, step, 90.0, 10_000.0, dz, ref)
+    run = (tgt - pos).norm(dim=-1)
+    assert torch.allclose(run, dist.clamp(max=step), atol=1e-3) and float(speed[0]) == 0.0
+    back = torch.atan2(-(tgt - pos)[1:, 0], (tgt - pos)[1:, 1])  # from east; lat is perp = (-ref_e, ref_n), south
+    assert torch.allclose(torch.atan2(torch.sin(back - ang[1:]), torch.cos(back - ang[1:])), torch.zeros(4), atol=1e-4)
