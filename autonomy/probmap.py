@@ -169,9 +169,11 @@ def cell_entropy_bits(p: Array) -> Array:
 
 def map_entropy_bits(p: Array) -> Array:
     """Mean cell entropy of maps ``[..., H, W] -> [...]`` (the map's uncertainty, 1.0 for a blank map)."""
-    return cell_entropy_bits(p).mean(axis=(-2, -1)) if namespace(p).__name__ == "numpy" else cell_entropy_bits(
-        p
-    ).mean(dim=(-2, -1))
+    return (
+        cell_entropy_bits(p).mean(axis=(-2, -1))
+        if namespace(p).__name__ == "numpy"
+        else cell_entropy_bits(p).mean(dim=(-2, -1))
+    )
 
 
 def coverage(n_pos: Array, n_neg: Array) -> Array:

@@ -88,7 +88,7 @@ def main() -> None:
                       a.large_duration_s))  # fmt: skip
     for name, args, sim_s in cases:
         wall, peak, out = run_case(args)
-        summary = out[out.find("mission summary"):].strip().splitlines()
+        summary = out[out.find("mission summary") :].strip().splitlines()
         print(f"{name}: {sim_s:g} s simulated in {wall:.1f} s wall ({sim_s / wall:.1f}x), "
               f"peak memory {peak / 2**30:.2f} GiB")  # fmt: skip
         for line in summary[1:]:

@@ -93,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--usvs", type=int, nargs="+", default=[2, 3, 4, 5])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--objective", choices=["sum", "max"], default="sum")
-    ap.add_argument("--ortools-s", type=float, default=None, help="OR-Tools time limit (default N/4 s, >= 10)")
+    ap.add_argument(
+        "--ortools-s", type=float, default=None, help="OR-Tools time limit (default N/4 s, >= 10)"
+    )
     ap.add_argument("--no-ortools", action="store_true", help="time the planners only (gaps print as nan)")
     args = ap.parse_args(argv)
     methods = ["sfs", "greedy", "kmeans"]
@@ -138,7 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         o = np.array(rows["ortools"])
         s, g, km = (np.array(rows[m])[:, 0] for m in methods)
         wins = f"{int((s < g).sum())}/{int((s < km).sum())}/{len(s)}"
-        print(f"{n:>4} " + " ".join(cells) + f" {o[:, 0].mean():12.0f} {o[:, 2].mean():9.1f} {wins:>10}", flush=True)
+        print(
+            f"{n:>4} " + " ".join(cells) + f" {o[:, 0].mean():12.0f} {o[:, 2].mean():9.1f} {wins:>10}",
+            flush=True,
+        )
     print(f"# load after: {os.getloadavg()}")
     return 0
 

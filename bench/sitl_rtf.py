@@ -53,7 +53,9 @@ def measure(uavs: int, usvs: int, sim_s: float) -> dict:
     sc = dataclasses.replace(sc, mavlink=dataclasses.replace(sc.mavlink, uav_base_port=0, usv_base_port=0))
     with Fleet(sc) as fleet:
         ready, stop, result = mp.Event(), mp.Event(), mp.Queue()
-        p = mp.Process(target=drain, args=([ap.connection_string() for ap in fleet.vehicles], ready, stop, result))
+        p = mp.Process(
+            target=drain, args=([ap.connection_string() for ap in fleet.vehicles], ready, stop, result)
+        )
         p.start()
         ready.wait(10)
         time.sleep(0.2)

@@ -185,7 +185,9 @@ def pack(msg: object, mav_: object) -> bytes:
     plen = len(payload)
     while plen > 1 and payload[plen - 1] == 0:
         plen -= 1
-    head = _HEADER.pack(253, plen, 0, 0, mav_.seq, mav_.srcSystem, mav_.srcComponent, msgid & 0xFFFF, msgid >> 16)
+    head = _HEADER.pack(
+        253, plen, 0, 0, mav_.seq, mav_.srcSystem, mav_.srcComponent, msgid & 0xFFFF, msgid >> 16
+    )
     body = head + payload[:plen]
     crc = mavlink2.mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF)
     return body + _CRC.pack(crc)

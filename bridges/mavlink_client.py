@@ -120,7 +120,9 @@ class VehicleClient:
         self.link.send(self.link.mav.timesync_encode(time.monotonic_ns(), ts))
         self.pending_sync = None
 
-    def wait(self, pred: Callable[[object], bool], timeout_s: float = 10.0, types: Iterable[str] = ()) -> object:
+    def wait(
+        self, pred: Callable[[object], bool], timeout_s: float = 10.0, types: Iterable[str] = ()
+    ) -> object:
         """Consume received messages in order until one of ``types`` (any if empty) satisfies ``pred``.
 
         Messages passed over are dropped from the queue (their latest copy stays in :attr:`latest`).
@@ -179,8 +181,16 @@ class VehicleClient:
         """COMMAND_INT (positions as degrees * 1e7); wait for the ACK and return the result code."""
         self.link.send(
             self.link.mav.command_int_encode(
-                self.target_system, 1, frame, cmd, 0, 0, *params, int(round(lat_deg * 1e7)),
-                int(round(lon_deg * 1e7)), alt,
+                self.target_system,
+                1,
+                frame,
+                cmd,
+                0,
+                0,
+                *params,
+                int(round(lat_deg * 1e7)),
+                int(round(lon_deg * 1e7)),
+                alt,
             )  # fmt: skip
         )
         ack = self.wait(lambda m: m.command == cmd, timeout_s, types=("COMMAND_ACK",))
@@ -189,7 +199,12 @@ class VehicleClient:
         return ack.result
 
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
-        self.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.modes[name], timeout_s=timeout_s)
+        self.command(
+            mav.MAV_CMD_DO_SET_MODE,
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            self.modes[name],
+            timeout_s=timeout_s,
+        )
 
     def arm(self, timeout_s: float = 5.0) -> None:
         self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s)
@@ -215,8 +230,22 @@ class VehicleClient:
         mask = 0b110111111000  # position only
         self.link.send(
             self.link.mav.set_position_target_local_ned_encode(
-                0, self.target_system, 1, mav.MAV_FRAME_LOCAL_NED, mask, north_m, east_m, -alt_m, 0, 0, 0, 0, 0,
-                0, 0, 0,
+                0,
+                self.target_system,
+                1,
+                mav.MAV_FRAME_LOCAL_NED,
+                mask,
+                north_m,
+                east_m,
+                -alt_m,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
             )  # fmt: skip
         )
 
@@ -225,13 +254,30 @@ class VehicleClient:
         mask = 0b110111000111  # velocity only
         self.link.send(
             self.link.mav.set_position_target_local_ned_encode(
-                0, self.target_system, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn_m_s, ve_m_s, 0, 0, 0, 0, 0, 0
+                0,
+                self.target_system,
+                1,
+                mav.MAV_FRAME_LOCAL_NED,
+                mask,
+                0,
+                0,
+                0,
+                vn_m_s,
+                ve_m_s,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
             )
         )
 
     def set_message_interval(self, msg_id: int, interval_s: float | None) -> None:
         """Stream message ``msg_id`` every ``interval_s`` seconds (of the vehicle's time); None: stop it."""
-        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1.0 if interval_s is None else interval_s * 1e6)
+        self.command(
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1.0 if interval_s is None else interval_s * 1e6
+        )
 
     # Parameters ----------------------------------------------------------------------------------------
     def get_param(self, name: str, timeout_s: float = 5.0) -> float:
@@ -241,7 +287,9 @@ class VehicleClient:
 
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:
         self.link.send(
-            self.link.mav.param_set_encode(self.target_system, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+            self.link.mav.param_set_encode(
+                self.target_system, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32
+            )
         )
         m = self.wait(lambda m: m.param_id == name, timeout_s, types=("PARAM_VALUE",))
         return float(m.param_value)
@@ -276,8 +324,21 @@ class VehicleClient:
             frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
             self.link.send(
                 enc.mission_item_int_encode(
-                    self.target_system, 1, m.seq, frame, w.command, 0, 1, w.hold_s, 0, 0, math.nan,
-                    int(round(w.lat_deg * 1e7)), int(round(w.lon_deg * 1e7)), w.alt_m, 0,
+                    self.target_system,
+                    1,
+                    m.seq,
+                    frame,
+                    w.command,
+                    0,
+                    1,
+                    w.hold_s,
+                    0,
+                    0,
+                    math.nan,
+                    int(round(w.lat_deg * 1e7)),
+                    int(round(w.lon_deg * 1e7)),
+                    w.alt_m,
+                    0,
                 )  # fmt: skip
             )
 

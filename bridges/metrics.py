@@ -723,7 +723,9 @@ class MetricsAccumulator:
         undecodable: int = 0,
     ) -> MissionMetrics:
         lo = None
-        for (kind, vid), tr in sorted(self.telemetry.items()):  # ties (1 % telemetry): the earliest, lowest id
+        for (kind, vid), tr in sorted(
+            self.telemetry.items()
+        ):  # ties (1 % telemetry): the earliest, lowest id
             if kind != "uav" or not tr.battery_wh:
                 continue
             i = int(np.argmin(tr.battery_wh))

@@ -227,7 +227,9 @@ def screenshot(
     log = Path(runtime) / "viewer.log"
     with open(log, "wb") as lf:
         # Own process group: the ``rerun`` entry point runs the viewer binary as a child, and both must go.
-        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env, start_new_session=True)
+        proc = subprocess.Popen(
+            args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env, start_new_session=True
+        )
     try:
         url = f"rerun+http://{BIND}:{port}/proxy"
         t_start = time.monotonic()

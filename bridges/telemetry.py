@@ -39,7 +39,9 @@ def state_from_mavlink(
     energy_wh = pct / 100.0 * e_max_wh
     if hb.type == mav.MAV_TYPE_SURFACE_BOAT and batt is not None and batt.energy_consumed >= 0:
         energy_wh = e_max_wh - batt.energy_consumed / 36.0
-    landed = LandedState(ext.landed_state) if ext is not None and ext.landed_state in range(5) else LandedState(0)
+    landed = (
+        LandedState(ext.landed_state) if ext is not None and ext.landed_state in range(5) else LandedState(0)
+    )
     return VehicleState(
         stamp_ns=int(stamp_ns),
         system_id=hb.get_srcSystem(),

@@ -165,7 +165,9 @@ class Fleet:
         now = self.world.now_ns
         while self.participants() < n and not stop():
             if pacer.expired(deadline):
-                raise TimeoutError(f"lockstep: {self.participants()} of {n} participants joined in {timeout_s:g} s")
+                raise TimeoutError(
+                    f"lockstep: {self.participants()} of {n} participants joined in {timeout_s:g} s"
+                )
             for ap in self.vehicles:
                 for m, addr in ap.link.recv_all():
                     ap.handle(m, addr, now)

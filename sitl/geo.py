@@ -21,7 +21,9 @@ def _radii_m(lat_deg: float) -> tuple[float, float]:
     return _A * (1.0 - _E2) / (w**3), _A / w
 
 
-def ned_from_geodetic(lat_deg: Any, lon_deg: Any, origin_lat_deg: float, origin_lon_deg: float) -> tuple[Any, Any]:
+def ned_from_geodetic(
+    lat_deg: Any, lon_deg: Any, origin_lat_deg: float, origin_lon_deg: float
+) -> tuple[Any, Any]:
     """(north_m, east_m) of geodetic points about the origin; works on floats and numpy arrays."""
     rm, rn = _radii_m(origin_lat_deg)
     north = (lat_deg - origin_lat_deg) * math.pi / 180.0 * rm
@@ -29,7 +31,9 @@ def ned_from_geodetic(lat_deg: Any, lon_deg: Any, origin_lat_deg: float, origin_
     return north, east
 
 
-def geodetic_from_ned(north_m: Any, east_m: Any, origin_lat_deg: float, origin_lon_deg: float) -> tuple[Any, Any]:
+def geodetic_from_ned(
+    north_m: Any, east_m: Any, origin_lat_deg: float, origin_lon_deg: float
+) -> tuple[Any, Any]:
     """(lat_deg, lon_deg) of local NED points about the origin; inverse of :func:`ned_from_geodetic`."""
     rm, rn = _radii_m(origin_lat_deg)
     lat = origin_lat_deg + north_m / rm * 180.0 / math.pi

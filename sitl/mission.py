@@ -61,7 +61,9 @@ def seen_fraction(n_pos: np.ndarray, n_neg: np.ndarray) -> float:
     return float(((n_pos + n_neg) > 0).mean())
 
 
-def _spawn_agents(sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool) -> list[subprocess.Popen]:
+def _spawn_agents(
+    sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool
+) -> list[subprocess.Popen]:
     base = [sys.executable, "-m", "bridges", "agent", "--scenario", opts.scenario_arg, *opts.overrides, "--hub", hub,
             "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
     if not lockstep:
@@ -166,6 +168,7 @@ def run_mission(
                   f"{opts.scheduler}); log: {opts.log_path or 'off'}", flush=True)  # fmt: skip
         if on_ready is not None:
             on_ready(fleet)
+
         def progress(f: Fleet, p: Any) -> None:
             with lock:
                 cov = seen_fraction(summ.n_pos, summ.n_neg)
@@ -178,7 +181,10 @@ def run_mission(
                               progress_every_s=max(60.0, duration_s / 30))  # fmt: skip
             if not quiet:
                 how = f"stopped by {stop.reason}" if getattr(stop, "stopped", False) else "done"
-                print(f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time)", flush=True)
+                print(
+                    f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time)",
+                    flush=True,
+                )
         finally:
             _stop_all(procs)
             time.sleep(0.3)

@@ -56,7 +56,11 @@ class FleetConfig:
         check(0 <= self.uavs <= 250, "uavs", "must be between 0 and 250")
         check(not self.uav_start_m or len(self.uav_start_m) == self.uavs, "uav_start_m",
               "needs one (north, east) pair per UAV")  # fmt: skip
-        check(not self.uav_start_m or self.uav_start == "random", "uav_start_m", "cannot go with uav_start = 'deck'")
+        check(
+            not self.uav_start_m or self.uav_start == "random",
+            "uav_start_m",
+            "cannot go with uav_start = 'deck'",
+        )
         check(0 <= self.usvs <= 100, "usvs", "must be between 0 and 100")
         check(self.uav_start != "deck" or self.usvs > 0, "uav_start", "'deck' needs at least one USV")
         check(0.0 <= self.uav_battery_min_frac <= 1.0, "uav_battery_min_frac", "must lie in [0, 1]")
@@ -175,9 +179,17 @@ class Scenario:
         check(0 <= self.seed < 2**63, "seed", "must be a non-negative 64-bit integer")
         check(0.0 < self.uav.e_th_frac < 1.0, "uav.e_th_frac", "must lie in (0, 1)")
         check(self.uav.e_max_wh > 0, "uav.e_max_wh", "must be > 0")
-        check(self.uav.max_speed_m_s >= self.uav.cruise_speed_m_s, "uav.max_speed_m_s", "must be >= cruise speed")
+        check(
+            self.uav.max_speed_m_s >= self.uav.cruise_speed_m_s,
+            "uav.max_speed_m_s",
+            "must be >= cruise speed",
+        )
         check(self.uav.max_accel_m_s2 > 0, "uav.max_accel_m_s2", "must be > 0")
-        check(self.usv.max_speed_m_s >= self.usv.cruise_speed_m_s, "usv.max_speed_m_s", "must be >= cruise speed")
+        check(
+            self.usv.max_speed_m_s >= self.usv.cruise_speed_m_s,
+            "usv.max_speed_m_s",
+            "must be >= cruise speed",
+        )
         check(self.usv.max_accel_m_s2 > 0, "usv.max_accel_m_s2", "must be > 0")
         check(0.0 < self.camera.hfov_deg < 170.0, "camera.hfov_deg", "must lie in (0, 170)")
         check(self.camera.trigger_dist_m > 0, "camera.trigger_dist_m", "must be > 0")
@@ -189,8 +201,15 @@ class Scenario:
             check(0.0 < getattr(self.charger, name) <= 1.0, f"charger.{name}", "must lie in (0, 1]")
         check(self.uav.search_alt_m > 0, "uav.search_alt_m", "must be > 0")
         size = self.area.grid.size_m
-        for key, pts in (("fleet.uav_start_m", self.fleet.uav_start_m), ("targets.positions_m", self.targets.positions_m)):
-            check(all(0.0 <= v <= size for p in pts for v in p), key, f"positions must lie in the area, [0, {size:g}] m")
+        for key, pts in (
+            ("fleet.uav_start_m", self.fleet.uav_start_m),
+            ("targets.positions_m", self.targets.positions_m),
+        ):
+            check(
+                all(0.0 <= v <= size for p in pts for v in p),
+                key,
+                f"positions must lie in the area, [0, {size:g}] m",
+            )
 
     # Derived values ---------------------------------------------------------------------------------
     @property

@@ -288,8 +288,12 @@ class World:
             u = self._deck_for(i)
             if u < 0:
                 hp, hv = step_point_mass(
-                    self.uav_pos[i : i + 1], self.uav_vel[i : i + 1], self.uav_pos[i : i + 1], p.max_speed_m_s,
-                    p.max_accel_m_s2, dt,
+                    self.uav_pos[i : i + 1],
+                    self.uav_vel[i : i + 1],
+                    self.uav_pos[i : i + 1],
+                    p.max_speed_m_s,
+                    p.max_accel_m_s2,
+                    dt,
                 )
                 new_pos[i], new_vel[i] = hp[0], hv[0]
                 new_alt[i] = max(0.0, self.uav_alt[i] - p.descent_rate_m_s * dt)

@@ -46,10 +46,14 @@ def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies
 
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
-    return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep, sc.time.agent_period_ns)
+    return Node(
+        spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep, sc.time.agent_period_ns
+    )
 
 
-def run_agents(sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool) -> int:
+def run_agents(
+    sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool
+) -> int:
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT."""
     import os
 

@@ -174,7 +174,9 @@ class UAVBrain(Brain):
                     continue
                 idx = np.asarray(msg.cells, dtype=np.int64).reshape(1, k, 2)
                 theta = np.asarray(msg.theta, dtype=bool).reshape(1, k)
-                p, n = scatter_observations(self.n_pos[None], self.n_neg[None], idx, np.ones((1, k), bool), theta)
+                p, n = scatter_observations(
+                    self.n_pos[None], self.n_neg[None], idx, np.ones((1, k), bool), theta
+                )
                 self.n_pos, self.n_neg = p[0], n[0]
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
@@ -230,7 +232,9 @@ class UAVBrain(Brain):
                 self._on_deck(node, now_ns, pos, energy)
             elif energy <= self.constants.park_wh:  # too low to search: wait on the water for a deck
                 self.phase = Phase.PARKED
-                node.log(now_ns, f"starting at {energy:.1f} Wh: waiting on the water for a deck", LogLevel.WARNING)
+                node.log(
+                    now_ns, f"starting at {energy:.1f} Wh: waiting on the water for a deck", LogLevel.WARNING
+                )
             elif self._try(node, now_ns, lambda: self._launch(node)):
                 self.phase = Phase.CLIMB
         elif ph is Phase.CLIMB:
@@ -261,7 +265,11 @@ class UAVBrain(Brain):
                 # down to the parking reserve with no free deck below: wait on the water (not again just
                 # after a hop onto the deck beside us, unless another UAV took that deck meanwhile)
                 hopping = self.picked_up and d <= 3 * PICKUP_M and not taken
-                if energy <= self.constants.park_wh and not (d <= LAND_CAPTURE_M and not taken) and not hopping:
+                if (
+                    energy <= self.constants.park_wh
+                    and not (d <= LAND_CAPTURE_M and not taken)
+                    and not hopping
+                ):
                     self._park(node, now_ns, pos, energy, alt)
                 elif d <= LAND_CAPTURE_M and taken:
                     c.goto_local(target.pos_m[0], target.pos_m[1], alt)  # wait above it for the pad
@@ -306,7 +314,10 @@ class UAVBrain(Brain):
                 u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M
                 and not self._deck_taken(self.assigned_usv) and not self._deck_approached(u.pos_m)
             ):  # fmt: skip
-                node.log(now_ns, f"USV {self.assigned_usv} alongside with a free deck; hopping on ({energy:.1f} Wh)")
+                node.log(
+                    now_ns,
+                    f"USV {self.assigned_usv} alongside with a free deck; hopping on ({energy:.1f} Wh)",
+                )
                 if self._try(node, now_ns, lambda: self._launch(node, self.constants.pickup_alt_m)):
                     self.phase = Phase.CLIMB
                     self.picked_up = True  # a low hop, straight onto the deck
@@ -323,7 +334,9 @@ class UAVBrain(Brain):
                     self.assigned_usv = None
                     self.phase = Phase.CLIMB
 
-    def _lead(self, pos: tuple[float, float], wp: tuple[float, float], period_s: float) -> tuple[float, float]:
+    def _lead(
+        self, pos: tuple[float, float], wp: tuple[float, float], period_s: float
+    ) -> tuple[float, float]:
         """The guided target for a policy waypoint: a full-length leg is extended past the waypoint by the
         braking distance plus one period of cruise.
 
@@ -385,7 +398,10 @@ class UAVBrain(Brain):
         c.takeoff((self.sc.uav.search_alt_m if alt_m is None else alt_m) - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
-        return min(self.usvs, key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s))
+        return min(
+            self.usvs,
+            key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s),
+        )
 
     def _charging_request(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         if not self.usvs:
@@ -415,7 +431,9 @@ class UAVBrain(Brain):
         for sid, u in self.usvs.items():
             dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
             busy = [p for p in self.peers.values() if p.docked_on == sid]
-            free.append(max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0))
+            free.append(
+                max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0)
+            )
         return float(k.request_threshold_wh(np.asarray(dist), np.asarray(free)))
 
     def _on_deck(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
@@ -431,12 +449,18 @@ class UAVBrain(Brain):
         d, at = min(near, default=(math.inf, pos))
         if d < PARK_CLEAR_M:  # move off along the line from the USV, then come down
             k = (PARK_CLEAR_M + 10.0) / max(d, 1.0)
-            off = (at[0] + (pos[0] - at[0]) * k, at[1] + (pos[1] - at[1]) * k) if d > 1.0 else (pos[0] + PARK_CLEAR_M + 10.0, pos[1])
+            off = (
+                (at[0] + (pos[0] - at[0]) * k, at[1] + (pos[1] - at[1]) * k)
+                if d > 1.0
+                else (pos[0] + PARK_CLEAR_M + 10.0, pos[1])
+            )
             node.client.goto_local(off[0], off[1], alt_m)
             return
         if self._try(node, now_ns, node.client.land):
             self.phase = Phase.PARKING
-            node.log(now_ns, f"no deck yet at {energy:.1f} Wh: landing on the water to wait", LogLevel.WARNING)
+            node.log(
+                now_ns, f"no deck yet at {energy:.1f} Wh: landing on the water to wait", LogLevel.WARNING
+            )
 
     def _withdraw(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         if self.request_id is None:
@@ -472,6 +496,7 @@ class UAVBrain(Brain):
         others = [s for s in self.uav_sysids if s != self.uav_sysids[self.uav_index]]
         slots = slots if slots is not None else getattr(self, "_peer_slots", None)
         if slots is not None:  # nearest first, as many as the policy has slots for
+
             def d2(sid: int) -> float:
                 i = self.peers.get(sid)
                 return math.inf if i is None else (i.pos_m[0] - pos[0]) ** 2 + (i.pos_m[1] - pos[1]) ** 2
@@ -499,4 +524,3 @@ class UAVBrain(Brain):
             step=self.decisions,
             grid=self.grid,
         )
-

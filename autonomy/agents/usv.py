@@ -50,7 +50,9 @@ STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
 STEADY_SPEED_M_S = 1.0
 COMMIT_M = 50.0  # a UAV descending (or waiting with a request) this close to a USV is that USV's, for good
 ALONGSIDE_M = 10.0  # a USV picking up a UAV from the water stops this close to it
-PREPOSITION_MIN_SPEED_M_S = 1.0  # an idle USV leaves its search route when the scheduler wants it moving this fast
+PREPOSITION_MIN_SPEED_M_S = (
+    1.0  # an idle USV leaves its search route when the scheduler wants it moving this fast
+)
 PREPOSITION_LINGER_S = 60.0  # ... and resumes it once the scheduler has not wanted that for this long
 PREPOSITION_ARRIVED_M = 5.0  # a pre-positioning USV stops this close to the commanded point
 
@@ -85,7 +87,9 @@ class USVBrain(Brain):
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
     committed: dict[int, int] = field(default_factory=dict)  # uav -> the USV it is coming down onto
     mode: str = "idle"  # idle | search | serve | preposition
-    preposition: USVCommand | None = None  # the scheduler's latest command while this USV has nothing to serve
+    preposition: USVCommand | None = (
+        None  # the scheduler's latest command while this USV has nothing to serve
+    )
     preposition_wanted_ns: int = 0  # when the scheduler last wanted this USV to pre-position
     next_plan_ns: int = 0
     next_schedule_ns: int = 0
@@ -130,7 +134,9 @@ class USVBrain(Brain):
                 if k:
                     idx = np.asarray(msg.cells, np.int64).reshape(1, k, 2)
                     th = np.asarray(msg.theta, bool).reshape(1, k)
-                    p, n = scatter_observations(self.ver_pos[None], self.ver_neg[None], idx, np.ones((1, k), bool), th)
+                    p, n = scatter_observations(
+                        self.ver_pos[None], self.ver_neg[None], idx, np.ones((1, k), bool), th
+                    )
                     self.ver_pos, self.ver_neg = p[0], n[0]
             elif isinstance(msg, VehicleState):
                 (self.uav_states if parts.kind == "uav" else self.usv_states)[msg.system_id] = msg
@@ -248,18 +254,32 @@ class USVBrain(Brain):
             usvs.append(USVStatus(sid, pos, free_s, bool(docked)))
         if not usvs:
             return
-        uavs = [UAVStatus(u, (s.north_m, s.east_m), s.battery_wh, bool(s.docked_on)) for u, s in sorted(self.uav_states.items())]
+        uavs = [
+            UAVStatus(u, (s.north_m, s.east_m), s.battery_wh, bool(s.docked_on))
+            for u, s in sorted(self.uav_states.items())
+        ]
         try:
             plan = self._scheduler.plan(reqs, usvs, now_s, uavs)
         except Exception as e:  # noqa: BLE001 - a scheduler fault must not take the boat's agent down
-            node.log(now_ns, f"scheduler {self.scheduler_name} failed: {e.__class__.__name__}: {e}", LogLevel.ERROR)
+            node.log(
+                now_ns, f"scheduler {self.scheduler_name} failed: {e.__class__.__name__}: {e}", LogLevel.ERROR
+            )
             self._commands, self.preposition = {}, None  # no stale command outlives a failed plan
             return
         mine = {a.uav_id: a for a in plan.assignments if a.usv_id == node.sysid}
-        for uid, sid in committed.items():  # ours for good (coming down, or waiting by us): make sure it knows
+        for (
+            uid,
+            sid,
+        ) in committed.items():  # ours for good (coming down, or waiting by us): make sure it knows
             r = self.requests.get(uid)
             st = self.uav_states.get(uid)
-            if sid == node.sysid and uid not in self.serving and r is not None and not r.withdrawn and st is not None:
+            if (
+                sid == node.sysid
+                and uid not in self.serving
+                and r is not None
+                and not r.withdrawn
+                and st is not None
+            ):
                 mine[uid] = Assignment(uid, sid, (st.north_m, st.east_m), 0.0)
         for uid, a in mine.items():
             r = self.requests[uid]
@@ -305,7 +325,9 @@ class USVBrain(Brain):
         try:
             if waiting:
                 landing = [u for u in waiting if self.committed.get(u) == node.sysid]
-                uid = min(landing or waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0)
+                uid = min(
+                    landing or waiting, key=lambda u: -self.requests[u].urgency if u in self.requests else 0
+                )
                 st = self.uav_states.get(uid)
                 d = math.hypot(st.north_m - me[0], st.east_m - me[1]) if st is not None else math.inf
                 if st is not None and self._on_water(uid):  # come alongside, then hold while it takes off
@@ -324,7 +346,9 @@ class USVBrain(Brain):
                 else:
                     cmd = getattr(self, "_commands", {}).get(node.sysid)
                     tgt = cmd.target_m if cmd is not None else ((st.north_m, st.east_m) if st else me)
-                    c.goto_local(tgt[0], tgt[1], 0.0) if c.mode_name() == "GUIDED" else self._guided_to(node, tgt)
+                    c.goto_local(tgt[0], tgt[1], 0.0) if c.mode_name() == "GUIDED" else self._guided_to(
+                        node, tgt
+                    )
                 self.mode = "serve"
             elif self._pre_positioning(now_ns):
                 # no UAV to serve, but the scheduler (SCS / IDDPG) moves this USV towards a UAV that will ask
@@ -399,7 +423,10 @@ class USVBrain(Brain):
         if not route:
             return
         o = sc.area
-        wps = [Waypoint(*geodetic_from_ned(n, e, o.origin_lat_deg, o.origin_lon_deg), 0.0, hold_s=10.0) for n, e in route]
+        wps = [
+            Waypoint(*geodetic_from_ned(n, e, o.origin_lat_deg, o.origin_lon_deg), 0.0, hold_s=10.0)
+            for n, e in route
+        ]
         try:
             node.client.upload_mission(wps)
             if self.mode not in ("serve", "preposition"):

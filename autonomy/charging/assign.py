@@ -55,7 +55,9 @@ def urgency_assignment(
     slot_s = float(c.session_s(np.asarray(c.e_th_wh + c.request_margin_wh)))
     free = (deck_free_s[None, :] + slot_s * np.arange(k)[:, None]).reshape(-1)  # [K*N], slot-major
     usv_of_col = np.tile(np.arange(n), k)
-    t_start, e_start = start_estimate(req_pos_m, req_energy_wh, usv_pos_m[usv_of_col], free, c, req_on_water)  # [R, K*N]
+    t_start, e_start = start_estimate(
+        req_pos_m, req_energy_wh, usv_pos_m[usv_of_col], free, c, req_on_water
+    )  # [R, K*N]
     cost = req_urgency[:, None] * t_start  # Eq. (12)-weighted start time
     deficit = np.maximum(c.e_th_wh - e_start, 0.0)
     cost = cost + np.where(deficit > 0, INFEASIBLE_COST + 1e3 * deficit, 0.0)
@@ -83,13 +85,17 @@ class UrgencyAssignment:
     def reset(self) -> None:
         self._last = {}
 
-    def assign(self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]) -> tuple[Assignment, ...]:
+    def assign(
+        self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]
+    ) -> tuple[Assignment, ...]:
         if not requests or not usvs:
             return ()
         pos, e, z, water = requests_arrays(requests)
         upos, free = usvs_arrays(usvs)
         ids = [u.usv_id for u in usvs]
-        prev = np.asarray([ids.index(self._last[q.uav_id]) if self._last.get(q.uav_id) in ids else -1 for q in requests])
+        prev = np.asarray(
+            [ids.index(self._last[q.uav_id]) if self._last.get(q.uav_id) in ids else -1 for q in requests]
+        )
         idx, start = urgency_assignment(pos, e, z, upos, free, self.c, prev, self.switch_cost_s, water)
         out = []
         for q, j, t in zip(requests, idx, start, strict=True):
@@ -109,4 +115,8 @@ class UrgencyAssignment:
     ) -> Plan:
         asg = self.assign(requests, usvs)
         done = {a.uav_id for a in asg}
-        return Plan(asg, rendezvous_commands(asg, usvs, requests, self.c), tuple(q.uav_id for q in requests if q.uav_id not in done))
+        return Plan(
+            asg,
+            rendezvous_commands(asg, usvs, requests, self.c),
+            tuple(q.uav_id for q in requests if q.uav_id not in done),
+        )

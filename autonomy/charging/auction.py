@@ -45,7 +45,9 @@ def auction_bids(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bids ``[N]`` and start estimates ``[N]`` of every USV for one request at ``req_pos_m [2]``."""
     water = np.asarray([on_water])
-    t, e = start_estimate(req_pos_m[None, :], np.asarray([req_energy_wh]), usv_pos_m, committed_free_s, c, water)
+    t, e = start_estimate(
+        req_pos_m[None, :], np.asarray([req_energy_wh]), usv_pos_m, committed_free_s, c, water
+    )
     feasible = np.where(e[0] >= c.e_th_wh, 1.0, 0.01)
     return feasible / (1.0 + t[0] / tau_s), t[0]
 
@@ -63,7 +65,9 @@ class OnlineAuction:
     def reset(self) -> None:
         self._won = {}
 
-    def assign(self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]) -> tuple[Assignment, ...]:
+    def assign(
+        self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]
+    ) -> tuple[Assignment, ...]:
         open_ids = {q.uav_id for q in requests}
         ids = [u.usv_id for u in usvs]
         self._won = {k: v for k, v in self._won.items() if k in open_ids and v[0] in ids}
@@ -87,7 +91,9 @@ class OnlineAuction:
         out = []
         for q, p, en, w in zip(requests, pos, e, water, strict=True):
             j = ids.index(self._won[q.uav_id][0])
-            t, _ = start_estimate(p[None, :], np.asarray([en]), upos[j : j + 1], free[j : j + 1], self.c, w[None])
+            t, _ = start_estimate(
+                p[None, :], np.asarray([en]), upos[j : j + 1], free[j : j + 1], self.c, w[None]
+            )
             meet = intercept_point(upos[j], p, self.c, bool(w))
             out.append(Assignment(q.uav_id, ids[j], (float(meet[0]), float(meet[1])), float(t[0, 0])))
         return tuple(out)

@@ -78,7 +78,8 @@ class FleetConstants:
             critical_margin_wh=critical_margin_wh,
             park_margin_wh=park_margin_wh,
             pickup_alt_m=pickup_alt_m,
-            hop_s=pickup_alt_m / uav.climb_rate_m_s + (pickup_alt_m - usv.deck_height_m) / uav.descent_rate_m_s,
+            hop_s=pickup_alt_m / uav.climb_rate_m_s
+            + (pickup_alt_m - usv.deck_height_m) / uav.descent_rate_m_s,
         )
 
     @property
@@ -111,7 +112,9 @@ class FleetConstants:
         the descent to the water + the later hop onto the deck + a margin [Wh]."""
         return self.e_th_wh + self.e_land_wh + self.e_hop_wh + self.park_margin_wh
 
-    def request_threshold_wh(self, dist_to_charger_m: np.ndarray, deck_free_s: np.ndarray | None = None) -> np.ndarray:
+    def request_threshold_wh(
+        self, dist_to_charger_m: np.ndarray, deck_free_s: np.ndarray | None = None
+    ) -> np.ndarray:
         """Residual energy [Wh] at which a UAV asks for a charge: E_th + reach + landing + margin.
 
         "Reach" is the energy to get onto a charger's deck: cruise over ``dist_to_charger_m`` (the USV
@@ -135,7 +138,9 @@ class FleetConstants:
 
     def urgency(self, e_rem_wh: np.ndarray) -> np.ndarray:
         """Eq. (12) through ``sitl.models.charging.charging_urgency``."""
-        return charging_urgency(e_rem_wh, UAVParams(e_max_wh=self.e_max_wh, e_th_frac=self.e_th_wh / self.e_max_wh))
+        return charging_urgency(
+            e_rem_wh, UAVParams(e_max_wh=self.e_max_wh, e_th_frac=self.e_th_wh / self.e_max_wh)
+        )
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -280,7 +285,9 @@ def intercept_point(
     return usv_pos_m + (uav_pos_m - usv_pos_m) * share
 
 
-def requests_arrays(requests: Sequence[ChargingRequest]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def requests_arrays(
+    requests: Sequence[ChargingRequest],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Positions ``[R, 2]``, energies ``[R]``, urgencies ``[R]`` and on-water flags ``[R]`` of requests."""
     pos = np.asarray([r.pos_m for r in requests], dtype=float).reshape(-1, 2)
     e = np.asarray([r.energy_wh for r in requests], dtype=float)
@@ -296,7 +303,10 @@ def usvs_arrays(usvs: Sequence[USVStatus]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def rendezvous_commands(
-    assignments: Sequence[Assignment], usvs: Sequence[USVStatus], requests: Sequence[ChargingRequest], c: FleetConstants
+    assignments: Sequence[Assignment],
+    usvs: Sequence[USVStatus],
+    requests: Sequence[ChargingRequest],
+    c: FleetConstants,
 ) -> tuple[USVCommand, ...]:
     """Classical movement: a USV with assigned UAVs steams at cruise to the intercept point with the first
     (earliest-start) of them, keeping a steady course with a UAV on deck; an unassigned USV holds (speed 0)."""

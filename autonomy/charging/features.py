@@ -101,7 +101,13 @@ def scs_observation(
     hf = has.to(f32)
     w_a = torch.gather(w, 2, best[..., None])[..., 0] * hf
     asg = torch.cat(
-        [rel_a * hf[..., None], (rel_a.norm(dim=-1) * hf)[..., None], (z_a * hf)[..., None], hf[..., None], w_a[..., None]],
+        [
+            rel_a * hf[..., None],
+            (rel_a.norm(dim=-1) * hf)[..., None],
+            (z_a * hf)[..., None],
+            hf[..., None],
+            w_a[..., None],
+        ],
         dim=-1,
     )
 
@@ -145,8 +151,9 @@ def reference_unit(obs: torch.Tensor) -> torch.Tensor:
     return torch.where(n > 1e-9, ref / n.clamp_min(1e-9), north)
 
 
-def encode_action(dist_m: torch.Tensor, fwd: torch.Tensor, lat: torch.Tensor, max_step_m: float,
-                  dead_zone: float = 0.05) -> torch.Tensor:
+def encode_action(
+    dist_m: torch.Tensor, fwd: torch.Tensor, lat: torch.Tensor, max_step_m: float, dead_zone: float = 0.05
+) -> torch.Tensor:
     """The inverse of :func:`action_to_command`'s distance decoding: the egocentric action that runs
     ``dist_m`` (clipped to one slot's ``max_step_m``; 0 = hold) along the unit ``(fwd, lat)`` of the reference
     frame. ``[...], [...], [...] -> [..., 2]``."""

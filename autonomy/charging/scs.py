@@ -50,7 +50,9 @@ def load_actor(path: str | Path) -> tuple[TanhActor, dict]:
     if payload.get("format") != "seasar-scs-actor/1":
         raise ValueError(f"{path}: not a seasar SCS actor file")
     if payload.get("obs_dim") != OBS_DIM:
-        raise ValueError(f"{path}: the actor observes {payload.get('obs_dim')} numbers, this version's Eq. (30) has {OBS_DIM}; retrain it")
+        raise ValueError(
+            f"{path}: the actor observes {payload.get('obs_dim')} numbers, this version's Eq. (30) has {OBS_DIM}; retrain it"
+        )
     actor = TanhActor(payload["obs_dim"], payload["act_dim"], payload["hidden"])
     actor.load_state_dict(payload["actor"])
     actor.eval()
@@ -64,8 +66,10 @@ def check_flyable(payload: dict, path: str | Path) -> None:
     assigner = payload.get("env", {}).get("assigner", "assign")
     if assigner != "assign":
         what = "without a matching step" if assigner == "none" else f"on the {assigner!r} matching"
-        raise ValueError(f"{path}: trained {what} (assigner = {assigner!r}); the onboard scheduler matches requests "
-                         "by the urgency assignment first, so it would not fly as trained")
+        raise ValueError(
+            f"{path}: trained {what} (assigner = {assigner!r}); the onboard scheduler matches requests "
+            "by the urgency assignment first, so it would not fly as trained"
+        )
 
 
 class LearnedScheduler:
@@ -101,7 +105,9 @@ class LearnedScheduler:
         self.assigner = UrgencyAssignment(self.c)
 
     @classmethod
-    def from_policy(cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
+    def from_policy(
+        cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None
+    ) -> LearnedScheduler:
         actor, payload = load_actor(path or policy_path(name))
         check_flyable(payload, path or policy_path(name))
         return cls(actor, payload.get("env", {}), name=name, constants=constants)

@@ -218,14 +218,7 @@ def improve_sum(
             rid = ndep - 1  # route counter of each position (seq[0] is a depot)
             ok &= ndep[jj] == ndep[ii]
         ii, jj = ii[ok], jj[ok]
-        d2 = (
-            arcs[seq[ii], seq[jj]]
-            + arcs[nxt[ii], nxt[jj]]
-            - e[ii]
-            - e[jj]
-            + acc[jj]
-            - acc[ii + 1]
-        )
+        d2 = arcs[seq[ii], seq[jj]] + arcs[nxt[ii], nxt[jj]] - e[ii] - e[jj] + acc[jj] - acc[ii + 1]
         best2 = float(d2.min()) if d2.size else 0.0
         # or-opt: stretch p..p+L-1 re-inserted after node q; best q for every (p, L, orientation)
         ends = pos[np.arange(n_points, m)] - 1  # last position of each route (before the next depot)
@@ -277,7 +270,9 @@ def improve_sum(
     return seq
 
 
-def _route_state(seq: np.ndarray, arcs: np.ndarray, n_points: int, n_usvs: int, speed_m_s: float, dwell_s: float):
+def _route_state(
+    seq: np.ndarray, arcs: np.ndarray, n_points: int, n_usvs: int, speed_m_s: float, dwell_s: float
+):
     nxt = np.roll(seq, -1)
     e = arcs[seq, nxt]
     isdep = seq >= n_points

@@ -54,7 +54,9 @@ def env_episode(policy: object, cfg: object, seed: int) -> Episode:
     return Episode(seed, starts.astype(float), targets.astype(float), np.asarray(curve))
 
 
-def episode_scenario(base: str, ep: Episode, step_s: float, steps: int, cruise_w: float) -> tuple[dict, float]:
+def episode_scenario(
+    base: str, ep: Episode, step_s: float, steps: int, cruise_w: float
+) -> tuple[dict, float]:
     """(TOML tree of the SITL scenario of ``ep``, simulated duration [s]) on the bundled/base scenario."""
     with open(scenario_path(base), "rb") as f:
         tree = tomllib.load(f)
@@ -65,7 +67,11 @@ def episode_scenario(base: str, ep: Episode, step_s: float, steps: int, cruise_w
         uav_start_m=[[float(n), float(e)] for n, e in ep.starts_m],
     )  # fmt: skip
     targets = tree.setdefault("targets", {})
-    targets.update(count=int(len(ep.targets_m)), layout="list", positions_m=[[float(n), float(e)] for n, e in ep.targets_m])
+    targets.update(
+        count=int(len(ep.targets_m)),
+        layout="list",
+        positions_m=[[float(n), float(e)] for n, e in ep.targets_m],
+    )
     tree.setdefault("uav", {})["e_max_wh"] = round(BATTERY_MARGIN * cruise_w * duration / 3600.0, 1)
     tree.setdefault("time", {})["duration_s"] = duration
     tree["name"] = f"{tree.get('name', base)}-env-s{ep.seed}"

@@ -56,7 +56,6 @@ from sitl.models.params import ChargerParams, UAVParams, USVParams
 SEARCH, TRANSIT, PARKED, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4, 5
 
 
-
 @dataclass(frozen=True)
 class ChargingEnvConfig:
     n_envs: int = _h(16, "Parallel worlds E")
@@ -71,17 +70,40 @@ class ChargingEnvConfig:
     l_min_m: float = _h(5.0, "USV safe distance L_min [m] (Table 1)")
     collision_penalty: float = _h(10.0, "R_d magnitude of Eq. (36)")
     k_reward_wh: float = _h(5.0, "Basic charging reward k of Eq. (34) [Wh-equivalent]")
-    idle_energy_weight: float = _h(0.01, "Weight w_e of the added -w_e*E_cost term (0 = the paper's Eq. (32))")
-    capture_radius_m: float = _h(20.0, "Horizontal distance at which a UAV starts its descent onto a deck [m]")
-    charge_to_frac: float = _h(0.9, "A charge ends at this fraction of E_max (the constant-power model has no CV taper)")
-    request_margin_wh: float = _h(12.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]")
-    critical_margin_wh: float = _h(4.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]")
-    deck_aware_request: bool = _h(True, "Request rule counts the wait for a busy deck (as the UAV agent does)")
-    park_on_water: bool = _h(True, "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off); False: deck handovers")
-    park_margin_wh: float = _h(2.0, "Reserve above E_th + the descent + the hop onto a deck at which a waiting UAV parks [Wh]")
-    parked_is_late: bool = _h(True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)")
-    waiting_is_late: bool = _h(False, "R_l also counts every UAV with an open request (a waiting-time cost; not the paper's)")
-    yield_min_frac: float = _h(0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max")
+    idle_energy_weight: float = _h(
+        0.01, "Weight w_e of the added -w_e*E_cost term (0 = the paper's Eq. (32))"
+    )
+    capture_radius_m: float = _h(
+        20.0, "Horizontal distance at which a UAV starts its descent onto a deck [m]"
+    )
+    charge_to_frac: float = _h(
+        0.9, "A charge ends at this fraction of E_max (the constant-power model has no CV taper)"
+    )
+    request_margin_wh: float = _h(
+        12.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]"
+    )
+    critical_margin_wh: float = _h(
+        4.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]"
+    )
+    deck_aware_request: bool = _h(
+        True, "Request rule counts the wait for a busy deck (as the UAV agent does)"
+    )
+    park_on_water: bool = _h(
+        True,
+        "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off); False: deck handovers",
+    )
+    park_margin_wh: float = _h(
+        2.0, "Reserve above E_th + the descent + the hop onto a deck at which a waiting UAV parks [Wh]"
+    )
+    parked_is_late: bool = _h(
+        True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)"
+    )
+    waiting_is_late: bool = _h(
+        False, "R_l also counts every UAV with an open request (a waiting-time cost; not the paper's)"
+    )
+    yield_min_frac: float = _h(
+        0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max"
+    )
     e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
     e0_max_frac: float = _h(1.00, "See e0_min_frac")
     assigner: Literal["assign", "auction", "none"] = _h(
@@ -107,7 +129,12 @@ class ChargingEnv:
         self.usv_p = usv or USVParams()
         self.chg_p = charger or ChargerParams()
         self.c = FleetConstants.from_params(
-            self.uav_p, self.usv_p, self.chg_p, cfg.charge_to_frac, cfg.request_margin_wh, cfg.critical_margin_wh,
+            self.uav_p,
+            self.usv_p,
+            self.chg_p,
+            cfg.charge_to_frac,
+            cfg.request_margin_wh,
+            cfg.critical_margin_wh,
             cfg.park_margin_wh,
         )
         self.E, self.N = cfg.n_envs, cfg.n_usvs
@@ -273,20 +300,37 @@ class ChargingEnv:
         pend = self.pending()[e]
         urg = self.urgency()[e]
         reqs = [
-            ChargingRequest(m, (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])), float(self.energy[e, m]),
-                            float(urg[m]), float(self.req_time[e, m]), bool(self.mode[e, m] == PARKED))
-            for m in range(self.M) if bool(pend[m])
+            ChargingRequest(
+                m,
+                (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])),
+                float(self.energy[e, m]),
+                float(urg[m]),
+                float(self.req_time[e, m]),
+                bool(self.mode[e, m] == PARKED),
+            )
+            for m in range(self.M)
+            if bool(pend[m])
         ]
         free = self.deck_free_s()[e]
         usvs = [
-            USVStatus(i, (float(self.usv_pos[e, i, 0]), float(self.usv_pos[e, i, 1])), float(free[i]),
-                      bool(self.occupant[e, i] >= 0), float(self.last_cost_wh[e, i]))
+            USVStatus(
+                i,
+                (float(self.usv_pos[e, i, 0]), float(self.usv_pos[e, i, 1])),
+                float(free[i]),
+                bool(self.occupant[e, i] >= 0),
+                float(self.last_cost_wh[e, i]),
+            )
             for i in range(self.N)
         ]
         uavs = [
-            UAVStatus(m, (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])), float(self.energy[e, m]),
-                      bool(self.mode[e, m] >= LANDING))
-            for m in range(self.M) if bool(self.active[e, m])
+            UAVStatus(
+                m,
+                (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])),
+                float(self.energy[e, m]),
+                bool(self.mode[e, m] >= LANDING),
+            )
+            for m in range(self.M)
+            if bool(self.active[e, m])
         ]
         return reqs, usvs, uavs
 
@@ -302,7 +346,13 @@ class ChargingEnv:
         """Learned mode: ``action [E, N, 2]`` -> obs ``[E, N, D]``, reward ``[E, N]``, done ``[E]``, info."""
         ref = reference_unit(self.observe())
         target, speed = action_to_command(
-            action.detach().float(), self.usv_pos, self.max_step_m, self.cfg.dt_s, self.cfg.area_m, self.cfg.dead_zone, ref
+            action.detach().float(),
+            self.usv_pos,
+            self.max_step_m,
+            self.cfg.dt_s,
+            self.cfg.area_m,
+            self.cfg.dead_zone,
+            ref,
         )
         rew, info = self._advance(target, speed)
         self._assign_internal()
@@ -347,9 +397,11 @@ class ChargingEnv:
                 self.uav_pos, self.uav_vel, tgt, self.c.uav_speed_m_s, self.uav_p.max_accel_m_s2, h
             )
             flying = (self.mode <= TRANSIT) & self.active
-            on_deck = (self.deck_of >= 0)
+            on_deck = self.deck_of >= 0
             deck_pos = torch.gather(self.usv_pos, 1, self.deck_of.clamp_min(0)[..., None].expand(-1, -1, 2))
-            self.uav_pos = torch.where(flying[..., None], new_pos, torch.where(on_deck[..., None], deck_pos, self.uav_pos))
+            self.uav_pos = torch.where(
+                flying[..., None], new_pos, torch.where(on_deck[..., None], deck_pos, self.uav_pos)
+            )
             self.uav_vel = torch.where(flying[..., None], new_vel, torch.zeros_like(new_vel))
             at_wp = flying & (self.mode == SEARCH) & ((self.uav_pos - self.uav_wp).norm(dim=-1) < 1.0)
             fresh = torch.rand(E, M, 2, generator=self.gen) * self.cfg.area_m
@@ -385,7 +437,9 @@ class ChargingEnv:
             full = (self.mode == CHARGING) & (self.energy >= c.charge_to_wh - 1e-4)
             dist_to = (self.uav_pos - usv_at).norm(dim=-1)
             near = (dist_to <= self.cfg.capture_radius_m) & self.active
-            at_deck = ((self.mode == TRANSIT) | (self.mode == PARKED)) & near  # waiting by the deck, air or water
+            at_deck = (
+                (self.mode == TRANSIT) | (self.mode == PARKED)
+            ) & near  # waiting by the deck, air or water
             if self.cfg.park_on_water:  # waiting costs nothing on the water: every session runs to its end
                 yielders = torch.zeros_like(full)
             else:
@@ -408,7 +462,9 @@ class ChargingEnv:
             score = torch.where(cand, self.energy, torch.full_like(self.energy, 1e9))
             per_usv = torch.full((E, N, M), 1e9)
             per_usv = torch.where(
-                (j_to[:, None, :] == torch.arange(N)[None, :, None]) & cand[:, None, :], score[:, None, :], per_usv
+                (j_to[:, None, :] == torch.arange(N)[None, :, None]) & cand[:, None, :],
+                score[:, None, :],
+                per_usv,
             )
             best_m = per_usv.argmin(-1)  # [E, N]
             got_one = per_usv.min(-1).values < 1e8
@@ -424,12 +480,16 @@ class ChargingEnv:
             if self.cfg.park_on_water:
                 park = (self.mode == TRANSIT) & self.active & (self.energy <= c.park_wh)
                 self.mode = torch.where(park, PARKED, self.mode)
-                self.energy = torch.where(park, self.energy - c.e_land_wh, self.energy)  # the descent to the water
+                self.energy = torch.where(
+                    park, self.energy - c.e_land_wh, self.energy
+                )  # the descent to the water
                 self.uav_vel = torch.where(park[..., None], 0.0, self.uav_vel)
             # new requests
             self._refresh_requests()
             act_e = torch.where(self.active, self.energy, torch.full_like(self.energy, c.e_max_wh))
-            self.metrics["min_frac"] = torch.minimum(self.metrics["min_frac"], act_e.min(-1).values / c.e_max_wh)
+            self.metrics["min_frac"] = torch.minimum(
+                self.metrics["min_frac"], act_e.min(-1).values / c.e_max_wh
+            )
 
         # per-slot USV energy, Eq. (7)
         e_cost = usv_energy_step_wh(l_mov, self.cfg.dt_s, self.usv_p)  # [E, N]
@@ -478,9 +538,13 @@ class ChargingEnv:
         and with ``parked_is_late`` those waiting on the water) and the collision mask ``[E,N]``."""
         k = self.cfg.k_reward_wh
         re = 1.0 / e_cost_wh  # Eq. (33)
-        rc = torch.where(har_usv_wh > 0, (har_usv_wh + k) * zeta_usv, torch.zeros_like(har_usv_wh))  # Eq. (34)
+        rc = torch.where(
+            har_usv_wh > 0, (har_usv_wh + k) * zeta_usv, torch.zeros_like(har_usv_wh)
+        )  # Eq. (34)
         z_uav = charging_urgency(self.energy, self.uav_p)
-        r_l = -(torch.where(below, (har_uav_wh + k) * z_uav, torch.zeros_like(z_uav))).sum(-1, keepdim=True)  # Eq. (35)
+        r_l = -(torch.where(below, (har_uav_wh + k) * z_uav, torch.zeros_like(z_uav))).sum(
+            -1, keepdim=True
+        )  # Eq. (35)
         r_d = torch.where(collide, -self.cfg.collision_penalty, 0.0)  # Eq. (36)
         return re * rc + r_l + r_d - self.cfg.idle_energy_weight * e_cost_wh  # Eq. (32) + addition
 
@@ -494,5 +558,7 @@ class ChargingEnv:
         # requests still open count with their wait so far (a lower bound on their response): a scheduler
         # cannot look fast by leaving the hard requests unserved
         m["open_wait_s"] = np.where(pend, self.t_s - self.req_time.numpy(), 0.0).sum(-1)
-        m["response_all_mean_s"] = (m["response_s"] + m["open_wait_s"]) / np.maximum(m["services"] + m["open_requests"], 1)
+        m["response_all_mean_s"] = (m["response_s"] + m["open_wait_s"]) / np.maximum(
+            m["services"] + m["open_requests"], 1
+        )
         return m

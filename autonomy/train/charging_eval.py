@@ -23,18 +23,25 @@ from autonomy.train.scs_train import Demonstrator
 METHODS = ("scs", "iddpg", "auction", "assign")
 REFERENCE = "demo"
 # pooled metric -> the per-world metric of ChargingEnv.summary that a paired comparison uses
-PAIRED_KEYS = {"response_s": "response_mean_s", "response_all_s": "response_all_mean_s",
-               "energy_per_service_wh": "energy_per_service_wh"}
+PAIRED_KEYS = {
+    "response_s": "response_mean_s",
+    "response_all_s": "response_all_mean_s",
+    "energy_per_service_wh": "energy_per_service_wh",
+}
 
 
-def env_config_for(method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None) -> ChargingEnvConfig:
+def env_config_for(
+    method: str, n_uavs: int, n_usvs: int, n_worlds: int, policy_dir: Path | None = None
+) -> ChargingEnvConfig:
     """The env a method is evaluated in: the policy's training env settings, its matching included (learned;
     the demonstrator runs in SCS's), or the defaults (classical)."""
     base = ChargingEnvConfig()
     if method in ("scs", "iddpg", REFERENCE):  # the demonstrator runs in the world SCS was cloned in
         _, payload = load_actor(_policy_file("scs" if method == REFERENCE else method, policy_dir))
         known = {f.name for f in dataclasses.fields(ChargingEnvConfig)}
-        base = ChargingEnvConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known})
+        base = ChargingEnvConfig(
+            **{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known}
+        )
     return dataclasses.replace(base, n_envs=n_worlds, n_uavs=n_uavs, n_uavs_max=0, n_usvs=n_usvs)
 
 
@@ -44,14 +51,23 @@ def _policy_file(method: str, policy_dir: Path | None) -> Path:
 
 @torch.no_grad()
 def run_method(
-    method: str, n_uavs: int, n_usvs: int, n_worlds: int = 10, seed: int = 7000, policy_dir: Path | None = None
+    method: str,
+    n_uavs: int,
+    n_usvs: int,
+    n_worlds: int = 10,
+    seed: int = 7000,
+    policy_dir: Path | None = None,
 ) -> dict:
     """One episode in each of ``n_worlds`` worlds; returns pooled metrics and the USV energy trace ``[T]``."""
     cfg = env_config_for(method, n_uavs, n_usvs, n_worlds, policy_dir)
     env = ChargingEnv(cfg)
     obs = env.reset(seed=seed)
     if method in ("scs", "iddpg", REFERENCE):
-        actor = Demonstrator.for_env(env) if method == REFERENCE else load_actor(_policy_file(method, policy_dir))[0]
+        actor = (
+            Demonstrator.for_env(env)
+            if method == REFERENCE
+            else load_actor(_policy_file(method, policy_dir))[0]
+        )
         for _ in range(cfg.episode_steps):
             obs, _, _, _ = env.step(actor(obs))
     else:
@@ -63,7 +79,9 @@ def run_method(
                 plans.append(scheds[e].plan(reqs, usvs, env.t_s, uavs))
             env.step_plans(plans)
     s = env.summary()
-    trace = torch.stack(env.usv_energy_trace).sum(-1).mean(-1).numpy()  # [T] fleet Wh per slot, mean over worlds
+    trace = (
+        torch.stack(env.usv_energy_trace).sum(-1).mean(-1).numpy()
+    )  # [T] fleet Wh per slot, mean over worlds
     return {
         "method": method,
         "n_uavs": n_uavs,
@@ -71,8 +89,10 @@ def run_method(
         "worlds": n_worlds,
         "energy_per_service_wh": float(s["session_wh"].sum() / max(s["sessions"].sum(), 1)),
         "response_s": float(s["response_s"].sum() / max(s["services"].sum(), 1)),
-        "response_all_s": float((s["response_s"].sum() + s["open_wait_s"].sum())
-                                / max(s["services"].sum() + s["open_requests"].sum(), 1)),
+        "response_all_s": float(
+            (s["response_s"].sum() + s["open_wait_s"].sum())
+            / max(s["services"].sum() + s["open_requests"].sum(), 1)
+        ),
         "services": float(s["services"].mean()),
         "usv_wh": float(s["usv_wh"].mean()),
         "below_th_steps": float(s["below_th_steps"].mean()),
@@ -90,13 +110,20 @@ def run_method(
 def _per_world(s: dict) -> dict[str, list[float]]:
     """The paired metrics per world, NaN in a world with nothing to average (no service, no request, no
     session) rather than the summary's 0, so a comparison never pairs a real mean with an empty one."""
-    counts = {"response_mean_s": s["services"], "response_all_mean_s": s["services"] + s["open_requests"],
-              "energy_per_service_wh": s["sessions"]}
+    counts = {
+        "response_mean_s": s["services"],
+        "response_all_mean_s": s["services"] + s["open_requests"],
+        "energy_per_service_wh": s["sessions"],
+    }
     return {k: np.where(counts[k] > 0, s[k], np.nan).tolist() for k in PAIRED_KEYS.values()}
 
 
 def sweep(
-    methods: tuple[str, ...], fleets: list[tuple[int, int]], n_worlds: int, seed: int, policy_dir: Path | None = None
+    methods: tuple[str, ...],
+    fleets: list[tuple[int, int]],
+    n_worlds: int,
+    seed: int,
+    policy_dir: Path | None = None,
 ) -> list[dict]:
     out = []
     for m_uav, n_usv in fleets:
@@ -111,7 +138,9 @@ def fleet_grid() -> list[tuple[int, int]]:
 
 
 def as_table(rows: list[dict], key: str, fmt: str = "{:.1f}") -> str:
-    methods = sorted({r["method"] for r in rows}, key=lambda m: METHODS.index(m) if m in METHODS else 9)  # demo last
+    methods = sorted(
+        {r["method"] for r in rows}, key=lambda m: METHODS.index(m) if m in METHODS else 9
+    )  # demo last
     fleets = sorted({(r["n_usvs"], r["n_uavs"]) for r in rows})
     lines = ["| USVs | UAVs | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
     for n, m in fleets:
@@ -133,7 +162,9 @@ def paired_difference(a: dict, b: dict, key: str, level: float = 0.95) -> tuple[
     """
     from scipy import stats
 
-    d = np.asarray(a["per_world"][PAIRED_KEYS[key]], float) - np.asarray(b["per_world"][PAIRED_KEYS[key]], float)
+    d = np.asarray(a["per_world"][PAIRED_KEYS[key]], float) - np.asarray(
+        b["per_world"][PAIRED_KEYS[key]], float
+    )
     d = d[np.isfinite(d)]  # worlds where either method had nothing to average drop out of the pairing
     if d.size < 2:
         raise ValueError("a paired comparison needs at least two worlds with a value for both methods")
@@ -145,5 +176,14 @@ def summary_arrays(rows: list[dict], key: str) -> dict[tuple[str, int, int], flo
     return {(r["method"], r["n_uavs"], r["n_usvs"]): r[key] for r in rows}
 
 
-__all__ = ["METHODS", "PAIRED_KEYS", "REFERENCE", "as_table", "fleet_grid", "paired_difference", "run_method",
-           "summary_arrays", "sweep"]
+__all__ = [
+    "METHODS",
+    "PAIRED_KEYS",
+    "REFERENCE",
+    "as_table",
+    "fleet_grid",
+    "paired_difference",
+    "run_method",
+    "summary_arrays",
+    "sweep",
+]

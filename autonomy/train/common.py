@@ -25,7 +25,9 @@ def seed_everything(seed: int) -> torch.Generator:
     return g
 
 
-def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU, out_activation: nn.Module | None = None) -> nn.Sequential:
+def mlp(
+    sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU, out_activation: nn.Module | None = None
+) -> nn.Sequential:
     """A plain MLP ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between layers (ReLU, Section 5.1)."""
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):

@@ -55,14 +55,22 @@ class MADDPGConfig:
     share_params: bool = _h(True, "One actor and one critic for all (homogeneous) agents")
     independent: bool = _h(False, "IDDPG: critics see only their own observation and action")
     action_l2: float = _h(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
-    bc_alpha: float = _h(0.0, "TD3+BC weight alpha: actor loss -alpha Q / mean|Q| + (mu - a_demo)^2 (0 = plain DDPG)")
-    twin_critics: bool = _h(False, "MATD3: two critics per agent, the target takes their minimum (clipped double Q)")
-    target_noise: float = _h(0.0, "MATD3 target policy smoothing: std of the noise on the target actions (0 = off)")
+    bc_alpha: float = _h(
+        0.0, "TD3+BC weight alpha: actor loss -alpha Q / mean|Q| + (mu - a_demo)^2 (0 = plain DDPG)"
+    )
+    twin_critics: bool = _h(
+        False, "MATD3: two critics per agent, the target takes their minimum (clipped double Q)"
+    )
+    target_noise: float = _h(
+        0.0, "MATD3 target policy smoothing: std of the noise on the target actions (0 = off)"
+    )
     target_noise_clip: float = _h(0.5, "Clip of that noise")
     policy_delay: int = _h(1, "Critic updates per actor update (MATD3: 2)")
-    ego_critic: bool = _h(False, "Shared centralised critic sees its own agent's observation and action first "
-                                 "(then the others'), instead of a fixed order and a one-hot index")
-
+    ego_critic: bool = _h(
+        False,
+        "Shared centralised critic sees its own agent's observation and action first "
+        "(then the others'), instead of a fixed order and a one-hot index",
+    )
 
     def __post_init__(self) -> None:
         check(self.policy_delay >= 1, "policy_delay", "must be >= 1")
@@ -105,8 +113,10 @@ class MADDPG:
         else:
             q_in = (state_dim if state_dim else n_agents * obs_dim) + n_agents * act_dim
         if cfg.ego_critic and (cfg.independent or not cfg.share_params or state_dim):
-            raise ConfigError("ego_critic: needs a shared (share_params) centralised critic on the observations "
-                              "(not independent, no global state)")
+            raise ConfigError(
+                "ego_critic: needs a shared (share_params) centralised critic on the observations "
+                "(not independent, no global state)"
+            )
         self.ego = cfg.ego_critic
         if cfg.share_params and not self.ego:
             q_in += n_agents  # one-hot agent index
@@ -148,7 +158,9 @@ class MADDPG:
         return a.clamp(-1.0, 1.0)
 
     # ------------------------------------------------------------------ critic input
-    def _q(self, critics: nn.ModuleList, obs: torch.Tensor, act: torch.Tensor, state: torch.Tensor | None) -> torch.Tensor:
+    def _q(
+        self, critics: nn.ModuleList, obs: torch.Tensor, act: torch.Tensor, state: torch.Tensor | None
+    ) -> torch.Tensor:
         """Q_i for every agent ``[B, N]`` from ``obs [B,N,o]``, joint ``act [B,N,a]``, ``state [B,s]``."""
         b, n = obs.shape[0], self.n
         if self.cfg.independent:
@@ -162,10 +174,12 @@ class MADDPG:
         if self.cfg.share_params:
             x = torch.cat([x, self.eye[None].expand(b, -1, -1)], dim=-1)
             return critics[0](x)[..., 0]
-        return torch.stack([critics[i](x[:, i]) [..., 0] for i in range(n)], dim=1)
+        return torch.stack([critics[i](x[:, i])[..., 0] for i in range(n)], dim=1)
 
     # ------------------------------------------------------------------ learning
-    def update(self, batch: Batch, update_actor: bool = True, demo_act: torch.Tensor | None = None) -> dict[str, float]:
+    def update(
+        self, batch: Batch, update_actor: bool = True, demo_act: torch.Tensor | None = None
+    ) -> dict[str, float]:
         """One critic and one actor step for every agent, then the soft target update (Eqs. (37)-(40)).
 
         ``update_actor=False`` trains the critics only (a warm-up for a pre-trained actor). With
@@ -183,12 +197,16 @@ class MADDPG:
                 a_next = (a_next + eps.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)).clamp(-1.0, 1.0)
             q_next = self._q(self.critics_t, batch.next_obs, a_next, batch.next_state)  # [B, N]
             if self.critics2_t is not None:
-                q_next = torch.minimum(q_next, self._q(self.critics2_t, batch.next_obs, a_next, batch.next_state))
+                q_next = torch.minimum(
+                    q_next, self._q(self.critics2_t, batch.next_obs, a_next, batch.next_state)
+                )
             y = batch.rew + cfg.gamma * (1.0 - batch.done[:, None]) * q_next  # Eq. (39)
         q = self._q(self.critics, batch.obs, batch.act, batch.state)
         critic_loss = F.mse_loss(q, y)  # Eq. (38)
         if self.critics2 is not None:
-            critic_loss = critic_loss + F.mse_loss(self._q(self.critics2, batch.obs, batch.act, batch.state), y)
+            critic_loss = critic_loss + F.mse_loss(
+                self._q(self.critics2, batch.obs, batch.act, batch.state), y
+            )
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if cfg.grad_clip > 0:
@@ -237,7 +255,9 @@ class MADDPG:
         if self.critics2 is not None:
             soft_update(self.critics2_t, self.critics2, self.cfg.tau)
 
-    def behaviour_clone(self, obs: torch.Tensor, target_act: torch.Tensor, steps: int, lr: float = 1e-3) -> float:
+    def behaviour_clone(
+        self, obs: torch.Tensor, target_act: torch.Tensor, steps: int, lr: float = 1e-3
+    ) -> float:
         """Fit the actors to ``target_act [B, N, act]`` on ``obs [B, N, obs]`` (MSE, ``steps`` full-batch Adam
         steps) and copy them into the target actors: a warm start from a demonstrator. Returns the last loss."""
         opt = torch.optim.Adam(self.actors.parameters(), lr=lr)

@@ -50,7 +50,9 @@ def _default_learner() -> MADDPGConfig:
 
 @dataclass(frozen=True)
 class SCSTrainConfig:
-    algo: Literal["maddpg", "iddpg"] = _h("maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)")
+    algo: Literal["maddpg", "iddpg"] = _h(
+        "maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)"
+    )
     seed: int = _h(1, "Seed of python, numpy, torch and the env")
     total_steps: int = _h(3000, "Env steps (each steps all n_envs worlds)")
     learning_starts: int = _h(200, "Env steps of noisy random-ish play before the first update")
@@ -60,7 +62,9 @@ class SCSTrainConfig:
     reward_scale: float = _h(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
     team_reward: bool = _h(False, "Every USV learns from the fleet's mean Eq. (32) reward instead of its own")
     buffer_size: int = _h(200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)")
-    demo_steps: int = _h(200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)")
+    demo_steps: int = _h(
+        200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)"
+    )
     bc_steps: int = _h(400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)")
     critic_warmup_updates: int = _h(400, "Critic-only updates after cloning, before the actor learns")
     eval_every: int = _h(100, "Env steps between deterministic evaluations / checkpoints")
@@ -68,7 +72,9 @@ class SCSTrainConfig:
     eval_envs: int = _h(8, "Worlds per evaluation seed")
     out_dir: str = _h("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")
     env: ChargingEnvConfig = field(default_factory=_default_env, metadata={"help": "Charging env (training)"})
-    learner: MADDPGConfig = field(default_factory=_default_learner, metadata={"help": "MADDPG hyper-parameters"})
+    learner: MADDPGConfig = field(
+        default_factory=_default_learner, metadata={"help": "MADDPG hyper-parameters"}
+    )
 
     def __post_init__(self) -> None:
         check(self.total_steps > 0, "total_steps", "must be > 0")
@@ -110,7 +116,9 @@ class Demonstrator:
         d_a = obs[..., a0 + 2] * POS_SCALE_M
         water_a = obs[..., a0 + 5] > 0.5
         to_meet = torch.where(water_a, d_a, d_a * self.share)
-        go = encode_action(to_meet, torch.ones_like(d_a), torch.zeros_like(d_a), self.max_step_m, self.dead_zone)
+        go = encode_action(
+            to_meet, torch.ones_like(d_a), torch.zeros_like(d_a), self.max_step_m, self.dead_zone
+        )
         # idle: the most urgent UAV no other USV serves (slots are ordered requesting first, then urgency)
         rel = torch.zeros(obs.shape[:-1] + (2,), dtype=obs.dtype)
         z = torch.zeros(obs.shape[:-1], dtype=obs.dtype)
@@ -126,7 +134,9 @@ class Demonstrator:
         eager = ((z - self.prepos_from) / (self.prepos_full - self.prepos_from)).clamp(0.0, 1.0)
         run_m = torch.where(got & (d > self.prepos_hold_m), eager * self.max_step_m, torch.zeros_like(d))
         run_m = torch.minimum(run_m, (d - self.prepos_hold_m).clamp_min(0.0))
-        idle = encode_action(run_m, (unit * ref).sum(-1), (unit * perp).sum(-1), self.max_step_m, self.dead_zone)
+        idle = encode_action(
+            run_m, (unit * ref).sum(-1), (unit * perp).sum(-1), self.max_step_m, self.dead_zone
+        )
         has = obs[..., a0 + 4 : a0 + 5] > 0.5
         return torch.where(has, go, idle)
 
@@ -138,7 +148,9 @@ def learning_reward(rew: torch.Tensor, team: bool) -> torch.Tensor:
 
 
 @torch.no_grad()
-def evaluate(actor: torch.nn.Module, env_cfg: ChargingEnvConfig, seeds: tuple[int, ...], n_envs: int) -> dict[str, float]:
+def evaluate(
+    actor: torch.nn.Module, env_cfg: ChargingEnvConfig, seeds: tuple[int, ...], n_envs: int
+) -> dict[str, float]:
     """Deterministic episodes (no noise) on fixed seeds; means over all worlds."""
     env = ChargingEnv(dataclasses.replace(env_cfg, n_envs=n_envs))
     rows: dict[str, list[np.ndarray]] = {}
@@ -211,7 +223,9 @@ def _check_resume_config(saved: dict, now: dict, path: str = "") -> None:
         if isinstance(a, dict) and isinstance(b, dict):
             _check_resume_config(a, b, f"{path}{k}.")
         elif a != b:
-            raise ConfigError(f"{path}{k}: the checkpoint was written with {a!r}, this run asks for {b!r} (resume needs the same config)")
+            raise ConfigError(
+                f"{path}{k}: the checkpoint was written with {a!r}, this run asks for {b!r} (resume needs the same config)"
+            )
 
 
 def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) -> None:
@@ -231,7 +245,11 @@ def export_policy(learner: MADDPG, cfg: SCSTrainConfig, path: Path, meta: dict) 
 
 
 def train(
-    cfg: SCSTrainConfig, resume: bool = False, progress: bool = True, command: str = "", source: dict | None = None
+    cfg: SCSTrainConfig,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    source: dict | None = None,
 ) -> dict:
     """Run training; returns the last evaluation and the path of the exported policy. ``command`` and
     ``source`` (e.g. the git commit, from the CLI) go into the policy's provenance sidecar."""
@@ -256,10 +274,29 @@ def train(
     obs = env.reset(seed=cfg.seed + 7919 * step)
     refill_until = step + cfg.learning_starts
     log_path = out / "log.csv"
-    fields = ["step", "transitions", "wall_s", "sps", "train_return", "eval_return", "eval_below_th_steps",
-              "eval_worlds_below_th", "eval_response_s", "eval_response_all_s", "eval_energy_per_service_wh", "eval_usv_wh",
-              "eval_min_frac", "critic_loss", "actor_loss", "q",
-              "demo_cos_assigned", "demo_cos_idle_moving", "norm_assigned", "norm_idle_moving", "norm_holding"]
+    fields = [
+        "step",
+        "transitions",
+        "wall_s",
+        "sps",
+        "train_return",
+        "eval_return",
+        "eval_below_th_steps",
+        "eval_worlds_below_th",
+        "eval_response_s",
+        "eval_response_all_s",
+        "eval_energy_per_service_wh",
+        "eval_usv_wh",
+        "eval_min_frac",
+        "critic_loss",
+        "actor_loss",
+        "q",
+        "demo_cos_assigned",
+        "demo_cos_idle_moving",
+        "norm_assigned",
+        "norm_idle_moving",
+        "norm_holding",
+    ]
     probe = AgreementProbe.collect(cfg.env, cfg.eval_seeds[0])
     new_log = not (resume and log_path.exists())
     if not new_log:
@@ -270,7 +307,9 @@ def train(
             while (old_log := log_path.with_name(f"log.old{k}.csv")).exists():
                 k += 1
             log_path.rename(old_log)
-            print(f"{log_path}: columns differ from this version's; kept as {old_log.name}, a new log follows")
+            print(
+                f"{log_path}: columns differ from this version's; kept as {old_log.name}, a new log follows"
+            )
             new_log = True
     logf = open(log_path, "w" if new_log else "a", newline="")  # noqa: SIM115 - closed below
     writer = csv.DictWriter(logf, fieldnames=fields)
@@ -288,7 +327,9 @@ def train(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=cfg.total_steps, initial=step, desc=f"train {cfg.algo}", unit="step", dynamic_ncols=True)
+        bar = tqdm(
+            total=cfg.total_steps, initial=step, desc=f"train {cfg.algo}", unit="step", dynamic_ncols=True
+        )
     while step < cfg.total_steps:
         frac = step / cfg.total_steps
         noise = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
@@ -298,13 +339,15 @@ def train(
             demo_obs.append(obs)
             demo_act.append(demo)
         elif step < refill_until and step < cfg.learning_starts:
-            act = (torch.rand(env.E, env.N, env.act_dim, generator=g) * 2 - 1)
+            act = torch.rand(env.E, env.N, env.act_dim, generator=g) * 2 - 1
         else:
             act = learner.act(obs, noise)
         next_obs, rew, done, _ = env.step(act)
         ep_ret += rew
         # episodes end on a time limit only: store done = 0 and bootstrap (truncation, not termination)
-        rb.add(obs, act, learning_reward(rew, cfg.team_reward) * cfg.reward_scale, next_obs, torch.zeros(env.E))
+        rb.add(
+            obs, act, learning_reward(rew, cfg.team_reward) * cfg.reward_scale, next_obs, torch.zeros(env.E)
+        )
         obs = next_obs
         if bool(done[0]):
             recent.append(float(ep_ret.mean()))
@@ -314,7 +357,9 @@ def train(
         step += 1
         if step == cfg.demo_steps and demo_obs and cfg.bc_steps > 0:
             bc_loss = learner.behaviour_clone(torch.cat(demo_obs), torch.cat(demo_act), cfg.bc_steps)
-            print(f"behaviour cloning: {cfg.bc_steps} steps on {len(demo_obs) * env.E} states, mse {bc_loss:.4f}")
+            print(
+                f"behaviour cloning: {cfg.bc_steps} steps on {len(demo_obs) * env.E} states, mse {bc_loss:.4f}"
+            )
             demo_obs, demo_act = [], []
         if step >= refill_until and len(rb) >= cfg.learner.batch_size:
             for _ in range(cfg.updates_per_step):
@@ -338,37 +383,65 @@ def train(
                     "train_wall_s": round(wall, 1),
                     "eval_seeds": list(cfg.eval_seeds),
                     "eval": {k: round(v, 4) for k, v in last_eval.items()},
-                    "config": to_dict(dataclasses.replace(cfg, learner=lcfg)),  # as trained (iddpg: independent)
+                    "config": to_dict(
+                        dataclasses.replace(cfg, learner=lcfg)
+                    ),  # as trained (iddpg: independent)
                     "torch": torch.__version__,
                     "source": source or {},
                     "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 }
                 export_policy(learner, cfg, out / "policy.pt", meta)
-            writer.writerow({
-                "step": step, "transitions": step * env.E, "wall_s": round(wall, 1), "sps": round(sps, 1),
-                "train_return": round(recent[-1], 3) if recent else "",
-                "eval_return": round(last_eval["return"], 3),
-                "eval_below_th_steps": round(last_eval["below_th_steps"], 3),
-                "eval_worlds_below_th": round(last_eval["worlds_below_th"], 3),
-                "eval_response_s": round(last_eval["response_mean_s"], 1),
-                "eval_response_all_s": round(last_eval["response_all_mean_s"], 1),
-                "eval_energy_per_service_wh": round(last_eval["energy_per_service_wh"], 2),
-                "eval_usv_wh": round(last_eval["usv_wh"], 1),
-                "eval_min_frac": round(last_eval["min_frac"], 3),
-                **{k: round(losses.get(k, math.nan), 4) for k in ("critic_loss", "actor_loss", "q")},
-                **{k if k.startswith("norm") else f"demo_{k}": round(v, 3) for k, v in probe.measure(learner.actors[0]).items()},
-            })
+            writer.writerow(
+                {
+                    "step": step,
+                    "transitions": step * env.E,
+                    "wall_s": round(wall, 1),
+                    "sps": round(sps, 1),
+                    "train_return": round(recent[-1], 3) if recent else "",
+                    "eval_return": round(last_eval["return"], 3),
+                    "eval_below_th_steps": round(last_eval["below_th_steps"], 3),
+                    "eval_worlds_below_th": round(last_eval["worlds_below_th"], 3),
+                    "eval_response_s": round(last_eval["response_mean_s"], 1),
+                    "eval_response_all_s": round(last_eval["response_all_mean_s"], 1),
+                    "eval_energy_per_service_wh": round(last_eval["energy_per_service_wh"], 2),
+                    "eval_usv_wh": round(last_eval["usv_wh"], 1),
+                    "eval_min_frac": round(last_eval["min_frac"], 3),
+                    **{k: round(losses.get(k, math.nan), 4) for k in ("critic_loss", "actor_loss", "q")},
+                    **{
+                        k if k.startswith("norm") else f"demo_{k}": round(v, 3)
+                        for k, v in probe.measure(learner.actors[0]).items()
+                    },
+                }
+            )
             logf.flush()
-            torch.save({"learner": learner.state_dict(), "step": step, "wall_s": wall, "best": best,
-                        "gen": g.get_state(), "env_gen": env.gen.get_state(), "config": to_dict(cfg)}, ckpt)
+            torch.save(
+                {
+                    "learner": learner.state_dict(),
+                    "step": step,
+                    "wall_s": wall,
+                    "best": best,
+                    "gen": g.get_state(),
+                    "env_gen": env.gen.get_state(),
+                    "config": to_dict(cfg),
+                },
+                ckpt,
+            )
         if bar is not None:
             bar.update(1)
             if step % 10 == 0:
-                bar.set_postfix(sps=f"{sps:.0f}", ret=f"{recent[-1]:.1f}" if recent else "-",
-                                ev_ret=f"{last_eval.get('return', float('nan')):.1f}",
-                                below=f"{last_eval.get('below_th_steps', float('nan')):.2f}",
-                                resp=f"{last_eval.get('response_all_mean_s', float('nan')):.0f}")
+                bar.set_postfix(
+                    sps=f"{sps:.0f}",
+                    ret=f"{recent[-1]:.1f}" if recent else "-",
+                    ev_ret=f"{last_eval.get('return', float('nan')):.1f}",
+                    below=f"{last_eval.get('below_th_steps', float('nan')):.2f}",
+                    resp=f"{last_eval.get('response_all_mean_s', float('nan')):.0f}",
+                )
     if bar is not None:
         bar.close()
     logf.close()
-    return {"eval": last_eval, "best": best, "policy": str(out / "policy.pt"), "wall_s": wall_before + time.time() - t0}
+    return {
+        "eval": last_eval,
+        "best": best,
+        "policy": str(out / "policy.pt"),
+        "wall_s": wall_before + time.time() - t0,
+    }

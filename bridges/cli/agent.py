@@ -41,8 +41,12 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError
             specs.append(AgentSpec(kind, int(sid), addr))
         except ValueError:
-            raise UsageError(f"--vehicle {v!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600") from None
+            raise UsageError(
+                f"--vehicle {v!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600"
+            ) from None
     from bridges.cli.sitl import check_learned_scheduler
 
     check_learned_scheduler(args.scheduler)
-    return run_agents(sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced)
+    return run_agents(
+        sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced
+    )

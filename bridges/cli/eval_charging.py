@@ -10,10 +10,16 @@ HELP = "Figs. 6-8: USV energy, charging energy per service, response time (SCS, 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--worlds", type=int, default=10, help="Episodes (worlds) per fleet size and method (>= 10)")
+    parser.add_argument(
+        "--worlds", type=int, default=10, help="Episodes (worlds) per fleet size and method (>= 10)"
+    )
     parser.add_argument("--seed", type=int, default=7000, help="Master seed of the evaluation worlds")
-    parser.add_argument("--out", default="runs/eval_charging", help="Directory for the PNG files and results.json")
-    parser.add_argument("--policies", default=None, help="Directory with scs.pt / iddpg.pt (default: shipped)")
+    parser.add_argument(
+        "--out", default="runs/eval_charging", help="Directory for the PNG files and results.json"
+    )
+    parser.add_argument(
+        "--policies", default=None, help="Directory with scs.pt / iddpg.pt (default: shipped)"
+    )
     parser.add_argument("--quick", action="store_true", help="Only 3 USVs x 5, 6, 7 UAVs (Figs. 6, 7)")
 
 
@@ -47,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.time()
     rows = sweep((*METHODS, REFERENCE), fleets, args.worlds, args.seed, pol)
     wall = time.time() - t0
-    (out / "results.json").write_text(json.dumps({"worlds": args.worlds, "seed": args.seed, "rows": rows}, indent=1))
+    (out / "results.json").write_text(
+        json.dumps({"worlds": args.worlds, "seed": args.seed, "rows": rows}, indent=1)
+    )
 
     def pick(method: str, m: int, n: int) -> dict:
         return next(r for r in rows if r["method"] == method and r["n_uavs"] == m and r["n_usvs"] == n)
@@ -71,7 +79,12 @@ def run(args: argparse.Namespace) -> int:
     w = 0.2
     for k, meth in enumerate(METHODS):
         vals = [pick(meth, m, 3)["energy_per_service_wh"] for m in (5, 6, 7)]
-        ax.bar([i + (k - 1.5) * w for i in range(3)], vals, w, label={"auction": "OA", "assign": "assignment"}.get(meth, meth.upper()))
+        ax.bar(
+            [i + (k - 1.5) * w for i in range(3)],
+            vals,
+            w,
+            label={"auction": "OA", "assign": "assignment"}.get(meth, meth.upper()),
+        )
     ax.set_xticks(range(3), ["5 UAVs", "6 UAVs", "7 UAVs"])
     ax.set_ylabel("average charging energy per service [Wh]")
     ax.set_title(f"Fig. 7: 3 USVs, {args.worlds} worlds each")
@@ -87,7 +100,11 @@ def run(args: argparse.Namespace) -> int:
         for ax, key, sub in zip(axes, ("response_s", "response_all_s"), ("served requests (the paper's definition)",
                                 "requests still open at the end counted by their wait so far"), strict=True):  # fmt: skip
             for n, color in zip((2, 3, 4), ("C0", "C1", "C2"), strict=True):
-                for meth, style, name in (("scs", "o-", "SCS"), ("auction", "x--", "OA"), ("iddpg", "+:", "IDDPG")):
+                for meth, style, name in (
+                    ("scs", "o-", "SCS"),
+                    ("auction", "x--", "OA"),
+                    ("iddpg", "+:", "IDDPG"),
+                ):
                     ax.plot(ms, [pick(meth, m, n)[key] for m in ms], style, color=color, alpha=1.0 if meth == "scs" else 0.6,
                             label=f"{name}, {n} USVs")  # fmt: skip
             ax.set_xlabel("number of UAVs")
@@ -104,12 +121,20 @@ def run(args: argparse.Namespace) -> int:
     for key, title, fmt in (
         ("energy_per_service_wh", "average charging energy per service [Wh] (Fig. 7)", "{:.1f}"),
         ("response_s", "average response time, request to start of charging [s] (Fig. 8)", "{:.0f}"),
-        ("response_all_s", "average response time with the requests still open at the end counted by their wait so far [s]", "{:.0f}"),
+        (
+            "response_all_s",
+            "average response time with the requests still open at the end counted by their wait so far [s]",
+            "{:.0f}",
+        ),
         ("usv_wh", "USV energy per episode, all USVs [Wh] (Fig. 6)", "{:.0f}"),
         ("worlds_below_th", f"worlds (of {args.worlds}) in which a UAV fell below E_th", "{:d}"),
         ("min_frac", "lowest UAV battery seen [fraction of E_max]", "{:.3f}"),
         ("services", "charging services (landings on a deck) per world", "{:.1f}"),
-        ("open_at_end", "requests still open at the episode's end, per world (not in the response mean)", "{:.1f}"),
+        (
+            "open_at_end",
+            "requests still open at the episode's end, per world (not in the response mean)",
+            "{:.1f}",
+        ),
     ):
         print(f"\n## {title}\n")
         print(as_table(rows, key, fmt))
@@ -117,17 +142,31 @@ def run(args: argparse.Namespace) -> int:
     for key, better, cells, what in (
         ("response_s", min, fleets, "shorter response (served requests)"),
         ("response_all_s", min, fleets, "shorter response (open requests counted)"),
-        ("energy_per_service_wh", max, [f for f in fleets if f[1] == 3 and f[0] <= 7], "more energy per service"),
+        (
+            "energy_per_service_wh",
+            max,
+            [f for f in fleets if f[1] == 3 and f[0] <= 7],
+            "more energy per service",
+        ),
     ):
-        wins = [f for f in cells if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))]
+        wins = [
+            f
+            for f in cells
+            if pick("scs", *f)[key] == better(pick(x, *f)[key] for x in ("scs", "auction", "iddpg"))
+        ]
         lost = ", ".join(f"{n} USVs x {m}" for m, n in cells if (m, n) not in wins) or "none"
         print(f"- {what}: SCS best of the three in {len(wins)} of {len(cells)} fleet sizes (not in: {lost})")
         for other, name in (("assign", "the assignment baseline"), (REFERENCE, "its demonstrator")):
-            ahead = [f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(other, *f)[key])]
+            ahead = [
+                f for f in cells if pick("scs", *f)[key] == better(pick("scs", *f)[key], pick(other, *f)[key])
+            ]
             print(f"  {'':{len(what)}}  and ahead of {name} in {len(ahead)} of {len(cells)}")
     if args.worlds >= 2:
         _print_paired(rows, fleets, pick, args.worlds)
-    print(f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png" + ("" if args.quick else " fig8_response_time.png"))
+    print(
+        f"\nfigures: {out}/fig6_usv_energy.png fig7_charging_energy.png"
+        + ("" if args.quick else " fig8_response_time.png")
+    )
     return 0
 
 
@@ -142,12 +181,19 @@ def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds:
 
     others = ("auction", "iddpg", "assign", "demo")
     print(f"\n## SCS minus each method, paired over the same {worlds} worlds (mean and 95 % CI)\n")
-    print("A cell counts as ahead or behind only where the interval excludes 0; otherwise the two are level "
-          "(also where fewer than two worlds have a value for both methods).\n")
+    print(
+        "A cell counts as ahead or behind only where the interval excludes 0; otherwise the two are level "
+        "(also where fewer than two worlds have a value for both methods).\n"
+    )
     for key, sign, cells, what in (
         ("response_all_s", -1, fleets, "response, open requests counted [s]"),
         ("response_s", -1, fleets, "response, served requests [s]"),
-        ("energy_per_service_wh", 1, [f for f in fleets if f[1] == 3 and f[0] <= 7], "energy per service [Wh]"),
+        (
+            "energy_per_service_wh",
+            1,
+            [f for f in fleets if f[1] == 3 and f[0] <= 7],
+            "energy per service [Wh]",
+        ),
     ):
         counts = []
         for o in others:

@@ -70,12 +70,20 @@ def run(args: argparse.Namespace) -> int:
     width = 0.25
     x = np.arange(len(args.usvs))
     for i, m in enumerate(METHODS):
-        ax.bar(x + (i - 1) * width, lengths[m].mean(1) / 1000, width, yerr=lengths[m].std(1) / 1000, capsize=3,
-               label=LABELS[m])
+        ax.bar(
+            x + (i - 1) * width,
+            lengths[m].mean(1) / 1000,
+            width,
+            yerr=lengths[m].std(1) / 1000,
+            capsize=3,
+            label=LABELS[m],
+        )
     ax.set_xticks(x, [str(k) for k in args.usvs])
     ax.set_xlabel("Number of USVs")
     ax.set_ylabel("Total path length [km]")
-    ax.set_title(f"Fig. 4: total length ({args.objective} objective), N = {args.points}, {args.seeds} maps each")
+    ax.set_title(
+        f"Fig. 4: total length ({args.objective} objective), N = {args.points}, {args.seeds} maps each"
+    )
     ax.legend()
     fig.tight_layout()
     suffix = "" if args.objective == "sum" else f"_{args.objective}"
@@ -94,11 +102,24 @@ def run(args: argparse.Namespace) -> int:
         ax.scatter(inst.points_m[:, 1], inst.points_m[:, 0], s=6, c="k", zorder=2)
         for j, r in enumerate(p.routes):
             c = colours[j % len(colours)]
-            path = np.vstack([inst.starts_m[j : j + 1], inst.points_m[list(r)]]) if r else inst.starts_m[j : j + 1]
-            ax.plot(path[:, 1], path[:, 0], "-", color=c, lw=1.5, zorder=3,
-                    label=f"USV {j + 1}: {p.route_lengths_m[j] / 1000:.1f} km")
+            path = (
+                np.vstack([inst.starts_m[j : j + 1], inst.points_m[list(r)]])
+                if r
+                else inst.starts_m[j : j + 1]
+            )
+            ax.plot(
+                path[:, 1],
+                path[:, 0],
+                "-",
+                color=c,
+                lw=1.5,
+                zorder=3,
+                label=f"USV {j + 1}: {p.route_lengths_m[j] / 1000:.1f} km",
+            )
             ax.plot(path[0, 1], path[0, 0], "^", color=c, ms=9, mec="k", zorder=4)
-        ax.set_title(f"({tag}) {LABELS[m]}: {p.length_m / 1000:.1f} km total, makespan {p.makespan_s / 60:.0f} min")
+        ax.set_title(
+            f"({tag}) {LABELS[m]}: {p.length_m / 1000:.1f} km total, makespan {p.makespan_s / 60:.0f} min"
+        )
         ax.set_xlabel("East [m]")
         ax.legend(loc="upper right", fontsize=8)
         ax.set_xlim(0, SIZE_M)

@@ -20,11 +20,17 @@ REPORT_STEPS = (25, 50, 100, 150, 200, 250, 300)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy", default="acs", help="search policy (default acs, the shipped MAAC policy)")
+    parser.add_argument(
+        "--policy", default="acs", help="search policy (default acs, the shipped MAAC policy)"
+    )
     parser.add_argument("--seeds", type=int, default=5, help="episodes, one per seed (default 5)")
-    parser.add_argument("--seed-base", type=int, default=20_000, help="first seed (eval search's held-out seeds)")
+    parser.add_argument(
+        "--seed-base", type=int, default=20_000, help="first seed (eval search's held-out seeds)"
+    )
     parser.add_argument("--steps", type=int, default=300, help="decision steps per episode (default 300)")
-    parser.add_argument("--out-dir", default="runs/eval-search-sitl", help="logs, scenarios, CSV and PNG go here")
+    parser.add_argument(
+        "--out-dir", default="runs/eval-search-sitl", help="logs, scenarios, CSV and PNG go here"
+    )
     parser.add_argument("--from-logs", action="store_true", help="reuse the logs already in --out-dir")
 
 
@@ -81,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
         rows.append((seed, ep.env_curve, curve, t0))
 
     head = f"{'seed':<7}{'':<6}" + "".join(f"{'t=' + str(s):>8}" for s in steps)
-    print(f"fleet coverage, {args.policy}, env vs SITL (SITL step k = first decision + k x {grid.step_s:.0f} s)")
+    print(
+        f"fleet coverage, {args.policy}, env vs SITL (SITL step k = first decision + k x {grid.step_s:.0f} s)"
+    )
     print(head)
     env_all = np.stack([r[1] for r in rows])
     sitl_all = np.stack([r[2] for r in rows])
@@ -91,7 +99,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'mean':<7}{'env':<6}" + "".join(f"{100 * env_all[:, s].mean():>7.1f}%" for s in steps))
     print(f"{'':<7}{'sitl':<6}" + "".join(f"{100 * sitl_all[:, s].mean():>7.1f}%" for s in steps))
     diff = 100 * (sitl_all - env_all)
-    print(f"{'':<7}{'diff':<6}" + "".join(f"{diff[:, s].mean():>+7.1f} " for s in steps) + " points (SITL - env)")
+    print(
+        f"{'':<7}{'diff':<6}"
+        + "".join(f"{diff[:, s].mean():>+7.1f} " for s in steps)
+        + " points (SITL - env)"
+    )
     worst = np.abs(diff[:, steps]).max()
     print(f"largest |SITL - env| of one seed at a reported step: {worst:.1f} points; "
           f"mean over seeds at step {args.steps}: {diff[:, args.steps].mean():+.1f} points")  # fmt: skip

@@ -20,16 +20,22 @@ HELP = "Plan USV search paths over waypoints (SFS, greedy or K-means)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--points", type=Path, metavar="FILE.json", help='{"starts": [[x, y]...], "points": [[x, y]...]}')
+    src.add_argument(
+        "--points", type=Path, metavar="FILE.json", help='{"starts": [[x, y]...], "points": [[x, y]...]}'
+    )
     src.add_argument("--map", type=Path, metavar="FILE.npy", help="probability map [H, W] to threshold")
     parser.add_argument("--threshold", type=float, default=None, help="epsilon for --map: cells with P > EPS")
-    parser.add_argument("--starts", type=Path, default=None, metavar="FILE.json", help='with --map: {"starts": ...}')
+    parser.add_argument(
+        "--starts", type=Path, default=None, metavar="FILE.json", help='with --map: {"starts": ...}'
+    )
     parser.add_argument("--cell-m", type=float, default=100.0, help="map cell side in metres (default 100)")
     parser.add_argument("--method", default="sfs", help="sfs, greedy or kmeans (default sfs)")
     parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--speed-m-s", type=float, default=5.0, help="USV cruise speed v_s (default 5 m/s)")
-    parser.add_argument("--dwell-s", type=float, default=0.0, help="search time t_r per waypoint (default 0 s)")
+    parser.add_argument(
+        "--dwell-s", type=float, default=0.0, help="search time t_r per waypoint (default 0 s)"
+    )
     parser.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     add_sfs_arguments(parser)
 
@@ -51,8 +57,11 @@ def sfs_config(args: argparse.Namespace):
     from bridges.cli import UsageError
 
     cfg = SFSConfig()
-    for flag, field, low in (("population", "population", 2), ("patience", "patience", 1),
-                             ("generations", "max_generations", 0)):
+    for flag, field, low in (
+        ("population", "population", 2),
+        ("patience", "patience", 1),
+        ("generations", "max_generations", 0),
+    ):
         value = getattr(args, flag)
         if value is not None:
             if value < low:
@@ -124,7 +133,14 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{args.points}: 'points' is empty")
     try:
         plan = plan_routes(
-            starts, points, args.method, args.objective, args.seed, args.speed_m_s, args.dwell_s, sfs_config(args)
+            starts,
+            points,
+            args.method,
+            args.objective,
+            args.seed,
+            args.speed_m_s,
+            args.dwell_s,
+            sfs_config(args),
         )
     except PlanInputError as e:
         raise UsageError(str(e)) from None

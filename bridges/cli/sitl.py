@@ -39,19 +39,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lockstep", action="store_true", help="lockstep with MAVLink TIMESYNC participants")
     p.add_argument("--lockstep-peers", type=_count, default=0,
                    help="lockstep: hold time at 0 until N MAVLink participants have joined")  # fmt: skip
-    p.add_argument("--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)")
+    p.add_argument(
+        "--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)"
+    )
     p.add_argument("--base-port", type=_count, help="first UAV port; USVs follow after 100 (0: free ports)")
     p.add_argument("--agents", choices=("proc", "inproc", "none"), default="proc",
                    help="onboard agents: one process each (proc), all in one process (inproc), or none")  # fmt: skip
-    p.add_argument("--search", default="partitioned", help="UAV search policy (lma, partitioned, greedy_ig, acs, ...)")
+    p.add_argument(
+        "--search", default="partitioned", help="UAV search policy (lma, partitioned, greedy_ig, acs, ...)"
+    )
     p.add_argument("--planner", default="greedy", help="USV route planner (greedy, kmeans, sfs)")
-    p.add_argument("--scheduler", default="assign", help="USV charging scheduler (assign, auction, scs, iddpg)")
+    p.add_argument(
+        "--scheduler", default="assign", help="USV charging scheduler (assign, auction, scs, iddpg)"
+    )
     g2 = p.add_mutually_exclusive_group()
-    g2.add_argument("--log", metavar="PATH", help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap)")
+    g2.add_argument(
+        "--log", metavar="PATH", help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap)"
+    )
     g2.add_argument("--no-log", action="store_true", help="do not record the run")
     g3 = p.add_mutually_exclusive_group()
     g3.add_argument("--rerun", action="store_true", help="show the mission live in a Rerun viewer")
-    g3.add_argument("--rerun-save", metavar="OUT.rrd", help="stream the live Rerun view into a recording file")
+    g3.add_argument(
+        "--rerun-save", metavar="OUT.rrd", help="stream the live Rerun view into a recording file"
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -69,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
     if args.bind:
         ml = dataclasses.replace(ml, bind=args.bind)
     if args.base_port is not None:
-        ml = dataclasses.replace(ml, uav_base_port=args.base_port, usv_base_port=args.base_port + 100 if args.base_port else 0)
+        ml = dataclasses.replace(
+            ml, uav_base_port=args.base_port, usv_base_port=args.base_port + 100 if args.base_port else 0
+        )
     sc = dataclasses.replace(sc, mavlink=ml)
     duration = args.duration_s if args.duration_s is not None else sc.time.duration_s
     speedup = None if not args.speedup else args.speedup

@@ -11,12 +11,16 @@ ALGO = "maddpg"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", help="TOML file with SCSTrainConfig fields (tables env, learner)")
+    parser.add_argument(
+        "--config", metavar="FILE", help="TOML file with SCSTrainConfig fields (tables env, learner)"
+    )
     parser.add_argument("--seed", type=int, help="Override the config's seed")
     parser.add_argument("--steps", type=int, help="Override total_steps (env steps)")
     parser.add_argument("--out", metavar="DIR", help="Override out_dir (checkpoint.pt, log.csv, policy.pt)")
     parser.add_argument("--resume", action="store_true", help="Continue from OUT/checkpoint.pt if present")
-    parser.add_argument("--ship", action="store_true", help="Copy the best policy to autonomy/policies/ at the end")
+    parser.add_argument(
+        "--ship", action="store_true", help="Copy the best policy to autonomy/policies/ at the end"
+    )
     parser.add_argument("--no-progress", action="store_true", help="No tqdm bar")
 
 
@@ -29,12 +33,17 @@ def source_version() -> dict[str, object]:
     root = Path(__file__).resolve().parents[2]
 
     def git(*cmd: str) -> str:
-        return subprocess.run(["git", *cmd], cwd=root, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", *cmd], cwd=root, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
 
     try:
         if Path(git("rev-parse", "--show-toplevel")).resolve() != root:
             return {"commit": None}  # some enclosing repository, not this project's
-        return {"commit": git("rev-parse", "HEAD"), "dirty": git("status", "--porcelain", "--untracked-files=no") != ""}
+        return {
+            "commit": git("rev-parse", "HEAD"),
+            "dirty": git("status", "--porcelain", "--untracked-files=no") != "",
+        }
     except (OSError, subprocess.SubprocessError):
         return {"commit": None}
 
@@ -62,9 +71,21 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
     if args.out:
         over["out_dir"] = args.out
     cfg = dataclasses.replace(cfg, **over)
-    command = "seasar " + " ".join(sys.argv[1:]) if sys.argv and "seasar" in sys.argv[0] else f"seasar train {NAME if algo == 'maddpg' else 'iddpg'}"
-    res = train(cfg, resume=args.resume, progress=not args.no_progress, command=command, source=source_version())
-    print(json.dumps({"policy": res["policy"], "wall_s": round(res["wall_s"], 1), "best": res["best"]}, indent=2, default=float))
+    command = (
+        "seasar " + " ".join(sys.argv[1:])
+        if sys.argv and "seasar" in sys.argv[0]
+        else f"seasar train {NAME if algo == 'maddpg' else 'iddpg'}"
+    )
+    res = train(
+        cfg, resume=args.resume, progress=not args.no_progress, command=command, source=source_version()
+    )
+    print(
+        json.dumps(
+            {"policy": res["policy"], "wall_s": round(res["wall_s"], 1), "best": res["best"]},
+            indent=2,
+            default=float,
+        )
+    )
     if args.ship:
         from autonomy.charging.scs import check_flyable, load_actor
 

@@ -478,7 +478,11 @@ class Clock(_JsonMessage):
     counts: dict[str, int] = field(default_factory=dict)
 
     def _to_dict(self) -> dict[str, Any]:
-        return {"stamp_ns": self.stamp_ns, "live": list(self.live), "counts": dict(sorted(self.counts.items()))}
+        return {
+            "stamp_ns": self.stamp_ns,
+            "live": list(self.live),
+            "counts": dict(sorted(self.counts.items())),
+        }
 
     @classmethod
     def decode(cls, data: bytes) -> Clock:

@@ -197,7 +197,9 @@ class Autopilot:
     def _send_param(self, idx: int, to: tuple[str, int] | None = None) -> None:
         name = self._param_names[idx]
         p = self.params[name]
-        self.link.send(self.link.mav.param_value_encode(name.encode(), p.value, p.ptype, len(self._param_names), idx), to)
+        self.link.send(
+            self.link.mav.param_value_encode(name.encode(), p.value, p.ptype, len(self._param_names), idx), to
+        )
 
     # The tick ---------------------------------------------------------------------------------------------
     def tick(self, now_ns: int, readable: bool = True) -> None:
@@ -231,7 +233,9 @@ class Autopilot:
         ):
             self.link_lost = True
             if self.mode == self.MODES["GUIDED"]:
-                self.text(mav.MAV_SEVERITY_CRITICAL, "Failsafe: link lost, " + ("RTL" if action == 1 else "hold"))
+                self.text(
+                    mav.MAV_SEVERITY_CRITICAL, "Failsafe: link lost, " + ("RTL" if action == 1 else "hold")
+                )
                 self.on_link_loss(action)
 
     def on_link_loss(self, action: int) -> None:
@@ -590,7 +594,9 @@ class Autopilot:
         status = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
         if self.battery_failsafe or self.link_lost:
             status = mav.MAV_STATE_CRITICAL
-        return self.link.mav.heartbeat_encode(self.MAV_TYPE, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status)
+        return self.link.mav.heartbeat_encode(
+            self.MAV_TYPE, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
+        )
 
     def battery(self) -> tuple[float, float, float, int, float]:
         """(voltage V, current A, consumed mAh, remaining %, consumed Wh); subclasses override."""
@@ -609,7 +615,19 @@ class Autopilot:
         )
         s = self.link.stats
         return self.link.mav.sys_status_encode(
-            sensors, sensors, sensors, 100, int(v * 1000), int(a * 100), pct, 0, min(s.rx_bad, 65535), 0, 0, 0, 0
+            sensors,
+            sensors,
+            sensors,
+            100,
+            int(v * 1000),
+            int(a * 100),
+            pct,
+            0,
+            min(s.rx_bad, 65535),
+            0,
+            0,
+            0,
+            0,
         )
 
     def _battery_status(self) -> object:
@@ -652,7 +670,9 @@ class Autopilot:
         vn, ve = self.velocity_ne()
         gs = math.hypot(vn, ve)
         hdg = int(math.degrees(self.yaw_rad()) % 360)
-        return self.link.mav.vfr_hud_encode(gs, gs, hdg, self.throttle_pct(), self.altitude_m(), self.climb_m_s())
+        return self.link.mav.vfr_hud_encode(
+            gs, gs, hdg, self.throttle_pct(), self.altitude_m(), self.climb_m_s()
+        )
 
     def _attitude(self) -> object:
         r, p, y = self.attitude_rad()

@@ -165,7 +165,11 @@ class Boat(Autopilot):
             self._hold()
             return
         it = self.mission[self.mission_seq]
-        if it.command in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME):
+        if it.command in (
+            mav.MAV_CMD_NAV_WAYPOINT,
+            mav.MAV_CMD_NAV_LOITER_UNLIM,
+            mav.MAV_CMD_NAV_LOITER_TIME,
+        ):
             tn, te, _ = self.item_target(it)
             self._write(Cmd.POSITION, tn, te)
             if it.command == mav.MAV_CMD_NAV_LOITER_UNLIM:

@@ -149,7 +149,10 @@ class Copter(Autopilot):
         if arm:
             if self.armed:
                 return ACCEPTED
-            if self.mode not in (self.MODES["GUIDED"], self.MODES["LOITER"], self.MODES["STABILIZE"]) and not force:
+            if (
+                self.mode not in (self.MODES["GUIDED"], self.MODES["LOITER"], self.MODES["STABILIZE"])
+                and not force
+            ):
                 self.text(mav.MAV_SEVERITY_WARNING, f"Arm: mode {self.mode_name()} not armable")
                 return DENIED
             if self.energy_wh() <= self.sc.uav.e_th_wh and not force:
@@ -259,8 +262,10 @@ class Copter(Autopilot):
             self._write(Cmd.IDLE, n, e, alt)
             return
         # Auto-disarm a while after touchdown (as ArduCopter's land detector does).
-        if not self.airborne() and self.takeoff_alt_m is None and (
-            self.mode in (self.MODES["LAND"], self.MODES["RTL"]) or self._landing_item()
+        if (
+            not self.airborne()
+            and self.takeoff_alt_m is None
+            and (self.mode in (self.MODES["LAND"], self.MODES["RTL"]) or self._landing_item())
         ):
             if self._landed_since_ns is None:
                 self._landed_since_ns = now_ns

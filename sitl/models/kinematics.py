@@ -71,7 +71,9 @@ def step_point_mass(
     return new_pos, new_vel
 
 
-def step_vertical(alt_m: Array, target_alt_m: Array, climb_m_s: float, descent_m_s: float, dt_s: float) -> Array:
+def step_vertical(
+    alt_m: Array, target_alt_m: Array, climb_m_s: float, descent_m_s: float, dt_s: float
+) -> Array:
     """Move altitude towards ``target_alt_m`` at the climb or descent rate. ``[B] -> [B]``."""
     diff = target_alt_m - alt_m
     return alt_m + clip(diff, -descent_m_s * dt_s, climb_m_s * dt_s)
@@ -119,7 +121,9 @@ def deck_landing_step(
     return new_pos, new_vel, new_alt, touched
 
 
-def attitude_from_motion(accel_m_s2: Array, vel_m_s: Array, prev_yaw_rad: Array) -> tuple[Array, Array, Array]:
+def attitude_from_motion(
+    accel_m_s2: Array, vel_m_s: Array, prev_yaw_rad: Array
+) -> tuple[Array, Array, Array]:
     """Roll, pitch, yaw [rad] of a multirotor from its horizontal acceleration and velocity (NED).
 
     A multirotor tilts its thrust vector to accelerate: pitch = -atan(a_forward / g), roll = atan(a_right /

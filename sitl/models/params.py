@@ -31,7 +31,9 @@ class UAVParams:
     cruise_speed_km_h: float = _f(40.0, "Level cruise speed v [km/h] (Table 1)")
     max_speed_m_s: float = _f(15.0, "Horizontal speed limit [m/s] (assumptions: kinematics)")
     max_accel_m_s2: float = _f(2.5, "Horizontal acceleration limit [m/s^2] (assumptions: kinematics)")
-    climb_rate_m_s: float = _f(3.0, "Climb rate during take-off [m/s] (ArduCopter WPNAV_SPEED_UP default 2.5)")
+    climb_rate_m_s: float = _f(
+        3.0, "Climb rate during take-off [m/s] (ArduCopter WPNAV_SPEED_UP default 2.5)"
+    )
     descent_rate_m_s: float = _f(1.5, "Descent rate during landing [m/s] (ArduCopter LAND_SPEED 0.5-1.5)")
     search_alt_m: float = _f(150.0, "Search altitude above sea level [m] (assumptions: camera)")
     battery_voltage_v: float = _f(22.2, "Nominal pack voltage, 6S LiPo [V], only to report mAh and volts")
@@ -49,8 +51,12 @@ class UAVParams:
 class USVParams:
     """Surface vessel: travel energy Eqs. (6)-(8) and its envelope."""
 
-    alpha_wh_m: float = _f(0.05, "Travel energy coefficient alpha [Wh/m] of Eq. (7) (assumptions: USV energy)")
-    r_es_w: float = _f(50.0, "Resistance / hotel load R_es of Eq. (7) as a power [W] (assumptions: USV energy)")
+    alpha_wh_m: float = _f(
+        0.05, "Travel energy coefficient alpha [Wh/m] of Eq. (7) (assumptions: USV energy)"
+    )
+    r_es_w: float = _f(
+        50.0, "Resistance / hotel load R_es of Eq. (7) as a power [W] (assumptions: USV energy)"
+    )
     cruise_speed_m_s: float = _f(5.0, "Cruise speed v_s [m/s] (~10 kn, assumptions: USV)")
     max_speed_m_s: float = _f(7.0, "Speed limit [m/s]")
     max_accel_m_s2: float = _f(0.5, "Acceleration limit [m/s^2]")
@@ -88,7 +94,9 @@ class CameraParams:
     hfov_deg: float = _f(90.0, "Horizontal (and vertical) field of view of the nadir camera [deg]")
     detect_p: float = _f(0.9, "Detection probability d (Table 1)")
     false_p: float = _f(0.1, "False-alarm probability f (Table 1)")
-    trigger_dist_m: float = _f(100.0, "Distance flown between frames [m] (ArduPilot CAM_TRIGG_DIST; one cell)")
+    trigger_dist_m: float = _f(
+        100.0, "Distance flown between frames [m] (ArduPilot CAM_TRIGG_DIST; one cell)"
+    )
     max_period_s: float = _f(30.0, "Longest time between frames while hovering [s]")
 
     def footprint_m(self, altitude_m: float) -> float:
@@ -100,7 +108,9 @@ class CameraParams:
 class USVSensorParams:
     """Short-range, higher-accuracy USV sensor (camera/sonar) used to confirm targets."""
 
-    range_m: float = _f(75.0, "Detection radius around the hull [m]: covers a 100 m cell seen from its centre")
+    range_m: float = _f(
+        75.0, "Detection radius around the hull [m]: covers a 100 m cell seen from its centre"
+    )
     detect_p: float = _f(0.98, "Detection probability")
     false_p: float = _f(0.02, "False-alarm probability")
 

@@ -163,7 +163,9 @@ def test_no_agent_listens_to_ground_truth():
         fleet.sync_sinks.append(check)
 
     opts = MissionOptions(agents="inproc", log_path=None, overrides=("--uavs", "2", "--usvs", "1"))
-    run_mission(sc, 120.0, LoopOptions(lockstep=True), opts, stop=lambda: False, quiet=True, on_ready=on_ready_all)
+    run_mission(
+        sc, 120.0, LoopOptions(lockstep=True), opts, stop=lambda: False, quiet=True, on_ready=on_ready_all
+    )
     assert seen.get("checked")
     assert not seen["matching"]
 
@@ -202,7 +204,9 @@ def test_ctrl_c_stops_the_whole_mission_cleanly(tmp_path: Path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, out[-2000:]
     assert "mission summary" in out
-    left = subprocess.run(["pgrep", "-f", "--", f"--hub {hub}"], capture_output=True, text=True).stdout.split()
+    left = subprocess.run(
+        ["pgrep", "-f", "--", f"--hub {hub}"], capture_output=True, text=True
+    ).stdout.split()
     assert left == [], f"agents left behind: {left}"
     import socket
 

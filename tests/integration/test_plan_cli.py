@@ -55,8 +55,16 @@ def test_plan_from_map(tmp_path):
     prob[2, 3] = prob[7, 7] = prob[8, 1] = 0.9
     np.save(tmp_path / "map.npy", prob)
     (tmp_path / "starts.json").write_text(json.dumps({"starts": [[0.0, 0.0]]}))
-    r = _seasar("plan", "--map", str(tmp_path / "map.npy"), "--threshold", "0.5",
-                "--starts", str(tmp_path / "starts.json"), "--json")
+    r = _seasar(
+        "plan",
+        "--map",
+        str(tmp_path / "map.npy"),
+        "--threshold",
+        "0.5",
+        "--starts",
+        str(tmp_path / "starts.json"),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert len(out["points"]) == 3 and sorted(out["routes"][0]) == [0, 1, 2]
@@ -104,15 +112,40 @@ def test_plan_map_without_threshold_is_a_usage_error(tmp_path, capsys):
     assert main(["plan", "--map", str(tmp_path / "map.npy")]) == 2
     np.save(tmp_path / "nan.npy", np.full((3, 3), np.nan))
     (tmp_path / "s.json").write_text('{"starts": [[0, 0]]}')
-    assert main(["plan", "--map", str(tmp_path / "nan.npy"), "--threshold", "0.5", "--starts",
-                 str(tmp_path / "s.json")]) == 2
+    assert (
+        main(
+            [
+                "plan",
+                "--map",
+                str(tmp_path / "nan.npy"),
+                "--threshold",
+                "0.5",
+                "--starts",
+                str(tmp_path / "s.json"),
+            ]
+        )
+        == 2
+    )
     assert main(["plan", "--points", str(_points_file(tmp_path)), "--population", "1"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 3
 
 
 def test_eval_planning_writes_both_figures(tmp_path):
-    r = _seasar("eval", "planning", "--points", "12", "--seeds", "1", "--usvs", "2",
-                "--fig5-usvs", "2", "--out", str(tmp_path), *QUICK)
+    r = _seasar(
+        "eval",
+        "planning",
+        "--points",
+        "12",
+        "--seeds",
+        "1",
+        "--usvs",
+        "2",
+        "--fig5-usvs",
+        "2",
+        "--out",
+        str(tmp_path),
+        *QUICK,
+    )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "fig4_planning_lengths.png").stat().st_size > 1000
     assert (tmp_path / "fig5_planning_paths.png").stat().st_size > 1000

@@ -53,7 +53,11 @@ def test_fly_two_km_and_battery_drop_matches_eq_10(sitl):
         c.wait(lambda m: abs(m.x - (lp.x + dn)) < 0.5 and math.hypot(m.vx, m.vy) < 0.05, timeout_s=60,
                types=("LOCAL_POSITION_NED",))  # fmt: skip
         c.land()
-        c.wait(lambda m: m.landed_state == mav.MAV_LANDED_STATE_ON_GROUND, timeout_s=60, types=("EXTENDED_SYS_STATE",))
+        c.wait(
+            lambda m: m.landed_state == mav.MAV_LANDED_STATE_ON_GROUND,
+            timeout_s=60,
+            types=("EXTENDED_SYS_STATE",),
+        )
         t_land = c.vehicle_time_ms
         b1 = c.wait(lambda m: m.time_boot_ms > t_land + 1000, types=("SYSTEM_TIME",))
         del b1

@@ -44,7 +44,11 @@ def test_mavproxy_reads_mode_position_and_battery(sitl, tmp_path: Path):
     assert "GUIDED>" in out  # MAVProxy decoded our ArduCopter mode number
     assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
     pos = re.search(r"GLOBAL_POSITION_INT \{time_boot_ms : (\d+), lat : (\d+), lon : (\d+)", out)
-    assert pos and 359_000_000 < int(pos.group(2)) < 360_000_000 and 1_207_000_000 < int(pos.group(3)) < 1_209_000_000
+    assert (
+        pos
+        and 359_000_000 < int(pos.group(2)) < 360_000_000
+        and 1_207_000_000 < int(pos.group(3)) < 1_209_000_000
+    )
     batt = re.search(r"BATTERY_STATUS \{.*battery_remaining : (\d+)", out)
     assert batt and 30 <= int(batt.group(1)) <= 100
     hb = re.search(r"HEARTBEAT \{type : 2, autopilot : 3, base_mode : (\d+), custom_mode : 4", out)

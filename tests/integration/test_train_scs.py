@@ -52,8 +52,22 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
     t0 = time.time()
     proc = subprocess.run(
-        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress"],
-        capture_output=True, text=True, timeout=120, env=env,
+        [
+            sys.executable,
+            "-m",
+            "bridges",
+            "train",
+            "scs",
+            "--config",
+            str(cfg),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
     )
     wall = time.time() - t0
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -66,16 +80,34 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     assert all(r[k] != "" and np.isfinite(float(r[k])) for r in rows for k in probe)
     first, last = float(rows[0]["train_return"]), float(rows[-1]["train_return"])
     assert last > first  # the first episode is random play; the last is the learned actor (with noise)
-    assert (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
+    assert (
+        (out / "checkpoint.pt").exists() and (out / "policy.pt").exists() and (out / "policy.json").exists()
+    )
     import json
 
     source = json.loads((out / "policy.json").read_text())["source"]  # provenance: the commit trained from
     assert source["commit"] is None or (len(source["commit"]) == 40 and isinstance(source["dirty"], bool))
     # resumable: a second call continues from the checkpoint and appends to the log
     proc = subprocess.run(
-        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress",
-         "--resume", "--steps", "120"],
-        capture_output=True, text=True, timeout=120, env=env,
+        [
+            sys.executable,
+            "-m",
+            "bridges",
+            "train",
+            "scs",
+            "--config",
+            str(cfg),
+            "--out",
+            str(out),
+            "--no-progress",
+            "--resume",
+            "--steps",
+            "120",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = list(csv.DictReader((out / "log.csv").open()))
@@ -84,8 +116,21 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     log = out / "log.csv"
     lines = log.read_text().splitlines()
     log.write_text("\n".join([lines[0].rsplit(",", 1)[0], *lines[1:]]) + "\n")
-    resume = [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out), "--no-progress",
-              "--resume", "--steps", "140"]
+    resume = [
+        sys.executable,
+        "-m",
+        "bridges",
+        "train",
+        "scs",
+        "--config",
+        str(cfg),
+        "--out",
+        str(out),
+        "--no-progress",
+        "--resume",
+        "--steps",
+        "140",
+    ]
     proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "log.old1.csv").read_text().splitlines()[1:] == lines[1:]  # nothing written is lost
@@ -94,15 +139,21 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     cfg.write_text(TINY.replace("hidden = [32, 32]", "hidden = [16, 16]"))
     resume[-1] = "160"
     proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "learner.hidden" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "learner.hidden" in proc.stderr, (
+        proc.stderr
+    )
     assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
 
 
 def test_bad_config_is_one_line_usage_error(tmp_path: Path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("total_step = 5\n")
-    proc = subprocess.run([sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg)],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2 and "total_step: unknown key" in proc.stderr and proc.stderr.count("\n") == 1
 
 
@@ -132,23 +183,40 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     four methods, and a one-line error for a bad flag."""
     out = tmp_path / "ev"
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "2", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300, env=env)
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "2", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "ahead of its demonstrator" in proc.stdout and "| scs | iddpg | auction | assign | demo |" in proc.stdout
+    assert (
+        "ahead of its demonstrator" in proc.stdout
+        and "| scs | iddpg | auction | assign | demo |" in proc.stdout
+    )
     # the paired comparison: every method's ahead/level/behind counts add up to the three fleet sizes
     paired = proc.stdout.split("paired over the same 2 worlds")[1]
     tallies = re.findall(r"(OA|IDDPG|assignment|demonstrator) (\d+)/(\d+)/(\d+)", paired)
     assert len(tallies) == 12 and all(int(a) + int(b) + int(c) == 3 for _, a, b, c in tallies)
     assert paired.count("| 3 | ") == 3 and "SCS - demonstrator" in paired
-    assert (out / "fig6_usv_energy.png").stat().st_size > 0 and (out / "fig7_charging_energy.png").stat().st_size > 0
+    assert (out / "fig6_usv_energy.png").stat().st_size > 0 and (
+        out / "fig7_charging_energy.png"
+    ).stat().st_size > 0
     import json
 
     rows = json.loads((out / "results.json").read_text())["rows"]
-    assert sorted({r["method"] for r in rows}) == ["assign", "auction", "demo", "iddpg", "scs"] and len(rows) == 15
+    assert (
+        sorted({r["method"] for r in rows}) == ["assign", "auction", "demo", "iddpg", "scs"]
+        and len(rows) == 15
+    )
     assert all(r["services"] > 0 for r in rows)
-    bad = subprocess.run([sys.executable, "-m", "bridges", "eval", "charging", "--worlds", "0"],
-                         capture_output=True, text=True, timeout=60)
+    bad = subprocess.run(
+        [sys.executable, "-m", "bridges", "eval", "charging", "--worlds", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--worlds" in bad.stderr
 
 

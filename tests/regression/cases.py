@@ -24,7 +24,18 @@ class Case:
         return GOLDEN_DIR / f"{self.name}.mcap"
 
     def sitl_args(self, log: Path) -> list[str]:
-        return ["sitl", "--lockstep", "--agents", "inproc", "--quiet", "--base-port", "0", *self.args, "--log", str(log)]
+        return [
+            "sitl",
+            "--lockstep",
+            "--agents",
+            "inproc",
+            "--quiet",
+            "--base-port",
+            "0",
+            *self.args,
+            "--log",
+            str(log),
+        ]
 
 
 CASES = (

@@ -100,7 +100,9 @@ def test_usv_energy_is_eq_7():
     env.step_plans([Plan((), (USVCommand(0, (1000.0, 1300.0), 5.0),))])
     moved = float((env.usv_pos[0, 0] - torch.tensor([1000.0, 1000.0])).norm())
     p = USVParams()
-    assert float(env.last_cost_wh[0, 0]) == pytest.approx(p.alpha_wh_m * moved + p.r_es_w * 90.0 / 3600.0, rel=1e-4)
+    assert float(env.last_cost_wh[0, 0]) == pytest.approx(
+        p.alpha_wh_m * moved + p.r_es_w * 90.0 / 3600.0, rel=1e-4
+    )
     assert moved == pytest.approx(300.0, abs=1.0)
     del target, speed
 
@@ -114,7 +116,9 @@ def _hold_plan(env):
 # ---------------------------------------------------------------- reward terms, hand-made cases
 def _r(env, e_cost, har_usv, zeta_usv, har_uav, below, collide):
     t = lambda x: torch.tensor([x], dtype=torch.float32)  # noqa: E731
-    return env.reward(t(e_cost), t(har_usv), t(zeta_usv), t(har_uav), torch.tensor([below]), torch.tensor([collide]))
+    return env.reward(
+        t(e_cost), t(har_usv), t(zeta_usv), t(har_uav), torch.tensor([below]), torch.tensor([collide])
+    )
 
 
 def test_reward_charging_term_eqs_33_34():
@@ -212,7 +216,9 @@ def test_action_decoding_is_egocentric():
     obs[0, 0, 16] = 1.0
     ref = reference_unit(obs)
     tgt, speed = action_to_command(torch.tensor([[[1.0, 0.0]]]), pos, 450.0, 90.0, 10_000.0, 0.05, ref)
-    assert torch.allclose(tgt, torch.tensor([[[1000.0, 1450.0]]]), atol=1e-3) and float(speed) == pytest.approx(5.0)
+    assert torch.allclose(tgt, torch.tensor([[[1000.0, 1450.0]]]), atol=1e-3) and float(
+        speed
+    ) == pytest.approx(5.0)
     tgt0, speed0 = action_to_command(torch.tensor([[[0.01, 0.0]]]), pos, 450.0, 90.0, 10_000.0, 0.05, ref)
     assert float(speed0) == 0.0 and torch.equal(tgt0, pos)
 
@@ -323,7 +329,9 @@ def test_open_requests_count_in_the_full_response_mean():
     assert m["response_all_mean_s"][0] == pytest.approx(3 * 90.0)  # the open request has waited 3 slots
 
 
-@pytest.mark.parametrize(("parked", "waiting", "late"), [(True, False, [1]), (False, False, []), (True, True, [1, 2])])
+@pytest.mark.parametrize(
+    ("parked", "waiting", "late"), [(True, False, [1]), (False, False, []), (True, True, [1, 2])]
+)
 def test_r_l_counts_uavs_on_the_water_and_optionally_every_waiting_one(parked, waiting, late):
     env = _env(n_uavs=3, n_usvs=1, parked_is_late=parked, waiting_is_late=waiting)
     _park_on_deck(env, 30.0)  # UAV 0 charging: never late

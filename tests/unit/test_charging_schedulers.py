@@ -20,12 +20,16 @@ def _req(i, pos, e, t=0.0):
 def test_constants_come_from_the_models():
     assert C.p_recv_w == pytest.approx(184.11, abs=0.01)
     assert C.e_th_wh == pytest.approx(19.516)
-    assert 120.0 < C.p_cruise_w < 127.0 and C.p_hover_w > C.p_cruise_w  # Eq. (9): cruise is cheaper than hover
+    assert (
+        120.0 < C.p_cruise_w < 127.0 and C.p_hover_w > C.p_cruise_w
+    )  # Eq. (9): cruise is cheaper than hover
     assert C.uav_speed_m_s == pytest.approx(40 / 3.6)
 
 
 def test_start_estimate_free_deck_closes_from_both_sides():
-    t, e = start_estimate(np.array([[0.0, 1610.0]]), np.array([60.0]), np.array([[0.0, 0.0]]), np.array([0.0]), C)
+    t, e = start_estimate(
+        np.array([[0.0, 1610.0]]), np.array([60.0]), np.array([[0.0, 0.0]]), np.array([0.0]), C
+    )
     closing = C.uav_speed_m_s + C.usv_speed_m_s
     assert t[0, 0] == pytest.approx(1610.0 / closing + C.land_s)
     assert e[0, 0] == pytest.approx(60.0 - C.p_cruise_w * (1610.0 / closing) / 3600.0 - C.e_land_wh)
@@ -33,7 +37,9 @@ def test_start_estimate_free_deck_closes_from_both_sides():
 
 def test_intercept_point_on_the_line():
     p = intercept_point(np.array([0.0, 0.0]), np.array([0.0, 1610.0]), C)
-    assert p[0] == 0.0 and p[1] == pytest.approx(1610.0 * C.usv_speed_m_s / (C.usv_speed_m_s + C.uav_speed_m_s))
+    assert p[0] == 0.0 and p[1] == pytest.approx(
+        1610.0 * C.usv_speed_m_s / (C.usv_speed_m_s + C.uav_speed_m_s)
+    )
 
 
 def test_assignment_sends_the_urgent_uav_to_the_free_deck():
@@ -59,7 +65,9 @@ def test_assign_scheduler_plan_contract():
 
 
 def test_auction_highest_bidder_wins_and_is_online():
-    bids, t = auction_bids(np.array([0.0, 500.0]), 60.0, np.array([[0.0, 0.0], [0.0, 5000.0]]), np.zeros(2), C)
+    bids, t = auction_bids(
+        np.array([0.0, 500.0]), 60.0, np.array([[0.0, 0.0], [0.0, 5000.0]]), np.zeros(2), C
+    )
     assert bids[0] > bids[1] and t[0] < t[1]
     s = make_scheduler("auction", C)
     usvs = [USVStatus(0, (0.0, 0.0)), USVStatus(1, (0.0, 5000.0))]
@@ -113,7 +121,9 @@ def test_paired_difference_is_the_paired_t_interval():
     with pytest.raises(ValueError, match="two worlds"):
         paired_difference(row([1.0]), row([2.0]), "response_all_s")
     # a world without a value for one method leaves the pairing instead of counting as 0 s
-    gap = paired_difference(row([10.0, 20.0, float("nan"), 40.0]), row([9.0, 19.0, 500.0, 39.0]), "response_all_s")
+    gap = paired_difference(
+        row([10.0, 20.0, float("nan"), 40.0]), row([9.0, 19.0, 500.0, 39.0]), "response_all_s"
+    )
     assert gap == pytest.approx((1.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="two worlds"):
         paired_difference(row([1.0, float("nan")]), row([2.0, 3.0]), "response_all_s")
@@ -122,9 +132,14 @@ def test_paired_difference_is_the_paired_t_interval():
 def test_per_world_metrics_are_nan_where_a_world_has_nothing_to_average():
     from autonomy.train.charging_eval import _per_world
 
-    s = {"services": np.array([0.0, 2.0]), "open_requests": np.array([0.0, 1.0]), "sessions": np.array([0.0, 2.0]),
-         "response_mean_s": np.array([0.0, 300.0]), "response_all_mean_s": np.array([0.0, 400.0]),
-         "energy_per_service_wh": np.array([0.0, 56.0])}
+    s = {
+        "services": np.array([0.0, 2.0]),
+        "open_requests": np.array([0.0, 1.0]),
+        "sessions": np.array([0.0, 2.0]),
+        "response_mean_s": np.array([0.0, 300.0]),
+        "response_all_mean_s": np.array([0.0, 400.0]),
+        "energy_per_service_wh": np.array([0.0, 56.0]),
+    }
     pw = _per_world(s)
     assert np.isnan(pw["response_mean_s"][0]) and pw["response_mean_s"][1] == 300.0
     assert np.isnan(pw["response_all_mean_s"][0]) and np.isnan(pw["energy_per_service_wh"][0])

@@ -21,8 +21,15 @@ def test_scheduler_matches_env_batched_path(name):
     obs = env.reset(seed=11)  # low batteries: several open requests at once
     assert bool(env.pending().any())
     with torch.no_grad():
-        tgt, spd = action_to_command(actor(obs), env.usv_pos, env.max_step_m, env.cfg.dt_s, env.cfg.area_m,
-                                     env.cfg.dead_zone, reference_unit(obs))
+        tgt, spd = action_to_command(
+            actor(obs),
+            env.usv_pos,
+            env.max_step_m,
+            env.cfg.dt_s,
+            env.cfg.area_m,
+            env.cfg.dead_zone,
+            reference_unit(obs),
+        )
     for e in range(env.E):
         sched = LearnedScheduler(actor, payload["env"], name=name, constants=env.c)
         reqs, usvs, uavs = env.scheduler_inputs(e)
@@ -78,7 +85,13 @@ def test_eval_runs_learned_policies_and_the_demonstrator_in_the_policy_world(tmp
         payload = torch.load(policy_path(name), weights_only=False)
         payload["env"] = dict(payload["env"], assigner="none")
         torch.save(payload, tmp_path / f"{name}.pt")
-    for method, want in (("scs", "none"), ("iddpg", "none"), ("demo", "none"), ("auction", "assign"), ("assign", "assign")):
+    for method, want in (
+        ("scs", "none"),
+        ("iddpg", "none"),
+        ("demo", "none"),
+        ("auction", "assign"),
+        ("assign", "assign"),
+    ):
         cfg = env_config_for(method, 6, 3, 2, tmp_path)
         assert cfg.assigner == want and (cfg.n_uavs, cfg.n_usvs, cfg.n_envs, cfg.n_uavs_max) == (6, 3, 2, 0)
     assert env_config_for("demo", 5, 3, 2).assigner == "assign"  # the shipped SCS was trained with matching

@@ -22,8 +22,15 @@ def _bandit_batch(n: int, agents: int, obs_dim: int, act: torch.Tensor | None, g
 @pytest.mark.parametrize(("independent", "share"), [(False, True), (True, False)])
 def test_learns_a_contextual_bandit(independent, share):
     g = seed_everything(0)
-    cfg = MADDPGConfig(hidden=(32,), batch_size=128, share_params=share, independent=independent, action_l2=0.0,
-                       actor_lr=3e-3, critic_lr=3e-3)
+    cfg = MADDPGConfig(
+        hidden=(32,),
+        batch_size=128,
+        share_params=share,
+        independent=independent,
+        action_l2=0.0,
+        actor_lr=3e-3,
+        critic_lr=3e-3,
+    )
     agent = MADDPG(2, 3, 2, cfg, generator=g)
     test = _bandit_batch(512, 2, 3, None, g)
     err0 = ((agent.act(test.obs) - 0.5 * test.obs[..., :2]) ** 2).mean().item()
@@ -82,7 +89,9 @@ def test_td3_bc_term_pulls_the_actor_towards_the_demonstrator():
 
     def run(alpha: float) -> float:
         g = seed_everything(4)
-        cfg = MADDPGConfig(hidden=(32,), batch_size=128, action_l2=0.0, actor_lr=3e-3, critic_lr=3e-3, bc_alpha=alpha)
+        cfg = MADDPGConfig(
+            hidden=(32,), batch_size=128, action_l2=0.0, actor_lr=3e-3, critic_lr=3e-3, bc_alpha=alpha
+        )
         agent = MADDPG(2, 3, 2, cfg, generator=g)
         test = _bandit_batch(512, 2, 3, None, g)
         for _ in range(60):
@@ -110,7 +119,9 @@ def _expected_critic_loss(agent: MADDPG, b: Batch) -> float:
 @pytest.mark.parametrize("twin", [False, True])
 def test_td_target_uses_the_next_global_state(twin):
     g = seed_everything(5)
-    agent = MADDPG(2, 4, 2, MADDPGConfig(hidden=(16,), batch_size=8, twin_critics=twin), state_dim=6, generator=g)
+    agent = MADDPG(
+        2, 4, 2, MADDPGConfig(hidden=(16,), batch_size=8, twin_critics=twin), state_dim=6, generator=g
+    )
     b = _bandit_batch(8, 2, 4, None, g)
     b.done = torch.zeros(8)  # bootstrap, so the next state matters
     b.state, b.next_state = torch.randn(8, 6, generator=g), 10.0 * torch.randn(8, 6, generator=g)
@@ -120,8 +131,16 @@ def test_td_target_uses_the_next_global_state(twin):
 
 def test_matd3_twin_critics_learn_the_bandit_and_delay_the_actor():
     g = seed_everything(6)
-    cfg = MADDPGConfig(hidden=(32,), batch_size=128, action_l2=0.0, actor_lr=3e-3, critic_lr=3e-3,
-                       twin_critics=True, target_noise=0.2, policy_delay=2)
+    cfg = MADDPGConfig(
+        hidden=(32,),
+        batch_size=128,
+        action_l2=0.0,
+        actor_lr=3e-3,
+        critic_lr=3e-3,
+        twin_critics=True,
+        target_noise=0.2,
+        policy_delay=2,
+    )
     agent = MADDPG(2, 3, 2, cfg, generator=g)
     assert agent.critics2 is not None and agent.critics2[0][0].in_features == agent.critics[0][0].in_features
     test = _bandit_batch(512, 2, 3, None, g)
@@ -151,7 +170,11 @@ def test_matd3_delays_the_actor_and_every_target():
     agent = MADDPG(2, 3, 2, cfg, generator=g)
 
     def snap() -> list[torch.Tensor]:
-        return [p.clone() for m in (agent.actors, agent.actors_t, agent.critics_t, agent.critics2_t) for p in m.parameters()]
+        return [
+            p.clone()
+            for m in (agent.actors, agent.actors_t, agent.critics_t, agent.critics2_t)
+            for p in m.parameters()
+        ]
 
     before = snap()
     out = agent.update(_bandit_batch(16, 2, 3, None, g))

@@ -11,7 +11,9 @@ def _frames(m: mav.MAVLink) -> list:
     r = random.Random(3)
     return [
         m.heartbeat_encode(2, 3, 217, r.randint(0, 20), 4),
-        m.global_position_int_encode(r.randint(0, 2**31), 359_000_000, 1_207_000_000, 150_000, 0, -5, 3, 0, 35999),
+        m.global_position_int_encode(
+            r.randint(0, 2**31), 359_000_000, 1_207_000_000, 150_000, 0, -5, 3, 0, 35999
+        ),
         m.local_position_ned_encode(r.randint(0, 2**31), 1234.5, -20.25, -150.0, 11.0, 0.0, 0.0),
         m.attitude_encode(100, 0.1, -0.2, 3.1, 0.0, 0.0, 0.0),
         m.sys_status_encode(1, 1, 1, 100, 22000, 100, 50, 0, 7, 0, 0, 0, 0),
@@ -27,9 +29,12 @@ def _frames(m: mav.MAVLink) -> list:
         # what clients send
         m.timesync_encode(123_456_789, 5_000_000_000),
         m.command_long_encode(1, 1, 400, 0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        m.set_position_target_local_ned_encode(0, 1, 1, 1, 0b110111111000, 2000.0, -300.0, -150.0, 0, 0, 0, 0,
-                                               0, 0, 0, 0),  # fmt: skip
-        m.mission_item_int_encode(101, 1, 3, 6, 16, 0, 1, 0.0, 2.0, 0.0, 0.0, 359_000_000, 1_207_000_000, 0.0),
+        m.set_position_target_local_ned_encode(
+            0, 1, 1, 1, 0b110111111000, 2000.0, -300.0, -150.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),  # fmt: skip
+        m.mission_item_int_encode(
+            101, 1, 3, 6, 16, 0, 1, 0.0, 2.0, 0.0, 0.0, 359_000_000, 1_207_000_000, 0.0
+        ),
     ]
 
 

@@ -20,13 +20,17 @@ E_MAX = SC.uav.e_max_wh
 class _Client:
     """The parts of VehicleClient the brains use, recording the commands."""
 
-    def __init__(self, north: float, east: float, energy_wh: float, alt_m: float = 150.0, landed: bool = False) -> None:
+    def __init__(
+        self, north: float, east: float, energy_wh: float, alt_m: float = 150.0, landed: bool = False
+    ) -> None:
         self.calls: list[tuple] = []
         self.mode = "GUIDED"
         self.latest: dict = {}
         self.set_state(north, east, energy_wh, alt_m, landed)
 
-    def set_state(self, north: float, east: float, energy_wh: float, alt_m: float, landed: bool, charging: bool = False) -> None:
+    def set_state(
+        self, north: float, east: float, energy_wh: float, alt_m: float, landed: bool, charging: bool = False
+    ) -> None:
         self.latest = {
             "LOCAL_POSITION_NED": SimpleNamespace(x=north, y=east),
             "BATTERY_STATUS": SimpleNamespace(
@@ -151,7 +155,9 @@ def test_a_parked_uav_takes_off_once_its_usv_is_alongside_with_a_free_deck_and_l
 
 
 # ---------------------------------------------------------------- the USV side
-def _state(sid: int, n: float, e: float, wh: float = 40.0, landed: LandedState = LandedState.IN_AIR) -> VehicleState:
+def _state(
+    sid: int, n: float, e: float, wh: float = 40.0, landed: LandedState = LandedState.IN_AIR
+) -> VehicleState:
     return VehicleState(0, sid, n, e, 0.0, 0.0, 0.0, 0.0, battery_wh=wh, landed_state=landed)
 
 
@@ -229,7 +235,6 @@ def test_a_hop_sent_far_away_parks_again_and_a_deck_start_charges():
     assert b.phase is Phase.CHARGING and node.docked_on == 101
 
 
-
 class _StubScheduler:
     """Commands USV 101 east at ``speed`` (with an assignment of UAV 1 to it if ``serve``), or raises."""
 
@@ -269,7 +274,9 @@ def _tick(b: USVBrain, node: _Node, sched: _StubScheduler, t_s: float) -> list[t
     return list(node.client.calls)
 
 
-@pytest.mark.parametrize(("speed", "moves"), [(3.0, True), (PREPOSITION_MIN_SPEED_M_S, True), (0.5, False), (0.0, False)])
+@pytest.mark.parametrize(
+    ("speed", "moves"), [(3.0, True), (PREPOSITION_MIN_SPEED_M_S, True), (0.5, False), (0.0, False)]
+)
 def test_an_idle_usv_follows_the_scheduler_only_when_it_asks_for_a_real_move(speed, moves):
     """No request open: a USV leaves its search route for the scheduler's command (at the commanded speed,
     as in the env) once that asks for at least PREPOSITION_MIN_SPEED_M_S; below that it keeps searching."""
@@ -325,7 +332,9 @@ def test_a_failed_plan_or_a_served_uav_is_no_pre_positioning():
     assert b2.preposition is None and b2.mode == "serve"
 
 
-@pytest.mark.parametrize(("scheduler", "uav_wh", "fast"), [("scs", 25.0, True), ("scs", 85.0, False), ("assign", 25.0, False)])
+@pytest.mark.parametrize(
+    ("scheduler", "uav_wh", "fast"), [("scs", 25.0, True), ("scs", 85.0, False), ("assign", 25.0, False)]
+)
 def test_the_shipped_scs_pre_positions_for_a_uav_about_to_ask(scheduler, uav_wh, fast):
     """The shipped SCS actor moves an idle USV towards a UAV near its request threshold (3 km away) fast
     enough to leave the search route, not for a calm battery; the classical assignment holds idle USVs."""

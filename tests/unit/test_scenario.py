@@ -40,10 +40,19 @@ def test_world_is_seeded_and_batteries_uniform_in_range():
         ("[fleet]\nuavz = 5\n", "fleet.uavz: unknown key"),
         ("[fleet]\nuavs = -1\n", "fleet.uavs: must be between 0 and 250"),
         ("[camera]\ndetect_p = 1.5\n", "camera.detect_p: must lie in (0, 1)"),
-        ("[area]\ngrid = { size_m = 10000.0, cell_m = 300.0 }\n", "area.grid.size_m: must be a whole multiple"),
+        (
+            "[area]\ngrid = { size_m = 10000.0, cell_m = 300.0 }\n",
+            "area.grid.size_m: must be a whole multiple",
+        ),
         ("[time]\ndt_s = 0\n", "time.dt_s"),
-        ("[fleet]\nuavs = 2\nuav_start_m = [[1.0, 2.0]]\n", "fleet.uav_start_m: needs one (north, east) pair per UAV"),
-        ("[fleet]\nuavs = 1\nuav_start_m = [[1.0, 20000.0]]\n", "fleet.uav_start_m: positions must lie in the area"),
+        (
+            "[fleet]\nuavs = 2\nuav_start_m = [[1.0, 2.0]]\n",
+            "fleet.uav_start_m: needs one (north, east) pair per UAV",
+        ),
+        (
+            "[fleet]\nuavs = 1\nuav_start_m = [[1.0, 20000.0]]\n",
+            "fleet.uav_start_m: positions must lie in the area",
+        ),
         ("[targets]\ncount = 1\nlayout = 'list'\n", "targets.positions_m: layout 'list' needs exactly"),
         ("[targets]\npositions_m = [[1.0, 2.0]]\n", "targets.positions_m: only with layout = 'list'"),
         ("[time]\nagent_period_s = 0.3\n", "time.agent_period_s: must be a whole number of dt_s steps"),
@@ -63,7 +72,9 @@ def test_bad_scenarios_name_the_key(tmp_path: Path, text: str, needle: str):
 
 
 def _seasar(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_cli_bad_scenario_is_one_line_and_exit_2(tmp_path: Path):

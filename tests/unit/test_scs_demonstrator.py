@@ -38,12 +38,15 @@ def _target(env: ChargingEnv) -> torch.Tensor:
     """Where the demonstrator sends USV 0 this slot ``[2]``."""
     obs = env.observe()
     act = Demonstrator.for_env(env)(obs)
-    tgt, _ = action_to_command(act, env.usv_pos, env.max_step_m, env.cfg.dt_s, env.cfg.area_m, env.cfg.dead_zone,
-                               reference_unit(obs))
+    tgt, _ = action_to_command(
+        act, env.usv_pos, env.max_step_m, env.cfg.dt_s, env.cfg.area_m, env.cfg.dead_zone, reference_unit(obs)
+    )
     return tgt[0, 0]
 
 
-def _request(env: ChargingEnv, m: int, pos: tuple[float, float], energy: float, usv: int, water: bool = False) -> None:
+def _request(
+    env: ChargingEnv, m: int, pos: tuple[float, float], energy: float, usv: int, water: bool = False
+) -> None:
     env.uav_pos[0, m] = torch.tensor(pos)
     env.energy[0, m] = energy
     env.requesting[0, m] = True
@@ -82,7 +85,8 @@ def test_idle_usv_pre_positions_towards_an_urgent_uav():
 
 
 @pytest.mark.parametrize(
-    "case", ["calm battery", "already near", "another usv's"],
+    "case",
+    ["calm battery", "already near", "another usv's"],
 )
 def test_idle_usv_holds(case):
     env = _world(1)
@@ -129,7 +133,9 @@ def test_agreement_probe_scores_the_demonstrator_and_its_opposite():
     assert same["cos_assigned"] == pytest.approx(1.0) and same["cos_idle_moving"] == pytest.approx(1.0)
     assert same["norm_holding"] == 0.0 and same["norm_assigned"] > 0.0
     flipped = probe.measure(lambda o: -demo(o))
-    assert flipped["cos_assigned"] == pytest.approx(-1.0) and flipped["norm_assigned"] == pytest.approx(same["norm_assigned"])
+    assert flipped["cos_assigned"] == pytest.approx(-1.0) and flipped["norm_assigned"] == pytest.approx(
+        same["norm_assigned"]
+    )
 
 
 def test_encode_action_inverts_the_decoded_distance_and_direction():
@@ -146,5 +152,9 @@ def test_encode_action_inverts_the_decoded_distance_and_direction():
     tgt, speed = action_to_command(act, pos, step, 90.0, 10_000.0, dz, ref)
     run = (tgt - pos).norm(dim=-1)
     assert torch.allclose(run, dist.clamp(max=step), atol=1e-3) and float(speed[0]) == 0.0
-    back = torch.atan2(-(tgt - pos)[1:, 0], (tgt - pos)[1:, 1])  # from east; lat is perp = (-ref_e, ref_n), south
-    assert torch.allclose(torch.atan2(torch.sin(back - ang[1:]), torch.cos(back - ang[1:])), torch.zeros(4), atol=1e-4)
+    back = torch.atan2(
+        -(tgt - pos)[1:, 0], (tgt - pos)[1:, 1]
+    )  # from east; lat is perp = (-ref_e, ref_n), south
+    assert torch.allclose(
+        torch.atan2(torch.sin(back - ang[1:]), torch.cos(back - ang[1:])), torch.zeros(4), atol=1e-4
+    )

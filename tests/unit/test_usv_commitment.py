@@ -24,7 +24,9 @@ class _Node:
         pass
 
 
-def _state(sid: int, n: float, e: float, wh: float = 40.0, landed: LandedState = LandedState.IN_AIR) -> VehicleState:
+def _state(
+    sid: int, n: float, e: float, wh: float = 40.0, landed: LandedState = LandedState.IN_AIR
+) -> VehicleState:
     return VehicleState(0, sid, n, e, -150.0, 0.0, 0.0, 150.0, battery_wh=wh, landed_state=landed)
 
 
@@ -53,9 +55,14 @@ def _run_both(commit: bool) -> tuple[USVBrain, list, list]:
     owner, other = _brain(101), _brain(102)
     n_owner, n_other = _Node(101), _Node(102)
     for b in (owner, other):
-        b.uav_states = {1: _state(1, 1010.0, 1000.0, 30.0, LandedState.LANDING), 2: _state(2, 900.0, 1000.0, 27.0)}
+        b.uav_states = {
+            1: _state(1, 1010.0, 1000.0, 30.0, LandedState.LANDING),
+            2: _state(2, 900.0, 1000.0, 27.0),
+        }
         b.requests[1] = ChargingRequest(0, "uav1-1", 1, 0.0, 0.0, 30.0, 0.2)
-        b.requests[2] = ChargingRequest(0, "uav2-1", 2, 0.0, 0.0, 27.0, 0.9)  # more urgent, and 100 m from 101
+        b.requests[2] = ChargingRequest(
+            0, "uav2-1", 2, 0.0, 0.0, 27.0, 0.9
+        )  # more urgent, and 100 m from 101
         if not commit:
             b._committed = lambda node: {}
     owner.serving[1] = ChargingAssignment(0, "uav1-1", 1, 101, 1000.0, 1000.0, 0)
@@ -65,7 +72,9 @@ def _run_both(commit: bool) -> tuple[USVBrain, list, list]:
 
 
 def _assigned(published: list, uav: int) -> list[tuple[int, bool]]:
-    return [(m.usv_id, m.cancelled) for _, m in published if isinstance(m, ChargingAssignment) and m.uav_id == uav]
+    return [
+        (m.usv_id, m.cancelled) for _, m in published if isinstance(m, ChargingAssignment) and m.uav_id == uav
+    ]
 
 
 def test_the_deck_owner_keeps_serving_and_nobody_reschedules_the_landing_uav():

@@ -14,7 +14,9 @@ _SYSID = {"type": "integer", "minimum": 1, "maximum": 255}
 _M = {"type": "number"}
 
 
-def _obj(title: str, description: str, props: dict[str, Any], optional: tuple[str, ...] = ()) -> dict[str, Any]:
+def _obj(
+    title: str, description: str, props: dict[str, Any], optional: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """An object schema; every property is required except ``optional`` (fields added later, whose default
     the decoder fills in, so older logs still decode)."""
     return {
@@ -40,7 +42,10 @@ CHARGING_REQUEST = _obj(
         "energy_wh": {"type": "number", "description": "residual energy E_rem [Wh]"},
         "urgency": {"type": "number", "description": "charging urgency zeta, Eq. (12)"},
         "withdrawn": {"type": "boolean", "description": "true: the request is cancelled"},
-        "on_water": {"type": "boolean", "description": "true: landed on the water to wait, the USV comes to it"},
+        "on_water": {
+            "type": "boolean",
+            "description": "true: landed on the water to wait, the USV comes to it",
+        },
     },
     optional=("on_water",),
 )
@@ -107,7 +112,7 @@ TRUTH_TARGETS = _obj(
 CLOCK = _obj(
     "seasar.Clock",
     "Simulated time (sar/sim/clock), published at every lockstep sync period before the vehicles' TIMESYNC "
-    "requests; live lists the vehicles (\"uav/3\") whose onboard agents take part in lockstep; counts gives, "
+    'requests; live lists the vehicles ("uav/3") whose onboard agents take part in lockstep; counts gives, '
     "per key, how many messages the simulator has published on it so far.",
     {
         "stamp_ns": _STAMP,
