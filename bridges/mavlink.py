@@ -1,9 +1,10 @@
 """MAVLink 2 over UDP: one system (sysid, component 1) on one socket, for vehicles and their clients.
 
 Wraps pymavlink's generated ``ardupilotmega`` dialect (pure-Python parsing, robust mode). A vehicle binds a
-fixed port and answers every peer that has sent it a datagram (as ArduPilot SITL's ``udpin`` does); a client
-binds an ephemeral port and talks to one remote. Garbage and truncated datagrams are counted and dropped,
-never raised.
+fixed port and answers every peer that has sent it a valid MAVLink message (as ArduPilot SITL's ``udpin``
+does, minus the senders of garbage: they never become peers, so a flood of junk cannot evict a real client
+or draw replies); a client binds an ephemeral port and talks to one remote. Garbage and truncated datagrams
+are counted and dropped, never raised.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ class MavlinkUdp:
     """A MAVLink 2 system on a non-blocking UDP socket.
 
     ``bind`` is ``(host, port)``; port 0 picks a free one (see :attr:`port`). With ``remote`` set, every
-    message goes there; otherwise to every peer heard from (at most ``MAX_PEERS``, oldest dropped first).
+    message goes there; otherwise to every peer a valid message came from (at most ``MAX_PEERS``, oldest
+    dropped first).
     """
 
     def __init__(
@@ -96,16 +98,13 @@ class MavlinkUdp:
                 self.stats.rx_bad += 1
                 break
             self.stats.rx_datagrams += 1
-            if self.remote is None:
-                self._note_peer(addr)
-            elif addr != self.remote:
+            if self.remote is not None and addr != self.remote:
                 continue
             # A datagram holds whole frames: parse each on its own, so a truncated or hostile one cannot
             # leave bytes behind that corrupt the next sender's frames.
             m = decode_frame(data)
             if m is not None:
-                self.stats.rx_msgs += 1
-                out.append((m, addr))
+                self._accept(m, addr, out)
                 continue
             rx = self.rx
             rx.buf = bytearray()
@@ -123,12 +122,19 @@ class MavlinkUdp:
                 if m.get_type() == "BAD_DATA":
                     self.stats.rx_bad += 1
                     continue
-                self.stats.rx_msgs += 1
-                out.append((m, addr))
+                self._accept(m, addr, out)
         return out
 
+    def _accept(self, m: object, addr: tuple[str, int], out: list) -> None:
+        """Count a decoded message and queue it; a sender becomes a peer with its first message of a known
+        type (an unknown id carries no CRC extra, so nothing vouches that it is MAVLink at all)."""
+        self.stats.rx_msgs += 1
+        if not m.get_type().startswith("UNKNOWN_"):
+            self._note_peer(addr)
+        out.append((m, addr))
+
     def _note_peer(self, addr: tuple[str, int]) -> None:
-        if addr in self.peers:
+        if self.remote is not None or addr in self.peers:
             return
         if len(self.peers) >= MAX_PEERS:
             oldest = min(self.peers.values(), key=lambda p: p.first_seen_order)

@@ -25,6 +25,8 @@ class MavlinkClientError(RuntimeError):
         self.result = result
 
 
+ANNOUNCE_PERIOD_S = 0.5  # heartbeat cadence [wall s] until the vehicle has answered
+
 COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
 
@@ -65,6 +67,7 @@ class VehicleClient:
         self.vehicle_time_ms = -1
         self._last_hb_ms = -(10**12)
         self._hb_due = False
+        self._announced_s = -math.inf  # wall time of the last heartbeat sent before the vehicle answered
         self._queue: deque = deque(maxlen=100_000)  # received, not yet consumed by wait()
 
     def close(self) -> None:
@@ -108,6 +111,8 @@ class VehicleClient:
             self._queue.append(m)
         if self._hb_due and not self.lockstep:
             self.send_heartbeat()
+        elif self.target_system == 0 and time.monotonic() - self._announced_s >= ANNOUNCE_PERIOD_S:
+            self.send_heartbeat()  # not heard from the vehicle yet: our first heartbeat may have been lost
         return msgs
 
     def answer_sync(self, ts1: int | None = None, respond_even_if_not_lockstep: bool = True) -> None:
@@ -141,8 +146,13 @@ class VehicleClient:
             self.poll(min(left, 0.05))
 
     def send_heartbeat(self) -> None:
-        """HEARTBEAT as a GCS / onboard controller; :meth:`poll` sends one per second of vehicle time."""
+        """HEARTBEAT as a GCS / onboard controller. :meth:`poll` sends one per second of vehicle time and,
+        until the vehicle's own heartbeat has arrived, one every ``ANNOUNCE_PERIOD_S`` of wall time: a
+        vehicle only talks to a client it has heard from, so a lost first heartbeat (a full socket buffer)
+        must not leave the two waiting for each other."""
         self._hb_due = False
+        if self.target_system == 0:
+            self._announced_s = time.monotonic()
         self.link.send(self.link.mav.heartbeat_encode(self.mav_type, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def connect(self, timeout_s: float = 10.0) -> object:
