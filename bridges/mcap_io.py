@@ -3,10 +3,15 @@
 :class:`LogReader` opens an MCAP file written by :mod:`bridges.recorder` (or any MCAP file whose topics
 are in the name tree):
 
-* a **clean** file (summary and footer present) is read with the indexed reader, in log-time order;
+* a **clean** file (summary and footer present) is read through its chunk index, in log-time order
+  (stable: messages of one stamp keep their recorded order), decompressing only the chunks that hold
+  wanted channels and walking their records without building mcap objects (several times faster than
+  mcap's reader; a unit test holds it to mcap's own output);
 * a file whose writer was **killed** (no summary; ``make_reader`` fails on it) is read straight through
   record by record, keeping every complete chunk and stopping at the first incomplete record. The
-  :class:`LogReport` then says how many bytes at the tail were lost.
+  :class:`LogReport` then says how many bytes at the tail were lost;
+* a **damaged** chunk (bytes changed on disk: it fails to decompress or its CRC does not match) is skipped
+  on either path and counted in :attr:`LogReport.chunks_damaged`, and reading goes on with the next one.
 
 Messages come out as :class:`LogMessage` (topic, log time = simulated ``stamp_ns``, payload); decode one
 with :meth:`LogMessage.decode`. A file that is not MCAP at all raises :class:`LogError` (one line, for the
@@ -21,7 +26,9 @@ CLI's exit code 2)::
 from __future__ import annotations
 
 import os
+import struct
 import warnings
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,35 +60,147 @@ class LogMessage:
         return codecs.decode_key(self.topic, self.data)
 
 
+class ChunkDamage(ValueError):
+    """One chunk cannot be trusted: it does not parse, decompress, or match its CRC."""
+
+
+_CHUNK, _MESSAGE = 0x06, 0x05
+_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+
+
+def chunk_records(f: Any, chunk_start_offset: int, chunk_length: int) -> bytes:
+    """The record bytes inside the chunk record at ``chunk_start_offset`` of the open file ``f``,
+    decompressed and checked against the chunk's CRC-32 (when the writer stored one).
+
+    Raises :class:`ChunkDamage` for anything that does not add up.
+    """
+    try:
+        f.seek(chunk_start_offset)
+        buf = f.read(chunk_length)
+        if len(buf) < chunk_length or not buf or buf[0] != _CHUNK:
+            raise ChunkDamage("the chunk index does not point at a chunk")
+        o = 9 + 8 + 8  # opcode, record length, message start / end time
+        (size,) = _U64.unpack_from(buf, o)
+        (crc,) = _U32.unpack_from(buf, o + 8)
+        (clen,) = _U32.unpack_from(buf, o + 12)
+        o += 16
+        compression = buf[o : o + clen].decode()
+        o += clen
+        (rlen,) = _U64.unpack_from(buf, o)
+        raw = buf[o + 8 : o + 8 + rlen]
+        if compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+        elif compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(raw)
+        elif compression == "":
+            data = raw
+        else:
+            raise ChunkDamage(f"unsupported chunk compression {compression!r}")
+    except ChunkDamage:
+        raise
+    except Exception as e:  # struct.error, UnicodeDecodeError, zstd / lz4 errors ...
+        raise ChunkDamage(_why(e)) from None
+    if len(data) != size:
+        raise ChunkDamage(f"decompressed to {len(data)} bytes, the chunk says {size}")
+    if crc and zlib.crc32(data) != crc:
+        raise ChunkDamage("CRC mismatch")
+    return data
+
+
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+
+
+def _walk_messages(data: bytes, chans: dict[int, tuple[str, str, str]]) -> list[LogMessage]:
+    """The messages of the wanted channels (``chans``: id -> (topic, schema name, encoding)) in a chunk's
+    record bytes, in recorded order."""
+    out: list[LogMessage] = []
+    i, n = 0, len(data)
+    try:
+        while i < n:
+            op = data[i]
+            (ln,) = _U64.unpack_from(data, i + 1)
+            body = i + 9
+            i = body + ln
+            if i > n:
+                raise ChunkDamage("a record runs past the end of its chunk")
+            if op != _MESSAGE:
+                continue
+            cid, seq, log_time, _ = _MSG_HEAD.unpack_from(data, body)
+            ch = chans.get(cid)
+            if ch is not None:
+                out.append(LogMessage(ch[0], log_time, bytes(data[body + 22 : i]), seq, ch[1], ch[2]))
+    except struct.error as e:
+        raise ChunkDamage(_why(e)) from None
+    return out
+
+
 @dataclass
 class LogReport:
-    """How a log was read: ``indexed`` (clean file) or recovered straight through (``complete=False``)."""
+    """How a log was read: ``indexed`` (clean file) or recovered straight through (``complete=False``), and
+    what was skipped on the way."""
 
     path: str
     size_bytes: int
     indexed: bool = False
     complete: bool = False  # footer reached
     messages: int = 0
-    chunks: int = 0
+    chunks: int = 0  # chunks read, or known from the index to hold nothing wanted
     bytes_read: int = 0  # up to the end of the last complete record
     error: str = ""  # why reading stopped early, if it did
+    chunks_damaged: int = 0  # skipped: they failed to decompress or to match their CRC
+    damage: str = ""  # what was wrong with the first damaged chunk
+    # Lost to damage, where known: with the summary, the messages in damaged chunks (all topics read);
+    # read straight through, those after it on channels defined in a damaged chunk (a lower bound).
+    messages_lost: int | None = None
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @property
     def bytes_lost(self) -> int:
         return 0 if self.complete else max(0, self.size_bytes - self.bytes_read)
 
+    @property
+    def intact(self) -> bool:
+        """Read to its end with nothing skipped."""
+        return self.complete and not self.chunks_damaged
+
     def describe(self) -> str:
         """One line for users: how the file was read and what was lost."""
+        damaged = ""
+        if self.chunks_damaged:
+            lost = ""
+            if self.messages_lost is not None:
+                lost = (
+                    f", {self.messages_lost} messages in them lost"
+                    if self.complete and self.indexed
+                    else f", with them at least {self.messages_lost} later messages of channels they defined"
+                )
+            damaged = (
+                f"; {self.chunks_damaged} damaged chunk{'s' if self.chunks_damaged > 1 else ''} skipped "
+                f"({self.damage}){lost}"
+            )
         if self.complete:
             how = "indexed" if self.indexed else "read through"
+            if damaged:
+                return f"{self.path}: damaged log: {self.messages} messages in {self.chunks} chunks ({how}){damaged}"
             return f"{self.path}: {self.messages} messages in {self.chunks} chunks ({how}), nothing lost"
-        return (
+        head = (
             f"{self.path}: truncated log (writer did not finish): recovered {self.messages} messages in "
-            f"{self.chunks} complete chunks; lost the last {self.bytes_lost} bytes "
-            f"({self.bytes_lost / max(1, self.size_bytes):.1%} of the file) and any messages not yet "
-            f"written when the writer stopped" + (f" [{self.error}]" if self.error else "")
+            f"{self.chunks} complete chunks"
         )
+        if self.bytes_lost == 0:
+            tail = "; the file ends after a complete record, without the writer's index and footer"
+        else:
+            tail = (
+                f"; lost the last {self.bytes_lost} bytes ({self.bytes_lost / max(1, self.size_bytes):.1%} of the "
+                f"file)"
+            )
+        return head + damaged + tail + " and any messages not yet written when the writer stopped"
 
 
 class LogReader:
@@ -131,10 +250,13 @@ class LogReader:
         if self._summary is not None:
             from mcap.reader import SeekingReader
 
-            with open(self.path, "rb") as f:
-                for m in SeekingReader(f).iter_metadata():
-                    out[m.name] = dict(m.metadata)
-            return out
+            try:
+                with open(self.path, "rb") as f:
+                    for m in SeekingReader(f).iter_metadata():
+                        out[m.name] = dict(m.metadata)
+                return out
+            except Exception:  # a damaged metadata record: look for the readable ones record by record
+                out = {}
         for rec in self._records_straight(metadata_only=True):
             if isinstance(rec, Metadata):
                 out[rec.name] = dict(rec.metadata)
@@ -172,57 +294,73 @@ class LogReader:
             yield from self._messages_straight(wanted)
 
     def _messages_indexed(self, wanted: set[str] | None) -> Iterator[LogMessage]:
-        from mcap.reader import SeekingReader
-
-        n = 0
+        summary = self._summary
+        chans = {
+            cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
+                  c.message_encoding)
+            for cid, c in summary.channels.items()
+            if wanted is None or c.topic in wanted
+        }  # fmt: skip
+        out: list[LogMessage] = []
+        rep = self.report
+        rep.chunks_damaged, rep.damage = 0, ""
         with open(self.path, "rb") as f:
-            reader = SeekingReader(f)
-            for schema, channel, msg in reader.iter_messages(topics=list(wanted) if wanted else None):
-                n += 1
-                yield LogMessage(
-                    channel.topic,
-                    msg.log_time,
-                    msg.data,
-                    msg.sequence,
-                    schema.name if schema else "",
-                    channel.message_encoding,
-                )
-        stats = self._summary.statistics
-        self.report.messages = n if wanted else (stats.message_count if stats else n)
-        self.report.chunks = len(self._summary.chunk_indexes)
-        self.report.complete = True
-        self.report.bytes_read = self.report.size_bytes
+            for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                if ci.message_index_offsets and not any(cid in chans for cid in ci.message_index_offsets):
+                    continue  # the index says it holds nothing wanted
+                try:
+                    out.extend(
+                        _walk_messages(chunk_records(f, ci.chunk_start_offset, ci.chunk_length), chans)
+                    )
+                except ChunkDamage as e:
+                    rep.chunks_damaged += 1
+                    rep.damage = rep.damage or f"{e} at byte {ci.chunk_start_offset}"
+        out.sort(key=lambda m: m.log_time_ns)
+        stats = summary.statistics
+        rep.messages = len(out)
+        rep.messages_lost = None
+        if wanted is None and stats is not None and rep.chunks_damaged:
+            rep.messages_lost = max(0, stats.message_count - len(out))
+        rep.chunks = len(summary.chunk_indexes) - rep.chunks_damaged
+        rep.complete = True
+        rep.bytes_read = rep.size_bytes
+        yield from out
 
     def _records_straight(self, metadata_only: bool = False) -> Iterator[Any]:
-        """Records in file order, chunks broken up, stopping quietly at the first damaged record.
+        """Records in file order, chunks broken up, stopping quietly at the first record that does not parse
+        (a damaged chunk whose record frame holds is skipped, and reading goes on).
 
-        Updates ``report.chunks``, ``bytes_read``, ``complete`` and ``error`` (not on a metadata-only pass).
+        Updates ``report.chunks``, ``chunks_damaged``, ``bytes_read``, ``complete`` and ``error`` (not on a
+        metadata-only pass).
         """
         size = self.report.size_bytes
         with open(self.path, "rb") as f:
             # f.tell() is the offset just past the last record read (the stream reader reads no further).
             reader = StreamReader(f, emit_chunks=True, record_size_limit=size)
             it = iter(reader.records)
-            chunks, good = 0, len(MAGIC)
-            complete, error = False, ""
+            chunks, good, damaged = 0, len(MAGIC), 0
+            complete, error, damage = False, "", ""
             while True:
+                start = f.tell()
                 try:
                     rec = next(it)
                 except StopIteration:
                     complete = True
                     break
                 except Exception as e:  # EOF inside a record, a length past the end, a bad opcode...
-                    error = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+                    error = _why(e)
                     break
                 if isinstance(rec, Chunk):
                     if metadata_only:
                         good = f.tell()
                         continue
+                    good = f.tell()
                     try:
                         inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception as e:
-                        error = f"damaged chunk: {e}"
-                        break
+                    except Exception as e:  # the record's frame held: skip it, go on with the next
+                        damaged += 1
+                        damage = damage or f"{_why(e)} at byte {start}"
+                        continue
                     chunks += 1
                     good = f.tell()
                     yield from inner
@@ -233,15 +371,16 @@ class LogReader:
                     complete = True
                     break
             if not metadata_only:
-                self.report.chunks = chunks
-                self.report.bytes_read = size if complete else good
-                self.report.complete = complete
-                self.report.error = error
+                rep = self.report
+                rep.chunks, rep.chunks_damaged, rep.damage = chunks, damaged, damage
+                rep.bytes_read = size if complete else good
+                rep.complete = complete
+                rep.error = error
 
     def _messages_straight(self, wanted: set[str] | None) -> Iterator[LogMessage]:
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
-        n = 0
+        n = orphans = 0
         for rec in self._records_straight():
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
@@ -249,7 +388,10 @@ class LogReader:
                 channels[rec.id] = rec
             elif isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)
-                if ch is None or (wanted is not None and ch.topic not in wanted):
+                if ch is None:  # its channel was defined in a damaged chunk: no topic to give it
+                    orphans += 1
+                    continue
+                if wanted is not None and ch.topic not in wanted:
                     continue
                 sc = schemas.get(ch.schema_id)
                 n += 1
@@ -258,6 +400,7 @@ class LogReader:
                     ch.topic, rec.log_time, rec.data, rec.sequence, sc.name if sc else "", ch.message_encoding
                 )
         self.report.messages = n
+        self.report.messages_lost = orphans if orphans or self.report.chunks_damaged else None
 
 
 def read_log(

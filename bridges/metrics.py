@@ -21,9 +21,9 @@ seconds, ``stamp_ns / 1e9``):
   USV n" / "lifted off USV n" events. Response time = session start - request; energy delivered =
   battery Wh at the session's last telemetry sample - at its first.
 * **USV energy** (Fig. 6): first - last ``battery_wh`` of each USV's telemetry (propulsion and charging).
-* **Lost messages**: the reader's loss report (bytes past the last complete chunk of a crashed log), plus
-  gaps in each channel's sequence numbers, plus messages an agent counted in its ``Sync`` markers that the
-  log lacks.
+* **Lost messages**: the reader's loss report (bytes past the last complete chunk of a crashed log, chunks
+  skipped as damaged), plus gaps in each channel's sequence numbers, plus messages an agent counted in its
+  ``Sync`` markers that the log lacks.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ import dataclasses
 import math
 import os
 import re
-import struct
 import tomllib
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
@@ -130,102 +129,15 @@ def view_topics(reader: LogReader) -> list[str]:
 def time_ordered(reader: LogReader, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
     """Messages in log-time order (stable: messages of one stamp keep their recorded order).
 
-    A clean (indexed) file is read by :func:`indexed_messages`, which decompresses only the chunks that
-    hold wanted channels and walks their records without building mcap objects (several times faster
-    than mcap's reader); a crashed file is read straight through by ``reader`` (keeping every complete
-    chunk and filling in its loss report) and sorted.
+    A clean (indexed) file comes sorted from ``reader`` (which decompresses only the chunks holding wanted
+    channels); a crashed file is read straight through (keeping every complete chunk and filling in the
+    reader's loss report) and sorted here. Damaged chunks are skipped either way and counted in the
+    reader's report.
     """
     if reader.report.indexed:
-        try:
-            msgs = indexed_messages(reader.path, topics)
-        except Exception:  # anything unexpected in the fast path: the reference reader decides
-            msgs = None
-        if msgs is not None:
-            rep = reader.report
-            rep.messages, rep.complete, rep.bytes_read = len(msgs), True, rep.size_bytes
-            rep.chunks = _chunk_count(reader.path)
-            yield from msgs
-            return
         yield from reader.messages(topics)
         return
     yield from sorted(reader.messages(topics), key=lambda m: m.log_time_ns)
-
-
-_CHUNK, _MESSAGE = 0x06, 0x05
-_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
-_MSG_HEAD = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
-
-
-def _chunk_count(path: str | os.PathLike) -> int:
-    import warnings
-
-    from mcap.reader import SeekingReader
-
-    with open(path, "rb") as f, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        summary = SeekingReader(f).get_summary()
-    return len(summary.chunk_indexes) if summary is not None else 0
-
-
-def indexed_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) -> list[LogMessage] | None:
-    """Every message of ``topics`` (all if None) of a clean MCAP file, sorted by log time; None when the
-    file has no chunk index (the caller then uses :class:`bridges.mcap_io.LogReader`)."""
-    import warnings
-
-    from mcap.reader import SeekingReader
-
-    with open(path, "rb") as f, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        summary = SeekingReader(f).get_summary()
-        if summary is None or not summary.chunk_indexes:
-            return None
-        wanted = set(topics) if topics is not None else None
-        chans = {
-            cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
-                  c.message_encoding)
-            for cid, c in summary.channels.items()
-            if wanted is None or c.topic in wanted
-        }  # fmt: skip
-        out: list[LogMessage] = []
-        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            if ci.message_index_offsets and not any(cid in chans for cid in ci.message_index_offsets):
-                continue
-            f.seek(ci.chunk_start_offset)
-            buf = f.read(ci.chunk_length)
-            if buf[0] != _CHUNK:
-                raise ValueError("chunk index does not point at a chunk")
-            o = 9 + 8 + 8 + 8 + 4  # opcode, length, start/end time, uncompressed size, crc
-            (clen,) = _U32.unpack_from(buf, o)
-            compression = buf[o + 4 : o + 4 + clen].decode()
-            o += 4 + clen
-            (rlen,) = _U64.unpack_from(buf, o)
-            raw = buf[o + 8 : o + 8 + rlen]
-            if compression == "zstd":
-                import zstandard
-
-                data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=ci.uncompressed_size)
-            elif compression == "lz4":
-                import lz4.frame
-
-                data = lz4.frame.decompress(raw)
-            elif compression == "":
-                data = raw
-            else:
-                raise ValueError(f"unsupported chunk compression {compression!r}")
-            i, n = 0, len(data)
-            while i < n:
-                op = data[i]
-                (ln,) = _U64.unpack_from(data, i + 1)
-                body = i + 9
-                i = body + ln
-                if op != _MESSAGE:
-                    continue
-                cid, seq, log_time, _ = _MSG_HEAD.unpack_from(data, body)
-                ch = chans.get(cid)
-                if ch is not None:
-                    out.append(LogMessage(ch[0], log_time, bytes(data[body + 22 : i]), seq, ch[1], ch[2]))
-    out.sort(key=lambda m: m.log_time_ns)
-    return out
 
 
 def decoded(messages: Iterable[LogMessage], undecodable: dict[str, int]) -> Iterator[tuple[str, Any, int]]:
@@ -302,6 +214,16 @@ class LossReport:
     sync_missing: int  # messages agents counted as published (Sync) that the log lacks
     undecodable: int
     describe: str
+    chunks_damaged: int = 0  # skipped by the reader (failed to decompress or to match their CRC)
+
+    def state(self) -> str:
+        """``log complete``, ``log damaged, ...`` or ``log truncated, ...`` (a few words for summaries)."""
+        damaged = f"{self.chunks_damaged} damaged chunk{'s' if self.chunks_damaged != 1 else ''} skipped"
+        if not self.complete:
+            return f"log truncated, {self.bytes_lost} bytes lost" + (
+                f", {damaged}" if self.chunks_damaged else ""
+            )
+        return f"log damaged, {damaged}" if self.chunks_damaged else "log complete"
 
     @property
     def messages_lost(self) -> int:
@@ -465,7 +387,7 @@ class MissionMetrics:
         lines.append(
             f"lost       {self.loss.messages_lost} messages known missing ({self.loss.sequence_gaps} sequence "
             f"gaps, {self.loss.sync_missing} counted by agents, {self.loss.undecodable} undecodable); "
-            + ("log complete" if self.loss.complete else f"log truncated, {self.loss.bytes_lost} bytes lost")
+            + self.loss.state()
         )
         return lines
 
@@ -749,6 +671,7 @@ class MetricsAccumulator:
             sync_missing=self._sync_missing(),
             undecodable=undecodable,
             describe=report.describe() if report else "",
+            chunks_damaged=report.chunks_damaged if report else 0,
         )
         return MissionMetrics(
             path=path,
@@ -921,7 +844,7 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     fig.suptitle(
         f"{name}: scenario {metrics.scenario or '?'}, seed {metrics.seed or '?'}, "
         f"{metrics.duration_s / 60:.0f} min simulated"
-        + ("" if metrics.loss.complete else f" (truncated log, {metrics.loss.bytes_lost} bytes lost)"),
+        + ("" if metrics.loss.complete and not metrics.loss.chunks_damaged else f" ({metrics.loss.state()})"),
         fontsize=11,
     )
     fig.savefig(out_png, bbox_inches="tight")

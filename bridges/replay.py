@@ -183,7 +183,7 @@ def replay(
         n += 1
         last_ns = t_ns
     rep = reader.report
-    sink.log_text(rep.describe(), level="INFO" if rep.complete else "WARN", stamp_ns=last_ns)
+    sink.log_text(rep.describe(), level="INFO" if rep.intact else "WARN", stamp_ns=last_ns)
     sink.close()
     close_recording(rec)
     out = str(save) if save is not None else str(connect_url)

@@ -82,10 +82,22 @@ def metrics_from_log_checked(path: Path) -> tuple[metrics.MissionMetrics, metric
 
 
 def test_fast_reader_matches_mcap(mini_log: Path) -> None:
+    from mcap.reader import make_reader
+
     reader = LogReader(mini_log)
     topics = metrics.view_topics(reader)
     assert "sar/sim/uav/1/camera" not in topics and "sar/sim/clock" not in topics
-    assert metrics.indexed_messages(mini_log, topics) == list(reader.messages(topics))
+    with open(mini_log, "rb") as f:  # mcap's own reader, in log-time order
+        ref = [
+            (c.topic, m.log_time, m.sequence, bytes(m.data), s.name if s else "", c.message_encoding)
+            for s, c, m in make_reader(f).iter_messages(topics=topics, log_time_order=True)
+        ]
+    ours = [
+        (m.topic, m.log_time_ns, m.sequence, m.data, m.schema_name, m.message_encoding)
+        for m in reader.messages(topics)
+    ]
+    assert ours == ref and len(ours) > 100
+    assert reader.report.intact and reader.report.messages == len(ours)
 
 
 def test_cli_json_and_plot(mini_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -128,3 +140,59 @@ def test_bad_input_is_one_line_exit_2(
     assert main(["metrics", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("seasar: error: ") and os.fspath(path) in err
+
+
+def damage_chunk(src: Path, dst: Path, which: int = 1, cut_summary: bool = False) -> int:
+    """Copy ``src`` to ``dst`` with 40 bytes in the middle of its chunk ``which`` overwritten (the record's
+    frame left whole, as a bad disk sector would); ``cut_summary`` also drops everything after the last
+    chunk, as a killed writer would. Returns how many messages the damaged chunk held."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    with open(src, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        ci = chunks[which]
+        f.seek(ci.chunk_start_offset + 9)  # past the opcode and the record length
+        held = sum(isinstance(r, Message) for r in breakup_chunk(Chunk.read(ReadDataStream(f))))
+    data = bytearray(src.read_bytes())
+    mid = ci.chunk_start_offset + ci.chunk_length // 2
+    data[mid : mid + 40] = bytes(range(40))
+    if cut_summary:
+        last = chunks[-1]
+        data = data[: last.chunk_start_offset + last.chunk_length]
+    dst.write_bytes(bytes(data))
+    return held
+
+
+@pytest.mark.parametrize("compression", [Compression.ZSTD, Compression.NONE])
+@pytest.mark.parametrize("cut_summary", [False, True], ids=["indexed", "crashed"])
+def test_damaged_chunk_is_skipped_and_reported(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], compression: Compression, cut_summary: bool
+) -> None:
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048, compression=compression)
+    total = len(mission_messages())
+    bad = tmp_path / "bad.mcap"
+    held = damage_chunk(full, bad, which=1, cut_summary=cut_summary)
+    assert held > 0
+    reader = LogReader(bad)
+    msgs = list(reader.messages())
+    rep = reader.report
+    assert rep.chunks_damaged == 1 and not rep.intact
+    # every other chunk, also those after the damaged one (read straight through, what it defined is lost)
+    assert len(msgs) + (rep.messages_lost if cut_summary else 0) == total - held
+    assert ("damaged log" if not cut_summary else "truncated log") in rep.describe()
+    assert "1 damaged chunk skipped" in rep.describe()
+    if not cut_summary:
+        assert rep.complete and rep.messages_lost == held
+        assert f"{held} messages in them lost" in rep.describe()
+    m, _ = metrics.metrics_from_log(bad)
+    assert m.loss.chunks_damaged == 1 and "damaged chunk skipped" in m.loss.state()
+    if not cut_summary:
+        assert m.loss.messages_lost > 0  # the hole shows in the channels' sequence numbers
+        assert m.end_s == metrics.metrics_from_log(full)[0].end_s  # the end of the mission is still there
+    assert main(["metrics", str(bad)]) == 0
+    out = capsys.readouterr().out
+    assert "damaged chunk skipped" in out and "Traceback" not in out
