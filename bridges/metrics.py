@@ -215,6 +215,9 @@ class LossReport:
     undecodable: int
     describe: str
     chunks_damaged: int = 0  # skipped by the reader (failed to decompress or to match their CRC)
+    # Of an agent's messages, those both detectors may have counted: per agent, the smaller of its sequence
+    # gaps and its Sync shortfall (a hole in the middle of a run shows in both).
+    counted_twice: int = 0
 
     def state(self) -> str:
         """``log complete``, ``log damaged, ...`` or ``log truncated, ...`` (a few words for summaries)."""
@@ -227,8 +230,9 @@ class LossReport:
 
     @property
     def messages_lost(self) -> int:
-        """Messages known to be missing (a crashed log's lost tail is counted in bytes only)."""
-        return self.sequence_gaps + self.sync_missing + self.undecodable
+        """Messages known to be missing, each counted once (a lower bound: per agent the larger of its
+        sequence gaps and its Sync shortfall; a crashed log's lost tail is counted in bytes only)."""
+        return self.sequence_gaps + self.sync_missing - self.counted_twice + self.undecodable
 
 
 @dataclass
@@ -386,7 +390,9 @@ class MissionMetrics:
         )
         lines.append(
             f"lost       {self.loss.messages_lost} messages known missing ({self.loss.sequence_gaps} sequence "
-            f"gaps, {self.loss.sync_missing} counted by agents, {self.loss.undecodable} undecodable); "
+            f"gaps, {self.loss.sync_missing} counted by agents"
+            + (f", {self.loss.counted_twice} of them in both" if self.loss.counted_twice else "")
+            + f", {self.loss.undecodable} undecodable); "
             + self.loss.state()
         )
         return lines
@@ -629,12 +635,13 @@ class MetricsAccumulator:
                 s.battery_start_wh, s.battery_end_wh = self._battery_between(uav_id, start, end)
         return sorted(self.requests.values(), key=lambda r: (r.request_s, r.request_id))
 
-    def _sync_missing(self) -> int:
-        missing = 0
+    def _sync_missing(self) -> dict[tuple[str, int], int]:
+        """Per agent ``(kind, id)``: messages its last Sync counts as published that the log lacks."""
+        missing = {}
         for vid, sync in self.last_sync.items():
             stamps = self.per_vehicle_stamps.get(vid, [])
             before = sum(1 for t in stamps if t <= sync.stamp_ns) - 1  # less the Sync itself
-            missing += max(0, int(sync.published) - before)
+            missing[vid] = max(0, int(sync.published) - before)
         return missing
 
     def result(
@@ -643,7 +650,10 @@ class MetricsAccumulator:
         report: LogReport | None = None,
         sequence_gaps: int = 0,
         undecodable: int = 0,
+        gaps_by_topic: dict[str, int] | None = None,
     ) -> MissionMetrics:
+        """The metrics so far; ``gaps_by_topic`` (sequence gaps per topic, summing to ``sequence_gaps``)
+        lets an agent's gaps and its Sync shortfall be counted once."""
         lo = None
         for (kind, vid), tr in sorted(
             self.telemetry.items()
@@ -663,15 +673,25 @@ class MetricsAccumulator:
             for (kind, vid), tr in sorted(self.telemetry.items())
             if kind == "usv" and tr.battery_wh
         ]
+        sync_missing = self._sync_missing()
+        agent_gaps: dict[tuple[str, int], int] = defaultdict(int)
+        for topic, g in (gaps_by_topic or {}).items():
+            try:
+                parts = keys.parse_key(topic)
+            except keys.KeyFormatError:
+                continue
+            if parts.kind is not None and not parts.sim:
+                agent_gaps[(parts.kind.value, int(parts.vehicle_id or 0))] += g
         loss = LossReport(
             complete=report.complete if report else True,
             bytes_lost=report.bytes_lost if report else 0,
             messages_read=report.messages if report else 0,
             sequence_gaps=sequence_gaps,
-            sync_missing=self._sync_missing(),
+            sync_missing=sum(sync_missing.values()),
             undecodable=undecodable,
             describe=report.describe() if report else "",
             chunks_damaged=report.chunks_damaged if report else 0,
+            counted_twice=sum(min(n, agent_gaps.get(vid, 0)) for vid, n in sync_missing.items()),
         )
         return MissionMetrics(
             path=path,
@@ -709,11 +729,11 @@ def metrics_from_log(
 
     for key, msg, t_ns in decoded(noting(time_ordered(reader, view_topics(reader))), undecodable):
         acc.on_message(key, msg, t_ns)
-    gaps = 0
-    for s in seq.values():
+    gaps = {}
+    for topic, s in seq.items():
         u = np.unique(np.asarray(s))
-        gaps += int(u[-1] - u[0] + 1 - len(u))
-    return acc.result(str(path), reader.report, gaps, sum(undecodable.values())), acc
+        gaps[topic] = int(u[-1] - u[0] + 1 - len(u))
+    return acc.result(str(path), reader.report, sum(gaps.values()), sum(undecodable.values()), gaps), acc
 
 
 # ------------------------------------------------------------------------------------------- picture

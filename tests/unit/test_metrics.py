@@ -196,3 +196,16 @@ def test_damaged_chunk_is_skipped_and_reported(
     assert main(["metrics", str(bad)]) == 0
     out = capsys.readouterr().out
     assert "damaged chunk skipped" in out and "Traceback" not in out
+
+
+def test_a_hole_seen_by_both_detectors_counts_once(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048, compression=Compression.ZSTD)
+    bad = tmp_path / "bad.mcap"
+    held = damage_chunk(full, bad, which=3)
+    m, _ = metrics.metrics_from_log(bad)
+    loss = m.loss
+    assert loss.sequence_gaps > 0 and loss.sync_missing > 0 and loss.counted_twice > 0
+    # never more than the chunk held, plus the message the mini-mission itself drops
+    assert loss.messages_lost <= held + 1 < loss.sequence_gaps + loss.sync_missing
+    assert loss.messages_lost >= max(loss.sequence_gaps, loss.sync_missing)
