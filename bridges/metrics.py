@@ -781,14 +781,21 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
             interpolation="nearest",
         )
     cmap = plt.get_cmap("tab10")
-    for i, ((kind, vid), tr) in enumerate(sorted(acc.telemetry.items())):
+    # One colour per vehicle in both panels: UAVs first, then USVs (drawn thicker on the map, dotted below).
+    colour = {v: cmap(i % 10) for i, v in enumerate(sorted(acc.telemetry, key=lambda v: (v[0] != "uav", v)))}
+    for (kind, vid), tr in sorted(acc.telemetry.items()):
         e = np.asarray(tr.east_m) * km
         n = np.asarray(tr.north_m) * km
-        style = {"lw": 0.8, "alpha": 0.9} if kind == "uav" else {"lw": 1.6, "alpha": 0.9, "ls": "-"}
-        color = cmap(i % 10) if kind == "uav" else "0.85"
+        style = {"lw": 0.8, "alpha": 0.9} if kind == "uav" else {"lw": 2.0, "alpha": 0.9, "ls": "-"}
+        color = colour[(kind, vid)]
         ax_map.plot(e, n, color=color, label=f"{kind.upper()} {vid}", **style)
         if len(e):
             ax_map.plot(e[-1], n[-1], marker="^" if kind == "uav" else "s", color=color, mec="k", ms=7)
+    for kind, marker in (("uav", "^"), ("usv", "s")):
+        if any(k == kind for k, _ in acc.telemetry):  # legend entries for the end-of-run markers
+            ax_map.plot(
+                [], [], ls="", marker=marker, color="w", mec="k", ms=7, label=f"{kind.upper()} at the end"
+            )
     routed = False
     for _, plan in sorted(acc.plans.items()):
         if plan.waypoints:
@@ -815,7 +822,8 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     ax_map.set_xlabel("east [km]")
     ax_map.set_ylabel("north [km]")
     ax_map.set_title("final fused map, tracks, routes, targets")
-    ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
+    if ax_map.get_legend_handles_labels()[0]:
+        ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
     ax_map.set_aspect("equal")
 
     minutes = 1.0 / 60.0
@@ -836,29 +844,34 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     )
     ax_cov.grid(alpha=0.3)
 
-    for i, ((kind, vid), tr) in enumerate(sorted(acc.telemetry.items())):
-        color = cmap(i % 10) if kind == "uav" else "k"
-        ls = "-" if kind == "uav" else ":"
+    for (kind, vid), tr in sorted(acc.telemetry.items()):
         ax_bat.plot(
             np.asarray(tr.t_s) * minutes,
             tr.battery_pct,
-            color=color,
-            ls=ls,
-            lw=1.0,
+            color=colour[(kind, vid)],
+            ls="-" if kind == "uav" else ":",
+            lw=1.0 if kind == "uav" else 1.4,
             label=f"{kind.upper()} {vid}",
         )
-    for s in metrics.served:
-        ax_bat.axvspan(s.start_s * minutes, (s.end_s or s.start_s) * minutes, color="green", alpha=0.12)
+    for s in metrics.served:  # shaded in the colour of the UAV being charged
+        ax_bat.axvspan(
+            s.start_s * minutes,
+            (s.end_s or s.start_s) * minutes,
+            color=colour.get(("uav", s.uav_id), "green"),
+            alpha=0.15,
+        )
     ax_bat.set_xlabel("simulated time [min]")
     ax_bat.set_ylabel("battery [%]")
     ax_bat.set_ylim(0, 105)
     resp = metrics.mean_response_s
     ax_bat.set_title(
-        f"battery (charging shaded): {len(metrics.served)}/{len(metrics.services)} requests served, "
+        f"battery (charging shaded in the UAV's colour): {len(metrics.served)}/{len(metrics.services)} "
+        "requests served, "
         f"mean response {'-' if resp is None else f'{resp:.0f} s'}",
         fontsize=9,
     )
-    ax_bat.legend(loc="lower left", fontsize=7, ncol=4, framealpha=0.8)
+    if ax_bat.get_legend_handles_labels()[0]:
+        ax_bat.legend(loc="lower left", fontsize=7, ncol=4, framealpha=0.8)
     ax_bat.grid(alpha=0.3)
     name = os.path.basename(metrics.path)
     fig.suptitle(
