@@ -2,13 +2,16 @@
 
 Every config in the project is a frozen, typed dataclass. :func:`from_dict` builds one from a parsed TOML
 table and rejects unknown keys, wrong types and impossible values with a :class:`ConfigError` whose message
-names the dotted key (``fleet.uavs: expected int, got str``), so a CLI can print it as one line.
+names the dotted key (``fleet.uavs: expected int, got str``), so a CLI can print it as one line. A float field
+never takes TOML's ``nan`` or ``inf``: no field means either, and both slip past range checks (``nan``
+fails every comparison) to fail later as tracebacks.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import tomllib
 import types
 import typing
@@ -75,6 +78,8 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{key}: expected float, got {type(value).__name__}")
+        if not math.isfinite(value):  # TOML has nan and inf; no config field means either
+            raise ConfigError(f"{key}: must be a finite number, got {value}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):

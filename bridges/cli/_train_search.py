@@ -29,19 +29,26 @@ def time_to_eval(log_csv: Path, threshold: float) -> dict[str, float] | None:
     return None
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser, export_example: str) -> None:
+    from bridges.cli import nonneg_int, positive_float
+
     parser.add_argument(
         "--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)"
     )
-    parser.add_argument("--seed", type=int, help="override the config's seed")
-    parser.add_argument("--minutes", type=float, help="override the wall-clock budget (max_minutes)")
-    parser.add_argument("--rounds", type=int, help="override the number of training rounds")
+    parser.add_argument("--seed", type=nonneg_int, help="override the config's seed")
+    parser.add_argument(
+        "--minutes", type=positive_float, help="override the wall-clock budget in minutes, > 0 (max_minutes)"
+    )
+    parser.add_argument("--rounds", type=nonneg_int, help="override the number of training rounds")
     parser.add_argument(
         "--run-dir", metavar="DIR", help="where checkpoints and logs go (default runs/<algo>-s<seed>)"
     )
     parser.add_argument("--resume", action="store_true", help="continue from DIR/ckpt.pt")
     parser.add_argument(
-        "--export", metavar="PATH", help="copy the best policy here (e.g. autonomy/policies/acs.pt)"
+        "--export",
+        metavar="PATH",
+        help=f"copy the best policy here, with a .json sidecar (e.g. {export_example}, which replaces the "
+        "shipped policy of this algorithm)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

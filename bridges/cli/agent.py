@@ -9,43 +9,68 @@ HELP = "run onboard agents for vehicles of a running SITL fleet"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from bridges.cli import nonneg_int, zenoh_endpoint
+    from bridges.cli.sitl import add_policy_arguments
+
     p.add_argument("--scenario", default="paper", help="scenario name or TOML file (as given to seasar sitl)")
-    p.add_argument("--uavs", type=int, help="fleet size override (as given to seasar sitl)")
-    p.add_argument("--usvs", type=int, help="fleet size override (as given to seasar sitl)")
-    p.add_argument("--seed", type=int, help="seed override (as given to seasar sitl)")
+    p.add_argument("--uavs", type=nonneg_int, help="fleet size override (as given to seasar sitl)")
+    p.add_argument("--usvs", type=nonneg_int, help="fleet size override (as given to seasar sitl)")
+    p.add_argument("--seed", type=nonneg_int, help="seed override (as given to seasar sitl)")
     p.add_argument("--vehicle", action="append", required=True, metavar="KIND/SYSID=ADDRESS",
                    help="a vehicle to run an agent for, e.g. uav/1=udpout:127.0.0.1:14600; repeatable")  # fmt: skip
-    p.add_argument("--hub", required=True, help="Zenoh endpoint of the run's hub, e.g. tcp/127.0.0.1:7447")
-    p.add_argument("--search", default="partitioned", help="UAV search policy")
-    p.add_argument("--planner", default="greedy", help="USV route planner")
-    p.add_argument("--scheduler", default="assign", help="USV charging scheduler")
+    p.add_argument("--hub", required=True, type=zenoh_endpoint,
+                   help="Zenoh endpoint of the run's hub, e.g. tcp/127.0.0.1:7447")  # fmt: skip
+    add_policy_arguments(p)
     p.add_argument("--paced", action="store_true", help="follow telemetry time instead of lockstep")
+
+
+def parse_vehicle(text: str) -> tuple[str, int, str]:
+    """``KIND/SYSID=ADDRESS`` -> ``(kind, sysid, address)``; the address is a UDP MAVLink address
+    (:func:`bridges.mavlink.parse_connection`) with a port in 0-65535. Raises ``UsageError``."""
+    from bridges.cli import UsageError
+    from bridges.mavlink import parse_connection
+
+    try:
+        name, addr = text.split("=", 1)
+        kind, sid = name.split("/")
+        if kind not in ("uav", "usv"):
+            raise ValueError
+        sysid = int(sid)
+    except ValueError:
+        raise UsageError(
+            f"--vehicle {text!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600"
+        ) from None
+    try:
+        _, port = parse_connection(addr)
+    except ValueError as e:
+        raise UsageError(f"--vehicle {text!r}: {e}") from None
+    if not 0 < port <= 65535:
+        raise UsageError(f"--vehicle {text!r}: the port must lie in 1-65535")
+    return kind, sysid, addr
 
 
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from autonomy.agents.launch import AgentSpec, Policies, run_agents
+    from autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
     from bridges.cli import UsageError
+    from bridges.cli.sitl import check_learned_scheduler
     from sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
     if args.seed is not None:
         sc = dataclasses.replace(sc, seed=args.seed)
-    specs = []
-    for v in args.vehicle:
-        try:
-            name, addr = v.split("=", 1)
-            kind, sid = name.split("/")
-            if kind not in ("uav", "usv"):
-                raise ValueError
-            specs.append(AgentSpec(kind, int(sid), addr))
-        except ValueError:
-            raise UsageError(
-                f"--vehicle {v!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600"
-            ) from None
-    from bridges.cli.sitl import check_learned_scheduler
-
+    specs = [AgentSpec(*parse_vehicle(v)) for v in args.vehicle]
+    uavs, usvs = sysids(sc)
+    for s in specs:
+        known = uavs if s.kind == "uav" else usvs
+        if s.sysid not in known:
+            has = (
+                f"its {s.kind.upper()} sysids are {known[0]}-{known[-1]}"
+                if known
+                else f"it has no {s.kind.upper()}s"
+            )
+            raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
     check_learned_scheduler(args.scheduler)
     return run_agents(
         sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced

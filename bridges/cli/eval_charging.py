@@ -10,13 +10,19 @@ HELP = "Figs. 6-8: USV energy, charging energy per service, response time (SCS, 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import nonneg_int
+
+    parser.add_argument("--worlds", type=nonneg_int, default=10,
+                        help="Episodes (worlds) per fleet size and method, >= 1; the paper's figures use >= 10 "
+                        "(default: %(default)s)")  # fmt: skip
     parser.add_argument(
-        "--worlds", type=int, default=10, help="Episodes (worlds) per fleet size and method (>= 10)"
+        "--seed",
+        type=nonneg_int,
+        default=7000,
+        help="Master seed of the evaluation worlds (default: %(default)s)",
     )
-    parser.add_argument("--seed", type=int, default=7000, help="Master seed of the evaluation worlds")
-    parser.add_argument(
-        "--out", default="runs/eval_charging", help="Directory for the PNG files and results.json"
-    )
+    parser.add_argument("--out", default="runs/eval_charging",
+                        help="Directory for the PNG files and results.json (default: %(default)s)")  # fmt: skip
     parser.add_argument(
         "--policies", default=None, help="Directory with scs.pt / iddpg.pt (default: shipped)"
     )

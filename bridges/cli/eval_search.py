@@ -24,12 +24,15 @@ LABELS = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import SEARCH_POLICIES, nonneg_int
+
+    parser.add_argument("--policies", default="acs,maddpg,lma,partitioned,greedy_ig",
+                        help=f"comma-separated names from {', '.join(SEARCH_POLICIES)} (default: %(default)s)")  # fmt: skip
     parser.add_argument(
-        "--policies", default="acs,maddpg,lma,partitioned,greedy_ig", help="comma-separated names"
+        "--seeds", type=nonneg_int, default=10, help="episodes, one per seed (default: %(default)s)"
     )
-    parser.add_argument("--seeds", type=int, default=10, help="episodes (one per seed)")
     parser.add_argument(
-        "--seed-base", type=int, default=20_000, help="first seed (training evaluates on 10000..)"
+        "--seed-base", type=nonneg_int, default=20_000, help="first seed (training evaluates on 10000..)"
     )
     parser.add_argument("--out-dir", default="runs/eval-search", help="where the PNG and CSV files go")
     parser.add_argument("--map-policy", default="acs", help="policy whose map Fig. 2 shows")

@@ -23,9 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", default="acs", help="search policy (default acs, the shipped MAAC policy)"
     )
-    parser.add_argument("--seeds", type=int, default=5, help="episodes, one per seed (default 5)")
+    from bridges.cli import nonneg_int
+
+    parser.add_argument("--seeds", type=nonneg_int, default=5, help="episodes, one per seed (default 5)")
     parser.add_argument(
-        "--seed-base", type=int, default=20_000, help="first seed (eval search's held-out seeds)"
+        "--seed-base", type=nonneg_int, default=20_000, help="first seed (eval search's held-out seeds)"
     )
     parser.add_argument("--steps", type=int, default=300, help="decision steps per episode (default 300)")
     parser.add_argument(

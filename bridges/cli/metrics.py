@@ -16,22 +16,43 @@ HELP = "Compute a run's metrics from its MCAP log (and draw it with --plot)"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
     parser.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
-    parser.add_argument("--plot", metavar="OUT.png", help="draw the mission at a glance into a PNG")
+    parser.add_argument(
+        "--plot", metavar="OUT.png", help="draw the mission at a glance into a PNG (or .pdf, .svg, ...)"
+    )
     parser.add_argument(
         "--epsilon", type=float, default=None, help="P threshold for a detected target (default 0.95)"
     )
 
 
+def check_plot_path(path: str, flag: str = "--plot") -> None:
+    """Raise ``UsageError`` unless ``path`` ends in an image format matplotlib can write (.png, .pdf, .svg, ...)."""
+    from pathlib import Path
+
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from bridges.cli import UsageError
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if Path(path).suffix.lower().lstrip(".") not in formats:
+        raise UsageError(
+            f"{flag} {path}: expected an image file name ending in one of "
+            + ", ".join(f".{f}" for f in sorted(formats))
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from bridges.cli import UsageError
+    from bridges.cli import UsageError, check_output_path
     from bridges.mcap_io import LogError
     from bridges.metrics import EPSILON_P, metrics_from_log, plot_mission
 
     eps = EPSILON_P if args.epsilon is None else args.epsilon
     if not 0.5 < eps < 1.0:
         raise UsageError("--epsilon must lie in (0.5, 1)")
+    if args.plot:
+        check_plot_path(args.plot)
+        check_output_path(args.plot, "--plot", parents=False)
     try:
         m, acc = metrics_from_log(args.log, eps)
     except LogError as e:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 NAME = "plan"
@@ -19,22 +18,32 @@ HELP = "Plan USV search paths over waypoints (SFS, greedy or K-means)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import PLANNERS, finite_float, nonneg_float, nonneg_int, positive_float
+
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument(
         "--points", type=Path, metavar="FILE.json", help='{"starts": [[x, y]...], "points": [[x, y]...]}'
     )
     src.add_argument("--map", type=Path, metavar="FILE.npy", help="probability map [H, W] to threshold")
-    parser.add_argument("--threshold", type=float, default=None, help="epsilon for --map: cells with P > EPS")
+    parser.add_argument(
+        "--threshold", type=finite_float, default=None, help="epsilon for --map: cells with P > EPS"
+    )
     parser.add_argument(
         "--starts", type=Path, default=None, metavar="FILE.json", help='with --map: {"starts": ...}'
     )
-    parser.add_argument("--cell-m", type=float, default=100.0, help="map cell side in metres (default 100)")
-    parser.add_argument("--method", default="sfs", help="sfs, greedy or kmeans (default sfs)")
-    parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--speed-m-s", type=float, default=5.0, help="USV cruise speed v_s (default 5 m/s)")
     parser.add_argument(
-        "--dwell-s", type=float, default=0.0, help="search time t_r per waypoint (default 0 s)"
+        "--cell-m", type=positive_float, default=100.0, help="map cell side in metres (default 100)"
+    )
+    parser.add_argument("--method", default="sfs", help=f"{', '.join(PLANNERS)} (default sfs)")
+    parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
+    parser.add_argument(
+        "--seed", type=nonneg_int, default=0, help="seed of the planner's random choices (default 0)"
+    )
+    parser.add_argument(
+        "--speed-m-s", type=positive_float, default=5.0, help="USV cruise speed v_s (default 5 m/s)"
+    )
+    parser.add_argument(
+        "--dwell-s", type=nonneg_float, default=0.0, help="search time t_r per waypoint (default 0 s)"
     )
     parser.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     add_sfs_arguments(parser)
@@ -42,11 +51,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_sfs_arguments(parser: argparse.ArgumentParser) -> None:
     """The SFS constants as options (defaults: ``autonomy.plan.sfs.SFSConfig``)."""
+    from bridges.cli import positive_float
+
     g = parser.add_argument_group("SFS genetic algorithm")
     g.add_argument("--population", type=int, default=None, help="plans per generation (N of Algorithm 2)")
     g.add_argument("--patience", type=int, default=None, help="stop after this many generations without gain")
     g.add_argument("--generations", type=int, default=None, help="MaxGen of Algorithm 2")
-    g.add_argument("--time-limit-s", type=float, default=None, help="wall-clock cap (not seed-deterministic)")
+    g.add_argument(
+        "--time-limit-s", type=positive_float, default=None, help="wall-clock cap (not seed-deterministic)"
+    )
 
 
 def sfs_config(args: argparse.Namespace):
@@ -68,8 +81,6 @@ def sfs_config(args: argparse.Namespace):
                 raise UsageError(f"--{flag} must be >= {low}")
             cfg = replace(cfg, **{field: value})
     if args.time_limit_s is not None:
-        if not args.time_limit_s > 0:
-            raise UsageError("--time-limit-s must be > 0")
         cfg = replace(cfg, time_limit_s=args.time_limit_s)
     return cfg
 
@@ -102,8 +113,33 @@ def _array(doc: dict, key: str, path: Path):
     return a
 
 
-def run(args: argparse.Namespace) -> int:
+def _load_map(path: Path):  # noqa: ANN202 - np.ndarray, numpy imported lazily
+    """The real-valued array held in the .npy file ``path``; raises ``UsageError`` for anything else."""
     import numpy as np
+
+    from bridges.cli import UsageError
+
+    try:
+        with path.open("rb") as f:
+            magic = f.read(len(np.lib.format.MAGIC_PREFIX))
+    except OSError as e:
+        raise UsageError(f"cannot read {path}: {e.strerror or e}") from None
+    if magic != np.lib.format.MAGIC_PREFIX:  # np.load would take it for a pickle or an .npz archive
+        raise UsageError(f"{path} is not a valid .npy array file")
+    try:
+        prob = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as e:
+        raise UsageError(f"cannot read {path} as a .npy array: {e}") from None
+    if not (
+        np.issubdtype(prob.dtype, np.integer) or np.issubdtype(prob.dtype, np.floating) or prob.dtype == bool
+    ):
+        raise UsageError(
+            f"{path}: the map must hold real numbers (probabilities), got an array of {prob.dtype}"
+        )
+    return prob
+
+
+def run(args: argparse.Namespace) -> int:
 
     from autonomy.plan import PlanInputError, plan_routes
     from autonomy.plan.waypoints import waypoints_from_map
@@ -112,12 +148,7 @@ def run(args: argparse.Namespace) -> int:
     if args.map is not None:
         if args.threshold is None or args.starts is None:
             raise UsageError("--map needs --threshold EPS and --starts FILE.json")
-        if not math.isfinite(args.threshold):
-            raise UsageError("--threshold must be a finite number")
-        try:
-            prob = np.load(args.map, allow_pickle=False)
-        except (OSError, ValueError) as e:
-            raise UsageError(f"cannot read {args.map} as a .npy array: {e}") from None
+        prob = _load_map(args.map)
         starts = _array(_read_json(args.starts), "starts", args.starts)
         try:
             points = waypoints_from_map(prob, args.threshold, args.cell_m)

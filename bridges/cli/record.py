@@ -14,21 +14,28 @@ HELP = "Record the Zenoh fabric (sar/**) into an MCAP log"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import nonneg_float, nonneg_int, positive_float
     from bridges.zenoh import config as zconfig
 
-    parser.add_argument("output", help="the MCAP file to write (parent folders are created)")
+    parser.add_argument(
+        "output",
+        help="the MCAP file to write (parent folders are created; an existing file is kept, renamed to "
+        "NAME.1.mcap or the next free number)",
+    )
     parser.add_argument("--key", default="sar/**", help="key expression to record (default sar/**)")
     parser.add_argument("--chunk-kib", type=int, default=128, help="chunk size in KiB, 16-4096 (default 128)")
     parser.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
     parser.add_argument(
         "--flush-interval-s",
-        type=float,
+        type=nonneg_float,
         default=5.0,
-        help="close a partial chunk after this long (default 5)",
+        help="close a partial chunk after this long, 0: only when full (default 5)",
     )
-    parser.add_argument("--duration-s", type=float, default=None, help="stop after this much wall time")
+    parser.add_argument(
+        "--duration-s", type=positive_float, default=None, help="stop after this much wall time (> 0)"
+    )
     parser.add_argument("--scenario", default="", help="scenario name, for the run metadata")
-    parser.add_argument("--seed", type=int, default=0, help="seed, for the run metadata")
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="seed, for the run metadata")
     parser.add_argument(
         "--policy", action="append", default=[], metavar="ROLE=NAME", help="a policy, for the run metadata"
     )
@@ -39,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bridges.cli import UsageError
+    from bridges.cli import UsageError, check_endpoint, check_output_path, move_aside
     from bridges.recorder import Compression, RunInfo, record
     from bridges.zenoh.config import settings_from_args
 
@@ -51,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not role or not name:
             raise UsageError(f"--policy expects ROLE=NAME, got {p!r}")
         policies[role] = name
+    for ep in args.zenoh_connect + args.zenoh_listen:
+        check_endpoint(ep)
     settings = settings_from_args(args)
+    check_output_path(args.output, "output")
+    move_aside(args.output)
     stop = threading.Event()
     ready = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -92,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
         e = result["error"]
         if isinstance(e, OSError):
             raise UsageError(f"cannot write {args.output}: {e.strerror or e}")
+        import zenoh
+
+        if isinstance(e, zenoh.ZError):  # e.g. a listen address in use or not on this machine
+            raise UsageError(f"cannot open the Zenoh session: {e}") from None
         raise e
     stats = result["stats"]
     skipped = sum(stats.skipped.values())

@@ -13,7 +13,17 @@ NAME = "replay"
 HELP = "Replay an MCAP run log in the Rerun viewer (or save it as .rrd)"
 
 
+def window_size(text: str) -> str:
+    """``WIDTHxHEIGHT`` in pixels (both > 0), returned as given (the viewer's ``--window-size``)."""
+    w, sep, h = text.partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 1600x1000, got {text!r}")
+    return text
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import port
+
     parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
     out = parser.add_mutually_exclusive_group()
     out.add_argument(
@@ -30,18 +40,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="replay into a headless viewer (Vulkan: a GPU or Mesa lavapipe) and save a screenshot",
     )
     parser.add_argument(
-        "--port", type=int, default=None, help="port of the spawned viewer (default: a free one)"
+        "--port", type=port, default=None, help="port of the spawned viewer (default: a free one)"
     )
-    parser.add_argument("--window-size", default="1600x1000", help="screenshot size (default 1600x1000)")
+    parser.add_argument(
+        "--window-size", type=window_size, default="1600x1000", help="screenshot size (default 1600x1000)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.cli import UsageError
+    from bridges.cli import UsageError, check_output_path
     from bridges.mcap_io import LogError
     from bridges.replay import ViewerError, replay, screenshot, start_viewer
 
     if args.save is not None and not str(args.save).endswith(".rrd"):
         raise UsageError(f"--save expects a .rrd path, got {args.save!r}")
+    for flag, out in (("--save", args.save), ("--screenshot", args.screenshot)):
+        if out is not None:
+            check_output_path(out, flag)  # both writers create missing folders
     try:
         from bridges.mcap_io import LogReader
 

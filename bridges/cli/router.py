@@ -15,11 +15,13 @@ HELP = "Run a Zenoh router (for fleets spread over several machines)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import zenoh_endpoint
     from bridges.zenoh.config import DEFAULT_ROUTER_ENDPOINT
 
     parser.add_argument(
         "--listen",
         action="append",
+        type=zenoh_endpoint,
         default=[],
         metavar="ENDPOINT",
         help=f"endpoint to listen on (default {DEFAULT_ROUTER_ENDPOINT}; tcp/0.0.0.0:7447 for every "
@@ -28,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect",
         action="append",
+        type=zenoh_endpoint,
         default=[],
         metavar="ENDPOINT",
         help="another router to connect to; repeatable",

@@ -8,53 +8,51 @@ NAME = "sitl"
 HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return v
+def add_policy_arguments(p: argparse.ArgumentParser) -> None:
+    """``--search``, ``--planner`` and ``--scheduler`` (shared with ``seasar agent``)."""
+    from bridges.cli import PLANNERS, SCHEDULERS, SEARCH_POLICIES
 
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return v
+    for flag, names, default, what in (
+        ("--search", SEARCH_POLICIES, "partitioned", "UAV search policy"),
+        ("--planner", PLANNERS, "greedy", "USV route planner"),
+        ("--scheduler", SCHEDULERS, "assign", "USV charging scheduler"),
+    ):
+        p.add_argument(flag, choices=names, default=default, metavar="NAME",
+                       help=f"{what}: {', '.join(names)} (default: {default})")  # fmt: skip
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from bridges.cli import nonneg_float, nonneg_int, positive_float
+
     p.add_argument("--scenario", default="paper", help="bundled scenario name or TOML file (default: paper)")
-    p.add_argument("--uavs", type=_count, help="number of UAVs (overrides the scenario)")
-    p.add_argument("--usvs", type=_count, help="number of USVs (overrides the scenario)")
-    p.add_argument("--seed", type=_count, help="random seed (overrides the scenario)")
-    p.add_argument("--duration-s", type=_positive, help="simulated seconds to run (default: the scenario's)")
+    p.add_argument("--uavs", type=nonneg_int, help="number of UAVs (overrides the scenario)")
+    p.add_argument("--usvs", type=nonneg_int, help="number of USVs (overrides the scenario)")
+    p.add_argument("--seed", type=nonneg_int, help="random seed (overrides the scenario)")
+    p.add_argument(
+        "--duration-s", type=positive_float, help="simulated seconds to run, > 0 (default: the scenario's)"
+    )
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--speedup", type=_positive, help="paced mode at N x real time (0: as fast as possible)")
+    g.add_argument("--speedup", type=nonneg_float,
+                   help="paced mode at N x real time (0: as fast as possible); without --speedup and --lockstep "
+                   "the run is paced at real time (--speedup 1)")  # fmt: skip
     g.add_argument("--lockstep", action="store_true", help="lockstep with MAVLink TIMESYNC participants")
-    p.add_argument("--lockstep-peers", type=_count, default=0,
+    p.add_argument("--lockstep-peers", type=nonneg_int, default=0,
                    help="lockstep: hold time at 0 until N MAVLink participants have joined")  # fmt: skip
     p.add_argument(
         "--bind", help="address the vehicles' UDP ports bind to (default: the scenario's, 127.0.0.1)"
     )
-    p.add_argument("--base-port", type=_count, help="first UAV port; USVs follow after 100 (0: free ports)")
+    p.add_argument(
+        "--base-port", type=nonneg_int, help="first UAV port; USVs follow after 100 (0: free ports)"
+    )
     p.add_argument("--agents", choices=("proc", "inproc", "none"), default="proc",
                    help="onboard agents: one process each (proc), all in one process (inproc), or none")  # fmt: skip
-    p.add_argument(
-        "--search", default="partitioned", help="UAV search policy (lma, partitioned, greedy_ig, acs, ...)"
-    )
-    p.add_argument("--planner", default="greedy", help="USV route planner (greedy, kmeans, sfs)")
-    p.add_argument(
-        "--scheduler", default="assign", help="USV charging scheduler (assign, auction, scs, iddpg)"
-    )
+    add_policy_arguments(p)
     g2 = p.add_mutually_exclusive_group()
     g2.add_argument(
-        "--log", metavar="PATH", help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap)"
+        "--log",
+        metavar="PATH",
+        help="MCAP log file (default: logs/<scenario>-s<seed>-<time>.mcap); an existing file is kept, "
+        "renamed to NAME.1.mcap (or the next free number)",
     )
     g2.add_argument("--no-log", action="store_true", help="do not record the run")
     g3 = p.add_mutually_exclusive_group()
@@ -96,21 +94,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(e)) from None
 
 
-def _policy_names(args: argparse.Namespace) -> None:
-    from bridges.cli import UsageError
-
-    choices = {
-        "search": ("lma", "partitioned", "greedy_ig", "random", "acs", "maddpg"),
-        "planner": ("greedy", "kmeans", "sfs"),
-        "scheduler": ("assign", "auction", "scs", "iddpg"),
-    }
-    for what, names in choices.items():
-        v = getattr(args, what)
-        if v not in names:
-            raise UsageError(f"--{what} {v!r}: choose from {', '.join(names)}")
-    check_learned_scheduler(args.scheduler)
-
-
 def check_learned_scheduler(name: str) -> None:
     """Load a learned scheduler's policy once here, so a file that cannot fly is one line from the launcher,
     not a traceback in every USV agent process."""
@@ -129,10 +112,13 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     import time
     from pathlib import Path
 
+    from bridges.cli import check_output_path, move_aside
     from sitl.launcher import StopFlag
     from sitl.mission import MissionOptions, print_summary, run_mission
 
-    _policy_names(args)
+    check_learned_scheduler(args.scheduler)
+    if args.rerun_save:
+        check_output_path(args.rerun_save, "--rerun-save")
     import tempfile
 
     tmpdir = None
@@ -141,6 +127,8 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         log = str(Path(tmpdir) / "run.mcap")
     else:
         log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+        check_output_path(log, "--log")
+        move_aside(log)
     overrides = []
     for flag, v in (("--uavs", args.uavs), ("--usvs", args.usvs), ("--seed", args.seed)):
         if v is not None:

@@ -12,7 +12,7 @@ HELP = "train the ACS multi-UAV search policy with MAAC (attention critic)"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from bridges.cli._train_search import add_arguments as common
 
-    common(parser)
+    common(parser, "autonomy/policies/acs.pt")
 
 
 def run(args: argparse.Namespace) -> int:

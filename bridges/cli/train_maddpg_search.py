@@ -12,7 +12,7 @@ HELP = "train the MADDPG multi-UAV search baseline"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from bridges.cli._train_search import add_arguments as common
 
-    common(parser)
+    common(parser, "autonomy/policies/maddpg_search.pt")
 
 
 def run(args: argparse.Namespace) -> int:

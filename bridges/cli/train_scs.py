@@ -11,11 +11,17 @@ ALGO = "maddpg"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from bridges.cli import nonneg_int
+
     parser.add_argument(
-        "--config", metavar="FILE", help="TOML file with SCSTrainConfig fields (tables env, learner)"
+        "--config",
+        metavar="FILE",
+        help="TOML file of the charging training config (autonomy/train/scs_train.py): top-level keys such as "
+        "seed and total_steps, an [env] table for the charging env and a [learner] table for the MADDPG "
+        "hyper-parameters; keys left out keep their defaults, unknown keys fail",
     )
-    parser.add_argument("--seed", type=int, help="Override the config's seed")
-    parser.add_argument("--steps", type=int, help="Override total_steps (env steps)")
+    parser.add_argument("--seed", type=nonneg_int, help="Override the config's seed")
+    parser.add_argument("--steps", type=nonneg_int, help="Override total_steps (env steps)")
     parser.add_argument("--out", metavar="DIR", help="Override out_dir (checkpoint.pt, log.csv, policy.pt)")
     parser.add_argument("--resume", action="store_true", help="Continue from OUT/checkpoint.pt if present")
     parser.add_argument(

@@ -20,7 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--passes", type=int, default=2, help="complete camera passes over the sea (default 2)"
     )
     parser.add_argument("--replicas", type=int, default=4, help="independent seas averaged (default 4)")
-    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
+    from bridges.cli import nonneg_int
+
+    parser.add_argument("--seed", type=nonneg_int, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--json", action="store_true", help="print the tables as JSON")
 
 

@@ -1,0 +1,288 @@
+"""Bad input to ``seasar`` is one line on stderr and exit code 2, never a traceback; no log is overwritten.
+
+Most cases call ``bridges.cli.main`` in process (it returns argparse's exit code too); the cases whose
+traceback came from deep inside a run (the fleet loop, the autopilot, rerun, the recorder thread) and the
+re-run of a logging command go through a real ``python -m bridges`` process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridges.cli import main, move_aside
+
+HUB = "tcp/127.0.0.1:7447"  # never reached: every case fails before a session opens
+VEHICLE = "uav/1=udpout:127.0.0.1:14600"
+
+
+def _seasar(*args: str, cwd: Path | None = None, timeout_s: float = 120) -> subprocess.CompletedProcess:
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run(
+        [sys.executable, "-m", "bridges", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=cwd,
+        env=env,
+    )
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "error:" in lines[0], err
+    return lines[0]
+
+
+def _usage_error(capsys: pytest.CaptureFixture, *argv: str) -> str:
+    """``main(argv)`` returns 2 with one line on stderr; returns that line."""
+    assert main(list(argv)) == 2
+    return _one_line(capsys.readouterr().err)
+
+
+@pytest.fixture
+def empty_log(tmp_path: Path) -> Path:
+    """A valid MCAP log holding no messages (what a recorder that heard nobody writes)."""
+    from bridges.recorder import McapRecorder, RunInfo
+
+    path = tmp_path / "empty.mcap"
+    with McapRecorder(path, RunInfo(scenario="paper", seed=0)):
+        pass
+    return path
+
+
+# ------------------------------------------------------------------------------------ numbers and ports
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["sitl", "--duration-s", "nan"], "--duration-s: must be a finite number"),
+        (["sitl", "--duration-s", "inf"], "--duration-s: must be a finite number"),
+        (["sitl", "--duration-s", "0"], "--duration-s: must be > 0"),
+        (["sitl", "--speedup", "nan"], "--speedup: must be a finite number"),
+        (["sitl", "--speedup", "inf"], "--speedup: must be a finite number"),
+        (["sitl", "--speedup", "-1"], "--speedup: must be >= 0"),
+        (["sitl", "--search", "nosuch"], "--search: invalid choice"),
+        (["train", "acs", "--minutes", "-1"], "--minutes: must be > 0"),
+        (["train", "maddpg-search", "--minutes", "-1"], "--minutes: must be > 0"),
+        (["train", "maddpg-search", "--minutes", "nan"], "--minutes: must be a finite number"),
+        (["train", "scs", "--seed", "-3"], "--seed: must be >= 0"),
+        (["record", "x.mcap", "--duration-s", "-1"], "--duration-s: must be > 0"),
+        (["record", "x.mcap", "--flush-interval-s", "-1"], "--flush-interval-s: must be >= 0"),
+        (["replay", "x.mcap", "--window-size", "garbage"], "--window-size: expected WIDTHxHEIGHT"),
+        (["replay", "x.mcap", "--port", "99999", "--save", "x.rrd"], "--port: a port must lie in 0-65535"),
+        (["plan", "--points", "p.json", "--cell-m", "-5"], "--cell-m: must be > 0"),
+        (["plan", "--points", "p.json", "--seed", "-1"], "--seed: must be >= 0"),
+        (["plan", "--points", "p.json", "--speed-m-s", "nan"], "--speed-m-s: must be a finite number"),
+        (["uncertainty", "--seed", "-1"], "--seed: must be >= 0"),
+        (["eval", "charging", "--seed", "-1"], "--seed: must be >= 0"),
+        (["agent", "--vehicle", VEHICLE, "--hub", "notanendpoint"], "bad Zenoh endpoint 'notanendpoint'"),
+        (["agent", "--vehicle", VEHICLE, "--hub", "tcp/127.0.0.1:99999"], "port must lie in 0-65535"),
+        (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--search", "nosuch"], "--search: invalid choice"),
+        (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--scheduler", "x"], "--scheduler: invalid choice"),
+        (["router", "--listen", "tcp/127.0.0.1:99999"], "port must lie in 0-65535"),
+    ],
+)
+def test_bad_flag_values_are_one_line(capsys, argv: list[str], needle: str):
+    """Rejected by the flag's type or choices before the command runs (none of these files need exist)."""
+    assert needle in _usage_error(capsys, *argv)
+
+
+@pytest.mark.parametrize(
+    "vehicle, needle",
+    [
+        ("uav/1=udpout:127.0.0.1:99999", "port must lie in 1-65535"),
+        ("uav/1=udpout:127.0.0.1:0", "port must lie in 1-65535"),
+        ("uav/1=nohost", "not a UDP MAVLink address"),
+        ("boat/1=udpout:127.0.0.1:14600", "expected KIND/SYSID=ADDRESS"),
+        ("uav/9=udpout:127.0.0.1:14600", "not in the scenario (its UAV sysids are 1-5)"),
+    ],
+)
+def test_agent_bad_vehicle_is_one_line(capsys, vehicle: str, needle: str):
+    assert needle in _usage_error(capsys, "agent", "--vehicle", vehicle, "--hub", HUB)
+
+
+def test_record_bad_zenoh_port_is_one_line(capsys, tmp_path: Path):
+    out = tmp_path / "r.mcap"
+    line = _usage_error(
+        capsys, "record", str(out), "--zenoh-listen", "tcp/127.0.0.1:99999", "--duration-s", "1"
+    )
+    assert "port must lie in 0-65535" in line
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------------------------ scenario files
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("[time]\nduration_s = inf\n", "time.duration_s"),
+        ("[time]\nduration_s = nan\n", "time.duration_s"),
+        ("[uav]\ne_max_wh = inf\n", "uav.e_max_wh"),
+        ("[targets]\ncluster_sigma_m = -inf\n", "targets.cluster_sigma_m"),
+        ("[fleet]\nuavs = 1\nuav_start_m = [[1.0, inf]]\n", "fleet.uav_start_m[0][1]"),
+    ],
+)
+def test_scenario_non_finite_number_is_one_line(tmp_path: Path, text: str, key: str):
+    """Through a process: these used to pass validation and fail inside the run (OverflowError, ValueError)."""
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    r = _seasar("sitl", "--scenario", str(f), "--lockstep", "--duration-s", "1", "--no-log")
+    assert r.returncode == 2
+    line = _one_line(r.stderr)
+    assert f"{key}: must be a finite number" in line
+
+
+def test_sitl_non_finite_duration_in_a_process():
+    for v in ("nan", "inf"):
+        r = _seasar("sitl", "--lockstep", "--duration-s", v, "--no-log")
+        assert r.returncode == 2 and "--duration-s" in _one_line(r.stderr)
+
+
+# ------------------------------------------------------------------------------------ output paths
+
+
+def test_metrics_plot_needs_an_image_suffix(capsys, empty_log: Path, tmp_path: Path):
+    line = _usage_error(capsys, "metrics", str(empty_log), "--plot", str(tmp_path / "out.mcap"))
+    assert "expected an image file name" in line and ".png" in line
+    assert not (tmp_path / "out.mcap").exists()
+
+
+@pytest.mark.parametrize("where", ["/proc/x", "{tmp}/no_such_dir/x"])
+def test_metrics_plot_unwritable_folder(capsys, empty_log: Path, tmp_path: Path, where: str):
+    out = where.format(tmp=tmp_path) + ".png"
+    assert "--plot" in _usage_error(capsys, "metrics", str(empty_log), "--plot", out)
+
+
+def test_replay_save_into_unwritable_folder_is_one_line(empty_log: Path):
+    """Through a process: rerun used to raise RuntimeError("Failed to create file") from its own thread."""
+    r = _seasar("replay", str(empty_log), "--save", "/proc/x.rrd")
+    assert r.returncode == 2
+    assert "--save /proc/x.rrd: cannot write into /proc" in _one_line(r.stderr)
+
+
+def test_output_path_that_is_a_directory(capsys, tmp_path: Path):
+    assert "is a directory" in _usage_error(capsys, "record", str(tmp_path), "--duration-s", "1")
+
+
+# ------------------------------------------------------------------------------------ plan --map files
+
+
+def test_plan_map_of_strings_says_numeric(capsys, tmp_path: Path):
+    np.save(tmp_path / "strings.npy", np.array([["a", "b"], ["c", "d"]]))
+    (tmp_path / "st.json").write_text(json.dumps({"starts": [[0, 0]]}))
+    line = _usage_error(capsys, "plan", "--map", str(tmp_path / "strings.npy"), "--threshold", "0.9",
+                        "--starts", str(tmp_path / "st.json"))  # fmt: skip
+    assert "must hold real numbers" in line and "Traceback" not in line
+
+
+@pytest.mark.parametrize("content", [os.urandom(256), b"", b"PK\x03\x04 a zip, not an array"])
+def test_plan_map_not_npy_says_so(capsys, tmp_path: Path, content: bytes):
+    (tmp_path / "m.npy").write_bytes(content)
+    (tmp_path / "st.json").write_text(json.dumps({"starts": [[0, 0]]}))
+    line = _usage_error(capsys, "plan", "--map", str(tmp_path / "m.npy"), "--threshold", "0.9",
+                        "--starts", str(tmp_path / "st.json"))  # fmt: skip
+    assert "is not a valid .npy array file" in line and "pickle" not in line
+
+
+# ------------------------------------------------------------------------------------ command line
+
+
+def test_unknown_top_level_flag_is_named(capsys):
+    assert "unrecognized arguments: --bogus" in _usage_error(capsys, "--bogus")
+    assert "required: COMMAND" in _usage_error(capsys)
+    assert "required: WHAT" in _usage_error(capsys, "eval")
+
+
+def test_help_texts(capsys):
+    def help_of(*argv: str) -> str:
+        assert main([*argv, "--help"]) == 0
+        return " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+
+    top = help_of()
+    assert "eval commands" not in top and "train commands" not in top
+    assert "reproduce the paper's figures" in help_of("eval")
+    assert "train the learned policies" in help_of("train")
+    assert "autonomy/policies/maddpg_search.pt" in help_of("train", "maddpg-search")
+    assert "[env] table" in help_of("train", "iddpg")
+    assert "seed of the planner" in help_of("plan")
+    charging = help_of("eval", "charging")
+    assert (
+        "(default: 10)" in charging
+        and "(default: 7000)" in charging
+        and "(default: runs/eval_charging)" in charging
+    )
+    search = help_of("eval", "search")
+    assert "(default: acs,maddpg,lma,partitioned,greedy_ig)" in search and "(default: 10)" in search
+    sitl = help_of("sitl")
+    assert "paced at real time" in sitl and "lma, partitioned, greedy_ig, random, acs, maddpg" in sitl
+    assert "greedy_ig" in help_of("agent")
+
+
+def test_policy_names_match_autonomy():
+    """The CLI lists the names without importing autonomy (torch); they must stay the real ones."""
+    from autonomy.charging import SCHEDULERS
+    from autonomy.plan import PLANNERS
+    from autonomy.search import POLICY_NAMES
+    from bridges import cli
+
+    assert set(cli.SEARCH_POLICIES) == set(POLICY_NAMES)
+    assert set(cli.PLANNERS) == set(PLANNERS)
+    assert set(cli.SCHEDULERS) == set(SCHEDULERS)
+
+
+# ------------------------------------------------------------------------------------ existing logs
+
+
+def test_move_aside_picks_the_first_free_number(tmp_path: Path, capsys):
+    log = tmp_path / "demo.mcap"
+    assert move_aside(log) is None  # nothing there: nothing to say
+    assert capsys.readouterr().err == ""
+    log.write_text("first")
+    (tmp_path / "demo.2.mcap").write_text("someone else's")
+    assert move_aside(log) == tmp_path / "demo.1.mcap"
+    log.write_text("second")
+    assert move_aside(log) == tmp_path / "demo.3.mcap"
+    assert not log.exists()
+    assert (tmp_path / "demo.1.mcap").read_text() == "first"
+    assert (tmp_path / "demo.2.mcap").read_text() == "someone else's"
+    assert (tmp_path / "demo.3.mcap").read_text() == "second"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "demo.mcap exists; moved it to" in err[0] and err[1].endswith("demo.3.mcap")
+
+
+def test_record_twice_keeps_the_first_log(tmp_path: Path):
+    first = None
+    for i in range(2):
+        r = _seasar("record", "out.mcap", "--duration-s", "0.3", "--seed", str(i), cwd=tmp_path, timeout_s=60)
+        assert r.returncode == 0, r.stderr
+        if i == 0:
+            first = (tmp_path / "out.mcap").read_bytes()
+            assert r.stderr == ""
+        else:
+            assert r.stderr.strip() == "seasar: out.mcap exists; moved it to out.1.mcap"
+    assert (tmp_path / "out.1.mcap").read_bytes() == first
+    assert (tmp_path / "out.mcap").stat().st_size > 0
+
+
+def test_sitl_twice_with_the_same_log_keeps_both(tmp_path: Path):
+    """The README's ``seasar sitl ... --log logs/demo.mcap`` keeps working when run again, and keeps the old run."""
+    from bridges.mcap_io import LogReader
+
+    args = ("sitl", "--lockstep", "--duration-s", "2", "--agents", "none", "--base-port", "0", "--quiet")
+    for _ in range(2):
+        r = _seasar(*args, "--log", "logs/demo.mcap", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    assert "logs/demo.mcap exists; moved it to logs/demo.1.mcap" in r.stderr
+    for name in ("demo.mcap", "demo.1.mcap"):
+        assert LogReader(tmp_path / "logs" / name).report.indexed  # both finished, neither overwritten
