@@ -265,4 +265,6 @@ def parse_connection(text: str) -> tuple[str, int]:
         parts = parts[1:]
     if len(parts) != 2 or not parts[1].isdigit():
         raise ValueError(f"not a UDP MAVLink address: {text!r} (expected udpout:HOST:PORT)")
+    if not 0 < int(parts[1]) <= 65535:
+        raise ValueError(f"not a UDP MAVLink address: {text!r} (the port must lie in 1-65535)")
     return parts[0], int(parts[1])

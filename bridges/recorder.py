@@ -283,7 +283,8 @@ def record(
     from bridges.zenoh import bus
     from bridges.zenoh.config import open_session
 
-    with McapRecorder(path, run, **recorder_kw) as rec, open_session(settings) as session:
+    # The session first: one that cannot open leaves no empty log behind.
+    with open_session(settings) as session, McapRecorder(path, run, **recorder_kw) as rec:
         sub = bus.subscribe(session, key_expr, rec.write, raw=True, allow_truth=True)
         if ready is not None:
             ready.set()

@@ -9,6 +9,7 @@ closed, and a summary of the mission is printed.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import subprocess
 import sys
@@ -204,5 +205,7 @@ def print_summary(s: Summary, out=sys.stdout) -> None:  # noqa: ANN001
     print("seasar sitl: the simulator's account (ground truth)", file=out)
     print(f"  {s.duration_s:.0f} s simulated; {s.deck_landings} landings on USV decks; energy delivered "
           f"{s.delivered_wh:.1f} Wh; USV energy (Eq. (8)) {s.usv_energy_wh:.1f} Wh", file=out)  # fmt: skip
-    print(f"  lowest UAV battery {s.lowest_wh:.2f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav}); "
-          f"E_th {s.e_th_wh:.2f} Wh; time with a UAV below E_th: {s.below_th_s:.0f} s", file=out)  # fmt: skip
+    lowest = (f"{s.lowest_wh:.2f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav})"
+              if math.isfinite(s.lowest_wh) else "- (no UAV)")  # fmt: skip
+    print(f"  lowest UAV battery {lowest}; E_th {s.e_th_wh:.2f} Wh; time with a UAV below E_th: "
+          f"{s.below_th_s:.0f} s", file=out)  # fmt: skip

@@ -97,19 +97,15 @@ def port(text: str) -> int:
 
 
 def check_endpoint(endpoint: str) -> str:
-    """A Zenoh locator ``<proto>/<host>:<port>`` (:func:`bridges.zenoh.config.check_endpoint`) whose port also
-    lies in 0-65535; returns it, or raises :class:`UsageError`."""
+    """A Zenoh locator ``<proto>/<host>:<port>`` (:func:`bridges.zenoh.config.check_endpoint`); returns it,
+    or raises :class:`UsageError`."""
     from bridges.zenoh.config import EndpointError
     from bridges.zenoh.config import check_endpoint as check
 
     try:
-        ep = check(endpoint)
+        return check(endpoint)
     except EndpointError as e:
         raise UsageError(str(e)) from None
-    tail = ep.split("?", 1)[0].split("#", 1)[0].rsplit(":", 1)[-1]
-    if not ep.startswith("unixsock-stream/") and int(tail) > 65535:
-        raise UsageError(f"bad Zenoh endpoint {endpoint!r}: the port must lie in 0-65535")
-    return ep
 
 
 def zenoh_endpoint(text: str) -> str:

@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def parse_vehicle(text: str) -> tuple[str, int, str]:
     """``KIND/SYSID=ADDRESS`` -> ``(kind, sysid, address)``; the address is a UDP MAVLink address
-    (:func:`bridges.mavlink.parse_connection`) with a port in 0-65535. Raises ``UsageError``."""
+    (:func:`bridges.mavlink.parse_connection`, which checks the port). Raises ``UsageError``."""
     from bridges.cli import UsageError
     from bridges.mavlink import parse_connection
 
@@ -41,11 +41,9 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
             f"--vehicle {text!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600"
         ) from None
     try:
-        _, port = parse_connection(addr)
+        parse_connection(addr)
     except ValueError as e:
         raise UsageError(f"--vehicle {text!r}: {e}") from None
-    if not 0 < port <= 65535:
-        raise UsageError(f"--vehicle {text!r}: the port must lie in 1-65535")
     return kind, sysid, addr
 
 

@@ -70,8 +70,12 @@ def check_endpoint(endpoint: str) -> str:
             f"bad Zenoh endpoint {endpoint!r}: expected <proto>/<host>:<port> with proto in {', '.join(_PROTOCOLS)}"
         )
     addr = m.group("addr")
-    if m.group("proto") != "unixsock-stream" and not re.search(r":\d{1,5}$", addr):
-        raise EndpointError(f"bad Zenoh endpoint {endpoint!r}: missing :<port>")
+    if m.group("proto") != "unixsock-stream":
+        port = re.search(r":(\d{1,5})$", addr)
+        if not port:
+            raise EndpointError(f"bad Zenoh endpoint {endpoint!r}: missing :<port>")
+        if int(port.group(1)) > 65535:
+            raise EndpointError(f"bad Zenoh endpoint {endpoint!r}: the port must lie in 0-65535")
     return endpoint.strip()
 
 

@@ -1,8 +1,9 @@
 """Bad input to ``seasar`` is one line on stderr and exit code 2, never a traceback; no log is overwritten.
 
 Most cases call ``bridges.cli.main`` in process (it returns argparse's exit code too); the cases whose
-traceback came from deep inside a run (the fleet loop, the autopilot, rerun, the recorder thread) and the
-re-run of a logging command go through a real ``python -m bridges`` process.
+traceback came from deep inside a run (the fleet loop, the autopilot, rerun, the recorder thread) go through
+a real ``python -m bridges`` process that fails before it opens anything. Re-running a logging command
+(real sessions over loopback) is in ``tests/integration/test_cli_rerun.py``.
 """
 
 from __future__ import annotations
@@ -261,28 +262,12 @@ def test_move_aside_picks_the_first_free_number(tmp_path: Path, capsys):
     assert len(err) == 2 and "demo.mcap exists; moved it to" in err[0] and err[1].endswith("demo.3.mcap")
 
 
-def test_record_twice_keeps_the_first_log(tmp_path: Path):
-    first = None
-    for i in range(2):
-        r = _seasar("record", "out.mcap", "--duration-s", "0.3", "--seed", str(i), cwd=tmp_path, timeout_s=60)
-        assert r.returncode == 0, r.stderr
-        if i == 0:
-            first = (tmp_path / "out.mcap").read_bytes()
-            assert r.stderr == ""
-        else:
-            assert r.stderr.strip() == "seasar: out.mcap exists; moved it to out.1.mcap"
-    assert (tmp_path / "out.1.mcap").read_bytes() == first
-    assert (tmp_path / "out.mcap").stat().st_size > 0
+def test_summary_without_uavs_says_so() -> None:
+    import io
 
+    from sitl.mission import Summary, print_summary
 
-def test_sitl_twice_with_the_same_log_keeps_both(tmp_path: Path):
-    """The README's ``seasar sitl ... --log logs/demo.mcap`` keeps working when run again, and keeps the old run."""
-    from bridges.mcap_io import LogReader
-
-    args = ("sitl", "--lockstep", "--duration-s", "2", "--agents", "none", "--base-port", "0", "--quiet")
-    for _ in range(2):
-        r = _seasar(*args, "--log", "logs/demo.mcap", cwd=tmp_path)
-        assert r.returncode == 0, r.stderr
-    assert "logs/demo.mcap exists; moved it to logs/demo.1.mcap" in r.stderr
-    for name in ("demo.mcap", "demo.1.mcap"):
-        assert LogReader(tmp_path / "logs" / name).report.indexed  # both finished, neither overwritten
+    out = io.StringIO()
+    print_summary(Summary(e_max_wh=97.6, e_th_wh=19.5), out=out)
+    text = out.getvalue()
+    assert "lowest UAV battery - (no UAV)" in text and "inf" not in text

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from bridges.mavlink import MAX_PEERS, MavlinkUdp, mav
+from bridges.mavlink import MAX_PEERS, MavlinkUdp, mav, parse_connection
 from bridges.mavlink_client import ANNOUNCE_PERIOD_S, VehicleClient
 
 
@@ -104,3 +104,11 @@ def test_a_client_announces_itself_until_the_vehicle_answers() -> None:
         with pytest.raises(TimeoutError):
             fake.recvfrom(4096)  # heard: no more wall-clock announcements (heartbeats follow vehicle time)
     fake.close()
+
+
+def test_connection_strings() -> None:
+    assert parse_connection("udpout:127.0.0.1:14600") == ("127.0.0.1", 14600)
+    assert parse_connection("127.0.0.1:1") == ("127.0.0.1", 1)
+    for bad in ("udpout:127.0.0.1:99999", "udpout:127.0.0.1:0", "udpout:127.0.0.1", "tcp:1.2.3.4:x"):
+        with pytest.raises(ValueError, match="not a UDP MAVLink address"):
+            parse_connection(bad)

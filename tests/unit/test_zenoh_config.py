@@ -85,7 +85,17 @@ def test_scenario_and_command_line() -> None:
     assert zc.settings_from_args(p.parse_args([])) == zc.ZenohSettings()
 
 
-@pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "foo/1.2.3.4:5", "tcp/:"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "127.0.0.1:7447",
+        "tcp/127.0.0.1",
+        "foo/1.2.3.4:5",
+        "tcp/:",
+        "tcp/127.0.0.1:99999",
+        "udp/127.0.0.1:65536",
+    ],
+)
 def test_bad_endpoints(bad: str) -> None:
     with pytest.raises(zc.EndpointError):
         zc.ZenohSettings(connect=(bad,))
