@@ -262,6 +262,37 @@ class McapRecorder:
         self.close()
 
 
+def move_aside(path: str | os.PathLike) -> Path | None:
+    """Keep an existing file at ``path`` from being overwritten: rename it to the first free ``NAME.1.SUFFIX``,
+    ``NAME.2.SUFFIX``, ... beside it, say so in one line on stderr and return the new name (None when there
+    was nothing at ``path``). Writers of logs and recordings call it just before they create the file (after
+    whatever else could fail), so reruns keep working and nothing already written is lost. Raises
+    :class:`OSError` (one line) when it cannot."""
+    p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        return None
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: is a directory")
+    for n in range(1, 100_000):
+        dst = p.with_name(f"{p.stem}.{n}{p.suffix}")
+        if dst.exists() or dst.is_symlink():
+            continue
+        try:
+            os.link(p, dst, follow_symlinks=False)  # never replaces dst, unlike a rename
+        except FileExistsError:
+            continue
+        except OSError:  # no hard links on this file system
+            try:
+                os.rename(p, dst)
+            except OSError as e:
+                raise OSError(f"cannot move the existing {p} aside: {e.strerror or e}") from None
+        else:
+            p.unlink()
+        print(f"seasar: {p} exists; moved it to {dst}", file=sys.stderr, flush=True)
+        return dst
+    raise OSError(f"cannot move the existing {p} aside: no free name")
+
+
 def record(
     path: str | os.PathLike,
     stop: threading.Event,
@@ -272,9 +303,13 @@ def record(
     ready: threading.Event | None = None,
     drain_quiet_s: float = 0.3,
     drain_max_s: float = 10.0,
+    keep_existing: bool = False,
     **recorder_kw: Any,
 ) -> RecorderStats:
     """Subscribe to ``key_expr`` on a session from the one builder and record until ``stop`` is set.
+
+    With ``keep_existing`` a file already at ``path`` is moved aside (:func:`move_aside`) once the session
+    is open, instead of being overwritten.
 
     ``settings`` is a :class:`bridges.zenoh.config.ZenohSettings` (default: loopback peer); ``ready``
     is set once the subscription is declared. After ``stop``, samples still queued in the transport are
@@ -283,16 +318,19 @@ def record(
     from bridges.zenoh import bus
     from bridges.zenoh.config import open_session
 
-    # The session first: one that cannot open leaves no empty log behind.
-    with open_session(settings) as session, McapRecorder(path, run, **recorder_kw) as rec:
-        sub = bus.subscribe(session, key_expr, rec.write, raw=True, allow_truth=True)
-        if ready is not None:
-            ready.set()
-        stop.wait()
-        t_end = time.monotonic() + drain_max_s
-        while time.monotonic() - rec.last_write_monotonic < drain_quiet_s and time.monotonic() < t_end:
-            time.sleep(0.05)
-        sub.undeclare()
+    # The session first: one that cannot open leaves no empty log behind and the old one where it was.
+    with open_session(settings) as session:
+        if keep_existing:
+            move_aside(path)
+        with McapRecorder(path, run, **recorder_kw) as rec:
+            sub = bus.subscribe(session, key_expr, rec.write, raw=True, allow_truth=True)
+            if ready is not None:
+                ready.set()
+            stop.wait()
+            t_end = time.monotonic() + drain_max_s
+            while time.monotonic() - rec.last_write_monotonic < drain_quiet_s and time.monotonic() < t_end:
+                time.sleep(0.05)
+            sub.undeclare()
     return rec.stats
 
 

@@ -152,9 +152,15 @@ class ReplayResult:
 
 
 def replay(
-    path: str | os.PathLike, *, save: str | os.PathLike | None = None, connect_url: str | None = None
+    path: str | os.PathLike,
+    *,
+    save: str | os.PathLike | None = None,
+    connect_url: str | None = None,
+    keep_existing: bool = False,
 ) -> ReplayResult:
-    """Replay a run log into an .rrd file (``save``) or a running viewer (``connect_url``).
+    """Replay a run log into an .rrd file (``save``) or a running viewer (``connect_url``); with
+    ``keep_existing`` an .rrd already at ``save`` is moved aside (:func:`bridges.recorder.move_aside`) once
+    the log has opened, instead of being overwritten.
 
     Raises :class:`bridges.mcap_io.LogError` for a file that is not MCAP (one line, exit code 2 in the CLI).
     """
@@ -167,6 +173,10 @@ def replay(
     uavs, usvs = fleet_ids(topics)
     bp = make_blueprint(uavs, usvs, settings.size_m)
     run = reader.metadata().get("seasar.run", {})
+    if save is not None and keep_existing:
+        from bridges.recorder import move_aside
+
+        move_aside(save)
     rec = open_recording(
         save=save,
         connect_url=connect_url,

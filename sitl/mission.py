@@ -36,6 +36,9 @@ class MissionOptions:
     overrides: tuple[str, ...] = ()  # --uavs/--usvs/--seed flags to pass on
     rerun: bool = False  # live Rerun view in a spawned viewer (bound to 127.0.0.1)
     rerun_save: str | None = None  # or stream the live view into this .rrd file
+    keep_existing: bool = (
+        False  # move an existing log / .rrd aside (bridges.recorder.move_aside), not overwrite
+    )
 
 
 @dataclass
@@ -97,6 +100,7 @@ def run_mission(
     quiet: bool = False, on_ready: Callable[[Fleet], None] | None = None,
 ) -> Summary:  # fmt: skip
     """Fly a whole mission; returns its summary (and writes the log if ``opts.log_path``)."""
+    from bridges.recorder import move_aside
     from bridges.zenoh import bus, keys
     from bridges.zenoh.codecs import ProbMap
     from bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
@@ -116,6 +120,8 @@ def run_mission(
             from bridges.recorder import McapRecorder, RunInfo
 
             Path(opts.log_path).parent.mkdir(parents=True, exist_ok=True)
+            if opts.keep_existing:
+                move_aside(opts.log_path)
             info = RunInfo(scenario=sc.name, seed=sc.seed, mode="lockstep" if loop.lockstep else "paced",
                            policies={"search": opts.search, "planner": opts.planner, "scheduler": opts.scheduler},
                            extra={"uavs": str(sc.fleet.uavs), "usvs": str(sc.fleet.usvs),
@@ -151,6 +157,8 @@ def run_mission(
         if opts.rerun or opts.rerun_save:
             from bridges.replay import LiveView, ViewerError
 
+            if opts.rerun_save and opts.keep_existing:
+                move_aside(opts.rerun_save)
             try:
                 live = LiveView(session, [ap.sysid for ap in fleet.uavs], [ap.sysid for ap in fleet.usvs],
                                 detect_p=sc.camera.detect_p, false_p=sc.camera.false_p, size_m=sc.area.grid.size_m,

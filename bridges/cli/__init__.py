@@ -7,7 +7,8 @@ shared file. Heavy imports belong inside ``run`` to keep ``seasar --help`` fast.
 
 Errors a user can fix (bad flags, malformed files) are printed as one line ``seasar: error: ...`` with exit
 code 2, never a traceback. The argument types (:func:`positive_float`, :func:`port`, ...) and the checks on
-output paths (:func:`check_output_path`, :func:`move_aside`) that several commands share live here.
+output paths (:func:`check_output_path`) that several commands share live here; an existing log is moved aside,
+not overwritten, by :func:`bridges.recorder.move_aside` where the file is created.
 """
 
 from __future__ import annotations
@@ -142,36 +143,6 @@ def check_output_path(path: str | os.PathLike, flag: str, *, parents: bool = Tru
     except OSError as e:
         raise UsageError(f"{flag} {p}: cannot write into {parent} ({e.strerror or e})") from None
     return p
-
-
-def move_aside(path: str | os.PathLike) -> Path | None:
-    """Keep an existing file at ``path`` from being overwritten: rename it to the first free ``NAME.1.SUFFIX``,
-    ``NAME.2.SUFFIX``, ... beside it, say so in one line on stderr and return the new name (None when there was
-    nothing at ``path``). Every command that writes a log calls this first, so reruns keep working and no log is
-    lost."""
-    p = Path(path)
-    if not p.exists() and not p.is_symlink():
-        return None
-    if p.is_dir():
-        raise UsageError(f"{p}: is a directory")
-    for n in range(1, 100_000):
-        dst = p.with_name(f"{p.stem}.{n}{p.suffix}")
-        if dst.exists() or dst.is_symlink():
-            continue
-        try:
-            os.link(p, dst, follow_symlinks=False)  # never replaces dst, unlike a rename
-        except FileExistsError:
-            continue
-        except OSError:  # no hard links on this file system
-            try:
-                os.rename(p, dst)
-            except OSError as e:
-                raise UsageError(f"cannot move the existing {p} aside: {e.strerror or e}") from None
-        else:
-            p.unlink()
-        print(f"seasar: {p} exists; moved it to {dst}", file=sys.stderr, flush=True)
-        return dst
-    raise UsageError(f"cannot move the existing {p} aside: no free name")
 
 
 class _Parser(argparse.ArgumentParser):

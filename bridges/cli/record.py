@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bridges.cli import UsageError, check_endpoint, check_output_path, move_aside
+    from bridges.cli import UsageError, check_output_path
     from bridges.recorder import Compression, RunInfo, record
     from bridges.zenoh.config import settings_from_args
 
@@ -58,11 +58,8 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not role or not name:
             raise UsageError(f"--policy expects ROLE=NAME, got {p!r}")
         policies[role] = name
-    for ep in args.zenoh_connect + args.zenoh_listen:
-        check_endpoint(ep)
-    settings = settings_from_args(args)
+    settings = settings_from_args(args)  # endpoints checked here (one line each)
     check_output_path(args.output, "output")
-    move_aside(args.output)
     stop = threading.Event()
     ready = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -82,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
                 chunk_size_bytes=args.chunk_kib * 1024,
                 compression=Compression(args.compression),
                 flush_interval_s=args.flush_interval_s if args.flush_interval_s > 0 else None,
+                keep_existing=True,  # an earlier log is moved aside once the session is open
             )
         except BaseException as e:  # reported by the main thread
             result["error"] = e

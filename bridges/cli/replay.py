@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         if args.save is None and url is None:
             url = start_viewer(args.port)
             print(f"seasar replay: viewer on {url}", flush=True)
-        result = replay(args.log, save=args.save, connect_url=None if args.save else url)
+        result = replay(args.log, save=args.save, connect_url=None if args.save else url, keep_existing=True)
     except LogError as e:
         raise UsageError(str(e)) from None
     except ViewerError as e:

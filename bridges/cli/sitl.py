@@ -112,7 +112,7 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     import time
     from pathlib import Path
 
-    from bridges.cli import check_output_path, move_aside
+    from bridges.cli import check_output_path
     from sitl.launcher import StopFlag
     from sitl.mission import MissionOptions, print_summary, run_mission
 
@@ -128,13 +128,12 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     else:
         log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
         check_output_path(log, "--log")
-        move_aside(log)
     overrides = []
     for flag, v in (("--uavs", args.uavs), ("--usvs", args.usvs), ("--seed", args.seed)):
         if v is not None:
             overrides += [flag, str(v)]
     mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, args.scenario, tuple(overrides),
-                           rerun=args.rerun, rerun_save=args.rerun_save)  # fmt: skip
+                           rerun=args.rerun, rerun_save=args.rerun_save, keep_existing=True)  # fmt: skip
     stop = StopFlag()
     stop.install()
     try:

@@ -33,3 +33,31 @@ def test_sitl_twice_with_the_same_log_keeps_both(tmp_path: Path):
     assert "logs/demo.mcap exists; moved it to logs/demo.1.mcap" in r.stderr
     for name in ("demo.mcap", "demo.1.mcap"):
         assert LogReader(tmp_path / "logs" / name).report.indexed  # both finished, neither overwritten
+
+
+def test_record_that_cannot_start_leaves_the_old_log_in_place(tmp_path: Path):
+    import socket
+
+    (tmp_path / "out.mcap").write_bytes(b"an earlier run")
+    with socket.socket() as busy:  # the port the recorder would listen on is taken: its session fails
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        r = _seasar("record", "out.mcap", "--duration-s", "0.3", "--zenoh-listen", f"tcp/127.0.0.1:{port}",
+                    cwd=tmp_path, timeout_s=60)  # fmt: skip
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.count("\n") == 1 and "cannot open the Zenoh session" in r.stderr
+    assert (tmp_path / "out.mcap").read_bytes() == b"an earlier run"
+    assert not (tmp_path / "out.1.mcap").exists()
+
+
+def test_replay_save_twice_keeps_the_first_recording(tmp_path: Path):
+    from tests.unit.mini_mission import write_mission
+
+    write_mission(tmp_path / "run.mcap")
+    for _ in range(2):
+        r = _seasar("replay", "run.mcap", "--save", "run.rrd", cwd=tmp_path, timeout_s=60)
+        assert r.returncode == 0, r.stderr
+    assert r.stderr.strip() == "seasar: run.rrd exists; moved it to run.1.rrd"
+    first, second = (tmp_path / "run.1.rrd").read_bytes(), (tmp_path / "run.rrd").read_bytes()
+    assert first[:4] == second[:4] == b"RRF2" and len(first) > 1000

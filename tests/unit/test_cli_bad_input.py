@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridges.cli import main, move_aside
+from bridges.cli import main
+from bridges.recorder import move_aside
 
 HUB = "tcp/127.0.0.1:7447"  # never reached: every case fails before a session opens
 VEHICLE = "uav/1=udpout:127.0.0.1:14600"
