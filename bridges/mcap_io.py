@@ -25,6 +25,7 @@ CLI's exit code 2)::
 
 from __future__ import annotations
 
+import heapq
 import os
 import struct
 import warnings
@@ -116,6 +117,29 @@ def _why(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
 
 
+def _indexed_count(f: Any, ci: Any, chans: dict[int, Any]) -> int | None:
+    """How many messages of the wanted channels the chunk ``ci`` held, from its message index records
+    (written after the chunk, so a damaged chunk usually leaves them readable); None if they are not."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import MessageIndex
+
+    if not ci.message_index_offsets:
+        return None
+    n = 0
+    try:
+        for cid, offset in ci.message_index_offsets.items():
+            if cid not in chans:
+                continue
+            f.seek(offset)
+            if f.read(1) != bytes((0x07,)):  # MessageIndex opcode
+                return None
+            f.read(8)  # record length
+            n += len(MessageIndex.read(ReadDataStream(f)).records)
+    except Exception:  # noqa: BLE001 - a damaged index: the count is unknown, not an error
+        return None
+    return n
+
+
 def _walk_messages(data: bytes, chans: dict[int, tuple[str, str, str]]) -> list[LogMessage]:
     """The messages of the wanted channels (``chans``: id -> (topic, schema name, encoding)) in a chunk's
     record bytes, in recorded order."""
@@ -155,8 +179,9 @@ class LogReport:
     error: str = ""  # why reading stopped early, if it did
     chunks_damaged: int = 0  # skipped: they failed to decompress or to match their CRC
     damage: str = ""  # what was wrong with the first damaged chunk
-    # Lost to damage, where known: with the summary, the messages in damaged chunks (all topics read);
-    # read straight through, those after it on channels defined in a damaged chunk (a lower bound).
+    # Lost to damage, where known: with the summary, the messages of the topics read that damaged chunks
+    # held (from their message index records); read straight through, the later messages (any topic) on
+    # channels whose definition was in a damaged chunk (a lower bound).
     messages_lost: int | None = None
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
@@ -174,7 +199,7 @@ class LogReport:
         damaged = ""
         if self.chunks_damaged:
             lost = ""
-            if self.messages_lost is not None:
+            if self.messages_lost is not None and (self.messages_lost or self.indexed):
                 lost = (
                     f", {self.messages_lost} messages in them lost"
                     if self.complete and self.indexed
@@ -220,7 +245,8 @@ class LogReader:
         self._summary = self._try_summary()
         if self._summary is None:
             self._check_header()
-        self.report.indexed = self._summary is not None
+        # A summary without a chunk index (a file written unchunked) has nothing to seek: read it through.
+        self.report.indexed = self._summary is not None and bool(self._summary.chunk_indexes)
         self.report.metadata = self._read_metadata()
 
     def _try_summary(self) -> Any:
@@ -288,12 +314,15 @@ class LogReader:
         On the straight-through path :attr:`report` is updated as chunks are read (final once exhausted).
         """
         wanted = set(topics) if topics is not None else None
-        if self._summary is not None:
+        if self.report.indexed:
             yield from self._messages_indexed(wanted)
         else:
             yield from self._messages_straight(wanted)
 
     def _messages_indexed(self, wanted: set[str] | None) -> Iterator[LogMessage]:
+        """Chunks are opened in the order of their first log time and merged through a heap ordered by
+        (log time, chunk offset, position in chunk), as mcap's reader does: a chunk is opened only once
+        every message before its start has been yielded, so memory holds the chunks that overlap in time."""
         summary = self._summary
         chans = {
             cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "",
@@ -301,30 +330,43 @@ class LogReader:
             for cid, c in summary.channels.items()
             if wanted is None or c.topic in wanted
         }  # fmt: skip
-        out: list[LogMessage] = []
         rep = self.report
-        rep.chunks_damaged, rep.damage = 0, ""
+        rep.chunks_damaged, rep.damage, rep.messages, rep.complete = 0, "", 0, False
+        lost: int | None = 0
+        # The index says which chunks hold a wanted channel; the others are not opened.
+        todo = sorted(
+            (
+                ci
+                for ci in summary.chunk_indexes
+                if not ci.message_index_offsets or any(cid in chans for cid in ci.message_index_offsets)
+            ),
+            key=lambda c: (c.message_start_time, c.chunk_start_offset),
+        )
+        heap: list[tuple[int, int, int, LogMessage]] = []
+        k = n = 0
         with open(self.path, "rb") as f:
-            for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-                if ci.message_index_offsets and not any(cid in chans for cid in ci.message_index_offsets):
-                    continue  # the index says it holds nothing wanted
-                try:
-                    out.extend(
-                        _walk_messages(chunk_records(f, ci.chunk_start_offset, ci.chunk_length), chans)
-                    )
-                except ChunkDamage as e:
-                    rep.chunks_damaged += 1
-                    rep.damage = rep.damage or f"{e} at byte {ci.chunk_start_offset}"
-        out.sort(key=lambda m: m.log_time_ns)
-        stats = summary.statistics
-        rep.messages = len(out)
-        rep.messages_lost = None
-        if wanted is None and stats is not None and rep.chunks_damaged:
-            rep.messages_lost = max(0, stats.message_count - len(out))
+            while k < len(todo) or heap:
+                while k < len(todo) and (not heap or todo[k].message_start_time <= heap[0][0]):
+                    ci = todo[k]
+                    k += 1
+                    try:
+                        msgs = _walk_messages(chunk_records(f, ci.chunk_start_offset, ci.chunk_length), chans)
+                    except ChunkDamage as e:
+                        rep.chunks_damaged += 1
+                        rep.damage = rep.damage or f"{e} at byte {ci.chunk_start_offset}"
+                        held = _indexed_count(f, ci, chans)
+                        lost = None if lost is None or held is None else lost + held
+                        continue
+                    for i, m in enumerate(msgs):
+                        heapq.heappush(heap, (m.log_time_ns, ci.chunk_start_offset, i, m))
+                if heap:
+                    n += 1
+                    rep.messages = n
+                    yield heapq.heappop(heap)[3]
+        rep.messages_lost = lost if rep.chunks_damaged else None
         rep.chunks = len(summary.chunk_indexes) - rep.chunks_damaged
         rep.complete = True
         rep.bytes_read = rep.size_bytes
-        yield from out
 
     def _records_straight(self, metadata_only: bool = False) -> Iterator[Any]:
         """Records in file order, chunks broken up, stopping quietly at the first record that does not parse

@@ -22,8 +22,8 @@ seconds, ``stamp_ns / 1e9``):
   battery Wh at the session's last telemetry sample - at its first.
 * **USV energy** (Fig. 6): first - last ``battery_wh`` of each USV's telemetry (propulsion and charging).
 * **Lost messages**: the reader's loss report (bytes past the last complete chunk of a crashed log, chunks
-  skipped as damaged), plus gaps in each channel's sequence numbers, plus messages an agent counted in its
-  ``Sync`` markers that the log lacks.
+  skipped as damaged), plus gaps in each channel's sequence numbers, plus messages an agent counted on a key
+  in its last ``Sync`` that the log lacks; per key, a hole both of these see is counted once.
 """
 
 from __future__ import annotations
@@ -215,8 +215,8 @@ class LossReport:
     undecodable: int
     describe: str
     chunks_damaged: int = 0  # skipped by the reader (failed to decompress or to match their CRC)
-    # Of an agent's messages, those both detectors may have counted: per agent, the smaller of its sequence
-    # gaps and its Sync shortfall (a hole in the middle of a run shows in both).
+    # Those both detectors may have counted: per agent key, the smaller of its sequence gaps and its Sync
+    # shortfall (a hole in the middle of a run shows in both).
     counted_twice: int = 0
 
     def state(self) -> str:
@@ -230,7 +230,7 @@ class LossReport:
 
     @property
     def messages_lost(self) -> int:
-        """Messages known to be missing, each counted once (a lower bound: per agent the larger of its
+        """Messages known to be missing, each counted once (a lower bound: per agent key the larger of its
         sequence gaps and its Sync shortfall; a crashed log's lost tail is counted in bytes only)."""
         return self.sequence_gaps + self.sync_missing - self.counted_twice + self.undecodable
 
@@ -436,6 +436,7 @@ class MetricsAccumulator:
         self.end_ns = 0
         self.topic_seq_counts: dict[str, int] = defaultdict(int)
         self.per_vehicle_stamps: dict[tuple[str, int], list[int]] = defaultdict(list)
+        self.per_key_stamps: dict[str, list[int]] = defaultdict(list)  # agents' keys
         self.last_sync: dict[tuple[str, int], codecs.Sync] = {}
 
     # -- input --------------------------------------------------------------------------------------
@@ -458,6 +459,7 @@ class MetricsAccumulator:
                 if prev is None or msg.stamp_ns >= prev.stamp_ns:
                     self.last_sync[vid] = msg
             self.per_vehicle_stamps[vid].append(stamp_ns)
+            self.per_key_stamps[key].append(stamp_ns)
         if s is keys.Stream.TELEMETRY:
             self._telemetry(parts, msg, t_s)
         elif s is keys.Stream.PROBMAP and parts.kind is keys.Kind.UAV:
@@ -635,25 +637,37 @@ class MetricsAccumulator:
                 s.battery_start_wh, s.battery_end_wh = self._battery_between(uav_id, start, end)
         return sorted(self.requests.values(), key=lambda r: (r.request_s, r.request_id))
 
-    def _sync_missing(self) -> dict[tuple[str, int], int]:
-        """Per agent ``(kind, id)``: messages its last Sync counts as published that the log lacks."""
-        missing = {}
+    def _sync_missing(self) -> list[tuple[tuple[str, ...], int]]:
+        """Messages agents' last Syncs count as published (up to the Sync's stamp) that the log lacks, in
+        groups ``(keys, missing)``: one per key where the Sync counts per key (keys of streams the metrics do
+        not read left out), else one per agent over all its keys (``published``, less the Sync itself)."""
+        groups: list[tuple[tuple[str, ...], int]] = []
         for vid, sync in self.last_sync.items():
-            stamps = self.per_vehicle_stamps.get(vid, [])
-            before = sum(1 for t in stamps if t <= sync.stamp_ns) - 1  # less the Sync itself
-            missing[vid] = max(0, int(sync.published) - before)
-        return missing
+            if not sync.counts:
+                stamps = self.per_vehicle_stamps.get(vid, [])
+                got = sum(1 for t in stamps if t <= sync.stamp_ns) - 1
+                own = tuple(k for k in self.per_key_stamps if _vehicle_of(k) == vid)
+                groups.append((own, max(0, int(sync.published) - got)))
+                continue
+            for key, published in sync.counts.items():
+                try:
+                    if keys.stream_of(key) not in VIEW_STREAMS:
+                        continue
+                except keys.KeyFormatError:
+                    continue
+                got = sum(1 for t in self.per_key_stamps.get(key, ()) if t <= sync.stamp_ns)
+                groups.append(((key,), max(0, int(published) - got)))
+        return groups
 
     def result(
         self,
         path: str = "",
         report: LogReport | None = None,
-        sequence_gaps: int = 0,
         undecodable: int = 0,
         gaps_by_topic: dict[str, int] | None = None,
     ) -> MissionMetrics:
-        """The metrics so far; ``gaps_by_topic`` (sequence gaps per topic, summing to ``sequence_gaps``)
-        lets an agent's gaps and its Sync shortfall be counted once."""
+        """The metrics so far; ``gaps_by_topic`` is the sequence gaps per topic (a key both it and the
+        agents' Syncs find short is counted once)."""
         lo = None
         for (kind, vid), tr in sorted(
             self.telemetry.items()
@@ -674,24 +688,17 @@ class MetricsAccumulator:
             if kind == "usv" and tr.battery_wh
         ]
         sync_missing = self._sync_missing()
-        agent_gaps: dict[tuple[str, int], int] = defaultdict(int)
-        for topic, g in (gaps_by_topic or {}).items():
-            try:
-                parts = keys.parse_key(topic)
-            except keys.KeyFormatError:
-                continue
-            if parts.kind is not None and not parts.sim:
-                agent_gaps[(parts.kind.value, int(parts.vehicle_id or 0))] += g
+        gaps_by_topic = gaps_by_topic or {}
         loss = LossReport(
             complete=report.complete if report else True,
             bytes_lost=report.bytes_lost if report else 0,
             messages_read=report.messages if report else 0,
-            sequence_gaps=sequence_gaps,
-            sync_missing=sum(sync_missing.values()),
+            sequence_gaps=sum(gaps_by_topic.values()),
+            sync_missing=sum(n for _, n in sync_missing),
             undecodable=undecodable,
             describe=report.describe() if report else "",
             chunks_damaged=report.chunks_damaged if report else 0,
-            counted_twice=sum(min(n, agent_gaps.get(vid, 0)) for vid, n in sync_missing.items()),
+            counted_twice=sum(min(n, sum(gaps_by_topic.get(k, 0) for k in ks)) for ks, n in sync_missing),
         )
         return MissionMetrics(
             path=path,
@@ -708,6 +715,17 @@ class MetricsAccumulator:
             loss=loss,
             epsilon_p=self.epsilon_p,
         )
+
+
+def _vehicle_of(key: str) -> tuple[str, int] | None:
+    """``(kind, id)`` of an agent's key, None for the simulator's and for keys that do not parse."""
+    try:
+        parts = keys.parse_key(key)
+    except keys.KeyFormatError:
+        return None
+    if parts.kind is None or parts.sim:
+        return None
+    return parts.kind.value, int(parts.vehicle_id or 0)
 
 
 def metrics_from_log(
@@ -733,7 +751,7 @@ def metrics_from_log(
     for topic, s in seq.items():
         u = np.unique(np.asarray(s))
         gaps[topic] = int(u[-1] - u[0] + 1 - len(u))
-    return acc.result(str(path), reader.report, sum(gaps.values()), sum(undecodable.values()), gaps), acc
+    return acc.result(str(path), reader.report, sum(undecodable.values()), gaps), acc
 
 
 # ------------------------------------------------------------------------------------------- picture

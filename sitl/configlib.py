@@ -78,9 +78,13 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{key}: expected float, got {type(value).__name__}")
-        if not math.isfinite(value):  # TOML has nan and inf; no config field means either
+        try:
+            v = float(value)
+        except OverflowError:  # an integer too large for a float
+            raise ConfigError(f"{key}: number out of range") from None
+        if not math.isfinite(v):  # TOML has nan and inf; no config field means either
             raise ConfigError(f"{key}: must be a finite number, got {value}")
-        return float(value)
+        return v
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{key}: expected int, got {type(value).__name__}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tests.unit.test_cli_bad_input import _seasar
+from tests.helpers import seasar_process as _seasar
 
 
 def test_record_twice_keeps_the_first_log(tmp_path: Path):

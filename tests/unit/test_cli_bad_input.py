@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,22 +17,10 @@ import pytest
 
 from bridges.cli import main
 from bridges.recorder import move_aside
+from tests.helpers import seasar_process as _seasar
 
 HUB = "tcp/127.0.0.1:7447"  # never reached: every case fails before a session opens
 VEHICLE = "uav/1=udpout:127.0.0.1:14600"
-
-
-def _seasar(*args: str, cwd: Path | None = None, timeout_s: float = 120) -> subprocess.CompletedProcess:
-    root = Path(__file__).resolve().parents[2]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
-    return subprocess.run(
-        [sys.executable, "-m", "bridges", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        cwd=cwd,
-        env=env,
-    )
 
 
 def _one_line(err: str) -> str:

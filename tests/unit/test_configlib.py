@@ -21,3 +21,12 @@ def test_nested_unknown_key_names_its_table():
         from_dict(SCSTrainConfig, {"env": {"n_uav": 3}})
     with pytest.raises(ConfigError, match=r"^learner\.gamma: expected float"):
         from_dict(SCSTrainConfig, {"learner": {"gamma": "high"}})
+
+
+@pytest.mark.parametrize(
+    ("value", "why"), [(float("inf"), "finite"), (float("nan"), "finite"), (10**400, "range")]
+)
+def test_a_float_field_takes_only_finite_numbers(value: float, why: str):
+    with pytest.raises(ConfigError, match=rf"^learner\.gamma: .*{why}"):
+        from_dict(SCSTrainConfig, {"learner": {"gamma": value}})
+    assert from_dict(SCSTrainConfig, {"learner": {"gamma": 1}}).learner.gamma == 1.0  # an int is a float here

@@ -45,6 +45,7 @@ def test_a_sender_of_garbage_never_becomes_a_peer(vehicle: MavlinkUdp) -> None:
     drain(vehicle)
     assert vehicle.peers == {}
     assert vehicle.stats.rx_datagrams == 5
+    assert vehicle.stats.rx_msgs == 1  # the unknown id decodes (as UNKNOWN_*) and still makes no peer
     vehicle.send(
         vehicle.mav.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
     )

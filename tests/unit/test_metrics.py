@@ -209,3 +209,79 @@ def test_a_hole_seen_by_both_detectors_counts_once(tmp_path: Path) -> None:
     # never more than the chunk held, plus the message the mini-mission itself drops
     assert loss.messages_lost <= held + 1 < loss.sequence_gaps + loss.sync_missing
     assert loss.messages_lost >= max(loss.sequence_gaps, loss.sync_missing)
+
+
+def test_an_unchunked_file_is_read_through(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    path = tmp_path / "flat.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, use_chunking=False)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        cid = w.register_channel("sar/uav/1/telemetry", "json", sid)
+        for i in range(5):
+            w.add_message(cid, log_time=i, data=b"{}", publish_time=i, sequence=i)
+        w.finish()
+    reader = LogReader(path)
+    msgs = list(reader.messages())
+    assert [m.log_time_ns for m in msgs] == [0, 1, 2, 3, 4]
+    assert not reader.report.indexed and reader.report.intact
+
+
+def test_indexed_messages_stream_chunk_by_chunk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from bridges import mcap_io
+
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048)
+    opened = []
+    real = mcap_io.chunk_records
+    monkeypatch.setattr(mcap_io, "chunk_records", lambda f, o, n: opened.append(o) or real(f, o, n))
+    it = LogReader(full).messages()
+    next(it)
+    assert len(opened) <= 3  # the first message needs only the chunks that start at its time
+    rest = list(it)
+    assert len(opened) > 10 and len(rest) == len(mission_messages()) - 1
+
+
+def test_messages_lost_counts_the_topics_read(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    full = tmp_path / "full.mcap"
+    write_mission(full, chunk_size_bytes=2048)
+    bad = tmp_path / "bad.mcap"
+    damage_chunk(full, bad, which=3)
+    with open(full, "rb") as f:
+        ci = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)[3]
+    reader = LogReader(bad)
+    topics = metrics.view_topics(reader)
+    got = {(m.topic, m.log_time_ns, m.sequence) for m in reader.messages(topics)}
+    want = {(m.topic, m.log_time_ns, m.sequence) for m in LogReader(full).messages(topics)}
+    lost = want - got
+    assert lost and reader.report.messages_lost == len(lost)
+    assert all(ci.message_start_time <= t <= ci.message_end_time for _, t, _ in lost)
+    assert f"{len(lost)} messages in them lost" in reader.report.describe()
+
+
+def test_holes_on_different_keys_are_not_cancelled() -> None:
+    """Per key: a gap on one key and a Sync shortfall on another are different messages (3 + 3 = 6 lost);
+    the same key short in both ways counts once."""
+    from bridges.zenoh import codecs, keys
+    from tests.unit.mini_mission import _state
+
+    tele, probmap = keys.telemetry("uav", 2), keys.probmap("uav", 2)
+
+    def run(counts: dict[str, int], gaps: dict[str, int]) -> metrics.LossReport:
+        acc = metrics.MetricsAccumulator(metrics.LogSettings(0.9, 0.1, 97.58, 100.0))
+        for t in range(5):  # five telemetry messages recorded before the Sync at t = 10 s
+            acc.on_message(tele, _state(t, 2, 0.0, 0.0, 50.0), t * 1_000_000_000)
+        sync = codecs.Sync(10_000_000_000, "uav/2", sum(counts.values()), counts)
+        acc.on_message(keys.sync("uav", 2), sync, sync.stamp_ns)
+        return acc.result(gaps_by_topic=gaps).loss
+
+    # telemetry complete at the Sync but with 3 missing later (a gap), 3 probmaps counted but never recorded
+    loss = run({tele: 5, probmap: 3}, {tele: 3})
+    assert (loss.sequence_gaps, loss.sync_missing, loss.counted_twice, loss.messages_lost) == (3, 3, 0, 6)
+    # the same 3 telemetry messages missing before the Sync: seen by both detectors, counted once
+    loss = run({tele: 8}, {tele: 3})
+    assert (loss.sequence_gaps, loss.sync_missing, loss.counted_twice, loss.messages_lost) == (3, 3, 3, 3)
