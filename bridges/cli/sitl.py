@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 NAME = "sitl"
 HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
@@ -140,12 +141,19 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         summary = run_mission(sc, duration, opts, mopts, stop, quiet=args.quiet)
     finally:
         stop.restore()
+    unreadable = False
     if not args.quiet:
+        from bridges.mcap_io import LogError
         from bridges.metrics import metrics_from_log
 
-        m, _ = metrics_from_log(log)
-        print("seasar sitl: mission summary (from the log)")
-        print("\n".join("  " + line for line in m.summary_lines()))
+        try:
+            m, _ = metrics_from_log(log)
+        except LogError as e:  # e.g. the file was removed while the mission flew
+            print(f"seasar sitl: cannot read the log back for its summary: {e}", file=sys.stderr)
+            unreadable = True
+        else:
+            print("seasar sitl: mission summary (from the log)")
+            print("\n".join("  " + line for line in m.summary_lines()))
         print_summary(summary)
         if tmpdir is None:
             print(f"seasar sitl: log written to {log}")
@@ -153,4 +161,6 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         import shutil
 
         shutil.rmtree(tmpdir, ignore_errors=True)
-    return 130 if stop.stopped and stop.reason == "SIGINT" else 0
+    if stop.stopped and stop.reason == "SIGINT":
+        return 130
+    return 1 if unreadable else 0

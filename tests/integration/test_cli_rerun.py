@@ -61,3 +61,35 @@ def test_replay_save_twice_keeps_the_first_recording(tmp_path: Path):
     assert r.stderr.strip() == "seasar: run.rrd exists; moved it to run.1.rrd"
     first, second = (tmp_path / "run.1.rrd").read_bytes(), (tmp_path / "run.rrd").read_bytes()
     assert first[:4] == second[:4] == b"RRF2" and len(first) > 1000
+
+
+def test_sitl_whose_log_cannot_be_read_back_says_so(tmp_path: Path, monkeypatch, capsys):
+    """A log that vanished while the mission flew: one line, exit 1, and the simulator's account still printed."""
+    from bridges import metrics
+    from bridges.cli import main
+    from bridges.mcap_io import LogError
+
+    def gone(path, *args, **kwargs):
+        raise LogError(f"cannot read {path}: No such file or directory")
+
+    monkeypatch.setattr(metrics, "metrics_from_log", gone)
+    log = tmp_path / "run.mcap"
+    argv = [
+        "sitl",
+        "--lockstep",
+        "--duration-s",
+        "2",
+        "--agents",
+        "none",
+        "--base-port",
+        "0",
+        "--log",
+        str(log),
+    ]
+    assert main(argv) == 1
+    out, err = capsys.readouterr()
+    assert (
+        err.strip()
+        == f"seasar sitl: cannot read the log back for its summary: cannot read {log}: No such file or directory"
+    )
+    assert "the simulator's account" in out and "Traceback" not in out + err
