@@ -186,7 +186,22 @@ def run_mission(
                 print(progress_line(f, p) + f"  coverage {100 * cov:5.1f} %", flush=True)
 
         try:
-            pacer = fleet.run(duration_s, loop, stop=stop, progress=progress,
+
+            def stop_or_abort() -> bool:
+                """The caller's stop, and: agents that died before the mission started abort it (lockstep
+                would otherwise hold time at 0 until the join timeout)."""
+                if stop():
+                    return True
+                if w.now_ns == 0 and procs:
+                    dead = [p for p in procs if p.poll() is not None]
+                    if dead:
+                        raise OSError(
+                            f"{len(dead)} of {len(procs)} agent processes exited before the mission started "
+                            f"(exit code {dead[0].returncode}; their error is printed above)"
+                        )
+                return False
+
+            pacer = fleet.run(duration_s, loop, stop=stop_or_abort, progress=progress,
                               progress_every_s=max(60.0, duration_s / 30))  # fmt: skip
             if not quiet:
                 how = f"stopped by {stop.reason}" if getattr(stop, "stopped", False) else "done"

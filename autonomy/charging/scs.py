@@ -44,11 +44,25 @@ class TanhActor(torch.nn.Module):
         return torch.tanh(self.net(obs))
 
 
-def load_actor(path: str | Path) -> tuple[TanhActor, dict]:
-    """Load an exported actor (``seasar-scs-actor/1``); returns the module (eval mode) and the payload."""
-    payload = torch.load(Path(path), map_location="cpu", weights_only=False)
-    if payload.get("format") != "seasar-scs-actor/1":
+ALGO_OF = {"scs": "maddpg", "iddpg": "iddpg"}  # scheduler name -> the learner its actor came from
+
+
+def load_actor(path: str | Path, name: str | None = None) -> tuple[TanhActor, dict]:
+    """Load an exported actor (``seasar-scs-actor/1``); returns the module (eval mode) and the payload.
+
+    With ``name`` (``scs`` / ``iddpg``) the actor must come from that scheduler's learner. Raises a one-line
+    :class:`ValueError` for a file that is not such an actor, :class:`OSError` for one that cannot be read.
+    """
+    try:
+        payload = torch.load(Path(path), map_location="cpu", weights_only=False)
+    except OSError:
+        raise
+    except Exception as e:  # noqa: BLE001 - unpickling garbage raises almost anything
+        raise ValueError(f"{path}: not a seasar SCS actor file ({type(e).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != "seasar-scs-actor/1":
         raise ValueError(f"{path}: not a seasar SCS actor file")
+    if name is not None and payload.get("algo", ALGO_OF[name]) != ALGO_OF[name]:
+        raise ValueError(f"{path}: an actor trained by {payload.get('algo')}, not {ALGO_OF[name]} ({name})")
     if payload.get("obs_dim") != OBS_DIM:
         raise ValueError(
             f"{path}: the actor observes {payload.get('obs_dim')} numbers, this version's Eq. (30) has {OBS_DIM}; retrain it"
@@ -108,7 +122,7 @@ class LearnedScheduler:
     def from_policy(
         cls, name: str = "scs", path: str | Path | None = None, constants: FleetConstants | None = None
     ) -> LearnedScheduler:
-        actor, payload = load_actor(path or policy_path(name))
+        actor, payload = load_actor(path or policy_path(name), name)
         check_flyable(payload, path or policy_path(name))
         return cls(actor, payload.get("env", {}), name=name, constants=constants)
 

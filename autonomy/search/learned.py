@@ -82,20 +82,37 @@ class ContinuousActorPolicy:
 
 
 def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy | ContinuousActorPolicy:
-    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as a search policy (CPU)."""
+    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as a search policy (CPU).
+
+    Raises :class:`FileNotFoundError` for a missing file and a one-line :class:`ValueError` for one that is
+    not a search policy of this kind (``acs``: a MAAC actor, ``maddpg``: a MADDPG one)."""
     from autonomy.train.common import mlp
 
     default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
     p = Path(path) if path else POLICY_DIR / default
     if not p.exists():
         raise FileNotFoundError(f"{p}: no trained {name} policy (train one with `seasar train ...`)")
-    blob = torch.load(p, map_location="cpu", weights_only=False)
-    hidden = blob["hidden"]
-    hidden = [int(h) for h in hidden] if isinstance(hidden, list | tuple) else [int(hidden), int(hidden)]
-    net = mlp([int(blob["obs_dim"]), *hidden, int(blob["n_actions"])])
-    if blob["kind"] == "maddpg":
-        net.load_state_dict(blob["actor"])
-        return ContinuousActorPolicy(net)
-    state = {k.removeprefix("net."): v for k, v in blob["actor"].items()}
-    net.load_state_dict(state)
+    kind = {"acs": "maac", "maddpg": "maddpg"}[name]
+    try:
+        blob = torch.load(p, map_location="cpu", weights_only=False)
+    except OSError:
+        raise
+    except Exception as e:  # noqa: BLE001 - unpickling garbage raises almost anything
+        raise ValueError(f"{p}: not a seasar search policy file ({type(e).__name__})") from None
+    if not isinstance(blob, dict) or not {"kind", "actor", "obs_dim", "n_actions", "hidden"} <= set(blob):
+        raise ValueError(f"{p}: not a seasar search policy file")
+    if blob["kind"] != kind:
+        raise ValueError(f"{p}: a {blob['kind']} policy, not {name} ({kind})")
+    try:
+        hidden = blob["hidden"]
+        hidden = [int(h) for h in hidden] if isinstance(hidden, list | tuple) else [int(hidden), int(hidden)]
+        net = mlp([int(blob["obs_dim"]), *hidden, int(blob["n_actions"])])
+        if kind == "maddpg":
+            net.load_state_dict(blob["actor"])
+            return ContinuousActorPolicy(net)
+        net.load_state_dict({k.removeprefix("net."): v for k, v in blob["actor"].items()})
+    except (RuntimeError, TypeError, ValueError) as e:  # shapes that do not fit the declared sizes
+        raise ValueError(
+            f"{p}: the {name} policy's weights do not fit its sizes ({type(e).__name__})"
+        ) from None
     return ActorPolicy(net, greedy=True)

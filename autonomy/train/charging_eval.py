@@ -37,7 +37,8 @@ def env_config_for(
     the demonstrator runs in SCS's), or the defaults (classical)."""
     base = ChargingEnvConfig()
     if method in ("scs", "iddpg", REFERENCE):  # the demonstrator runs in the world SCS was cloned in
-        _, payload = load_actor(_policy_file("scs" if method == REFERENCE else method, policy_dir))
+        name = "scs" if method == REFERENCE else method
+        _, payload = load_actor(_policy_file(name, policy_dir), name)
         known = {f.name for f in dataclasses.fields(ChargingEnvConfig)}
         base = ChargingEnvConfig(
             **{k: (tuple(v) if isinstance(v, list) else v) for k, v in payload["env"].items() if k in known}
@@ -66,7 +67,7 @@ def run_method(
         actor = (
             Demonstrator.for_env(env)
             if method == REFERENCE
-            else load_actor(_policy_file(method, policy_dir))[0]
+            else load_actor(_policy_file(method, policy_dir), method)[0]
         )
         for _ in range(cfg.episode_steps):
             obs, _, _, _ = env.step(actor(obs))

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     from autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
     from bridges.cli import UsageError
-    from bridges.cli.sitl import check_learned_scheduler
+    from bridges.cli.sitl import check_learned_scheduler, check_learned_search
     from sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
             )
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
     check_learned_scheduler(args.scheduler)
+    check_learned_search(args.search)
     return run_agents(
         sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced
     )

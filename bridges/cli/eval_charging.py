@@ -48,11 +48,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--worlds must be >= 1")
     pol = Path(args.policies) if args.policies else None
     for m in ("scs", "iddpg"):
-        from autonomy.charging.scs import policy_path
+        from autonomy.charging.scs import load_actor, policy_path
 
         f = (pol / f"{m}.pt") if pol else policy_path(m)
         if not f.exists():
             raise UsageError(f"no policy file {f} (train it with `seasar train {m} --ship`)")
+        try:
+            load_actor(f, m)  # a file that is no such actor is one line here, not a traceback mid-sweep
+        except (OSError, ValueError) as e:
+            raise UsageError(str(e)) from None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fleets = [(m, 3) for m in (5, 6, 7)] if args.quick else fleet_grid()

@@ -25,7 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="instances per fleet size (default 3)")
     parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
     parser.add_argument("--fig5-usvs", type=int, default=3, help="fleet size of the Fig. 5 map (default 3)")
-    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="folder for the PNG files")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/eval_planning"),
+        help="folder for the PNG files (default: %(default)s; the figures in docs/ came from --out docs/figures)",
+    )
     from bridges.cli.plan import add_sfs_arguments
 
     add_sfs_arguments(parser)

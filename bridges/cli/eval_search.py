@@ -85,12 +85,19 @@ def run(args: argparse.Namespace) -> int:
     cfg = SearchEnvConfig()
     T = cfg.episode_steps
     curves: dict[str, torch.Tensor] = {}
+    pols = {}
     for n in names:
         try:
-            pol = _policy(n, args)
+            pols[n] = _policy(n, args)
         except FileNotFoundError as e:
+            if {"acs": args.acs, "maddpg": args.maddpg}.get(n):  # a file the user named must be there
+                raise UsageError(str(e)) from None
             print(f"skipping {n}: {e}")
-            continue
+        except ValueError as e:  # not a policy of this kind
+            raise UsageError(str(e)) from None
+    if not pols:
+        raise UsageError("--policies: none of the policies could be loaded")
+    for n, pol in pols.items():
         curves[n] = evaluate_policy(pol, cfg, args.seeds, args.seed_base)  # [S, T+1]
 
     # Table ------------------------------------------------------------------------------------------

@@ -95,6 +95,20 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(e)) from None
 
 
+def check_learned_search(name: str) -> None:
+    """Load a learned search policy once here, so a file that is missing or not such a policy is one line
+    from the launcher, not a traceback in every UAV agent process (and a fleet left waiting for them)."""
+    from bridges.cli import UsageError
+
+    if name in ("acs", "maddpg"):
+        from autonomy.search import make_policy
+
+        try:
+            make_policy(name)
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--search {name}: {e}") from None
+
+
 def check_learned_scheduler(name: str) -> None:
     """Load a learned scheduler's policy once here, so a file that cannot fly is one line from the launcher,
     not a traceback in every USV agent process."""
@@ -118,6 +132,7 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     from sitl.mission import MissionOptions, print_summary, run_mission
 
     check_learned_scheduler(args.scheduler)
+    check_learned_search(args.search)
     if args.rerun_save:
         check_output_path(args.rerun_save, "--rerun-save")
     import tempfile

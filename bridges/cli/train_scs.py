@@ -17,13 +17,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config",
         metavar="FILE",
         help="TOML file of the charging training config (autonomy/train/scs_train.py): top-level keys such as "
-        "seed and total_steps, an [env] table for the charging env and a [learner] table for the MADDPG "
-        "hyper-parameters; keys left out keep their defaults, unknown keys fail",
+        "seed and total_steps, an [env] table for the charging env and a [learner] table for the learner's "
+        "hyper-parameters (MADDPG; IDDPG uses the same table); keys left out keep their defaults, unknown keys fail",
     )
     parser.add_argument("--seed", type=nonneg_int, help="Override the config's seed")
     parser.add_argument("--steps", type=nonneg_int, help="Override total_steps (env steps)")
     parser.add_argument("--out", metavar="DIR", help="Override out_dir (checkpoint.pt, log.csv, policy.pt)")
-    parser.add_argument("--resume", action="store_true", help="Continue from OUT/checkpoint.pt if present")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="Continue from OUT/checkpoint.pt if present (networks, optimisers, RNG, best so far; the replay "
+        "buffer is not saved, so the run first refills it for learning_starts steps without updates)",
+    )
     parser.add_argument(
         "--ship", action="store_true", help="Copy the best policy to autonomy/policies/ at the end"
     )
@@ -77,6 +82,20 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
     if args.out:
         over["out_dir"] = args.out
     cfg = dataclasses.replace(cfg, **over)
+    ckpt = Path(cfg.out_dir) / "checkpoint.pt"
+    if args.resume and not ckpt.exists():
+        print(f"seasar train: no {ckpt} to resume from; starting a new run", file=sys.stderr)
+    elif args.resume:
+        import torch
+
+        try:
+            at = int(torch.load(ckpt, map_location="cpu", weights_only=False)["step"])
+        except Exception as e:  # noqa: BLE001 - a damaged checkpoint is the user's to know about
+            raise UsageError(f"--resume: cannot read {ckpt} ({type(e).__name__})") from None
+        if at >= cfg.total_steps:
+            raise UsageError(
+                f"--resume: {ckpt} is already at step {at}; ask for more with --steps N (N > {at})"
+            )
     command = (
         "seasar " + " ".join(sys.argv[1:])
         if sys.argv and "seasar" in sys.argv[0]

@@ -283,3 +283,24 @@ def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: 
     assert r.returncode == 0, r.stderr
     waited = [ln for ln in r.stdout.splitlines() if "on the water from" in ln]
     assert len(waited) >= 2 and sum("response" in ln for ln in waited) >= 2, r.stdout
+
+
+def test_agents_that_die_before_the_start_abort_the_mission(tmp_path: Path):
+    """Agents that cannot start (here: their scenario file is gone) end the run with one error at once,
+    instead of lockstep holding time at 0 until the join timeout."""
+    import dataclasses
+    import time
+
+    from sitl.fleet import LoopOptions
+    from sitl.mission import MissionOptions, run_mission
+
+    sc = dataclasses.replace(SC, fleet=dataclasses.replace(SC.fleet, uavs=1, usvs=0))
+    sc = dataclasses.replace(sc, mavlink=dataclasses.replace(sc.mavlink, uav_base_port=0, usv_base_port=0))
+    opts = MissionOptions(agents="proc", scenario_arg=str(tmp_path / "gone.toml"))
+    t0 = time.monotonic()
+    with pytest.raises(
+        OSError, match=r"1 of 1 agent processes exited before the mission started \(exit code 2"
+    ):
+        run_mission(sc, 60.0, LoopOptions(lockstep=True, lockstep_join_timeout_s=120.0), opts, lambda: False,
+                    quiet=True)  # fmt: skip
+    assert time.monotonic() - t0 < 60.0

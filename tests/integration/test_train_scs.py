@@ -143,6 +143,13 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
         proc.stderr
     )
     assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
+    # resuming a run that is already as far as asked is one line saying so, not a silent no-op
+    cfg.write_text(TINY)
+    resume[-1] = "140"
+    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "already at step 140" in proc.stderr, (
+        proc.stderr
+    )
 
 
 def test_bad_config_is_one_line_usage_error(tmp_path: Path):

@@ -258,3 +258,65 @@ def test_summary_without_uavs_says_so() -> None:
     print_summary(Summary(e_max_wh=97.6, e_th_wh=19.5), out=out)
     text = out.getvalue()
     assert "lowest UAV battery - (no UAV)" in text and "inf" not in text
+
+
+# ------------------------------------------------------------------------------------ policy files
+
+POLICIES = Path(__file__).resolve().parents[2] / "autonomy" / "policies"
+
+
+@pytest.fixture
+def junk_pt(tmp_path: Path) -> Path:
+    p = tmp_path / "junk.pt"
+    p.write_bytes(os.urandom(4096))
+    return p
+
+
+@pytest.mark.parametrize("case", ["junk", "swapped", "search-actor"])
+def test_eval_charging_refuses_a_file_that_is_not_its_policy(
+    capsys, tmp_path: Path, junk_pt: Path, case: str
+):
+    import shutil
+
+    d = tmp_path / "pol"
+    d.mkdir()
+    if case == "junk":
+        shutil.copy(junk_pt, d / "scs.pt")
+        shutil.copy(POLICIES / "iddpg.pt", d / "iddpg.pt")
+        needle = "not a seasar SCS actor file"
+    elif case == "swapped":
+        shutil.copy(POLICIES / "iddpg.pt", d / "scs.pt")
+        shutil.copy(POLICIES / "scs.pt", d / "iddpg.pt")
+        needle = "an actor trained by iddpg, not maddpg (scs)"
+    else:
+        shutil.copy(POLICIES / "acs.pt", d / "scs.pt")
+        shutil.copy(POLICIES / "iddpg.pt", d / "iddpg.pt")
+        needle = "not a seasar SCS actor file"
+    line = _usage_error(capsys, "eval", "charging", "--quick", "--worlds", "1", "--policies", str(d),
+                        "--out", str(tmp_path / "out"))  # fmt: skip
+    assert needle in line
+
+
+@pytest.mark.parametrize("case", ["junk", "wrong-kind", "missing"])
+def test_eval_search_refuses_a_named_file_that_is_not_its_policy(
+    capsys, tmp_path: Path, junk_pt: Path, case: str
+):
+    path = {"junk": junk_pt, "wrong-kind": POLICIES / "maddpg_search.pt", "missing": tmp_path / "none.pt"}[
+        case
+    ]
+    needle = {"junk": "not a seasar search policy file", "wrong-kind": "a maddpg policy, not acs (maac)",
+              "missing": "no trained acs policy"}[case]  # fmt: skip
+    line = _usage_error(capsys, "eval", "search", "--seeds", "1", "--policies", "acs", "--acs", str(path),
+                        "--out-dir", str(tmp_path / "out"))  # fmt: skip
+    assert needle in line
+
+
+def test_sitl_refuses_a_bad_learned_search_policy_before_starting(capsys, monkeypatch, junk_pt: Path):
+    import shutil
+
+    from autonomy.search import learned
+
+    shutil.copy(junk_pt, junk_pt.with_name("acs.pt"))
+    monkeypatch.setattr(learned, "POLICY_DIR", junk_pt.parent)
+    line = _usage_error(capsys, "sitl", "--lockstep", "--duration-s", "10", "--search", "acs", "--no-log")
+    assert line.startswith("seasar: error: --search acs: ") and "not a seasar search policy file" in line
