@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     ax.set_xticks(range(3), ["5 UAVs", "6 UAVs", "7 UAVs"])
     ax.set_ylabel("average charging energy per service [Wh]")
     ax.set_title(f"Fig. 7: 3 USVs, {args.worlds} worlds each")
-    ax.legend()
+    ax.set_ylim(0, ax.get_ylim()[1] * 1.18)  # head room: the legend sits above the bars, not on them
+    ax.legend(loc="upper center", ncol=len(METHODS), fontsize=8, framealpha=0.9)
     fig.tight_layout()
     fig.savefig(out / "fig7_charging_energy.png", dpi=120)
     plt.close(fig)

@@ -131,9 +131,9 @@ def run(args: argparse.Namespace) -> int:
         ax.set_ylim(0, SIZE_M)
     axes[0].set_ylabel("North [m]")
     fig.suptitle(f"Fig. 5: USV search paths, {args.points} waypoints above epsilon (cells of {CELL_M:.0f} m)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.94))  # room for the title above the panels' own
     fig5 = args.out / f"fig5_planning_paths{suffix}.png"
-    fig.savefig(fig5, dpi=110)
+    fig.savefig(fig5, dpi=110, bbox_inches="tight")
     plt.close(fig)
     print(f"wrote {fig4} and {fig5}")
     return 0

@@ -190,7 +190,8 @@ def run(args: argparse.Namespace) -> int:
     fig.tight_layout()
     fig.savefig(out / "fig2_map.png")
     plt.close(fig)
-    print(f"wrote {out / 'fig3_coverage.png'}, {out / 'fig2_map.png'}, {out / 'coverage.csv'}")
+    extra = f", {out / 'training_curves.png'}" if args.train_logs else ""
+    print(f"wrote {out / 'fig3_coverage.png'}, {out / 'fig2_map.png'}, {out / 'coverage.csv'}{extra}")
     return 0
 
 
@@ -217,7 +218,7 @@ def _training_curves(spec: str, path: object) -> None:
         ax2.plot([int(r["env_steps"]) for r in rows], [float(r["return"]) for r in rows], label=label)
     ax1.axhline(98, color="grey", lw=0.8, ls="--")
     ax1.set_xlabel("wall time [min] (shared 2-core CPU)")
-    ax1.set_ylabel("coverage at step 300 [%], eval seeds")
+    ax1.set_ylabel("coverage at the episode's end [%], eval seeds")
     ax1.grid(alpha=0.3)
     ax1.legend(fontsize=8)
     ax2.set_xlabel("environment steps (all parallel envs)")
