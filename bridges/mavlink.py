@@ -129,13 +129,11 @@ class MavlinkUdp:
         """Count a decoded message and queue it; a sender becomes a peer with its first message of a known
         type (an unknown id carries no CRC extra, so nothing vouches that it is MAVLink at all)."""
         self.stats.rx_msgs += 1
-        if not m.get_type().startswith("UNKNOWN_"):
+        if self.remote is None and addr not in self.peers and not m.get_type().startswith("UNKNOWN_"):
             self._note_peer(addr)
         out.append((m, addr))
 
     def _note_peer(self, addr: tuple[str, int]) -> None:
-        if self.remote is not None or addr in self.peers:
-            return
         if len(self.peers) >= MAX_PEERS:
             oldest = min(self.peers.values(), key=lambda p: p.first_seen_order)
             del self.peers[oldest.addr]

@@ -267,6 +267,10 @@ def train(
     if resume and ckpt.exists():
         sd = torch.load(ckpt, weights_only=False)
         _check_resume_config(sd.get("config", {}), to_dict(cfg))
+        if sd["step"] >= cfg.total_steps:  # nothing left to do: say so before anything is written
+            raise ConfigError(
+                f"total_steps: {ckpt} is already at step {sd['step']}; ask for more (--steps N, N > {sd['step']})"
+            )
         learner.load_state_dict(sd["learner"])
         step, wall_before, best = sd["step"], sd["wall_s"], sd.get("best")
         g.set_state(sd["gen"])

@@ -75,12 +75,16 @@ def positive_float(text: str) -> float:
     return v
 
 
+def _int(text: str, noun: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+
+
 def nonneg_int(text: str) -> int:
     """An integer >= 0 (counts, seeds)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    v = _int(text, "an integer")
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
     return v
@@ -88,10 +92,7 @@ def nonneg_int(text: str) -> int:
 
 def port(text: str) -> int:
     """A UDP/TCP port number, 0-65535."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    v = _int(text, "a port number")
     if not 0 <= v <= 65535:
         raise argparse.ArgumentTypeError(f"a port must lie in 0-65535: {text!r}")
     return v

@@ -85,17 +85,6 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
     ckpt = Path(cfg.out_dir) / "checkpoint.pt"
     if args.resume and not ckpt.exists():
         print(f"seasar train: no {ckpt} to resume from; starting a new run", file=sys.stderr)
-    elif args.resume:
-        import torch
-
-        try:
-            at = int(torch.load(ckpt, map_location="cpu", weights_only=False)["step"])
-        except Exception as e:  # noqa: BLE001 - a damaged checkpoint is the user's to know about
-            raise UsageError(f"--resume: cannot read {ckpt} ({type(e).__name__})") from None
-        if at >= cfg.total_steps:
-            raise UsageError(
-                f"--resume: {ckpt} is already at step {at}; ask for more with --steps N (N > {at})"
-            )
     command = (
         "seasar " + " ".join(sys.argv[1:])
         if sys.argv and "seasar" in sys.argv[0]

@@ -50,25 +50,15 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     cfg.write_text(TINY)
     out = tmp_path / "run"
     env = dict(os.environ, OMP_NUM_THREADS="1")
+
+    def train(*extra: str) -> subprocess.CompletedProcess:
+        cmd = [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out)]
+        return subprocess.run(
+            [*cmd, "--no-progress", *extra], capture_output=True, text=True, timeout=120, env=env
+        )
+
     t0 = time.time()
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bridges",
-            "train",
-            "scs",
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-    )
+    proc = train()
     wall = time.time() - t0
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert wall < 60.0
@@ -88,27 +78,7 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     source = json.loads((out / "policy.json").read_text())["source"]  # provenance: the commit trained from
     assert source["commit"] is None or (len(source["commit"]) == 40 and isinstance(source["dirty"], bool))
     # resumable: a second call continues from the checkpoint and appends to the log
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bridges",
-            "train",
-            "scs",
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--no-progress",
-            "--resume",
-            "--steps",
-            "120",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-    )
+    proc = train("--resume", "--steps", "120")
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert int(rows[-1]["step"]) == 120 and len(rows) == 6
@@ -116,37 +86,20 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     log = out / "log.csv"
     lines = log.read_text().splitlines()
     log.write_text("\n".join([lines[0].rsplit(",", 1)[0], *lines[1:]]) + "\n")
-    resume = [
-        sys.executable,
-        "-m",
-        "bridges",
-        "train",
-        "scs",
-        "--config",
-        str(cfg),
-        "--out",
-        str(out),
-        "--no-progress",
-        "--resume",
-        "--steps",
-        "140",
-    ]
-    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    proc = train("--resume", "--steps", "140")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "log.old1.csv").read_text().splitlines()[1:] == lines[1:]  # nothing written is lost
     assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
     # resuming under another learner is refused in one line naming the key, before anything is written
     cfg.write_text(TINY.replace("hidden = [32, 32]", "hidden = [16, 16]"))
-    resume[-1] = "160"
-    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    proc = train("--resume", "--steps", "160")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "learner.hidden" in proc.stderr, (
         proc.stderr
     )
     assert [int(r["step"]) for r in csv.DictReader(log.open())] == [140]
     # resuming a run that is already as far as asked is one line saying so, not a silent no-op
     cfg.write_text(TINY)
-    resume[-1] = "140"
-    proc = subprocess.run(resume, capture_output=True, text=True, timeout=120, env=env)
+    proc = train("--resume", "--steps", "140")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "already at step 140" in proc.stderr, (
         proc.stderr
     )
