@@ -21,8 +21,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from autonomy import probmap as pm
-from sitl.models import sensors
+from seasar.autonomy import probmap as pm
+from seasar.sitl.models import sensors
 
 D_VALUES: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.9)
 F_VALUES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5)

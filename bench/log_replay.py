@@ -11,7 +11,7 @@ so the maps fill as in a real mission. It then prints:
 
 1. recording throughput: the synthetic stream (already encoded) written through
    :class:`bridges.recorder.McapRecorder` in one thread, messages/s and bytes/message;
-2. replay: :func:`bridges.replay.replay` of that log to an .rrd, in process, and ``seasar replay --save``
+2. replay: :func:`seasar.analysis.replay.replay` of that log to an .rrd, in process, and ``seasar replay --save``
    as a fresh process (interpreter start and imports included);
 3. ``seasar metrics`` on it, as a process.
 """
@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bridges.recorder import McapRecorder, RunInfo
-from bridges.zenoh import codecs, keys
-from sitl.scenario import load_scenario
+from seasar.bridges.recorder import McapRecorder, RunInfo
+from seasar.bridges.zenoh import codecs, keys
+from seasar.sitl.scenario import load_scenario
 
 S = 1_000_000_000
 
@@ -229,7 +229,7 @@ def synthesize(path: Path, hours: float = 3.0, seed: int = 0) -> int:
 def recording_throughput(log: Path, out: Path) -> tuple[float, float, int, float]:
     """Re-record every message of ``log`` (payloads read first) through McapRecorder: msg/s wall, msg/s per
     CPU second, messages, bytes/message on disk."""
-    from bridges.mcap_io import LogReader
+    from seasar.bridges.mcap_io import LogReader
 
     msgs = [(m.topic, m.data, m.log_time_ns) for m in LogReader(log).messages()]
     t, c = time.perf_counter(), time.process_time()
@@ -271,7 +271,7 @@ def main() -> None:
     print(f"recording throughput: {rate:8.0f} msg/s wall, {rate_cpu:8.0f} msg/s per CPU second, through "
           f"McapRecorder ({n} messages of the log's mix, {bpm:.1f} B/msg on disk)")  # fmt: skip
 
-    from bridges.replay import replay
+    from seasar.analysis.replay import replay
 
     rrd = tmp / "replay.rrd"
     c = time.process_time()

@@ -54,7 +54,7 @@ def _rss_bytes(pids: list[int]) -> int:
 
 def run_case(args: list[str]) -> tuple[float, int, str]:
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "bridges", "sitl", *args], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "seasar", "sitl", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)  # fmt: skip
     peak = 0
     while proc.poll() is None:

@@ -25,9 +25,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from autonomy.plan import plan_routes  # noqa: E402
-from autonomy.plan.instances import clustered_instance  # noqa: E402
-from autonomy.plan.routes import distance_matrix, makespan_s, route_lengths_m  # noqa: E402
+from seasar.autonomy.plan import plan_routes  # noqa: E402
+from seasar.autonomy.plan.instances import clustered_instance  # noqa: E402
+from seasar.autonomy.plan.routes import distance_matrix, makespan_s, route_lengths_m  # noqa: E402
 
 SCALE = 100.0  # OR-Tools works in integers: centimetres
 

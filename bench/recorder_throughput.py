@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bridges.recorder import McapRecorder, record
-from bridges.zenoh import bus, codecs, keys
-from bridges.zenoh.config import free_loopback_endpoint, hub_settings, leaf_settings, open_session
+from seasar.bridges.recorder import McapRecorder, record
+from seasar.bridges.zenoh import bus, codecs, keys
+from seasar.bridges.zenoh.config import free_loopback_endpoint, hub_settings, leaf_settings, open_session
 
 
 def main(n: int) -> None:

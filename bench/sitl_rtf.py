@@ -19,9 +19,9 @@ import platform
 import select
 import time
 
-from bridges.mavlink import MavlinkUdp, mav, parse_connection
-from sitl.fleet import Fleet, LoopOptions
-from sitl.scenario import load_scenario
+from seasar.bridges.mavlink import MavlinkUdp, mav, parse_connection
+from seasar.sitl.fleet import Fleet, LoopOptions
+from seasar.sitl.scenario import load_scenario
 
 
 def drain(addresses: list[str], ready: mp.Event, stop: mp.Event, result: mp.Queue) -> None:

@@ -17,7 +17,7 @@ import time
 
 import torch
 
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
 
 
 def bench(n_envs: int, steps: int, with_features: bool) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from bridges.mavlink import MavlinkUdp, mav, parse_connection
+from seasar.bridges.mavlink import MavlinkUdp, mav, parse_connection
 
 
 class MavlinkClientError(RuntimeError):

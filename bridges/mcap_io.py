@@ -56,7 +56,7 @@ class LogMessage:
 
     def decode(self) -> Any:
         """The message as this project's dataclass (``bridges.zenoh.codecs``)."""
-        from bridges.zenoh import codecs
+        from seasar.bridges.zenoh import codecs
 
         return codecs.decode_key(self.topic, self.data)
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bridges.zenoh import codecs, keys
+from seasar.bridges.zenoh import codecs, keys
 
 DEFAULT_CHUNK_SIZE_BYTES = 128 * 1024
 PROFILE = "seasar"
@@ -315,8 +315,8 @@ def record(
     is set once the subscription is declared. After ``stop``, samples still queued in the transport are
     drained: the file is closed once nothing has arrived for ``drain_quiet_s`` (at most ``drain_max_s``).
     """
-    from bridges.zenoh import bus
-    from bridges.zenoh.config import open_session
+    from seasar.bridges.zenoh import bus
+    from seasar.bridges.zenoh.config import open_session
 
     # The session first: one that cannot open leaves no empty log behind and the old one where it was.
     with open_session(settings) as session:
@@ -336,7 +336,7 @@ def record(
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m bridges.recorder OUT.mcap [options]``: the same as ``seasar record``."""
-    from bridges.cli import main as cli_main
+    from seasar.cli import main as cli_main
 
     return cli_main(["record", *(sys.argv[1:] if argv is None else argv)])
 

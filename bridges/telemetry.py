@@ -12,11 +12,11 @@ import select
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from bridges.mavlink import mav
-from bridges.mavlink_client import VehicleClient
-from bridges.zenoh import keys
-from bridges.zenoh.bus import Publisher
-from bridges.zenoh.codecs import LandedState, VehicleState
+from seasar.bridges.mavlink import mav
+from seasar.bridges.mavlink_client import VehicleClient
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.bus import Publisher
+from seasar.bridges.zenoh.codecs import LandedState, VehicleState
 
 
 def state_from_mavlink(

@@ -20,13 +20,13 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bridges.mavlink import mav
-from sitl.autopilot.base import Autopilot
-from sitl.autopilot.boat import Boat
-from sitl.autopilot.copter import Copter
-from sitl.clock import Pacer
-from sitl.scenario import Scenario
-from sitl.world import CameraFrame, World, WorldEvents
+from seasar.bridges.mavlink import mav
+from seasar.sitl.autopilot.base import Autopilot
+from seasar.sitl.autopilot.boat import Boat
+from seasar.sitl.autopilot.copter import Copter
+from seasar.sitl.clock import Pacer
+from seasar.sitl.scenario import Scenario
+from seasar.sitl.world import CameraFrame, World, WorldEvents
 
 SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
 StepSink = Callable[["Fleet", WorldEvents], None]

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from bridges.zenoh import keys
-from bridges.zenoh.bus import Publisher
-from bridges.zenoh.codecs import CameraDetections, Clock, Event, LogLevel, TruthTarget, TruthTargets
-from sitl.fleet import Fleet
-from sitl.world import CameraFrame, WorldEvents
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.bus import Publisher
+from seasar.bridges.zenoh.codecs import CameraDetections, Clock, Event, LogLevel, TruthTarget, TruthTargets
+from seasar.sitl.fleet import Fleet
+from seasar.sitl.world import CameraFrame, WorldEvents
 
 TRUTH_PERIOD_NS = 60_000_000_000
 

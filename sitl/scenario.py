@@ -12,8 +12,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from sitl.configlib import check, load_toml
-from sitl.models.params import (
+from seasar.sitl.configlib import check, load_toml
+from seasar.sitl.models.params import (
     CameraParams,
     ChargerParams,
     GridParams,
@@ -234,7 +234,7 @@ def scenario_path(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         return p
-    return Path(str(resources.files("sitl") / "scenarios" / f"{name_or_path}.toml"))
+    return Path(str(resources.files("seasar.sitl") / "scenarios" / f"{name_or_path}.toml"))
 
 
 def load_scenario(name_or_path: str = "paper") -> Scenario:

@@ -17,8 +17,8 @@ from enum import IntEnum
 
 import numpy as np
 
-from sitl.configlib import ConfigError
-from sitl.models import (
+from seasar.sitl.configlib import ConfigError
+from seasar.sitl.models import (
     charging_urgency,
     deck_landing_step,
     footprint_cells,
@@ -35,7 +35,7 @@ from sitl.models import (
     usv_energy_step_wh,
     usv_travel_distance_m,
 )
-from sitl.scenario import Scenario
+from seasar.sitl.scenario import Scenario
 
 DECK_CAPTURE_RADIUS_M = 25.0  # precision-landing beacon acquisition radius (assumptions: docking)
 LANDED_EPS_M = 0.05

@@ -16,7 +16,7 @@ def seasar_process(
     """``python -m bridges ARGS`` in a fresh process (this checkout first on the path); output captured."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     return subprocess.run(
-        [sys.executable, "-m", "bridges", *args],
+        [sys.executable, "-m", "seasar", *args],
         capture_output=True,
         text=True,
         timeout=timeout_s,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import signal
 from dataclasses import dataclass
 
-from autonomy.agents.node import Node, run_nodes
-from sitl.scenario import Scenario
+from seasar.autonomy.agents.node import Node, run_nodes
+from seasar.sitl.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -36,13 +36,13 @@ def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
 def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool) -> Node:
     uavs, usvs = sysids(sc)
     if spec.kind == "uav":  # imported here: only UAV agents need torch (the search policies run on it)
-        from autonomy.agents.uav import UAVBrain
-        from autonomy.train.search_env import SearchEnvConfig, make_grid
+        from seasar.autonomy.agents.uav import UAVBrain
+        from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
 
         grid = make_grid(sc, SearchEnvConfig())
         brain = UAVBrain(sc, grid, uavs.index(spec.sysid), len(uavs), uavs, policies.search)
     else:
-        from autonomy.agents.usv import USVBrain
+        from seasar.autonomy.agents.usv import USVBrain
 
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
@@ -57,7 +57,7 @@ def run_agents(
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT."""
     import os
 
-    from bridges.zenoh.config import leaf_settings, open_session
+    from seasar.bridges.zenoh.config import leaf_settings, open_session
 
     stopped = {"flag": False}
     parent = os.getppid()

@@ -31,12 +31,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from bridges.mavlink import mav
-from bridges.mavlink_client import VehicleClient
-from bridges.telemetry import state_from_mavlink
-from bridges.zenoh import keys
-from bridges.zenoh.bus import Publisher
-from bridges.zenoh.codecs import Clock, Event, LogLevel, Sync, decode_key
+from seasar.bridges.mavlink import mav
+from seasar.bridges.mavlink_client import VehicleClient
+from seasar.bridges.telemetry import state_from_mavlink
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.bus import Publisher
+from seasar.bridges.zenoh.codecs import Clock, Event, LogLevel, Sync, decode_key
 
 DEFAULT_PERIOD_NS = 2_000_000_000  # sitl.scenario.TimeConfig.agent_period_s
 
@@ -258,7 +258,7 @@ class Node:
 
     def set_streams(self) -> None:
         """Ask the vehicle for the telemetry the node reads, once per period, and nothing it does not read."""
-        from bridges.mavlink_client import MavlinkClientError
+        from seasar.bridges.mavlink_client import MavlinkClientError
 
         self.streams_set = True
         period_s = self.period_ns / 1e9

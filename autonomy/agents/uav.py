@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from autonomy.agents.node import Brain, Node
-from autonomy.charging.base import FleetConstants
-from autonomy.probmap import coverage, scatter_observations
-from autonomy.search import SearchGrid, SearchObs, make_policy
-from bridges.mavlink import mav
-from bridges.zenoh import keys
-from bridges.zenoh.codecs import (
+from seasar.autonomy.agents.node import Brain, Node
+from seasar.autonomy.charging.base import FleetConstants
+from seasar.autonomy.probmap import coverage, scatter_observations
+from seasar.autonomy.search import SearchGrid, SearchObs, make_policy
+from seasar.bridges.mavlink import mav
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.codecs import (
     CameraDetections,
     ChargingAssignment,
     ChargingRequest,
@@ -42,8 +42,8 @@ from bridges.zenoh.codecs import (
     ProbMap,
     VehicleState,
 )
-from sitl.models import charging_urgency
-from sitl.scenario import Scenario
+from seasar.sitl.models import charging_urgency
+from seasar.sitl.scenario import Scenario
 
 LAND_CAPTURE_M = 15.0  # start the descent this close to the deck (the beacon is acquired within 25 m)
 REQUEST_REPEAT_NS = 10_000_000_000
@@ -131,7 +131,7 @@ class UAVBrain(Brain):
         net = getattr(self._policy, "actor", None) or getattr(self._policy, "net", None)
         if net is None:
             return None
-        from autonomy.search.features import acs_features
+        from seasar.autonomy.search.features import acs_features
 
         first = next(m for m in net.modules() if isinstance(m, torch.nn.Linear))
         base = acs_features(self._obs((0.0, 0.0), 0.0, slots=1)).shape[-1] - 3
@@ -374,7 +374,7 @@ class UAVBrain(Brain):
         return usv is not None and any(p.docked_on == usv for p in self.peers.values())
 
     def _try(self, node: Node, now_ns: int, fn) -> bool:  # noqa: ANN001
-        from bridges.mavlink_client import MavlinkClientError
+        from seasar.bridges.mavlink_client import MavlinkClientError
 
         try:
             fn()

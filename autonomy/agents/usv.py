@@ -24,15 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from autonomy.agents.node import Brain, Node
-from autonomy.charging import make_scheduler
-from autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVCommand, USVStatus
-from autonomy.charging.base import ChargingRequest as Req
-from autonomy.plan import plan_routes
-from autonomy.probmap import probability, scatter_observations
-from bridges.mavlink_client import MavlinkClientError, Waypoint
-from bridges.zenoh import keys
-from bridges.zenoh.codecs import (
+from seasar.autonomy.agents.node import Brain, Node
+from seasar.autonomy.charging import make_scheduler
+from seasar.autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVCommand, USVStatus
+from seasar.autonomy.charging.base import ChargingRequest as Req
+from seasar.autonomy.plan import plan_routes
+from seasar.autonomy.probmap import probability, scatter_observations
+from seasar.bridges.mavlink_client import MavlinkClientError, Waypoint
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.codecs import (
     CameraDetections,
     ChargingAssignment,
     ChargingRequest,
@@ -43,8 +43,8 @@ from bridges.zenoh.codecs import (
     UsvPlan,
     VehicleState,
 )
-from sitl.geo import geodetic_from_ned
-from sitl.scenario import Scenario
+from seasar.sitl.geo import geodetic_from_ned
+from seasar.sitl.scenario import Scenario
 
 STEADY_COURSE_M = 250.0  # hold a steady course once the UAV is this close
 STEADY_SPEED_M_S = 1.0

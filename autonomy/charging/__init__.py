@@ -40,7 +40,7 @@ Implementations (``make_scheduler(name)``):
 
 from __future__ import annotations
 
-from autonomy.charging.base import (
+from seasar.autonomy.charging.base import (
     Assignment,
     ChargingRequest,
     FleetConstants,
@@ -57,15 +57,15 @@ SCHEDULERS = ("scs", "iddpg", "auction", "assign")
 def make_scheduler(name: str, constants: FleetConstants | None = None, **kwargs) -> Scheduler:
     """Build a scheduler by name (one of :data:`SCHEDULERS`); ``kwargs`` go to its constructor."""
     if name == "assign":
-        from autonomy.charging.assign import UrgencyAssignment
+        from seasar.autonomy.charging.assign import UrgencyAssignment
 
         return UrgencyAssignment(constants, **kwargs)
     if name == "auction":
-        from autonomy.charging.auction import OnlineAuction
+        from seasar.autonomy.charging.auction import OnlineAuction
 
         return OnlineAuction(constants, **kwargs)
     if name in ("scs", "iddpg"):
-        from autonomy.charging.scs import LearnedScheduler
+        from seasar.autonomy.charging.scs import LearnedScheduler
 
         return LearnedScheduler.from_policy(name, constants=constants, **kwargs)
     raise ValueError(f"unknown scheduler {name!r} (choose from {', '.join(SCHEDULERS)})")

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from autonomy.charging.base import (
+from seasar.autonomy.charging.base import (
     Assignment,
     ChargingRequest,
     FleetConstants,

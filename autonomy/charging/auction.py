@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from autonomy.charging.base import (
+from seasar.autonomy.charging.base import (
     Assignment,
     ChargingRequest,
     FleetConstants,

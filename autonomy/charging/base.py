@@ -14,9 +14,9 @@ from typing import Protocol
 
 import numpy as np
 
-from sitl.models.charging import charging_urgency, received_power_w
-from sitl.models.energy import uav_power_w
-from sitl.models.params import ChargerParams, UAVParams, USVParams
+from seasar.sitl.models.charging import charging_urgency, received_power_w
+from seasar.sitl.models.energy import uav_power_w
+from seasar.sitl.models.params import ChargerParams, UAVParams, USVParams
 
 
 @dataclass(frozen=True)

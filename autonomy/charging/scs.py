@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from autonomy.charging.assign import UrgencyAssignment
-from autonomy.charging.base import (
+from seasar.autonomy.charging.assign import UrgencyAssignment
+from seasar.autonomy.charging.base import (
     ChargingRequest,
     FleetConstants,
     Plan,
@@ -24,15 +24,15 @@ from autonomy.charging.base import (
     USVCommand,
     USVStatus,
 )
-from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
-from autonomy.train.common import mlp
-from sitl.models.energy import usv_energy_step_wh
-from sitl.models.params import UAVParams, USVParams
+from seasar.autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
+from seasar.autonomy.train.common import mlp
+from seasar.sitl.models.energy import usv_energy_step_wh
+from seasar.sitl.models.params import UAVParams, USVParams
 
 
 def policy_path(name: str) -> Path:
     """The shipped policy file ``autonomy/policies/<name>.pt``."""
-    return Path(str(resources.files("autonomy") / "policies" / f"{name}.pt"))
+    return Path(str(resources.files("seasar.autonomy") / "policies" / f"{name}.pt"))
 
 
 class TanhActor(torch.nn.Module):

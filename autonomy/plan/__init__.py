@@ -2,7 +2,7 @@
 
 The one call a USV agent (or any caller) needs::
 
-    from autonomy.plan import plan_routes
+    from seasar.autonomy.plan import plan_routes
     plan = plan_routes(starts_m, points_m, method="sfs", objective="sum", seed=0)
     plan.routes        # tuple per USV of waypoint indices, in visiting order
     plan.length_m, plan.makespan_s, plan.fitness   # total length, time to the last waypoint, Eq. (28)
@@ -28,10 +28,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from autonomy.plan.greedy import greedy_routes
-from autonomy.plan.kmeans import kmeans_routes
-from autonomy.plan.routes import Plan, PlanInputError, check_inputs, distance_matrix, make_plan
-from autonomy.plan.sfs import SFSConfig, sfs_routes
+from seasar.autonomy.plan.greedy import greedy_routes
+from seasar.autonomy.plan.kmeans import kmeans_routes
+from seasar.autonomy.plan.routes import Plan, PlanInputError, check_inputs, distance_matrix, make_plan
+from seasar.autonomy.plan.sfs import SFSConfig, sfs_routes
 
 OBJECTIVES = ("sum", "max")
 DEFAULT_SPEED_M_S = 5.0  # v_s, the USV cruise speed of sitl.models.params.USVParams

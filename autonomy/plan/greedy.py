@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from autonomy.plan.routes import full_matrix
+from seasar.autonomy.plan.routes import full_matrix
 
 
 def greedy_routes(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autonomy.plan.waypoints import top_n_threshold, waypoints_from_map
+from seasar.autonomy.plan.waypoints import top_n_threshold, waypoints_from_map
 
 SIZE_M = 10000.0
 CELL_M = 100.0

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from autonomy.plan.routes import full_matrix, two_opt_open
+from seasar.autonomy.plan.routes import full_matrix, two_opt_open
 
 
 def nearest_neighbour_path(members: np.ndarray, start: int, dist_full: np.ndarray) -> list[int]:

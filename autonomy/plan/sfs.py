@@ -44,8 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from autonomy.plan import localsearch as ls
-from autonomy.plan.routes import full_matrix, two_opt_open
+from seasar.autonomy.plan import localsearch as ls
+from seasar.autonomy.plan.routes import full_matrix, two_opt_open
 
 
 @dataclass(frozen=True)

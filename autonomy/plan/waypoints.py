@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from autonomy.plan.routes import PlanInputError
+from seasar.autonomy.plan.routes import PlanInputError
 
 
 def waypoints_from_map(

@@ -94,23 +94,23 @@ class SearchPolicy(Protocol):
 def make_policy(name: str, **kwargs: object) -> SearchPolicy:
     """Build a policy by name (``lma``, ``partitioned``, ``greedy_ig``, ``random``, ``acs``, ``maddpg``)."""
     if name == "lma":
-        from autonomy.search.lawnmower import LawnmowerPolicy
+        from seasar.autonomy.search.lawnmower import LawnmowerPolicy
 
         return LawnmowerPolicy()
     if name == "partitioned":
-        from autonomy.search.lawnmower import PartitionedLawnmowerPolicy
+        from seasar.autonomy.search.lawnmower import PartitionedLawnmowerPolicy
 
         return PartitionedLawnmowerPolicy()
     if name == "greedy_ig":
-        from autonomy.search.greedy_ig import GreedyIGPolicy
+        from seasar.autonomy.search.greedy_ig import GreedyIGPolicy
 
         return GreedyIGPolicy()
     if name == "random":
-        from autonomy.search.learned import RandomHeadingPolicy
+        from seasar.autonomy.search.learned import RandomHeadingPolicy
 
         return RandomHeadingPolicy(seed=int(kwargs.get("seed", 0)))  # type: ignore[arg-type]
     if name in ("acs", "maddpg"):
-        from autonomy.search.learned import load_learned_policy
+        from seasar.autonomy.search.learned import load_learned_policy
 
         return load_learned_policy(name, path=kwargs.get("path"))  # type: ignore[arg-type]
     raise ValueError(f"unknown search policy {name!r} (lma, partitioned, greedy_ig, random, acs, maddpg)")

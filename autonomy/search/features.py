@@ -13,9 +13,9 @@ import functools
 
 import torch
 
-from autonomy.probmap import probability
-from autonomy.search import SearchGrid, SearchObs
-from sitl.models.sensors import cell_of, footprint_cells
+from seasar.autonomy.probmap import probability
+from seasar.autonomy.search import SearchGrid, SearchObs
+from seasar.sitl.models.sensors import cell_of, footprint_cells
 
 LOCAL_CELLS = 11  # side of the egocentric full-resolution crop (cells)
 COARSE = ((5, 9), (25, 9))  # (block side in cells, blocks per side) of the egocentric coarse summaries

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import torch
 
-from autonomy.probmap import cell_entropy_bits, probability
-from autonomy.search import SearchObs
-from autonomy.search.features import first_occurrence, look_cells, move
+from seasar.autonomy.probmap import cell_entropy_bits, probability
+from seasar.autonomy.search import SearchObs
+from seasar.autonomy.search.features import first_occurrence, look_cells, move
 
 BLOCK_CELLS = 5
 

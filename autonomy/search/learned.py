@@ -13,8 +13,8 @@ from pathlib import Path
 
 import torch
 
-from autonomy.search import SearchObs
-from autonomy.search.features import acs_features
+from seasar.autonomy.search import SearchObs
+from seasar.autonomy.search.features import acs_features
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 
@@ -75,7 +75,7 @@ class ContinuousActorPolicy:
 
     @torch.no_grad()
     def act(self, obs: SearchObs) -> torch.Tensor:
-        from autonomy.train.search_maddpg import waypoints_from_action
+        from seasar.autonomy.train.search_maddpg import waypoints_from_action
 
         a = torch.tanh(self.net(acs_features(obs)))  # [E, M, 2]
         return waypoints_from_action(obs.pos_m, a, obs.grid.step_m)
@@ -86,7 +86,7 @@ def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolic
 
     Raises :class:`FileNotFoundError` for a missing file and a one-line :class:`ValueError` for one that is
     not a search policy of this kind (``acs``: a MAAC actor, ``maddpg``: a MADDPG one)."""
-    from autonomy.train.common import mlp
+    from seasar.autonomy.train.common import mlp
 
     default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
     p = Path(path) if path else POLICY_DIR / default

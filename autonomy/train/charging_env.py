@@ -43,15 +43,15 @@ from typing import Literal
 import numpy as np
 import torch
 
-from autonomy.charging.assign import urgency_assignment
-from autonomy.charging.auction import OnlineAuction
-from autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
-from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
-from sitl.configlib import documented as _h
-from sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
-from sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
-from sitl.models.kinematics import step_point_mass
-from sitl.models.params import ChargerParams, UAVParams, USVParams
+from seasar.autonomy.charging.assign import urgency_assignment
+from seasar.autonomy.charging.auction import OnlineAuction
+from seasar.autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
+from seasar.autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
+from seasar.sitl.configlib import documented as _h
+from seasar.sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
+from seasar.sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
+from seasar.sitl.models.kinematics import step_point_mass
+from seasar.sitl.models.params import ChargerParams, UAVParams, USVParams
 
 SEARCH, TRANSIT, PARKED, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4, 5
 

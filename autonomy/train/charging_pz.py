@@ -15,7 +15,7 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from seasar.autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 
 
 class ChargingParallelEnv(ParallelEnv):

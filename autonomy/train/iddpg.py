@@ -11,7 +11,7 @@ import dataclasses
 
 import torch
 
-from autonomy.train.maddpg import MADDPG, MADDPGConfig
+from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
 
 
 def make_iddpg(

@@ -35,9 +35,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from autonomy.train.common import ReplayBuffer, mlp, seed_everything, soft_update
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_headings
-from sitl.configlib import documented as _h
+from seasar.autonomy.train.common import ReplayBuffer, mlp, seed_everything, soft_update
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_headings
+from seasar.sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

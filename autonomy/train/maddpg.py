@@ -38,9 +38,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from autonomy.train.common import Batch, mlp, soft_update
-from sitl.configlib import ConfigError, check
-from sitl.configlib import documented as _h
+from seasar.autonomy.train.common import Batch, mlp, soft_update
+from seasar.sitl.configlib import ConfigError, check
+from seasar.sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from autonomy.charging.features import (
+from seasar.autonomy.charging.features import (
     ASSIGNED_AT,
     N_UAV_SLOTS,
     POS_SCALE_M,
@@ -31,11 +31,11 @@ from autonomy.charging.features import (
     encode_action,
     reference_unit,
 )
-from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
-from autonomy.train.common import ReplayBuffer, seed_everything
-from autonomy.train.maddpg import MADDPG, MADDPGConfig
-from sitl.configlib import ConfigError, check, to_dict
-from sitl.configlib import documented as _h
+from seasar.autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from seasar.autonomy.train.common import ReplayBuffer, seed_everything
+from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
+from seasar.sitl.configlib import ConfigError, check, to_dict
+from seasar.sitl.configlib import documented as _h
 
 
 def _default_env() -> ChargingEnvConfig:

@@ -59,12 +59,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from autonomy.probmap import log_odds_step, neighbours, probability
-from autonomy.search import SearchGrid, SearchObs, SearchPolicy
-from autonomy.search.features import COARSE, acs_features, feature_dim, move, move_looks
-from sitl.configlib import documented as _f
-from sitl.models import footprint_half_cells, observe, uav_energy_step_wh
-from sitl.scenario import Scenario, load_scenario
+from seasar.autonomy.probmap import log_odds_step, neighbours, probability
+from seasar.autonomy.search import SearchGrid, SearchObs, SearchPolicy
+from seasar.autonomy.search.features import COARSE, acs_features, feature_dim, move, move_looks
+from seasar.sitl.configlib import documented as _f
+from seasar.sitl.models import footprint_half_cells, observe, uav_energy_step_wh
+from seasar.sitl.scenario import Scenario, load_scenario
 
 
 @dataclass(frozen=True)

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import torch
 
-from autonomy.train.common import ReplayBuffer, seed_everything
-from autonomy.train.maddpg import MADDPG, MADDPGConfig
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig
-from sitl.configlib import documented as _h
+from seasar.autonomy.train.common import ReplayBuffer, seed_everything
+from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from seasar.sitl.configlib import documented as _h
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
 
 
 class SearchParallelEnv(ParallelEnv):

@@ -2,8 +2,8 @@
 
 ::
 
-    from bridges.zenoh import bus, keys
-    from bridges.zenoh.config import open_session
+    from seasar.bridges.zenoh import bus, keys
+    from seasar.bridges.zenoh.config import open_session
 
     with open_session() as s:
         pub = bus.Publisher(s, keys.probmap("uav", 3))
@@ -25,7 +25,7 @@ from typing import Any
 
 import zenoh
 
-from bridges.zenoh import codecs, keys
+from seasar.bridges.zenoh import codecs, keys
 
 
 class Publisher:

@@ -39,9 +39,9 @@ from foxglove_schemas_protobuf.Grid_pb2 import Grid
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 
-from bridges.zenoh import keys
-from bridges.zenoh.schemas import Schema, json_schema, jsonschemas, protobuf_schema
-from bridges.zenoh.schemas.seasar_pb import CameraDetectionsPb, VehicleStatePb
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.schemas import Schema, json_schema, jsonschemas, protobuf_schema
+from seasar.bridges.zenoh.schemas.seasar_pb import CameraDetectionsPb, VehicleStatePb
 
 _NS = 1_000_000_000
 

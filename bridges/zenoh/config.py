@@ -23,7 +23,7 @@ leaves directly. :func:`free_loopback_endpoint` picks the hub's port.
 
 Typical use::
 
-    from bridges.zenoh.config import open_session, ZenohSettings
+    from seasar.bridges.zenoh.config import open_session, ZenohSettings
 
     with open_session() as session:                       # loopback peer
         ...
@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, Literal
 if TYPE_CHECKING:  # pragma: no cover
     import zenoh
 
-    from sitl.scenario import ZenohConfig
+    from seasar.sitl.scenario import ZenohConfig
 
 LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
 """The default listen endpoint of a peer: any free TCP port on loopback."""
@@ -158,9 +158,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def settings_from_args(args: argparse.Namespace, zcfg: ZenohConfig | None = None) -> ZenohSettings:
     """Settings from the options of :func:`add_arguments`, over a scenario's ``[zenoh]`` table if given.
 
-    Raises ``bridges.cli.UsageError`` (one line, exit 2) for a malformed endpoint.
+    Raises ``seasar.cli.UsageError`` (one line, exit 2) for a malformed endpoint.
     """
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     try:
         return settings_from_scenario(

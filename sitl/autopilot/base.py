@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from bridges.mavlink import MavlinkUdp, mav
-from sitl.geo import geodetic_from_ned, ned_from_geodetic
-from sitl.world import World
+from seasar.bridges.mavlink import MavlinkUdp, mav
+from seasar.sitl.geo import geodetic_from_ned, ned_from_geodetic
+from seasar.sitl.world import World
 
 # MAVLink enums used here, named once.
 CUSTOM_MODE_ENABLED = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

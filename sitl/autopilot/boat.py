@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import math
 
-from bridges.mavlink import mav
-from sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
-from sitl.world import Cmd
+from seasar.bridges.mavlink import mav
+from seasar.sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
+from seasar.sitl.world import Cmd
 
 GUIDED_VELOCITY_TIMEOUT_NS = 3_000_000_000
 

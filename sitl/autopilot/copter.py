@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from bridges.mavlink import mav
-from sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
-from sitl.world import Cmd
+from seasar.bridges.mavlink import mav
+from seasar.sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
+from seasar.sitl.world import Cmd
 
 GUIDED_VELOCITY_TIMEOUT_NS = 3_000_000_000  # ArduCopter stops a velocity target not refreshed for 3 s
 AUTO_DISARM_DELAY_NS = 2_000_000_000
@@ -55,7 +55,7 @@ class Copter(Autopilot):
         return bool(self.world.uav_airborne[self.index])
 
     def attitude_rad(self) -> tuple[float, float, float]:
-        from sitl.models import attitude_from_motion
+        from seasar.sitl.models import attitude_from_motion
 
         i = self.index
         w = self.world
@@ -99,7 +99,7 @@ class Copter(Autopilot):
         volts = CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * soc)
         power = 0.0
         if self.airborne():
-            from sitl.models import uav_power_w
+            from seasar.sitl.models import uav_power_w
 
             vn, ve = self.velocity_ne()
             power = float(uav_power_w(np.asarray([math.hypot(vn, ve)]), u)[0])

@@ -1,7 +1,12 @@
 """The paper's physical models as pure batched functions (numpy or torch, leading batch dimension)."""
 
-from sitl.models.charging import charging_urgency, harvested_energy_wh, received_power_w, residual_energy_wh
-from sitl.models.energy import (
+from seasar.sitl.models.charging import (
+    charging_urgency,
+    harvested_energy_wh,
+    received_power_w,
+    residual_energy_wh,
+)
+from seasar.sitl.models.energy import (
     uav_endurance_s,
     uav_energy_step_wh,
     uav_flight_power_w,
@@ -10,7 +15,7 @@ from sitl.models.energy import (
     usv_fleet_energy_wh,
     usv_travel_distance_m,
 )
-from sitl.models.kinematics import (
+from seasar.sitl.models.kinematics import (
     attitude_from_motion,
     deck_landing_step,
     limit_speed,
@@ -18,7 +23,7 @@ from sitl.models.kinematics import (
     step_vertical,
     track_velocity,
 )
-from sitl.models.params import (
+from seasar.sitl.models.params import (
     CameraParams,
     ChargerParams,
     GridParams,
@@ -26,7 +31,13 @@ from sitl.models.params import (
     USVParams,
     USVSensorParams,
 )
-from sitl.models.sensors import cell_of, footprint_cells, footprint_half_cells, observe, targets_in_cells
+from seasar.sitl.models.sensors import (
+    cell_of,
+    footprint_cells,
+    footprint_half_cells,
+    observe,
+    targets_in_cells,
+)
 
 __all__ = [
     "CameraParams",

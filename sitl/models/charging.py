@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from sitl.models._xp import namespace
-from sitl.models.params import ChargerParams, UAVParams
+from seasar.sitl.models._xp import namespace
+from seasar.sitl.models.params import ChargerParams, UAVParams
 
 Array = Any
 

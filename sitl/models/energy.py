@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from sitl.models._xp import namespace
-from sitl.models.params import UAVParams, USVParams
+from seasar.sitl.models._xp import namespace
+from seasar.sitl.models.params import UAVParams, USVParams
 
 Array = Any
 

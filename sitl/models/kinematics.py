@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from sitl.models._xp import clip, namespace
+from seasar.sitl.models._xp import clip, namespace
 
 Array = Any
 G_M_S2 = 9.80665

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl.configlib import documented as _f
+from seasar.sitl.configlib import documented as _f
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from sitl.models._xp import namespace
+from seasar.sitl.models._xp import namespace
 
 Array = Any
 

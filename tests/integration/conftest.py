@@ -38,7 +38,7 @@ def start_sitl(*args: str, timeout_s: float = 20.0) -> SitlProcess:
 
     Without ``--agents`` in ``args`` the fleet runs bare (``--agents none``): the test is the client."""
     extra = [] if "--agents" in args else ["--agents", "none", "--no-log"]
-    cmd = [sys.executable, "-m", "bridges", "sitl", "--base-port", "0", *extra, *args]
+    cmd = [sys.executable, "-m", "seasar", "sitl", "--base-port", "0", *extra, *args]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     vehicles: dict[str, str] = {}

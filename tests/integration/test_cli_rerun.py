@@ -24,7 +24,7 @@ def test_record_twice_keeps_the_first_log(tmp_path: Path):
 
 def test_sitl_twice_with_the_same_log_keeps_both(tmp_path: Path):
     """The README's ``seasar sitl ... --log logs/demo.mcap`` keeps working when run again, and keeps the old run."""
-    from bridges.mcap_io import LogReader
+    from seasar.bridges.mcap_io import LogReader
 
     args = ("sitl", "--lockstep", "--duration-s", "2", "--agents", "none", "--base-port", "0", "--quiet")
     for _ in range(2):
@@ -65,9 +65,9 @@ def test_replay_save_twice_keeps_the_first_recording(tmp_path: Path):
 
 def test_sitl_whose_log_cannot_be_read_back_says_so(tmp_path: Path, monkeypatch, capsys):
     """A log that vanished while the mission flew: one line, exit 1, and the simulator's account still printed."""
-    from bridges import metrics
-    from bridges.cli import main
-    from bridges.mcap_io import LogError
+    from seasar.analysis import metrics
+    from seasar.bridges.mcap_io import LogError
+    from seasar.cli import main
 
     def gone(path, *args, **kwargs):
         raise LogError(f"cannot read {path}: No such file or directory")

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from bridges.mcap_io import LogReader
-from bridges.zenoh import bus, keys
-from bridges.zenoh.codecs import ChargingAssignment, VehicleState
-from bridges.zenoh.config import leaf_settings, open_session
-from sitl.scenario import load_scenario
+from seasar.bridges.mcap_io import LogReader
+from seasar.bridges.zenoh import bus, keys
+from seasar.bridges.zenoh.codecs import ChargingAssignment, VehicleState
+from seasar.bridges.zenoh.config import leaf_settings, open_session
+from seasar.sitl.scenario import load_scenario
 
 SC = load_scenario("paper")
 
@@ -26,7 +26,7 @@ def _seasar(*args: str, timeout_s: float = 400) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if args and args[0] == "sitl":
         args = ("sitl", "--base-port", "0", *args[1:])
-    return subprocess.run([sys.executable, "-m", "bridges", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "seasar", *args], capture_output=True, text=True,
                           timeout=timeout_s, env=env)  # fmt: skip
 
 
@@ -56,7 +56,7 @@ def test_paper_mission_keeps_every_uav_above_reserve(tmp_path: Path):
     lowest = _lowest_uav_wh(msgs)
     assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
     events = [d for _, d in msgs[keys.sim_events()]]
-    from bridges.zenoh.codecs import Event
+    from seasar.bridges.zenoh.codecs import Event
 
     texts = [Event.decode(d).message for d in events]
     landed = [t for t in texts if re.search(r"touched down on USV", t)]
@@ -88,7 +88,7 @@ def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp
     log = tmp_path / "kill.mcap"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bridges", "sitl", "--base-port", "0", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
+        [sys.executable, "-m", "seasar", "sitl", "--base-port", "0", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
          "--duration-s", "900", "--log", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True,
     )  # fmt: skip
@@ -141,8 +141,8 @@ def test_no_agent_listens_to_ground_truth():
     """Run a mission without a recorder: the simulator's truth publisher must have no subscriber."""
     import dataclasses
 
-    from sitl.fleet import LoopOptions
-    from sitl.mission import MissionOptions, run_mission
+    from seasar.mission import MissionOptions, run_mission
+    from seasar.sitl.fleet import LoopOptions
 
     sc = dataclasses.replace(SC.with_fleet(2, 1), mavlink=dataclasses.replace(SC.mavlink, uav_base_port=0,
                                                                                  usv_base_port=0))  # fmt: skip
@@ -181,7 +181,7 @@ def test_ctrl_c_stops_the_whole_mission_cleanly(tmp_path: Path):
     log = tmp_path / "int.mcap"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bridges", "sitl", "--uavs", "2", "--usvs", "1", "--base-port", "0", "--lockstep",
+        [sys.executable, "-m", "seasar", "sitl", "--uavs", "2", "--usvs", "1", "--base-port", "0", "--lockstep",
          "--duration-s", "100000", "--log", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True,
     )  # fmt: skip
@@ -223,7 +223,7 @@ def test_ctrl_c_stops_the_whole_mission_cleanly(tmp_path: Path):
 def test_every_policy_flies_in_the_sitl(search: str, planner: str, scheduler: str, tmp_path: Path):
     """Each policy by name, learned ones from their shipped weights, in a short lockstep mission: no agent
     error, no agent dropped, and the UAVs search (their maps reach the log)."""
-    from bridges.zenoh.codecs import Event
+    from seasar.bridges.zenoh.codecs import Event
 
     log = tmp_path / "p.mcap"
     r = _seasar("sitl", "--uavs", "3", "--usvs", "2", "--seed", "2", "--lockstep", "--duration-s", "240",
@@ -240,7 +240,7 @@ def test_every_policy_flies_in_the_sitl(search: str, planner: str, scheduler: st
 def test_every_run_is_recorded_by_default(tmp_path: Path):
     """Without --log or --no-log, a run lands in logs/ as an MCAP file with the run's metadata."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    r = subprocess.run([sys.executable, "-m", "bridges", "sitl", "--base-port", "0", "--uavs", "1", "--usvs", "1",
+    r = subprocess.run([sys.executable, "-m", "seasar", "sitl", "--base-port", "0", "--uavs", "1", "--usvs", "1",
                         "--agents", "none", "--lockstep", "--duration-s", "20"],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
@@ -268,7 +268,7 @@ def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: 
     msgs = _by_topic(log)
     lowest = _lowest_uav_wh(msgs)
     assert lowest >= SC.uav.e_th_wh, f"a UAV fell to {lowest:.1f} Wh (E_th {SC.uav.e_th_wh:.1f} Wh)"
-    from bridges.zenoh.codecs import ChargingRequest, Event
+    from seasar.bridges.zenoh.codecs import ChargingRequest, Event
 
     on_water = {ChargingRequest.decode(d).uav_id for k, v in msgs.items() if k.endswith("/charge_request")
                 for _, d in v if ChargingRequest.decode(d).on_water}  # fmt: skip
@@ -291,8 +291,8 @@ def test_agents_that_die_before_the_start_abort_the_mission(tmp_path: Path):
     import dataclasses
     import time
 
-    from sitl.fleet import LoopOptions
-    from sitl.mission import MissionOptions, run_mission
+    from seasar.mission import MissionOptions, run_mission
+    from seasar.sitl.fleet import LoopOptions
 
     sc = dataclasses.replace(SC, fleet=dataclasses.replace(SC.fleet, uavs=1, usvs=0))
     sc = dataclasses.replace(sc, mavlink=dataclasses.replace(sc.mavlink, uav_base_port=0, usv_base_port=0))

@@ -15,7 +15,7 @@ QUICK = ("--population", "6", "--patience", "4")  # a short SFS run keeps the te
 
 def _seasar(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=120, cwd=cwd
+        [sys.executable, "-m", "seasar", *args], capture_output=True, text=True, timeout=120, cwd=cwd
     )
 
 
@@ -41,7 +41,7 @@ def test_plan_points_json(tmp_path):
 
 @pytest.mark.parametrize("method", ["sfs", "greedy", "kmeans"])
 def test_plan_methods_in_process(tmp_path, capsys, method):
-    from bridges.cli import main
+    from seasar.cli import main
 
     f = str(_points_file(tmp_path))
     assert main(["plan", "--points", f, "--method", method, "--objective", "max", "--json", *QUICK]) == 0
@@ -96,7 +96,7 @@ def test_plan_bad_input_is_one_line_and_exit_2(tmp_path, content, extra):
 
 @pytest.mark.parametrize("content, extra", BAD)
 def test_plan_bad_input_in_process(tmp_path, capsys, content, extra):
-    from bridges.cli import main
+    from seasar.cli import main
 
     f = tmp_path / "bad.json"
     f.write_text(content)
@@ -106,7 +106,7 @@ def test_plan_bad_input_in_process(tmp_path, capsys, content, extra):
 
 
 def test_plan_map_without_threshold_is_a_usage_error(tmp_path, capsys):
-    from bridges.cli import main
+    from seasar.cli import main
 
     np.save(tmp_path / "map.npy", np.zeros((3, 3)))
     assert main(["plan", "--map", str(tmp_path / "map.npy")]) == 2

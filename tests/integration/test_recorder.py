@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from bridges import mcap_io
-from bridges.recorder import McapRecorder, RunInfo, record
-from bridges.zenoh import bus, codecs, keys
-from bridges.zenoh.config import ZenohSettings, open_session
+from seasar.bridges import mcap_io
+from seasar.bridges.recorder import McapRecorder, RunInfo, record
+from seasar.bridges.zenoh import bus, codecs, keys
+from seasar.bridges.zenoh.config import ZenohSettings, open_session
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -199,7 +199,7 @@ def test_sigkill_mid_run_recovers_the_completed_chunks(tmp_path: Path) -> None:
     hub = f"tcp/127.0.0.1:{free_port()}"
     path = tmp_path / "killed.mcap"
     cmd = [
-        sys.executable, "-m", "bridges", "record", str(path), "--zenoh-connect", hub,
+        sys.executable, "-m", "seasar", "record", str(path), "--zenoh-connect", hub,
         "--chunk-kib", "64", "--flush-interval-s", "0.5", "--scenario", "paper", "--seed", "3",
     ]  # fmt: skip
     with open_session(ZenohSettings(listen=(hub,))) as s:

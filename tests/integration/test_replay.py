@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from bridges.cli import main
-from bridges.recorder import Compression
-from bridges.replay import rerun_executable
+from seasar.analysis.replay import rerun_executable
+from seasar.bridges.recorder import Compression
+from seasar.cli import main
 from tests.unit.mini_mission import mission_messages, write_mission
 
 pytestmark = pytest.mark.timeout(90)
@@ -123,9 +123,9 @@ def test_save_needs_rrd_suffix(mini_log: Path, tmp_path: Path, capsys: pytest.Ca
 
 def test_live_view_over_zenoh(tmp_path: Path) -> None:
     """The live hook: messages published on the fabric reach a LiveView that writes the same entities."""
-    from bridges.replay import LiveView
-    from bridges.zenoh import bus
-    from bridges.zenoh.config import free_loopback_endpoint, hub_settings, leaf_settings, open_session
+    from seasar.analysis.replay import LiveView
+    from seasar.bridges.zenoh import bus
+    from seasar.bridges.zenoh.config import free_loopback_endpoint, hub_settings, leaf_settings, open_session
 
     ep = free_loopback_endpoint()
     rrd = tmp_path / "live.rrd"

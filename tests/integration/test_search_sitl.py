@@ -10,14 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from autonomy.search import make_policy
-from autonomy.search.sitl_eval import env_episode
-from autonomy.train.search_env import SearchEnvConfig
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.train.search_env import SearchEnvConfig
+from seasar.evals.search_sitl import env_episode
 
 
 def _seasar(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "seasar", *args], capture_output=True, text=True, timeout=300
     )
 
 

@@ -6,8 +6,8 @@ import multiprocessing as mp
 import random
 import time
 
-from bridges.mavlink import mav
-from bridges.mavlink_client import VehicleClient
+from seasar.bridges.mavlink import mav
+from seasar.bridges.mavlink_client import VehicleClient
 
 SIM_END_NS = 90_000_000_000
 

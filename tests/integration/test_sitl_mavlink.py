@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from bridges.mavlink import mav
-from bridges.mavlink_client import VehicleClient, Waypoint
-from sitl.geo import geodetic_from_ned
-from sitl.models import UAVParams, uav_power_w
-from sitl.scenario import load_scenario
+from seasar.bridges.mavlink import mav
+from seasar.bridges.mavlink_client import VehicleClient, Waypoint
+from seasar.sitl.geo import geodetic_from_ned
+from seasar.sitl.models import UAVParams, uav_power_w
+from seasar.sitl.scenario import load_scenario
 
 SC = load_scenario("paper")
 

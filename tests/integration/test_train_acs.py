@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from autonomy.search import make_policy
-from autonomy.search.learned import POLICY_DIR
-from autonomy.train.search_env import SearchEnvConfig, evaluate_policy
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.search.learned import POLICY_DIR
+from seasar.autonomy.train.search_env import SearchEnvConfig, evaluate_policy
 
 TINY = """
 n_envs = 8
@@ -31,7 +31,7 @@ episode_steps = 40
 
 
 def _seasar(*args: str, timeout: float) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "bridges", *args]
+    cmd = [sys.executable, "-m", "seasar", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
 
 
@@ -86,8 +86,8 @@ def test_search_maddpg_trains_and_exports(tmp_path: Path) -> None:
     """The MADDPG baseline runs on the search env through maddpg.py's generic interface."""
     import dataclasses
 
-    from autonomy.train.maddpg import MADDPGConfig
-    from autonomy.train.search_maddpg import SearchMADDPGConfig, train
+    from seasar.autonomy.train.maddpg import MADDPGConfig
+    from seasar.autonomy.train.search_maddpg import SearchMADDPGConfig, train
 
     cfg = SearchMADDPGConfig(
         env=SearchEnvConfig(episode_steps=20),

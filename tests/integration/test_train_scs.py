@@ -52,7 +52,7 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
 
     def train(*extra: str) -> subprocess.CompletedProcess:
-        cmd = [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg), "--out", str(out)]
+        cmd = [sys.executable, "-m", "seasar", "train", "scs", "--config", str(cfg), "--out", str(out)]
         return subprocess.run(
             [*cmd, "--no-progress", *extra], capture_output=True, text=True, timeout=120, env=env
         )
@@ -109,7 +109,7 @@ def test_bad_config_is_one_line_usage_error(tmp_path: Path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("total_step = 5\n")
     proc = subprocess.run(
-        [sys.executable, "-m", "bridges", "train", "scs", "--config", str(cfg)],
+        [sys.executable, "-m", "seasar", "train", "scs", "--config", str(cfg)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -119,8 +119,8 @@ def test_bad_config_is_one_line_usage_error(tmp_path: Path):
 
 @pytest.mark.parametrize("name", ["scs", "iddpg"])
 def test_shipped_policy_serves_a_scripted_request(name):
-    from autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
-    from autonomy.charging.scs import policy_path
+    from seasar.autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+    from seasar.autonomy.charging.scs import policy_path
 
     if not policy_path(name).exists():
         pytest.skip(f"{name}.pt not shipped")
@@ -144,7 +144,7 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     out = tmp_path / "ev"
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(
-        [sys.executable, "-m", "bridges", "eval", "charging", "--quick", "--worlds", "2", "--out", str(out)],
+        [sys.executable, "-m", "seasar", "eval", "charging", "--quick", "--worlds", "2", "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -172,7 +172,7 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     )
     assert all(r["services"] > 0 for r in rows)
     bad = subprocess.run(
-        [sys.executable, "-m", "bridges", "eval", "charging", "--worlds", "0"],
+        [sys.executable, "-m", "seasar", "eval", "charging", "--worlds", "0"],
         capture_output=True,
         text=True,
         timeout=60,
@@ -184,8 +184,8 @@ def test_ship_refuses_a_policy_trained_without_matching(tmp_path: Path, monkeypa
     """``--ship`` copies only a policy the onboard scheduler can fly: one trained with ``assigner = "none"``
     stays in its run directory with a one-line error (the shipped files are redirected to tmp_path here, so
     a regression cannot overwrite the real ones)."""
-    import autonomy.charging.scs as scs
-    from bridges.cli import main
+    import seasar.autonomy.charging.scs as scs
+    from seasar.cli import main
 
     cfg = tmp_path / "none.toml"
     cfg.write_text(TINY.replace("[env]\n", '[env]\nassigner = "none"\n'))

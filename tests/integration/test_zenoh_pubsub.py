@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from bridges.zenoh import bus, codecs, keys
-from bridges.zenoh.config import ZenohSettings, open_session
+from seasar.bridges.zenoh import bus, codecs, keys
+from seasar.bridges.zenoh.config import ZenohSettings, open_session
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -93,7 +93,7 @@ def test_through_a_router_process() -> None:
     ep = f"tcp/127.0.0.1:{free_port()}"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bridges", "router", "--listen", ep],
+        [sys.executable, "-m", "seasar", "router", "--listen", ep],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

@@ -10,15 +10,15 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from bridges.mcap_io import LogReader
-from bridges.metrics import metrics_from_log
+from seasar.analysis.metrics import metrics_from_log
+from seasar.bridges.mcap_io import LogReader
 from tests.regression.cases import Case
 
 
 def fly(case: Case, log: Path, timeout_s: float = 300.0) -> None:
     """Run the case's mission into ``log``; raises with the tail of its output on failure."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    r = subprocess.run([sys.executable, "-m", "bridges", *case.sitl_args(log)], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "seasar", *case.sitl_args(log)], capture_output=True, text=True,
                        timeout=timeout_s, env=env)  # fmt: skip
     if r.returncode != 0:
         raise RuntimeError(f"{case.name}: seasar sitl exited {r.returncode}:\n{r.stderr[-3000:]}")

@@ -39,7 +39,7 @@ def test_fresh_run_reproduces_the_golden(case, tmp_path: Path):
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_golden_replays_to_a_verified_rrd(case, tmp_path: Path):
     rrd = tmp_path / f"{case.name}.rrd"
-    r = subprocess.run([sys.executable, "-m", "bridges", "replay", str(case.path), "--save", str(rrd)],
+    r = subprocess.run([sys.executable, "-m", "seasar", "replay", str(case.path), "--save", str(rrd)],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr
     v = subprocess.run([RERUN, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
@@ -54,11 +54,11 @@ def test_truncated_golden_replays_and_reports_the_loss(tmp_path: Path):
     data = src.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.6)])
     rrd = tmp_path / "cut.rrd"
-    r = subprocess.run([sys.executable, "-m", "bridges", "replay", str(cut), "--save", str(rrd)],
+    r = subprocess.run([sys.executable, "-m", "seasar", "replay", str(cut), "--save", str(rrd)],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "truncated" in (r.stdout + r.stderr) and "lost" in (r.stdout + r.stderr)
-    m = subprocess.run([sys.executable, "-m", "bridges", "metrics", str(cut), "--json"], capture_output=True,
+    m = subprocess.run([sys.executable, "-m", "seasar", "metrics", str(cut), "--json"], capture_output=True,
                        text=True, timeout=120)  # fmt: skip
     assert m.returncode == 0, m.stderr
     assert '"bytes_lost"' in m.stdout or "lost" in m.stdout

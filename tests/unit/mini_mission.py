@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bridges.recorder import Compression, McapRecorder, RunInfo
-from bridges.zenoh import codecs, keys
+from seasar.bridges.recorder import Compression, McapRecorder, RunInfo
+from seasar.bridges.zenoh import codecs, keys
 
 S = 1_000_000_000
 E_MAX_WH = 97.58

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from autonomy.charging.features import OBS_DIM, action_to_command, reference_unit
-from autonomy.train.charging_env import (
+from seasar.autonomy.charging.features import OBS_DIM, action_to_command, reference_unit
+from seasar.autonomy.train.charging_env import (
     CHARGING,
     LANDING,
     PARKED,
@@ -18,7 +18,7 @@ from autonomy.train.charging_env import (
     ChargingEnv,
     ChargingEnvConfig,
 )
-from sitl.models.params import ChargerParams, UAVParams, USVParams
+from seasar.sitl.models.params import ChargerParams, UAVParams, USVParams
 
 torch.set_num_threads(1)  # 2 shared cores: oversubscribed BLAS threads are far slower
 
@@ -83,7 +83,7 @@ def test_flight_draw_is_eq_10_at_cruise():
     env.uav_vel[:] = torch.tensor([40 / 3.6, 0.0])
     env.energy[0, 0] = 90.0
     env.step_plans([_hold_plan(env)])
-    from sitl.models.energy import uav_power_w
+    from seasar.sitl.models.energy import uav_power_w
 
     p = float(uav_power_w(np.asarray([40 / 3.6]), UAVParams())[0])
     assert float(env.energy[0, 0]) == pytest.approx(90.0 - p * 90.0 / 3600.0, rel=2e-3)
@@ -95,7 +95,7 @@ def test_usv_energy_is_eq_7():
     env.uav_pos[:] = 9000.0
     env.energy[:] = 90.0
     target, speed = torch.tensor([[[1000.0, 1300.0]]]), torch.tensor([[5.0]])
-    from autonomy.charging.base import Plan, USVCommand
+    from seasar.autonomy.charging.base import Plan, USVCommand
 
     env.step_plans([Plan((), (USVCommand(0, (1000.0, 1300.0), 5.0),))])
     moved = float((env.usv_pos[0, 0] - torch.tensor([1000.0, 1000.0])).norm())
@@ -108,7 +108,7 @@ def test_usv_energy_is_eq_7():
 
 
 def _hold_plan(env):
-    from autonomy.charging.base import Plan, USVCommand
+    from seasar.autonomy.charging.base import Plan, USVCommand
 
     return Plan((), tuple(USVCommand(i, tuple(env.usv_pos[0, i].tolist()), 0.0) for i in range(env.N)))
 
@@ -167,7 +167,7 @@ def test_request_issued_near_threshold_then_served_and_timed():
     env.requesting[:] = False
     env._refresh_requests()
     assert bool(env.requesting[0, 0]) and int(env.mode[0, 0]) == TRANSIT
-    from autonomy.charging.assign import UrgencyAssignment
+    from seasar.autonomy.charging.assign import UrgencyAssignment
 
     s = UrgencyAssignment(env.c)
     for _ in range(4):
@@ -294,8 +294,8 @@ def test_without_parking_the_same_wait_ends_below_e_th():
 
 
 def test_schedulers_send_the_usv_to_a_uav_on_the_water():
-    from autonomy.charging.assign import UrgencyAssignment
-    from autonomy.charging.base import ChargingRequest, USVStatus
+    from seasar.autonomy.charging.assign import UrgencyAssignment
+    from seasar.autonomy.charging.base import ChargingRequest, USVStatus
 
     c = _env().c
     usv = USVStatus(0, (0.0, 0.0))

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
-from autonomy.charging.assign import urgency_assignment
-from autonomy.charging.auction import auction_bids
-from autonomy.charging.base import intercept_point, start_estimate
+from seasar.autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+from seasar.autonomy.charging.assign import urgency_assignment
+from seasar.autonomy.charging.auction import auction_bids
+from seasar.autonomy.charging.base import intercept_point, start_estimate
 
 C = FleetConstants.from_params()
 
@@ -91,8 +91,8 @@ def test_unknown_scheduler_is_rejected():
 def test_pettingzoo_parallel_api():
     from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-    from autonomy.train.charging_env import ChargingEnvConfig
-    from autonomy.train.charging_pz import ChargingParallelEnv
+    from seasar.autonomy.train.charging_env import ChargingEnvConfig
+    from seasar.autonomy.train.charging_pz import ChargingParallelEnv
 
     parallel_api_test(ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)), num_cycles=20)
     parallel_seed_test(lambda: ChargingParallelEnv(ChargingEnvConfig(episode_steps=15)))
@@ -103,7 +103,7 @@ def test_paired_difference_is_the_paired_t_interval():
     excludes 0 exactly where scipy's paired t-test rejects at 5 %."""
     from scipy import stats
 
-    from autonomy.train.charging_eval import paired_difference
+    from seasar.evals.charging import paired_difference
 
     def row(vals):
         return {"per_world": {"response_all_mean_s": list(vals)}}
@@ -130,7 +130,7 @@ def test_paired_difference_is_the_paired_t_interval():
 
 
 def test_per_world_metrics_are_nan_where_a_world_has_nothing_to_average():
-    from autonomy.train.charging_eval import _per_world
+    from seasar.evals.charging import _per_world
 
     s = {
         "services": np.array([0.0, 2.0]),

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from autonomy.charging.features import action_to_command, reference_unit
-from autonomy.charging.scs import LearnedScheduler, load_actor, policy_path
-from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from seasar.autonomy.charging.features import action_to_command, reference_unit
+from seasar.autonomy.charging.scs import LearnedScheduler, load_actor, policy_path
+from seasar.autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 
 torch.set_num_threads(1)
 
@@ -62,9 +62,9 @@ def test_a_policy_trained_without_matching_is_refused_onboard(tmp_path):
 def test_the_launcher_reports_a_policy_that_cannot_fly_in_one_line(tmp_path, monkeypatch):
     """``seasar sitl`` / ``seasar agent`` load the learned scheduler once before spawning agents, so a
     policy that cannot fly is a usage error, not a traceback in every USV process."""
-    import autonomy.charging.scs as scs
-    from bridges.cli import UsageError
-    from bridges.cli.sitl import check_learned_scheduler
+    import seasar.autonomy.charging.scs as scs
+    from seasar.cli import UsageError
+    from seasar.cli.sitl import check_learned_scheduler
 
     payload = torch.load(policy_path("scs"), weights_only=False)
     payload["env"] = dict(payload["env"], assigner="none")
@@ -79,7 +79,7 @@ def test_the_launcher_reports_a_policy_that_cannot_fly_in_one_line(tmp_path, mon
 
 
 def test_eval_runs_learned_policies_and_the_demonstrator_in_the_policy_world(tmp_path):
-    from autonomy.train.charging_eval import env_config_for
+    from seasar.evals.charging import env_config_for
 
     for name in ("scs", "iddpg"):
         payload = torch.load(policy_path(name), weights_only=False)

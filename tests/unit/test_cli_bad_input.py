@@ -1,6 +1,6 @@
 """Bad input to ``seasar`` is one line on stderr and exit code 2, never a traceback; no log is overwritten.
 
-Most cases call ``bridges.cli.main`` in process (it returns argparse's exit code too); the cases whose
+Most cases call ``seasar.cli.main`` in process (it returns argparse's exit code too); the cases whose
 traceback came from deep inside a run (the fleet loop, the autopilot, rerun, the recorder thread) go through
 a real ``python -m bridges`` process that fails before it opens anything. Re-running a logging command
 (real sessions over loopback) is in ``tests/integration/test_cli_rerun.py``.
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridges.cli import main
-from bridges.recorder import move_aside
+from seasar.bridges.recorder import move_aside
+from seasar.cli import main
 from tests.helpers import seasar_process as _seasar
 
 HUB = "tcp/127.0.0.1:7447"  # never reached: every case fails before a session opens
@@ -39,7 +39,7 @@ def _usage_error(capsys: pytest.CaptureFixture, *argv: str) -> str:
 @pytest.fixture
 def empty_log(tmp_path: Path) -> Path:
     """A valid MCAP log holding no messages (what a recorder that heard nobody writes)."""
-    from bridges.recorder import McapRecorder, RunInfo
+    from seasar.bridges.recorder import McapRecorder, RunInfo
 
     path = tmp_path / "empty.mcap"
     with McapRecorder(path, RunInfo(scenario="paper", seed=0)):
@@ -219,10 +219,10 @@ def test_help_texts(capsys):
 
 def test_policy_names_match_autonomy():
     """The CLI lists the names without importing autonomy (torch); they must stay the real ones."""
-    from autonomy.charging import SCHEDULERS
-    from autonomy.plan import PLANNERS
-    from autonomy.search import POLICY_NAMES
-    from bridges import cli
+    from seasar import cli
+    from seasar.autonomy.charging import SCHEDULERS
+    from seasar.autonomy.plan import PLANNERS
+    from seasar.autonomy.search import POLICY_NAMES
 
     assert set(cli.SEARCH_POLICIES) == set(POLICY_NAMES)
     assert set(cli.PLANNERS) == set(PLANNERS)
@@ -252,7 +252,7 @@ def test_move_aside_picks_the_first_free_number(tmp_path: Path, capsys):
 def test_summary_without_uavs_says_so() -> None:
     import io
 
-    from sitl.mission import Summary, print_summary
+    from seasar.mission import Summary, print_summary
 
     out = io.StringIO()
     print_summary(Summary(e_max_wh=97.6, e_th_wh=19.5), out=out)
@@ -314,7 +314,7 @@ def test_eval_search_refuses_a_named_file_that_is_not_its_policy(
 def test_sitl_refuses_a_bad_learned_search_policy_before_starting(capsys, monkeypatch, junk_pt: Path):
     import shutil
 
-    from autonomy.search import learned
+    from seasar.autonomy.search import learned
 
     shutil.copy(junk_pt, junk_pt.with_name("acs.pt"))
     monkeypatch.setattr(learned, "POLICY_DIR", junk_pt.parent)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from bridges.zenoh import codecs, keys
-from bridges.zenoh.codecs import CodecError
-from bridges.zenoh.keys import Stream
+from seasar.bridges.zenoh import codecs, keys
+from seasar.bridges.zenoh.codecs import CodecError
+from seasar.bridges.zenoh.keys import Stream
 
 
 def sample(stream: Stream) -> object:
@@ -154,7 +154,7 @@ def test_stamp_of_a_payload(stream: Stream) -> None:
 
 
 def test_camera_detections_from_the_sensor_model() -> None:
-    from sitl.models import sensors
+    from seasar.sitl.models import sensors
 
     pos = np.array([[50.0, 50.0]])  # over cell (0, 0): half the 3 x 3 footprint is off the grid
     idx, valid = sensors.footprint_cells(pos, 100.0, 10, 1)

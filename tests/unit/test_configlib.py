@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from autonomy.train.scs_train import SCSTrainConfig
-from sitl.configlib import ConfigError, from_dict
+from seasar.autonomy.train.scs_train import SCSTrainConfig
+from seasar.sitl.configlib import ConfigError, from_dict
 
 
 def test_nested_table_keeps_the_enclosing_default():

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from bridges.zenoh import keys
-from bridges.zenoh.keys import KeyFormatError, Kind, Stream
+from seasar.bridges.zenoh import keys
+from seasar.bridges.zenoh.keys import KeyFormatError, Kind, Stream
 
 
 def test_examples_from_the_design() -> None:

@@ -7,7 +7,7 @@ import dataclasses
 import torch
 import torch.nn.functional as F
 
-from autonomy.train.maac import MAAC, Actor, AttentionCritic, MAACConfig
+from seasar.autonomy.train.maac import MAAC, Actor, AttentionCritic, MAACConfig
 
 OBS, A, M = 12, 8, 5
 
@@ -93,9 +93,9 @@ def test_actor_acts_per_agent() -> None:
 
 
 def test_every_trainer_config_field_has_help_and_loads_from_toml(tmp_path) -> None:  # noqa: ANN001
-    from autonomy.train.search_env import SearchEnvConfig
-    from autonomy.train.search_maddpg import SearchMADDPGConfig
-    from sitl.configlib import ConfigError, load_toml
+    from seasar.autonomy.train.search_env import SearchEnvConfig
+    from seasar.autonomy.train.search_maddpg import SearchMADDPGConfig
+    from seasar.sitl.configlib import ConfigError, load_toml
 
     for cls in (MAACConfig, SearchMADDPGConfig, SearchEnvConfig):
         for f in dataclasses.fields(cls):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from autonomy.train.common import Batch, seed_everything
-from autonomy.train.iddpg import make_iddpg
-from autonomy.train.maddpg import MADDPG, MADDPGConfig
+from seasar.autonomy.train.common import Batch, seed_everything
+from seasar.autonomy.train.iddpg import make_iddpg
+from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
 
 torch.set_num_threads(1)  # 2 shared cores: oversubscribed BLAS threads are far slower
 
@@ -186,7 +186,7 @@ def test_matd3_delays_the_actor_and_every_target():
 
 
 def test_bad_matd3_and_ego_options_are_one_line_config_errors():
-    from sitl.configlib import ConfigError
+    from seasar.sitl.configlib import ConfigError
 
     for bad in ({"policy_delay": 0}, {"target_noise": -0.1}, {"target_noise_clip": 0.0}):
         with pytest.raises(ConfigError, match=next(iter(bad))):

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from bridges.mavlink import MAX_PEERS, MavlinkUdp, mav, parse_connection
-from bridges.mavlink_client import ANNOUNCE_PERIOD_S, VehicleClient
+from seasar.bridges.mavlink import MAX_PEERS, MavlinkUdp, mav, parse_connection
+from seasar.bridges.mavlink_client import ANNOUNCE_PERIOD_S, VehicleClient
 
 
 def drain(link: MavlinkUdp, wait_s: float = 0.05) -> list:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import random
 
-from bridges.mavlink import MavlinkUdp, decode_frame, mav, pack
+from seasar.bridges.mavlink import MavlinkUdp, decode_frame, mav, pack
 
 
 def _frames(m: mav.MAVLink) -> list:

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from bridges import metrics
-from bridges.cli import main
-from bridges.mcap_io import LogReader
-from bridges.recorder import Compression
+from seasar.analysis import metrics
+from seasar.bridges.mcap_io import LogReader
+from seasar.bridges.recorder import Compression
+from seasar.cli import main
 from tests.unit.mini_mission import EXPECTED, SCENARIO_TOML, mission_messages, write_mission
 
 pytestmark = pytest.mark.timeout(60)
@@ -55,8 +55,8 @@ def test_accumulator_pure() -> None:
     """The pure part: decoded messages in, hand-computed metrics out (no file)."""
     import tomllib
 
-    from sitl.configlib import from_dict
-    from sitl.scenario import Scenario
+    from seasar.sitl.configlib import from_dict
+    from seasar.sitl.scenario import Scenario
 
     sc = from_dict(Scenario, tomllib.loads(SCENARIO_TOML))
     acc = metrics.MetricsAccumulator(metrics.LogSettings(sc.camera.detect_p, sc.camera.false_p, 97.58, 100.0))
@@ -230,7 +230,7 @@ def test_an_unchunked_file_is_read_through(tmp_path: Path) -> None:
 
 
 def test_indexed_messages_stream_chunk_by_chunk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from bridges import mcap_io
+    from seasar.bridges import mcap_io
 
     full = tmp_path / "full.mcap"
     write_mission(full, chunk_size_bytes=2048)
@@ -266,7 +266,7 @@ def test_messages_lost_counts_the_topics_read(tmp_path: Path) -> None:
 def test_holes_on_different_keys_are_not_cancelled() -> None:
     """Per key: a gap on one key and a Sync shortfall on another are different messages (3 + 3 = 6 lost);
     the same key short in both ways counts once."""
-    from bridges.zenoh import codecs, keys
+    from seasar.bridges.zenoh import codecs, keys
     from tests.unit.mini_mission import _state
 
     tele, probmap = keys.telemetry("uav", 2), keys.probmap("uav", 2)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from sitl.models import (
+from seasar.sitl.models import (
     CameraParams,
     ChargerParams,
     UAVParams,

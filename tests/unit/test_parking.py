@@ -6,12 +6,12 @@ from types import SimpleNamespace
 
 import pytest
 
-from autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
-from autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_LINGER_S, PREPOSITION_MIN_SPEED_M_S, USVBrain
-from autonomy.train.search_env import SearchEnvConfig, make_grid
-from bridges.mavlink import mav
-from bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
-from sitl.scenario import load_scenario
+from seasar.autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
+from seasar.autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_LINGER_S, PREPOSITION_MIN_SPEED_M_S, USVBrain
+from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
+from seasar.bridges.mavlink import mav
+from seasar.bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
+from seasar.sitl.scenario import load_scenario
 
 SC = load_scenario("paper")
 E_MAX = SC.uav.e_max_wh
@@ -242,7 +242,7 @@ class _StubScheduler:
         self.speed, self.serve, self.fail = speed, serve, fail
 
     def plan(self, requests, usvs, now_s, uavs=()):
-        from autonomy.charging.base import Assignment, Plan, USVCommand
+        from seasar.autonomy.charging.base import Assignment, Plan, USVCommand
 
         if self.fail:
             raise RuntimeError("scheduler fault")

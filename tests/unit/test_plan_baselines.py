@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from autonomy.plan import plan_routes
+from seasar.autonomy.plan import plan_routes
 
 
 def test_greedy_takes_the_cheapest_extension_each_step():

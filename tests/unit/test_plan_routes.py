@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from autonomy.plan.routes import (
+from seasar.autonomy.plan.routes import (
     PlanInputError,
     check_inputs,
     distance_matrix,
@@ -18,7 +18,7 @@ from autonomy.plan.routes import (
     route_lengths_m,
     two_opt_open,
 )
-from autonomy.plan.waypoints import top_n_threshold, waypoints_from_map
+from seasar.autonomy.plan.waypoints import top_n_threshold, waypoints_from_map
 
 STARTS = np.array([[0.0, 0.0], [10.0, 0.0]])
 POINTS = np.array([[3.0, 4.0], [3.0, 8.0]])

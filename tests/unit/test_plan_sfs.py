@@ -7,11 +7,11 @@ import itertools
 import numpy as np
 import pytest
 
-from autonomy.plan import PLANNERS, SFSConfig, plan_routes
-from autonomy.plan import localsearch as ls
-from autonomy.plan.instances import clustered_instance
-from autonomy.plan.routes import check_routes, distance_matrix, full_matrix, route_times_s
-from autonomy.plan.sfs import double_bridge, ordered_crossover, split_max, split_sum
+from seasar.autonomy.plan import PLANNERS, SFSConfig, plan_routes
+from seasar.autonomy.plan import localsearch as ls
+from seasar.autonomy.plan.instances import clustered_instance
+from seasar.autonomy.plan.routes import check_routes, distance_matrix, full_matrix, route_times_s
+from seasar.autonomy.plan.sfs import double_bridge, ordered_crossover, split_max, split_sum
 
 FAST = SFSConfig(population=6, patience=5)
 TINY = SFSConfig(population=10, patience=12)

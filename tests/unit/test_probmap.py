@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from autonomy import probmap as pm
+from seasar.autonomy import probmap as pm
 
 DF = [(0.9, 0.1), (0.7, 0.3), (0.6, 0.5), (0.55, 0.45), (0.3, 0.6)]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bridges import rerun_sink as rs
+from seasar.analysis import rerun_sink as rs
 from tests.unit.mini_mission import mission_messages
 
 pytestmark = pytest.mark.timeout(60)

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl.configlib import ConfigError, load_toml
-from sitl.scenario import Scenario, load_scenario
-from sitl.world import World
+from seasar.sitl.configlib import ConfigError, load_toml
+from seasar.sitl.scenario import Scenario, load_scenario
+from seasar.sitl.world import World
 
 
 def test_paper_scenario_is_the_papers_setting():
@@ -72,9 +72,7 @@ def test_bad_scenarios_name_the_key(tmp_path: Path, text: str, needle: str):
 
 
 def _seasar(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "bridges", *args], capture_output=True, text=True, timeout=60
-    )
+    return subprocess.run([sys.executable, "-m", "seasar", *args], capture_output=True, text=True, timeout=60)
 
 
 def test_cli_bad_scenario_is_one_line_and_exit_2(tmp_path: Path):

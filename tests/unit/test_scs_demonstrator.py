@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from autonomy.charging.features import (
+from seasar.autonomy.charging.features import (
     ASSIGNED_AT,
     OBS_DIM,
     SLOT_W,
@@ -14,8 +14,8 @@ from autonomy.charging.features import (
     action_to_command,
     reference_unit,
 )
-from autonomy.train.charging_env import PARKED, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
-from autonomy.train.scs_train import AgreementProbe, Demonstrator, learning_reward
+from seasar.autonomy.train.charging_env import PARKED, SEARCH, TRANSIT, ChargingEnv, ChargingEnvConfig
+from seasar.autonomy.train.scs_train import AgreementProbe, Demonstrator, learning_reward
 
 torch.set_num_threads(1)
 SHARE = 5.0 / (5.0 + 40.0 / 3.6)  # v_usv / (v_usv + v_uav) with the default models
@@ -141,7 +141,7 @@ def test_agreement_probe_scores_the_demonstrator_and_its_opposite():
 def test_encode_action_inverts_the_decoded_distance_and_direction():
     """features.encode_action is action_to_command's inverse: the commanded run comes back as the distance
     asked (clipped to one slot), along the asked direction of the reference frame; 0 m is a hold."""
-    from autonomy.charging.features import encode_action
+    from seasar.autonomy.charging.features import encode_action
 
     step, dz = 450.0, 0.05
     dist = torch.tensor([0.0, 10.0, 200.0, 450.0, 900.0])

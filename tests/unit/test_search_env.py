@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from autonomy.search import SearchObs
-from autonomy.search.features import feature_dim, move
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from seasar.autonomy.search import SearchObs
+from seasar.autonomy.search.features import feature_dim, move
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
 
 NORTH, SOUTH = 0, 4  # heading indices (clockwise from north, 8 headings)
 

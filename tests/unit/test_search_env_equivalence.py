@@ -15,11 +15,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
-from autonomy.search import make_policy
-from autonomy.search.features import acs_features, first_occurrence, look_cells, move, move_looks
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig
-from sitl.models import observe
+from seasar.autonomy.probmap import coverage, fuse_counts, neighbours, probability, scatter_observations
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.search.features import acs_features, first_occurrence, look_cells, move, move_looks
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
+from seasar.sitl.models import observe
 
 torch.set_num_threads(1)  # 2 shared cores: oversubscribed intra-op threads are far slower
 

@@ -7,9 +7,9 @@ import dataclasses
 import pytest
 import torch
 
-from autonomy.search import make_policy
-from autonomy.search.greedy_ig import expected_gain_bits
-from autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.search.greedy_ig import expected_gain_bits
+from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
 
 
 def _single_view(env: SearchEnv, e: int, m: int):  # noqa: ANN202

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pettingzoo.test import parallel_api_test
 
-from autonomy.train.search_env import SearchEnvConfig
-from autonomy.train.search_pz import SearchParallelEnv
+from seasar.autonomy.train.search_env import SearchEnvConfig
+from seasar.autonomy.train.search_pz import SearchParallelEnv
 
 
 def test_parallel_api() -> None:

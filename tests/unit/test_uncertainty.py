@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from autonomy import uncertainty as unc
-from bridges.cli import main
+from seasar.autonomy import uncertainty as unc
+from seasar.cli import main
 
 
 @pytest.fixture(scope="module")

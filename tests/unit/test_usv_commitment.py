@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from autonomy.agents.usv import USVBrain
-from bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
-from sitl.scenario import load_scenario
+from seasar.autonomy.agents.usv import USVBrain
+from seasar.bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
+from seasar.sitl.scenario import load_scenario
 
 SC = load_scenario("paper")
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from bridges.zenoh import config as zc
-from sitl.scenario import ZenohConfig
+from seasar.bridges.zenoh import config as zc
+from seasar.sitl.scenario import ZenohConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 SCANNED = ("sitl", "autonomy", "bridges", "tests", "bench")
@@ -102,7 +102,7 @@ def test_bad_endpoints(bad: str) -> None:
 
 
 def test_bad_endpoint_on_the_command_line_is_a_usage_error() -> None:
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     p = argparse.ArgumentParser()
     zc.add_arguments(p)

@@ -14,8 +14,8 @@ HELP = "Record the Zenoh fabric (sar/**) into an MCAP log"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import nonneg_float, nonneg_int, positive_float
-    from bridges.zenoh import config as zconfig
+    from seasar.bridges.zenoh import config as zconfig
+    from seasar.cli import nonneg_float, nonneg_int, positive_float
 
     parser.add_argument(
         "output",
@@ -46,9 +46,9 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bridges.cli import UsageError, check_output_path
-    from bridges.recorder import Compression, RunInfo, record
-    from bridges.zenoh.config import settings_from_args
+    from seasar.bridges.recorder import Compression, RunInfo, record
+    from seasar.bridges.zenoh.config import settings_from_args
+    from seasar.cli import UsageError, check_output_path
 
     if not 16 <= args.chunk_kib <= 4096:
         raise UsageError("--chunk-kib must lie in [16, 4096]")

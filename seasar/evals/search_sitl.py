@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.scenario import scenario_path
+from seasar.sitl.scenario import scenario_path
 
 BATTERY_MARGIN = 1.6  # battery = this x the episode's cruise energy (never a charging request, no failsafe)
 TAKEOFF_ALLOWANCE_S = 120.0  # simulated time allowed for take-off and climb before the first decision
@@ -40,7 +40,7 @@ def env_episode(policy: object, cfg: object, seed: int) -> Episode:
     """The env's episode of ``seed`` under ``policy``: start positions, targets and coverage curve."""
     import torch
 
-    from autonomy.train.search_env import SearchEnv
+    from seasar.autonomy.train.search_env import SearchEnv
 
     env = SearchEnv(cfg, n_envs=1, seed=seed)
     obs = env.reset(seed=seed)
@@ -81,7 +81,7 @@ def episode_scenario(
 
 def fly(scenario_file: Path, duration_s: float, search: str, log: Path, timeout_s: float = 3600.0) -> None:
     """``seasar sitl`` on ``scenario_file`` in lockstep, agents in one process, logged to ``log``."""
-    cmd = [sys.executable, "-m", "bridges", "sitl", "--scenario", str(scenario_file), "--lockstep", "--agents",
+    cmd = [sys.executable, "-m", "seasar", "sitl", "--scenario", str(scenario_file), "--lockstep", "--agents",
            "inproc", "--search", search, "--duration-s", f"{duration_s:g}", "--base-port", "0", "--log", str(log),
            "--quiet"]  # fmt: skip
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
@@ -96,8 +96,8 @@ def log_curve(log: Path, n_cells: int, step_s: float, steps: int) -> tuple[np.nd
     ``t0`` is the median of the UAVs' first decisions (their first ``sar/uav/<id>/probmap``); a step's
     coverage counts every frame stamped up to its time.
     """
-    from bridges.mcap_io import LogReader
-    from bridges.zenoh import keys
+    from seasar.bridges.mcap_io import LogReader
+    from seasar.bridges.zenoh import keys
 
     frames: list[tuple[int, np.ndarray]] = []
     first: dict[str, int] = {}

@@ -10,7 +10,7 @@ HELP = "Figs. 6-8: USV energy, charging energy per service, response time (SCS, 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import nonneg_int
+    from seasar.cli import nonneg_int
 
     parser.add_argument("--worlds", type=nonneg_int, default=10,
                         help="Episodes (worlds) per fleet size and method, >= 1; the paper's figures use >= 10 "
@@ -40,15 +40,15 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import torch
 
-    from autonomy.train.charging_eval import METHODS, REFERENCE, as_table, fleet_grid, sweep
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
+    from seasar.evals.charging import METHODS, REFERENCE, as_table, fleet_grid, sweep
 
     torch.set_num_threads(1)
     if args.worlds < 1:
         raise UsageError("--worlds must be >= 1")
     pol = Path(args.policies) if args.policies else None
     for m in ("scs", "iddpg"):
-        from autonomy.charging.scs import load_actor, policy_path
+        from seasar.autonomy.charging.scs import load_actor, policy_path
 
         f = (pol / f"{m}.pt") if pol else policy_path(m)
         if not f.exists():
@@ -188,7 +188,7 @@ def _print_paired(rows: list[dict], fleets: list[tuple[int, int]], pick, worlds:
     """SCS against each method world by world: which differences the evaluation can tell from chance."""
     import math
 
-    from autonomy.train.charging_eval import paired_difference
+    from seasar.evals.charging import paired_difference
 
     others = ("auction", "iddpg", "assign", "demo")
     print(f"\n## SCS minus each method, paired over the same {worlds} worlds (mean and 95 % CI)\n")

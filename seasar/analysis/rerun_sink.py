@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from autonomy.probmap import probability
-from bridges.zenoh import codecs, keys
+from seasar.autonomy.probmap import probability
+from seasar.bridges.zenoh import codecs, keys
 
 FUSED_MAP = "derived/fused_probmap"
 COVERAGE = "derived/coverage"

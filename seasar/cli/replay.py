@@ -22,7 +22,7 @@ def window_size(text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import port
+    from seasar.cli import port
 
     parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
     out = parser.add_mutually_exclusive_group()
@@ -48,9 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.cli import UsageError, check_output_path
-    from bridges.mcap_io import LogError
-    from bridges.replay import ViewerError, replay, screenshot, start_viewer
+    from seasar.analysis.replay import ViewerError, replay, screenshot, start_viewer
+    from seasar.bridges.mcap_io import LogError
+    from seasar.cli import UsageError, check_output_path
 
     if args.save is not None and not str(args.save).endswith(".rrd"):
         raise UsageError(f"--save expects a .rrd path, got {args.save!r}")
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         if out is not None:
             check_output_path(out, flag)  # both writers create missing folders
     try:
-        from bridges.mcap_io import LogReader
+        from seasar.bridges.mcap_io import LogReader
 
         LogReader(args.log)  # fail on a bad file before a viewer is spawned
         if args.screenshot:

@@ -18,7 +18,7 @@ HELP = "Plan USV search paths over waypoints (SFS, greedy or K-means)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import PLANNERS, finite_float, nonneg_float, nonneg_int, positive_float
+    from seasar.cli import PLANNERS, finite_float, nonneg_float, nonneg_int, positive_float
 
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument(
@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_sfs_arguments(parser: argparse.ArgumentParser) -> None:
     """The SFS constants as options (defaults: ``autonomy.plan.sfs.SFSConfig``)."""
-    from bridges.cli import positive_float
+    from seasar.cli import positive_float
 
     g = parser.add_argument_group("SFS genetic algorithm")
     g.add_argument("--population", type=int, default=None, help="plans per generation (N of Algorithm 2)")
@@ -66,8 +66,8 @@ def sfs_config(args: argparse.Namespace):
     """``SFSConfig`` from the options of ``add_sfs_arguments``; raises ``UsageError`` for bad values."""
     from dataclasses import replace
 
-    from autonomy.plan import SFSConfig
-    from bridges.cli import UsageError
+    from seasar.autonomy.plan import SFSConfig
+    from seasar.cli import UsageError
 
     cfg = SFSConfig()
     for flag, field, low in (
@@ -86,7 +86,7 @@ def sfs_config(args: argparse.Namespace):
 
 
 def _read_json(path: Path) -> dict:
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     try:
         doc = json.loads(path.read_text())
@@ -102,7 +102,7 @@ def _read_json(path: Path) -> dict:
 def _array(doc: dict, key: str, path: Path):
     import numpy as np
 
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     if key not in doc:
         raise UsageError(f"{path} has no key {key!r}")
@@ -117,7 +117,7 @@ def _load_map(path: Path):  # noqa: ANN202 - np.ndarray, numpy imported lazily
     """The real-valued array held in the .npy file ``path``; raises ``UsageError`` for anything else."""
     import numpy as np
 
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     try:
         with path.open("rb") as f:
@@ -141,9 +141,9 @@ def _load_map(path: Path):  # noqa: ANN202 - np.ndarray, numpy imported lazily
 
 def run(args: argparse.Namespace) -> int:
 
-    from autonomy.plan import PlanInputError, plan_routes
-    from autonomy.plan.waypoints import waypoints_from_map
-    from bridges.cli import UsageError
+    from seasar.autonomy.plan import PlanInputError, plan_routes
+    from seasar.autonomy.plan.waypoints import waypoints_from_map
+    from seasar.cli import UsageError
 
     if args.map is not None:
         if args.threshold is None or args.starts is None:

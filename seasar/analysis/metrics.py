@@ -3,7 +3,7 @@
 Everything here is computed from the messages of an MCAP run log (:mod:`bridges.mcap_io`), never from the
 simulator's state, so any past run (and a crashed one) can be measured. The pure part is
 :class:`MetricsAccumulator`, fed decoded messages in time order with :meth:`MetricsAccumulator.on_message`
-(the same ``(key, msg, stamp_ns)`` calls that :class:`bridges.rerun_sink.RerunSink` takes);
+(the same ``(key, msg, stamp_ns)`` calls that :class:`seasar.analysis.rerun_sink.RerunSink` takes);
 :func:`metrics_from_log` reads a file and returns :class:`MissionMetrics`. Definitions (times are simulated
 seconds, ``stamp_ns / 1e9``):
 
@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from autonomy.probmap import probability
-from bridges.mcap_io import LogMessage, LogReader, LogReport
-from bridges.zenoh import codecs, keys
+from seasar.autonomy.probmap import probability
+from seasar.bridges.mcap_io import LogMessage, LogReader, LogReport
+from seasar.bridges.zenoh import codecs, keys
 
 EPSILON_P = 0.95  # P at which a cell counts as a found target (autonomy.train.search_env, Eq. (18))
 CONFIRM_CELLS = 1  # a confirmation within this many cells (Chebyshev) of a truth target matches it
@@ -85,8 +85,8 @@ class LogSettings:
 
 def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
     """Camera d/f, E_max and the grid from the log's ``seasar.scenario`` TOML (or its ``seasar.run`` name)."""
-    from sitl.configlib import ConfigError, from_dict
-    from sitl.scenario import Scenario, load_scenario
+    from seasar.sitl.configlib import ConfigError, from_dict
+    from seasar.sitl.scenario import Scenario, load_scenario
 
     run = metadata.get("seasar.run", {})
     sc = None

@@ -1,6 +1,6 @@
 """MCAP run log -> Rerun: ``seasar replay RUN.mcap`` (viewer) or ``--save OUT.rrd`` (headless), and the
 live view that ``seasar sitl --rerun`` shows while a mission flies. Both feed one :class:`RerunSink`
-(:mod:`bridges.rerun_sink`), so a log replays exactly as it looked live.
+(:mod:`seasar.analysis.rerun_sink`), so a log replays exactly as it looked live.
 
 * :func:`replay` reads a log with :class:`bridges.mcap_io.LogReader` (a crashed log too: every complete
   chunk is replayed and the loss is reported in the result and as a line in the events view).
@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bridges import metrics as _m
-from bridges.mcap_io import LogReader, LogReport
-from bridges.rerun_sink import is_drawn
-from bridges.zenoh import keys
+from seasar.analysis import metrics as _m
+from seasar.analysis.rerun_sink import is_drawn
+from seasar.bridges.mcap_io import LogReader, LogReport
+from seasar.bridges.zenoh import keys
 
 APPLICATION_ID = "seasar"
 BIND = "127.0.0.1"
@@ -113,8 +113,8 @@ def close_recording(rec: Any) -> None:
 
 
 def sink_for(rec: Any, settings: _m.LogSettings, **kw: Any) -> Any:
-    """A :class:`bridges.rerun_sink.RerunSink` with the log's (or scenario's) camera and USV-sensor d/f."""
-    from bridges.rerun_sink import RerunSink
+    """A :class:`seasar.analysis.rerun_sink.RerunSink` with the log's (or scenario's) camera and USV-sensor d/f."""
+    from seasar.analysis.rerun_sink import RerunSink
 
     return RerunSink(rec, detect_p=settings.detect_p, false_p=settings.false_p, usv_detect_p=settings.usv_detect_p,
                      usv_false_p=settings.usv_false_p, **kw)  # fmt: skip
@@ -164,7 +164,7 @@ def replay(
 
     Raises :class:`bridges.mcap_io.LogError` for a file that is not MCAP (one line, exit code 2 in the CLI).
     """
-    from bridges.rerun_sink import make_blueprint
+    from seasar.analysis.rerun_sink import make_blueprint
 
     t0 = time.perf_counter()
     reader = LogReader(path)
@@ -174,7 +174,7 @@ def replay(
     bp = make_blueprint(uavs, usvs, settings.size_m)
     run = reader.metadata().get("seasar.run", {})
     if save is not None and keep_existing:
-        from bridges.recorder import move_aside
+        from seasar.bridges.recorder import move_aside
 
         move_aside(save)
     rec = open_recording(
@@ -311,7 +311,7 @@ class LiveView:
         usv_detect_p: float = 0.98,
         usv_false_p: float = 0.02,
     ) -> None:
-        from bridges.rerun_sink import make_blueprint
+        from seasar.analysis.rerun_sink import make_blueprint
 
         self.session = session
         bp = make_blueprint(uav_ids, usv_ids, size_m)
@@ -342,7 +342,7 @@ class LiveView:
             self.dropped += 1  # a viewer that cannot keep up must not stall the mission
 
     def _drain(self) -> None:
-        from bridges.zenoh import codecs
+        from seasar.bridges.zenoh import codecs
 
         while True:
             item = self._q.get()
@@ -357,7 +357,7 @@ class LiveView:
             self.sink.on_message(key, msg, int(msg.stamp_ns))
 
     def start(self) -> LiveView:
-        from bridges.zenoh import bus
+        from seasar.bridges.zenoh import bus
 
         self._thread.start()
         self._sub = bus.subscribe(self.session, keys.ALL, self.on_sample, raw=True, allow_truth=True)

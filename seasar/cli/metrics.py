@@ -2,7 +2,7 @@
 
 Coverage over time, targets detected and confirmed with the time to each, charging requests with response
 time (Fig. 8) and energy per service (Fig. 7), USV energy (Fig. 6), lowest UAV battery, messages lost
-(definitions in :mod:`bridges.metrics`). ``--plot`` draws the mission at a glance (matplotlib, no display).
+(definitions in :mod:`seasar.analysis.metrics`). ``--plot`` draws the mission at a glance (matplotlib, no display).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def check_plot_path(path: str, flag: str = "--plot") -> None:
 
     from matplotlib.backend_bases import FigureCanvasBase
 
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     formats = FigureCanvasBase.get_supported_filetypes()
     if Path(path).suffix.lower().lstrip(".") not in formats:
@@ -43,9 +43,9 @@ def check_plot_path(path: str, flag: str = "--plot") -> None:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from bridges.cli import UsageError, check_output_path
-    from bridges.mcap_io import LogError
-    from bridges.metrics import EPSILON_P, metrics_from_log, plot_mission
+    from seasar.analysis.metrics import EPSILON_P, metrics_from_log, plot_mission
+    from seasar.bridges.mcap_io import LogError
+    from seasar.cli import UsageError, check_output_path
 
     eps = EPSILON_P if args.epsilon is None else args.epsilon
     if not 0.5 < eps < 1.0:

@@ -2,7 +2,7 @@
 
 For every seed the env's episode (start positions, targets) becomes a SITL scenario with no USVs and a
 battery for the whole episode; ``seasar sitl`` flies it in lockstep with the onboard agents (MAVLink and
-Zenoh) and the coverage is read back from the log's camera frames (``autonomy.search.sitl_eval``). Prints
+Zenoh) and the coverage is read back from the log's camera frames (``seasar.evals.search_sitl``). Prints
 env and SITL coverage at the reported steps and their difference, and writes ``sitl_vs_env.csv``,
 ``sitl_vs_env.png``, the scenario files and the logs into ``--out-dir``. ``--from-logs`` recomputes the
 table from the logs of an earlier run without flying again.
@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", default="acs", help="search policy (default acs, the shipped MAAC policy)"
     )
-    from bridges.cli import nonneg_int
+    from seasar.cli import nonneg_int
 
     parser.add_argument("--seeds", type=nonneg_int, default=5, help="episodes, one per seed (default 5)")
     parser.add_argument(
@@ -50,12 +50,12 @@ def run(args: argparse.Namespace) -> int:
     import tomli_w
     import torch
 
-    from autonomy.search import POLICY_NAMES, make_policy
-    from autonomy.search.sitl_eval import env_episode, episode_scenario, fly, log_curve
-    from autonomy.train.search_env import SearchEnvConfig, make_grid
-    from bridges.cli import UsageError
-    from sitl.models import uav_power_w
-    from sitl.scenario import load_scenario
+    from seasar.autonomy.search import POLICY_NAMES, make_policy
+    from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
+    from seasar.cli import UsageError
+    from seasar.evals.search_sitl import env_episode, episode_scenario, fly, log_curve
+    from seasar.sitl.models import uav_power_w
+    from seasar.sitl.scenario import load_scenario
 
     if args.policy not in POLICY_NAMES:
         raise UsageError(f"--policy: unknown policy {args.policy!r} (known: {', '.join(POLICY_NAMES)})")

@@ -10,12 +10,12 @@ HELP = "train the ACS multi-UAV search policy with MAAC (attention critic)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli._train_search import add_arguments as common
+    from seasar.cli._train_search import add_arguments as common
 
     common(parser, "autonomy/policies/acs.pt")
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.cli._train_search import run_training
+    from seasar.cli._train_search import run_training
 
     return run_training("acs", args)

@@ -24,7 +24,7 @@ LABELS = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import SEARCH_POLICIES, nonneg_int
+    from seasar.cli import SEARCH_POLICIES, nonneg_int
 
     parser.add_argument("--policies", default="acs,maddpg,lma,partitioned,greedy_ig",
                         help=f"comma-separated names from {', '.join(SEARCH_POLICIES)} (default: %(default)s)")  # fmt: skip
@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _policy(name: str, args: argparse.Namespace):  # noqa: ANN202
-    from autonomy.search import make_policy
+    from seasar.autonomy.search import make_policy
 
     if name == "acs":
         return make_policy("acs", path=args.acs)
@@ -65,9 +65,9 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import torch
 
-    from autonomy.search import POLICY_NAMES
-    from autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
-    from bridges.cli import UsageError
+    from seasar.autonomy.search import POLICY_NAMES
+    from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
+    from seasar.cli import UsageError
 
     torch.set_num_threads(1)
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
@@ -202,7 +202,7 @@ def _training_curves(spec: str, path: object) -> None:
 
     import matplotlib.pyplot as plt
 
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110)
     for item in spec.split(","):

@@ -11,7 +11,7 @@ HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
 
 def add_policy_arguments(p: argparse.ArgumentParser) -> None:
     """``--search``, ``--planner`` and ``--scheduler`` (shared with ``seasar agent``)."""
-    from bridges.cli import PLANNERS, SCHEDULERS, SEARCH_POLICIES
+    from seasar.cli import PLANNERS, SCHEDULERS, SEARCH_POLICIES
 
     for flag, names, default, what in (
         ("--search", SEARCH_POLICIES, "partitioned", "UAV search policy"),
@@ -23,7 +23,7 @@ def add_policy_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bridges.cli import nonneg_float, nonneg_int, positive_float
+    from seasar.cli import nonneg_float, nonneg_int, positive_float
 
     p.add_argument("--scenario", default="paper", help="bundled scenario name or TOML file (default: paper)")
     p.add_argument("--uavs", type=nonneg_int, help="number of UAVs (overrides the scenario)")
@@ -67,8 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from sitl.fleet import LoopOptions
-    from sitl.scenario import load_scenario
+    from seasar.sitl.fleet import LoopOptions
+    from seasar.sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     sc = sc.with_fleet(args.uavs, args.usvs)
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     if args.speedup is None and not args.lockstep:
         speedup = 1.0
     opts = LoopOptions(lockstep=args.lockstep, speedup=speedup, lockstep_peers=args.lockstep_peers)
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     try:
         return _mission(args, sc, duration, opts)
@@ -98,10 +98,10 @@ def run(args: argparse.Namespace) -> int:
 def check_learned_search(name: str) -> None:
     """Load a learned search policy once here, so a file that is missing or not such a policy is one line
     from the launcher, not a traceback in every UAV agent process (and a fleet left waiting for them)."""
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     if name in ("acs", "maddpg"):
-        from autonomy.search import make_policy
+        from seasar.autonomy.search import make_policy
 
         try:
             make_policy(name)
@@ -112,10 +112,10 @@ def check_learned_search(name: str) -> None:
 def check_learned_scheduler(name: str) -> None:
     """Load a learned scheduler's policy once here, so a file that cannot fly is one line from the launcher,
     not a traceback in every USV agent process."""
-    from bridges.cli import UsageError
+    from seasar.cli import UsageError
 
     if name in ("scs", "iddpg"):
-        from autonomy.charging import make_scheduler
+        from seasar.autonomy.charging import make_scheduler
 
         try:
             make_scheduler(name)
@@ -127,9 +127,9 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     import time
     from pathlib import Path
 
-    from bridges.cli import check_output_path
-    from sitl.launcher import StopFlag
-    from sitl.mission import MissionOptions, print_summary, run_mission
+    from seasar.cli import check_output_path
+    from seasar.launcher import StopFlag
+    from seasar.mission import MissionOptions, print_summary, run_mission
 
     check_learned_scheduler(args.scheduler)
     check_learned_search(args.search)
@@ -158,8 +158,8 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         stop.restore()
     unreadable = False
     if not args.quiet:
-        from bridges.mcap_io import LogError
-        from bridges.metrics import metrics_from_log
+        from seasar.analysis.metrics import metrics_from_log
+        from seasar.bridges.mcap_io import LogError
 
         try:
             m, _ = metrics_from_log(log)

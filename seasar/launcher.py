@@ -1,4 +1,4 @@
-"""Process-lifetime helpers of ``seasar sitl`` (the mission itself is :mod:`sitl.mission`).
+"""Process-lifetime helpers of ``seasar sitl`` (the mission itself is :mod:`seasar.mission`).
 
 SIGINT/SIGTERM ask the loop to stop at the next step (:class:`StopFlag`); the mission then stops its agents
 and closes every socket and the log on the way out, so no process or port is left behind.
@@ -10,8 +10,8 @@ import signal
 import sys
 from dataclasses import dataclass, field
 
-from sitl.clock import Pacer
-from sitl.fleet import Fleet
+from seasar.sitl.clock import Pacer
+from seasar.sitl.fleet import Fleet
 
 
 @dataclass

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from sitl.fleet import Fleet, LoopOptions
-from sitl.scenario import Scenario
+from seasar.sitl.fleet import Fleet, LoopOptions
+from seasar.sitl.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ def seen_fraction(n_pos: np.ndarray, n_neg: np.ndarray) -> float:
 def _spawn_agents(
     sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool
 ) -> list[subprocess.Popen]:
-    base = [sys.executable, "-m", "bridges", "agent", "--scenario", opts.scenario_arg, *opts.overrides, "--hub", hub,
+    base = [sys.executable, "-m", "seasar", "agent", "--scenario", opts.scenario_arg, *opts.overrides, "--hub", hub,
             "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
     if not lockstep:
         base.append("--paced")
@@ -100,12 +100,12 @@ def run_mission(
     quiet: bool = False, on_ready: Callable[[Fleet], None] | None = None,
 ) -> Summary:  # fmt: skip
     """Fly a whole mission; returns its summary (and writes the log if ``opts.log_path``)."""
-    from bridges.recorder import move_aside
-    from bridges.zenoh import bus, keys
-    from bridges.zenoh.codecs import ProbMap
-    from bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
-    from sitl.launcher import print_connections, progress_line
-    from sitl.publisher import SimPublisher
+    from seasar.bridges.recorder import move_aside
+    from seasar.bridges.zenoh import bus, keys
+    from seasar.bridges.zenoh.codecs import ProbMap
+    from seasar.bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
+    from seasar.launcher import print_connections, progress_line
+    from seasar.sitl.publisher import SimPublisher
 
     hub = sc.zenoh.listen[0] if sc.zenoh.listen else free_loopback_endpoint()
     summ = Summary(sc.uav.e_max_wh, sc.uav.e_th_wh)
@@ -117,7 +117,7 @@ def run_mission(
     with open_session(hub_settings(hub, sc.zenoh.connect)) as session, Fleet(sc) as fleet:
         SimPublisher(session, fleet)
         if opts.log_path:
-            from bridges.recorder import McapRecorder, RunInfo
+            from seasar.bridges.recorder import McapRecorder, RunInfo
 
             Path(opts.log_path).parent.mkdir(parents=True, exist_ok=True)
             if opts.keep_existing:
@@ -155,7 +155,7 @@ def run_mission(
         fleet.step_sinks.append(on_step)
         live = None
         if opts.rerun or opts.rerun_save:
-            from bridges.replay import LiveView, ViewerError
+            from seasar.analysis.replay import LiveView, ViewerError
 
             if opts.rerun_save and opts.keep_existing:
                 move_aside(opts.rerun_save)

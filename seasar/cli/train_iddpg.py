@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from bridges.cli.train_scs import add_arguments as _add_arguments
-from bridges.cli.train_scs import run_algo
+from seasar.cli.train_scs import add_arguments as _add_arguments
+from seasar.cli.train_scs import run_algo
 
 NAME = "iddpg"
 GROUP = "train"

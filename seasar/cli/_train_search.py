@@ -30,7 +30,7 @@ def time_to_eval(log_csv: Path, threshold: float) -> dict[str, float] | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser, export_example: str) -> None:
-    from bridges.cli import nonneg_int, positive_float
+    from seasar.cli import nonneg_int, positive_float
 
     parser.add_argument(
         "--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)"
@@ -56,17 +56,17 @@ def add_arguments(parser: argparse.ArgumentParser, export_example: str) -> None:
 def run_training(kind: str, args: argparse.Namespace) -> int:
     import torch
 
-    from autonomy.search.learned import load_learned_policy
-    from autonomy.train.search_env import evaluate_policy
-    from bridges.cli import UsageError
-    from sitl.configlib import load_toml
+    from seasar.autonomy.search.learned import load_learned_policy
+    from seasar.autonomy.train.search_env import evaluate_policy
+    from seasar.cli import UsageError
+    from seasar.sitl.configlib import load_toml
 
     if kind == "acs":
-        from autonomy.train.maac import MAACConfig as Config
-        from autonomy.train.maac import train
+        from seasar.autonomy.train.maac import MAACConfig as Config
+        from seasar.autonomy.train.maac import train
     else:
-        from autonomy.train.search_maddpg import SearchMADDPGConfig as Config
-        from autonomy.train.search_maddpg import train
+        from seasar.autonomy.train.search_maddpg import SearchMADDPGConfig as Config
+        from seasar.autonomy.train.search_maddpg import train
     cfg = load_toml(Config, args.config) if args.config else Config()
     over = {
         k: v

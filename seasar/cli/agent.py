@@ -9,8 +9,8 @@ HELP = "run onboard agents for vehicles of a running SITL fleet"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bridges.cli import nonneg_int, zenoh_endpoint
-    from bridges.cli.sitl import add_policy_arguments
+    from seasar.cli import nonneg_int, zenoh_endpoint
+    from seasar.cli.sitl import add_policy_arguments
 
     p.add_argument("--scenario", default="paper", help="scenario name or TOML file (as given to seasar sitl)")
     p.add_argument("--uavs", type=nonneg_int, help="fleet size override (as given to seasar sitl)")
@@ -27,8 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def parse_vehicle(text: str) -> tuple[str, int, str]:
     """``KIND/SYSID=ADDRESS`` -> ``(kind, sysid, address)``; the address is a UDP MAVLink address
     (:func:`bridges.mavlink.parse_connection`, which checks the port). Raises ``UsageError``."""
-    from bridges.cli import UsageError
-    from bridges.mavlink import parse_connection
+    from seasar.bridges.mavlink import parse_connection
+    from seasar.cli import UsageError
 
     try:
         name, addr = text.split("=", 1)
@@ -50,10 +50,10 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
-    from bridges.cli import UsageError
-    from bridges.cli.sitl import check_learned_scheduler, check_learned_search
-    from sitl.scenario import load_scenario
+    from seasar.autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
+    from seasar.cli import UsageError
+    from seasar.cli.sitl import check_learned_scheduler, check_learned_search
+    from seasar.sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
     if args.seed is not None:

@@ -11,7 +11,7 @@ ALGO = "maddpg"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import nonneg_int
+    from seasar.cli import nonneg_int
 
     parser.add_argument(
         "--config",
@@ -66,10 +66,10 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
     import sys
     from pathlib import Path
 
-    from autonomy.charging.scs import policy_path
-    from autonomy.train.scs_train import SCSTrainConfig, train
-    from bridges.cli import UsageError
-    from sitl.configlib import load_toml
+    from seasar.autonomy.charging.scs import policy_path
+    from seasar.autonomy.train.scs_train import SCSTrainConfig, train
+    from seasar.cli import UsageError
+    from seasar.sitl.configlib import load_toml
 
     cfg = load_toml(SCSTrainConfig, args.config) if args.config else SCSTrainConfig(out_dir=f"runs/{algo}")
     over = {"algo": algo}
@@ -101,7 +101,7 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
         )
     )
     if args.ship:
-        from autonomy.charging.scs import check_flyable, load_actor
+        from seasar.autonomy.charging.scs import check_flyable, load_actor
 
         try:
             check_flyable(load_actor(res["policy"])[1], res["policy"])

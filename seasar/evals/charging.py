@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from autonomy.charging import make_scheduler
-from autonomy.charging.scs import load_actor, policy_path
-from autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
-from autonomy.train.scs_train import Demonstrator
+from seasar.autonomy.charging import make_scheduler
+from seasar.autonomy.charging.scs import load_actor, policy_path
+from seasar.autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
+from seasar.autonomy.train.scs_train import Demonstrator
 
 METHODS = ("scs", "iddpg", "auction", "assign")
 REFERENCE = "demo"

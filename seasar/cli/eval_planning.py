@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=Path("runs/eval_planning"),
         help="folder for the PNG files (default: %(default)s; the figures in docs/ came from --out docs/figures)",
     )
-    from bridges.cli.plan import add_sfs_arguments
+    from seasar.cli.plan import add_sfs_arguments
 
     add_sfs_arguments(parser)
 
@@ -43,10 +43,10 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from autonomy.plan import OBJECTIVES, plan_routes
-    from autonomy.plan.instances import CELL_M, SIZE_M, clustered_instance
-    from bridges.cli import UsageError
-    from bridges.cli.plan import sfs_config
+    from seasar.autonomy.plan import OBJECTIVES, plan_routes
+    from seasar.autonomy.plan.instances import CELL_M, SIZE_M, clustered_instance
+    from seasar.cli import UsageError
+    from seasar.cli.plan import sfs_config
 
     cfg = sfs_config(args)
     if args.objective not in OBJECTIVES:

@@ -1,5 +1,5 @@
 import sys
 
-from bridges.cli import main
+from seasar.cli import main
 
 sys.exit(main())

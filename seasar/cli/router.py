@@ -15,8 +15,8 @@ HELP = "Run a Zenoh router (for fleets spread over several machines)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bridges.cli import zenoh_endpoint
-    from bridges.zenoh.config import DEFAULT_ROUTER_ENDPOINT
+    from seasar.bridges.zenoh.config import DEFAULT_ROUTER_ENDPOINT
+    from seasar.cli import zenoh_endpoint
 
     parser.add_argument(
         "--listen",
@@ -41,8 +41,8 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bridges.cli import UsageError
-    from bridges.zenoh.config import EndpointError, ZenohSettings, open_session
+    from seasar.bridges.zenoh.config import EndpointError, ZenohSettings, open_session
+    from seasar.cli import UsageError
 
     try:
         settings = ZenohSettings("router", tuple(args.connect), tuple(args.listen) or None)

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
-from sitl.configlib import ConfigError
+from seasar.sitl.configlib import ConfigError
 
 # The policy names the commands accept (kept here rather than imported from ``autonomy``, which pulls in torch
 # and would slow ``seasar --help``; a unit test keeps them equal to ``autonomy.search.POLICY_NAMES``,
@@ -101,8 +101,8 @@ def port(text: str) -> int:
 def check_endpoint(endpoint: str) -> str:
     """A Zenoh locator ``<proto>/<host>:<port>`` (:func:`bridges.zenoh.config.check_endpoint`); returns it,
     or raises :class:`UsageError`."""
-    from bridges.zenoh.config import EndpointError
-    from bridges.zenoh.config import check_endpoint as check
+    from seasar.bridges.zenoh.config import EndpointError
+    from seasar.bridges.zenoh.config import check_endpoint as check
 
     try:
         return check(endpoint)

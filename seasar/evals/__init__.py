@@ -1,0 +1,1 @@
+"""The paper's evaluations behind ``seasar eval ...`` (what the command modules in :mod:`seasar.cli` run)."""
