@@ -2,8 +2,10 @@
 
 One process runs the fleet, hosts the run's Zenoh hub (a loopback peer on a free port), publishes the
 simulator's streams and records ``sar/**`` to MCAP; the agents run in child processes (one per vehicle, or
-all in one with ``agents="inproc"``) that connect to the hub. At the end every child is stopped, the log is
-closed, and a summary of the mission is printed.
+all in one with ``agents="inproc"``) that connect to the hub, reading the mission's resolved scenario from a
+file it writes for them. At the end every child is stopped, the log is closed, and a summary of the mission
+is printed. SIGINT/SIGTERM ask the loop to stop at the next step (:class:`StopFlag`); the mission then stops
+its agents and closes every socket and the log on the way out, so no process or port is left behind.
 """
 
 from __future__ import annotations
@@ -11,8 +13,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from seasar.sitl.clock import Pacer
 from seasar.sitl.fleet import Fleet, LoopOptions
 from seasar.sitl.scenario import Scenario
 
@@ -32,8 +38,6 @@ class MissionOptions:
     scheduler: str = "assign"
     agents: str = "proc"  # proc | inproc | none
     log_path: str | None = None  # None: no log
-    scenario_arg: str = "paper"  # how the agents load the same scenario
-    overrides: tuple[str, ...] = ()  # --uavs/--usvs/--seed flags to pass on
     rerun: bool = False  # live Rerun view in a spawned viewer (bound to 127.0.0.1)
     rerun_save: str | None = None  # or stream the live view into this .rrd file
     keep_existing: bool = (
@@ -56,19 +60,20 @@ class Summary:
     usv_energy_wh: float = 0.0
     delivered_wh: float = 0.0
     coverage: list[tuple[float, float]] = field(default_factory=list)  # from the UAV maps on the fabric
-    n_pos: Any = None
-    n_neg: Any = None
-
-
-def seen_fraction(n_pos: np.ndarray, n_neg: np.ndarray) -> float:
-    """Coverage: the fraction of cells with at least one look in the fused counts."""
-    return float(((n_pos + n_neg) > 0).mean())
 
 
 def _spawn_agents(
-    sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool
+    sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool, workdir: Path
 ) -> list[subprocess.Popen]:
-    base = [sys.executable, "-m", "seasar", "agent", "--scenario", opts.scenario_arg, *opts.overrides, "--hub", hub,
+    """Start the agents (``seasar agent``, one process per vehicle or one for all) on the resolved scenario,
+    written to ``workdir/scenario.toml``: the agents read the very scenario the fleet flies, overrides and
+    all, and resolve nothing themselves."""
+    from seasar.sitl.scenario import save_scenario
+
+    scen = save_scenario(
+        sc, workdir / "scenario.toml", "the scenario of a seasar sitl run, as its agents read it"
+    )
+    base = [sys.executable, "-m", "seasar", "agent", "--scenario", str(scen), "--hub", hub,
             "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
     if not lockstep:
         base.append("--paced")
@@ -100,20 +105,19 @@ def run_mission(
     quiet: bool = False, on_ready: Callable[[Fleet], None] | None = None,
 ) -> Summary:  # fmt: skip
     """Fly a whole mission; returns its summary (and writes the log if ``opts.log_path``)."""
+    from seasar.analysis.logview import FleetMap
     from seasar.bridges.recorder import move_aside
     from seasar.bridges.zenoh import bus, keys
     from seasar.bridges.zenoh.codecs import ProbMap
     from seasar.bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
-    from seasar.launcher import print_connections, progress_line
     from seasar.sitl.publisher import SimPublisher
 
     hub = sc.zenoh.listen[0] if sc.zenoh.listen else free_loopback_endpoint()
     summ = Summary(sc.uav.e_max_wh, sc.uav.e_th_wh)
-    n = sc.n_cells
-    summ.n_pos = np.zeros((n, n), np.int32)
-    summ.n_neg = np.zeros((n, n), np.int32)
+    fleet_map = FleetMap()  # the UAV maps on the fabric, fused (what the summary's coverage follows)
     rec = None
     procs: list[subprocess.Popen] = []
+    workdir: Path | None = None
     with open_session(hub_settings(hub, sc.zenoh.connect)) as session, Fleet(sc) as fleet:
         SimPublisher(session, fleet)
         if opts.log_path:
@@ -135,8 +139,7 @@ def run_mission(
 
         def on_map(key: str, msg: ProbMap) -> None:
             with lock:
-                np.maximum(summ.n_pos, msg.n_pos, out=summ.n_pos)
-                np.maximum(summ.n_neg, msg.n_neg, out=summ.n_neg)
+                fleet_map.update(int(keys.parse_key(key).vehicle_id or 0), msg)
 
         bus.subscribe(session, keys.all_of_stream("uav", "probmap"), on_map)
 
@@ -155,7 +158,8 @@ def run_mission(
         fleet.step_sinks.append(on_step)
         live = None
         if opts.rerun or opts.rerun_save:
-            from seasar.analysis.replay import LiveView, ViewerError
+            from seasar.analysis.replay import LiveView
+            from seasar.bridges.rerun_io import ViewerError
 
             if opts.rerun_save and opts.keep_existing:
                 move_aside(opts.rerun_save)
@@ -168,7 +172,8 @@ def run_mission(
             live.start()
         lockstep = loop.lockstep
         if opts.agents != "none":
-            procs = _spawn_agents(sc, fleet, hub, opts, lockstep)
+            workdir = Path(tempfile.mkdtemp(prefix="seasar-mission-"))
+            procs = _spawn_agents(sc, fleet, hub, opts, lockstep, workdir)
             if lockstep:
                 loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
         if not quiet:
@@ -180,7 +185,7 @@ def run_mission(
 
         def progress(f: Fleet, p: Any) -> None:
             with lock:
-                cov = seen_fraction(summ.n_pos, summ.n_neg)
+                cov = fleet_map.coverage
             summ.coverage.append((f.world.now_s, cov))
             if not quiet:
                 print(progress_line(f, p) + f"  coverage {100 * cov:5.1f} %", flush=True)
@@ -211,13 +216,16 @@ def run_mission(
                 )
         finally:
             _stop_all(procs)
+            if workdir is not None:
+                shutil.rmtree(workdir, ignore_errors=True)
             time.sleep(0.3)
             if live is not None:
                 live.stop()
             summ.duration_s = w.now_s
             summ.usv_energy_wh = float(w.usv_energy_used_wh.sum())
             summ.delivered_wh = float(w.uav_energy_harvested_wh.sum())
-            summ.coverage.append((w.now_s, seen_fraction(summ.n_pos, summ.n_neg)))
+            with lock:
+                summ.coverage.append((w.now_s, fleet_map.coverage))
             if rec is not None:
                 rec.close()
     return summ
@@ -232,3 +240,44 @@ def print_summary(s: Summary, out=sys.stdout) -> None:  # noqa: ANN001
               if math.isfinite(s.lowest_wh) else "- (no UAV)")  # fmt: skip
     print(f"  lowest UAV battery {lowest}; E_th {s.e_th_wh:.2f} Wh; time with a UAV below E_th: "
           f"{s.below_th_s:.0f} s", file=out)  # fmt: skip
+
+
+@dataclass
+class StopFlag:
+    """Set by a signal handler; polled by the loop once per step."""
+
+    stopped: bool = False
+    reason: str = ""
+    _old: dict = field(default_factory=dict)
+
+    def __call__(self) -> bool:
+        return self.stopped
+
+    def install(self) -> None:
+        def handler(signum: int, _frame: object) -> None:
+            self.stopped = True
+            self.reason = signal.Signals(signum).name
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, handler)
+
+    def restore(self) -> None:
+        for sig, h in self._old.items():
+            signal.signal(sig, h)
+        self._old.clear()
+
+
+def print_connections(fleet: Fleet, out=sys.stdout) -> None:  # noqa: ANN001
+    print(f"seasar sitl: {len(fleet.uavs)} UAVs, {len(fleet.usvs)} USVs, seed {fleet.sc.seed}", file=out)
+    for ap in fleet.vehicles:
+        print(f"  {ap.name:<8} sysid {ap.sysid:<3} {ap.connection_string()}", file=out)
+    out.flush()
+
+
+def progress_line(fleet: Fleet, pacer: Pacer) -> str:
+    w = fleet.world
+    batt = ""
+    if fleet.uavs:
+        pct = 100.0 * w.uav_energy_wh / fleet.sc.uav.e_max_wh
+        batt = f"  UAV battery min {pct.min():5.1f} %  airborne {int(w.uav_airborne.sum())}/{len(fleet.uavs)}"
+    return f"  t = {w.now_s:8.1f} s sim   {pacer.rtf(w.now_ns):7.1f}x real time{batt}"

@@ -164,6 +164,19 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return conv(obj)
 
 
+def dumps_toml(obj: Any) -> str:
+    """TOML text of a config dataclass that :func:`from_dict` reads back to an equal object (floats are
+    written exactly; a field that is None is left out, which reads back as its default)."""
+    import tomli_w
+
+    def drop_none(d: Any) -> Any:
+        if isinstance(d, dict):
+            return {k: drop_none(v) for k, v in d.items() if v is not None}
+        return d
+
+    return tomli_w.dumps(drop_none(to_dict(obj)))
+
+
 def load_toml(cls: type[T], path: str | Path) -> T:
     """Parse the TOML file at ``path`` into ``cls``; every failure is a one-line :class:`ConfigError`."""
     p = Path(path)

@@ -12,7 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from seasar.sitl.configlib import check, load_toml
+from seasar.sitl.configlib import check, dumps_toml, load_toml
 from seasar.sitl.models.params import (
     CameraParams,
     ChargerParams,
@@ -151,6 +151,23 @@ class FailsafeConfig:
 
 
 @dataclass(frozen=True)
+class SearchConfig:
+    """The onboard UAV search (the agents' ``SearchGrid``; docs/assumptions.md, "ACS search"). The training
+    env's config has the same settings, defaulting to these, and the learned policies were trained on them."""
+
+    step_m: float = 500.0  # longest move per decision step; a step lasts step_m / cruise speed
+    r_cm_m: float = 3000.0  # UAV communication range R_CM for map fusion and peer positions
+    n_headings: int = 8  # discrete headings of the learned policies' action space
+    episode_steps: int = 300  # decision steps of an episode (Section 5.1); scales the policies' time input
+
+    def __post_init__(self) -> None:
+        check(self.step_m > 0, "step_m", "must be > 0")
+        check(self.r_cm_m > 0, "r_cm_m", "must be > 0")
+        check(self.n_headings >= 1, "n_headings", "must be >= 1")
+        check(self.episode_steps >= 1, "episode_steps", "must be >= 1")
+
+
+@dataclass(frozen=True)
 class ZenohConfig:
     """Where sessions meet. Empty lists mean the embedded default: loopback only."""
 
@@ -169,6 +186,7 @@ class Scenario:
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
     uav: UAVParams = field(default_factory=UAVParams)
     usv: USVParams = field(default_factory=USVParams)
     charger: ChargerParams = field(default_factory=ChargerParams)
@@ -240,3 +258,12 @@ def scenario_path(name_or_path: str) -> Path:
 def load_scenario(name_or_path: str = "paper") -> Scenario:
     """Load and validate a scenario; raises :class:`sitl.configlib.ConfigError` with one line on failure."""
     return load_toml(Scenario, scenario_path(name_or_path))
+
+
+def save_scenario(sc: Scenario, path: str | Path, note: str = "") -> Path:
+    """Write ``sc`` as a TOML file that :func:`load_scenario` reads back to an equal scenario (how the
+    mission hands its resolved scenario, overrides applied, to the agents); ``note`` becomes a comment."""
+    p = Path(path)
+    head = "".join(f"# {line}\n" for line in note.splitlines())
+    p.write_text(head + dumps_toml(sc), encoding="utf-8")
+    return p

@@ -5,6 +5,6 @@
 - :mod:`.usv`: the USV brain (fused map, second-phase route planning, target confirmation, charging service);
 - :mod:`.launch`: building agents for a scenario and running them, one per process or all in one.
 
-Policies are chosen by name: ``search`` (``autonomy.search.POLICY_NAMES``), ``planner``
-(``autonomy.plan.PLANNERS``), ``scheduler`` (``autonomy.charging.SCHEDULERS``).
+Policies are chosen by name from their family's registry: ``search`` (:data:`seasar.autonomy.search.POLICIES`),
+``planner`` (:data:`seasar.autonomy.plan.PLANNERS`), ``scheduler`` (:data:`seasar.autonomy.charging.SCHEDULERS`).
 """

@@ -37,10 +37,9 @@ def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies
     uavs, usvs = sysids(sc)
     if spec.kind == "uav":  # imported here: only UAV agents need torch (the search policies run on it)
         from seasar.autonomy.agents.uav import UAVBrain
-        from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
+        from seasar.autonomy.search import search_grid
 
-        grid = make_grid(sc, SearchEnvConfig())
-        brain = UAVBrain(sc, grid, uavs.index(spec.sysid), len(uavs), uavs, policies.search)
+        brain = UAVBrain(sc, search_grid(sc), uavs.index(spec.sysid), len(uavs), uavs, policies.search)
     else:
         from seasar.autonomy.agents.usv import USVBrain
 

@@ -26,8 +26,14 @@ import numpy as np
 
 from seasar.autonomy.agents.node import Brain, Node
 from seasar.autonomy.charging import make_scheduler
-from seasar.autonomy.charging.base import Assignment, FleetConstants, UAVStatus, USVCommand, USVStatus
-from seasar.autonomy.charging.base import ChargingRequest as Req
+from seasar.autonomy.charging.base import (
+    Assignment,
+    FleetConstants,
+    OpenRequest,
+    UAVStatus,
+    USVCommand,
+    USVStatus,
+)
 from seasar.autonomy.plan import plan_routes
 from seasar.autonomy.probmap import probability, scatter_observations
 from seasar.bridges.mavlink_client import MavlinkClientError, Waypoint
@@ -242,7 +248,7 @@ class USVBrain(Brain):
             if r.withdrawn or uid not in live_uavs or (st is not None and st.docked_on) or uid in committed:
                 continue
             pos = (st.north_m, st.east_m) if st is not None else (r.north_m, r.east_m)
-            reqs.append(Req(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9, self._on_water(uid)))
+            reqs.append(OpenRequest(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9, self._on_water(uid)))
         usvs = []
         for sid in self._live_usvs(node):
             pos = self._shared_pos(node, sid)

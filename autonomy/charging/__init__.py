@@ -7,7 +7,7 @@ One contract serves the batched training env (``autonomy.train.charging_env``) a
 of the SITL. Every planning slot (the env's step, 90 s by default; an agent may re-plan more often), a
 scheduler receives
 
-- ``requests``: open :class:`ChargingRequest` records (``uav_id``, ``pos_m`` local NED (north, east) m,
+- ``requests``: open :class:`OpenRequest` records (``uav_id``, ``pos_m`` local NED (north, east) m,
   ``energy_wh`` residual energy, ``urgency`` Eq. (12), ``stamp_s`` time first issued), one per UAV that asked
   for a charge and is not yet on a deck;
 - ``usvs``: a :class:`USVStatus` per charging USV (``usv_id``, ``pos_m``, ``deck_free_s`` time until its deck
@@ -29,7 +29,7 @@ and returns a :class:`Plan`:
 The request rule shared by UAV agents and the env is :meth:`FleetConstants.request_threshold_wh`
 (E_th + cruise energy to the nearest USV + one landing + a margin).
 
-Implementations (``make_scheduler(name)``):
+Implementations (:data:`SCHEDULERS`, built with ``make_scheduler(name)``):
 
 - ``assign``: urgency-weighted Hungarian assignment over deck slots (:mod:`.assign`), the strong classical
   baseline; USVs steam to the intercept point.
@@ -40,41 +40,45 @@ Implementations (``make_scheduler(name)``):
 
 from __future__ import annotations
 
+from typing import Any
+
 from seasar.autonomy.charging.base import (
     Assignment,
-    ChargingRequest,
     FleetConstants,
+    OpenRequest,
     Plan,
     Scheduler,
     UAVStatus,
     USVCommand,
     USVStatus,
 )
+from seasar.autonomy.registry import Entry, Registry
 
-SCHEDULERS = ("scs", "iddpg", "auction", "assign")
+_HERE = "seasar.autonomy.charging"
+
+SCHEDULERS = Registry(
+    "scheduler",
+    options=("constants", "path"),
+    entries=(
+        Entry("assign", f"{_HERE}.assign:UrgencyAssignment", "urgency-weighted assignment of requests to decks"),
+        Entry("auction", f"{_HERE}.auction:OnlineAuction", "the online auction, highest bidder wins"),
+        Entry("scs", f"{_HERE}.scs:load_scs", "SCS, the MADDPG actor (autonomy/policies/scs.pt)", learned=True),
+        Entry("iddpg", f"{_HERE}.scs:load_iddpg", "the IDDPG actor (autonomy/policies/iddpg.pt)", learned=True),
+    ),
+)  # fmt: skip
+"""The charging schedulers by name. Options: ``constants`` (:class:`FleetConstants`, default the paper's
+fleet), ``path`` (a learned scheduler's weights file instead of the shipped one)."""
 
 
-def make_scheduler(name: str, constants: FleetConstants | None = None, **kwargs) -> Scheduler:
-    """Build a scheduler by name (one of :data:`SCHEDULERS`); ``kwargs`` go to its constructor."""
-    if name == "assign":
-        from seasar.autonomy.charging.assign import UrgencyAssignment
-
-        return UrgencyAssignment(constants, **kwargs)
-    if name == "auction":
-        from seasar.autonomy.charging.auction import OnlineAuction
-
-        return OnlineAuction(constants, **kwargs)
-    if name in ("scs", "iddpg"):
-        from seasar.autonomy.charging.scs import LearnedScheduler
-
-        return LearnedScheduler.from_policy(name, constants=constants, **kwargs)
-    raise ValueError(f"unknown scheduler {name!r} (choose from {', '.join(SCHEDULERS)})")
+def make_scheduler(name: str, constants: FleetConstants | None = None, **options: Any) -> Scheduler:
+    """Build the scheduler ``name`` of :data:`SCHEDULERS`; raises ``UnknownName`` (a ``ValueError``)."""
+    return SCHEDULERS.build(name, constants=constants, **options)
 
 
 __all__ = [
     "SCHEDULERS",
     "Assignment",
-    "ChargingRequest",
+    "OpenRequest",
     "FleetConstants",
     "Plan",
     "Scheduler",

@@ -17,8 +17,8 @@ from scipy.optimize import linear_sum_assignment
 
 from seasar.autonomy.charging.base import (
     Assignment,
-    ChargingRequest,
     FleetConstants,
+    OpenRequest,
     Plan,
     UAVStatus,
     USVStatus,
@@ -77,17 +77,15 @@ class UrgencyAssignment:
 
     name = "assign"
 
-    def __init__(self, c: FleetConstants | None = None, switch_cost_s: float = 120.0) -> None:
-        self.c = c or FleetConstants.from_params()
+    def __init__(self, constants: FleetConstants | None = None, switch_cost_s: float = 120.0) -> None:
+        self.c = constants or FleetConstants.from_params()
         self.switch_cost_s = switch_cost_s
         self._last: dict[int, int] = {}
 
     def reset(self) -> None:
         self._last = {}
 
-    def assign(
-        self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]
-    ) -> tuple[Assignment, ...]:
+    def assign(self, requests: Sequence[OpenRequest], usvs: Sequence[USVStatus]) -> tuple[Assignment, ...]:
         if not requests or not usvs:
             return ()
         pos, e, z, water = requests_arrays(requests)
@@ -108,7 +106,7 @@ class UrgencyAssignment:
 
     def plan(
         self,
-        requests: Sequence[ChargingRequest],
+        requests: Sequence[OpenRequest],
         usvs: Sequence[USVStatus],
         now_s: float,
         uavs: Sequence[UAVStatus] = (),

@@ -21,8 +21,8 @@ import numpy as np
 
 from seasar.autonomy.charging.base import (
     Assignment,
-    ChargingRequest,
     FleetConstants,
+    OpenRequest,
     Plan,
     UAVStatus,
     USVStatus,
@@ -57,17 +57,15 @@ class OnlineAuction:
 
     name = "auction"
 
-    def __init__(self, c: FleetConstants | None = None, tau_s: float = 600.0) -> None:
-        self.c = c or FleetConstants.from_params()
+    def __init__(self, constants: FleetConstants | None = None, tau_s: float = 600.0) -> None:
+        self.c = constants or FleetConstants.from_params()
         self.tau_s = tau_s
         self._won: dict[int, tuple[int, float]] = {}  # uav_id -> (usv_id, expected session [s])
 
     def reset(self) -> None:
         self._won = {}
 
-    def assign(
-        self, requests: Sequence[ChargingRequest], usvs: Sequence[USVStatus]
-    ) -> tuple[Assignment, ...]:
+    def assign(self, requests: Sequence[OpenRequest], usvs: Sequence[USVStatus]) -> tuple[Assignment, ...]:
         open_ids = {q.uav_id for q in requests}
         ids = [u.usv_id for u in usvs]
         self._won = {k: v for k, v in self._won.items() if k in open_ids and v[0] in ids}
@@ -100,7 +98,7 @@ class OnlineAuction:
 
     def plan(
         self,
-        requests: Sequence[ChargingRequest],
+        requests: Sequence[OpenRequest],
         usvs: Sequence[USVStatus],
         now_s: float,
         uavs: Sequence[UAVStatus] = (),

@@ -149,8 +149,9 @@ class FleetConstants:
 
 
 @dataclass(frozen=True)
-class ChargingRequest:
-    """A UAV's charging request (published on Zenoh by the UAV agent)."""
+class OpenRequest:
+    """An open charging request as a scheduler sees it (the USV agent builds it from the UAV's
+    ``sar/uav/<id>/charge_request`` message, :class:`seasar.bridges.zenoh.codecs.ChargingRequest`)."""
 
     uav_id: int
     pos_m: tuple[float, float]
@@ -229,7 +230,7 @@ class Scheduler(Protocol):
 
     def plan(
         self,
-        requests: Sequence[ChargingRequest],
+        requests: Sequence[OpenRequest],
         usvs: Sequence[USVStatus],
         now_s: float,
         uavs: Sequence[UAVStatus] = (),
@@ -286,7 +287,7 @@ def intercept_point(
 
 
 def requests_arrays(
-    requests: Sequence[ChargingRequest],
+    requests: Sequence[OpenRequest],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Positions ``[R, 2]``, energies ``[R]``, urgencies ``[R]`` and on-water flags ``[R]`` of requests."""
     pos = np.asarray([r.pos_m for r in requests], dtype=float).reshape(-1, 2)
@@ -305,7 +306,7 @@ def usvs_arrays(usvs: Sequence[USVStatus]) -> tuple[np.ndarray, np.ndarray]:
 def rendezvous_commands(
     assignments: Sequence[Assignment],
     usvs: Sequence[USVStatus],
-    requests: Sequence[ChargingRequest],
+    requests: Sequence[OpenRequest],
     c: FleetConstants,
 ) -> tuple[USVCommand, ...]:
     """Classical movement: a USV with assigned UAVs steams at cruise to the intercept point with the first

@@ -17,15 +17,15 @@ import torch
 
 from seasar.autonomy.charging.assign import UrgencyAssignment
 from seasar.autonomy.charging.base import (
-    ChargingRequest,
     FleetConstants,
+    OpenRequest,
     Plan,
     UAVStatus,
     USVCommand,
     USVStatus,
 )
 from seasar.autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
-from seasar.autonomy.train.common import mlp
+from seasar.autonomy.nets import mlp
 from seasar.sitl.models.energy import usv_energy_step_wh
 from seasar.sitl.models.params import UAVParams, USVParams
 
@@ -132,7 +132,7 @@ class LearnedScheduler:
     @torch.no_grad()
     def plan(
         self,
-        requests: Sequence[ChargingRequest],
+        requests: Sequence[OpenRequest],
         usvs: Sequence[USVStatus],
         now_s: float,
         uavs: Sequence[UAVStatus] = (),
@@ -186,3 +186,13 @@ class LearnedScheduler:
         )
         done = {a.uav_id for a in asg}
         return Plan(asg, cmds, tuple(q.uav_id for q in requests if q.uav_id not in done))
+
+
+def load_scs(path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
+    """The SCS scheduler from ``path``, default the shipped ``autonomy/policies/scs.pt``."""
+    return LearnedScheduler.from_policy("scs", path=path, constants=constants)
+
+
+def load_iddpg(path: str | Path | None = None, constants: FleetConstants | None = None) -> LearnedScheduler:
+    """The IDDPG scheduler from ``path``, default the shipped ``autonomy/policies/iddpg.pt``."""
+    return LearnedScheduler.from_policy("iddpg", path=path, constants=constants)

@@ -24,33 +24,32 @@ newly fused map; the call is pure (no I/O, no global state).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 
-from seasar.autonomy.plan.greedy import greedy_routes
-from seasar.autonomy.plan.kmeans import kmeans_routes
 from seasar.autonomy.plan.routes import Plan, PlanInputError, check_inputs, distance_matrix, make_plan
-from seasar.autonomy.plan.sfs import SFSConfig, sfs_routes
+from seasar.autonomy.plan.sfs import SFSConfig
+from seasar.autonomy.registry import Entry, Registry
 
 OBJECTIVES = ("sum", "max")
 DEFAULT_SPEED_M_S = 5.0  # v_s, the USV cruise speed of sitl.models.params.USVParams
 DEFAULT_DWELL_S = 0.0  # t_r, search time per waypoint (docs/assumptions.md, "SFS planner")
 
+_HERE = "seasar.autonomy.plan"
 
-def _sfs(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
-    return sfs_routes(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config)
-
-
-def _greedy(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
-    return greedy_routes(starts, points, objective, speed_m_s, dwell_s), {}
-
-
-def _kmeans(starts, points, objective, seed, speed_m_s, dwell_s, sfs_config):
-    return kmeans_routes(starts, points, seed), {}
-
-
-PLANNERS: dict[str, Callable] = {"sfs": _sfs, "greedy": _greedy, "kmeans": _kmeans}
+PLANNERS = Registry(
+    "planner",
+    options=("objective", "seed", "speed_m_s", "dwell_s", "sfs_config"),
+    entries=(
+        Entry(
+            "greedy", f"{_HERE}.greedy:greedy_routes", "the cheapest extension of any USV's path, repeated"
+        ),
+        Entry("kmeans", f"{_HERE}.kmeans:kmeans_routes", "one K-means cluster per USV, each toured by 2-opt"),
+        Entry("sfs", f"{_HERE}.sfs:sfs_routes", "SFS, the memetic GA of Algorithm 2 (GA + 2-opt)"),
+    ),
+)
+"""The USV planners by name. A planner is a function ``(starts_m [K, 2], points_m [N, 2], **options) ->
+(routes by USV, info dict)`` over validated inputs, taking the options it needs."""
 
 
 def plan_routes(
@@ -76,7 +75,8 @@ def plan_routes(
         raise PlanInputError("speed must be > 0 and dwell time >= 0")
     starts, points = check_inputs(starts_m, points_m)
     t0 = time.perf_counter()
-    routes, info = PLANNERS[method](starts, points, objective, seed, speed_m_s, dwell_s, sfs_config)
+    routes, info = PLANNERS.build(method, starts, points, objective=objective, seed=seed, speed_m_s=speed_m_s,
+                                  dwell_s=dwell_s, sfs_config=sfs_config)  # fmt: skip
     elapsed = time.perf_counter() - t0
     return make_plan(
         routes, distance_matrix(starts, points), speed_m_s, dwell_s, method, objective, elapsed, info

@@ -19,8 +19,8 @@ def greedy_routes(
     objective: str = "sum",
     speed_m_s: float = 5.0,
     dwell_s: float = 0.0,
-) -> list[list[int]]:
-    """Routes by USV for validated ``starts_m [K, 2]``, ``points_m [N, 2]``."""
+) -> tuple[list[list[int]], dict]:
+    """(routes by USV, info: nothing) for validated ``starts_m [K, 2]``, ``points_m [N, 2]``."""
     k, n = len(starts_m), len(points_m)
     dist = full_matrix(starts_m, points_m)  # nodes: waypoints 0..N-1, starts N..N+K-1
     end = n + np.arange(k)  # each USV's current path end
@@ -35,4 +35,4 @@ def greedy_routes(
         busy_s[j] += leg[j, i] / speed_m_s + dwell_s
         end[j] = i
         free[i] = False
-    return routes
+    return routes, {}

@@ -28,14 +28,15 @@ def nearest_neighbour_path(members: np.ndarray, start: int, dist_full: np.ndarra
     return out
 
 
-def kmeans_routes(starts_m: np.ndarray, points_m: np.ndarray, seed: int = 0) -> list[list[int]]:
-    """Routes by USV for validated ``starts_m [K, 2]``, ``points_m [N, 2]`` (USVs beyond N stay idle)."""
+def kmeans_routes(starts_m: np.ndarray, points_m: np.ndarray, seed: int = 0) -> tuple[list[list[int]], dict]:
+    """(routes by USV, info: nothing) for validated ``starts_m [K, 2]``, ``points_m [N, 2]`` (USVs beyond N
+    stay idle; the objective is not used: the clustering fixes the partition)."""
     from sklearn.cluster import KMeans
 
     k, n = len(starts_m), len(points_m)
     routes: list[list[int]] = [[] for _ in range(k)]
     if n == 0:
-        return routes
+        return routes, {}
     c = min(k, n)
     km = KMeans(n_clusters=c, n_init=10, random_state=seed).fit(points_m)
     labels = km.labels_
@@ -47,4 +48,4 @@ def kmeans_routes(starts_m: np.ndarray, points_m: np.ndarray, seed: int = 0) -> 
         members = np.flatnonzero(labels == cl)
         path = nearest_neighbour_path(members, n + int(j), dist)
         routes[int(j)] = two_opt_open(path, n + int(j), dist)
-    return routes
+    return routes, {}

@@ -165,14 +165,14 @@ def sfs_routes(
     seed: int = 0,
     speed_m_s: float = 5.0,
     dwell_s: float = 0.0,
-    config: SFSConfig | None = None,
+    sfs_config: SFSConfig | None = None,
 ) -> tuple[list[list[int]], dict]:
     """Run SFS on validated inputs ``starts_m [K, 2]``, ``points_m [N, 2]``; returns (routes by USV, info).
 
     ``objective`` is ``"sum"`` (Eq. (28): total time, i.e. total length over v_s plus a constant) or
     ``"max"`` (makespan, then total length). ``info`` counts generations and local searches.
     """
-    cfg = config or SFSConfig()
+    cfg = sfs_config or SFSConfig()
     k, n = len(starts_m), len(points_m)
     if n == 0:
         return [[] for _ in range(k)], {"generations": 0, "evaluations": 0}

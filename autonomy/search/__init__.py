@@ -29,91 +29,34 @@ one per UAV), ``greedy_ig`` (expected entropy reduction per distance), ``random`
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Protocol
+from typing import Any
 
-import torch
+from seasar.autonomy.registry import Entry, Registry
+from seasar.autonomy.search.base import SearchGrid, SearchObs, SearchPolicy, search_grid
 
+_HERE = "seasar.autonomy.search"
 
-@dataclass(frozen=True)
-class SearchGrid:
-    """Geometry shared by the env and every policy (all derived from the scenario)."""
-
-    size_m: float  # side of the square area
-    cell_m: float  # grid cell side
-    n_cells: int  # cells per side (H = W)
-    half_cells: int  # camera footprint half-width in cells (1 -> 3 x 3)
-    step_m: float  # longest move in one decision step
-    step_s: float  # duration of one decision step (step_m at cruise speed)
-    r_cm_m: float  # UAV communication range for map fusion and peer positions
-    detect_p: float  # d
-    false_p: float  # f
-    episode_steps: int  # decision steps per episode (300)
-    n_headings: int = 8  # discrete headings of the learned policies
-
-    @property
-    def footprint_m(self) -> float:
-        return (2 * self.half_cells + 1) * self.cell_m
-
-    @property
-    def frames_per_step(self) -> int:
-        """Camera frames along one full move: one per cell crossed (the SITL's distance trigger = cell_m)."""
-        return max(1, int(round(self.step_m / self.cell_m)))
-
-    def headings(self) -> torch.Tensor:
-        """Unit vectors (north, east) of the discrete headings, ``[A, 2]``; heading 0 is north, clockwise."""
-        a = torch.arange(self.n_headings, dtype=torch.float32) * (2 * math.pi / self.n_headings)
-        return torch.stack([torch.cos(a), torch.sin(a)], -1)
+POLICIES = Registry(
+    "search policy",
+    options=("seed", "path"),
+    entries=(
+        Entry("lma", f"{_HERE}.lawnmower:LawnmowerPolicy", "the paper's lawnmower, one sweep of the area"),
+        Entry("partitioned", f"{_HERE}.lawnmower:PartitionedLawnmowerPolicy",
+              "the area split in strips, one lawnmower per UAV"),
+        Entry("greedy_ig", f"{_HERE}.greedy_ig:GreedyIGPolicy", "expected entropy reduction per distance"),
+        Entry("random", f"{_HERE}.learned:RandomHeadingPolicy", "a uniformly random heading each step"),
+        Entry("acs", f"{_HERE}.learned:load_acs", "ACS, the MAAC actor (autonomy/policies/acs.pt)", learned=True),
+        Entry("maddpg", f"{_HERE}.learned:load_maddpg",
+              "the MADDPG actor (autonomy/policies/maddpg_search.pt)", learned=True),
+    ),
+)  # fmt: skip
+"""The search policies by name. Options: ``seed`` (policies that draw), ``path`` (a learned policy's
+weights file instead of the shipped one)."""
 
 
-@dataclass
-class SearchObs:
-    """What the UAVs know at one decision step. Shapes: E environments, M UAVs, P peer slots, H = W cells."""
-
-    pos_m: torch.Tensor  # [E, M, 2] float, (north, east) metres
-    n_pos: torch.Tensor  # [E, M, H, W] int, each UAV's fused N(+)
-    n_neg: torch.Tensor  # [E, M, H, W] int, each UAV's fused N(-)
-    peers_pos_m: torch.Tensor  # [E, M, P, 2] float, positions of the other UAVs (any value where invalid)
-    peers_valid: torch.Tensor  # [E, M, P] bool, peer within R_CM (heard this step)
-    energy_used_wh: torch.Tensor  # [E, M] float, energy drawn since the start of the episode, Eq. (10)
-    uav_index: torch.Tensor  # [E, M] long, the UAV's index in its fleet (0 .. fleet_size-1)
-    fleet_size: int
-    step: int  # decision steps taken so far in the episode
-    grid: SearchGrid
+def make_policy(name: str, **options: Any) -> SearchPolicy:
+    """Build the search policy ``name`` of :data:`POLICIES`; raises ``UnknownName`` (a ``ValueError``)."""
+    return POLICIES.build(name, **options)
 
 
-class SearchPolicy(Protocol):
-    """What every search policy implements (see the module docstring)."""
-
-    def reset(self, obs: SearchObs) -> None: ...
-
-    def act(self, obs: SearchObs) -> torch.Tensor: ...
-
-
-def make_policy(name: str, **kwargs: object) -> SearchPolicy:
-    """Build a policy by name (``lma``, ``partitioned``, ``greedy_ig``, ``random``, ``acs``, ``maddpg``)."""
-    if name == "lma":
-        from seasar.autonomy.search.lawnmower import LawnmowerPolicy
-
-        return LawnmowerPolicy()
-    if name == "partitioned":
-        from seasar.autonomy.search.lawnmower import PartitionedLawnmowerPolicy
-
-        return PartitionedLawnmowerPolicy()
-    if name == "greedy_ig":
-        from seasar.autonomy.search.greedy_ig import GreedyIGPolicy
-
-        return GreedyIGPolicy()
-    if name == "random":
-        from seasar.autonomy.search.learned import RandomHeadingPolicy
-
-        return RandomHeadingPolicy(seed=int(kwargs.get("seed", 0)))  # type: ignore[arg-type]
-    if name in ("acs", "maddpg"):
-        from seasar.autonomy.search.learned import load_learned_policy
-
-        return load_learned_policy(name, path=kwargs.get("path"))  # type: ignore[arg-type]
-    raise ValueError(f"unknown search policy {name!r} (lma, partitioned, greedy_ig, random, acs, maddpg)")
-
-
-POLICY_NAMES = ("lma", "partitioned", "greedy_ig", "random", "acs", "maddpg")
+__all__ = ["POLICIES", "SearchGrid", "SearchObs", "SearchPolicy", "make_policy", "search_grid"]

@@ -14,7 +14,7 @@ import functools
 import torch
 
 from seasar.autonomy.probmap import probability
-from seasar.autonomy.search import SearchGrid, SearchObs
+from seasar.autonomy.search.base import SearchGrid, SearchObs
 from seasar.sitl.models.sensors import cell_of, footprint_cells
 
 LOCAL_CELLS = 11  # side of the egocentric full-resolution crop (cells)

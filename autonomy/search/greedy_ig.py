@@ -20,7 +20,7 @@ from __future__ import annotations
 import torch
 
 from seasar.autonomy.probmap import cell_entropy_bits, probability
-from seasar.autonomy.search import SearchObs
+from seasar.autonomy.search.base import SearchObs
 from seasar.autonomy.search.features import first_occurrence, look_cells, move
 
 BLOCK_CELLS = 5

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import torch
 
-from seasar.autonomy.search import SearchObs
+from seasar.autonomy.search.base import SearchObs
 
 TRANSIT, SWEEP, TURN, DONE = 0, 1, 2, 3
 _TOL_M = 1.0

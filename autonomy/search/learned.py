@@ -13,7 +13,8 @@ from pathlib import Path
 
 import torch
 
-from seasar.autonomy.search import SearchObs
+from seasar.autonomy.nets import mlp
+from seasar.autonomy.search.base import SearchObs
 from seasar.autonomy.search.features import acs_features
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
@@ -64,6 +65,16 @@ class ActorPolicy:
         return obs.pos_m + obs.grid.step_m * obs.grid.headings()[k]
 
 
+def waypoints_from_action(pos_m: torch.Tensor, act: torch.Tensor, step_m: float) -> torch.Tensor:
+    """Eq. (17): a continuous heading. ``pos [E, M, 2] + step_m * act / |act| -> next positions [E, M, 2]``.
+
+    The action's direction is the heading and the move is always the full step, the continuous
+    counterpart of ACS's 8 headings (a tanh actor starts near 0, and reading |a| as the distance made
+    the untrained policy hover).
+    """
+    return pos_m + step_m * act / act.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+
+
 class ContinuousActorPolicy:
     """MADDPG's deterministic actor: ``a = tanh(net(features))``, heading ``a / |a|`` at the full step."""
 
@@ -75,8 +86,6 @@ class ContinuousActorPolicy:
 
     @torch.no_grad()
     def act(self, obs: SearchObs) -> torch.Tensor:
-        from seasar.autonomy.train.search_maddpg import waypoints_from_action
-
         a = torch.tanh(self.net(acs_features(obs)))  # [E, M, 2]
         return waypoints_from_action(obs.pos_m, a, obs.grid.step_m)
 
@@ -86,8 +95,6 @@ def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolic
 
     Raises :class:`FileNotFoundError` for a missing file and a one-line :class:`ValueError` for one that is
     not a search policy of this kind (``acs``: a MAAC actor, ``maddpg``: a MADDPG one)."""
-    from seasar.autonomy.train.common import mlp
-
     default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
     p = Path(path) if path else POLICY_DIR / default
     if not p.exists():
@@ -116,3 +123,13 @@ def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolic
             f"{p}: the {name} policy's weights do not fit its sizes ({type(e).__name__})"
         ) from None
     return ActorPolicy(net, greedy=True)
+
+
+def load_acs(path: str | Path | None = None) -> ActorPolicy:
+    """The ACS policy (a MAAC actor) from ``path``, default the shipped ``autonomy/policies/acs.pt``."""
+    return load_learned_policy("acs", path)  # type: ignore[return-value]
+
+
+def load_maddpg(path: str | Path | None = None) -> ContinuousActorPolicy:
+    """The MADDPG search policy from ``path``, default the shipped ``autonomy/policies/maddpg_search.pt``."""
+    return load_learned_policy("maddpg", path)  # type: ignore[return-value]

@@ -45,9 +45,9 @@ import torch
 
 from seasar.autonomy.charging.assign import urgency_assignment
 from seasar.autonomy.charging.auction import OnlineAuction
-from seasar.autonomy.charging.base import ChargingRequest, FleetConstants, Plan, UAVStatus, USVStatus
+from seasar.autonomy.charging.base import FleetConstants, OpenRequest, Plan, UAVStatus, USVStatus
 from seasar.autonomy.charging.features import OBS_DIM, action_to_command, reference_unit, scs_observation
-from seasar.sitl.configlib import documented as _h
+from seasar.sitl.configlib import documented
 from seasar.sitl.models.charging import charging_urgency, harvested_energy_wh, residual_energy_wh
 from seasar.sitl.models.energy import uav_energy_step_wh, usv_energy_step_wh, usv_travel_distance_m
 from seasar.sitl.models.kinematics import step_point_mass
@@ -58,60 +58,64 @@ SEARCH, TRANSIT, PARKED, LANDING, CHARGING, CLIMB = 0, 1, 2, 3, 4, 5
 
 @dataclass(frozen=True)
 class ChargingEnvConfig:
-    n_envs: int = _h(16, "Parallel worlds E")
-    n_uavs: int = _h(5, "UAVs M (the minimum when n_uavs_max > n_uavs)")
-    n_uavs_max: int = _h(0, "If > n_uavs, each world draws M uniformly in [n_uavs, n_uavs_max] at reset")
-    n_usvs: int = _h(3, "Charging USVs N")
-    dt_s: float = _h(90.0, "Slot (env step) length [s]; 100 slots = 9000 s, three battery endurances")
-    substeps: int = _h(9, "Physics sub-steps per slot")
-    episode_steps: int = _h(100, "Slots per episode (Section 5.1: 100)")
-    area_m: float = _h(10_000.0, "Side of the square area [m] (Section 5.1)")
-    r_cu_m: float = _h(100.0, "USV communication range R_CU [m] (Table 1)")
-    l_min_m: float = _h(5.0, "USV safe distance L_min [m] (Table 1)")
-    collision_penalty: float = _h(10.0, "R_d magnitude of Eq. (36)")
-    k_reward_wh: float = _h(5.0, "Basic charging reward k of Eq. (34) [Wh-equivalent]")
-    idle_energy_weight: float = _h(
+    n_envs: int = documented(16, "Parallel worlds E")
+    n_uavs: int = documented(5, "UAVs M (the minimum when n_uavs_max > n_uavs)")
+    n_uavs_max: int = documented(
+        0, "If > n_uavs, each world draws M uniformly in [n_uavs, n_uavs_max] at reset"
+    )
+    n_usvs: int = documented(3, "Charging USVs N")
+    dt_s: float = documented(90.0, "Slot (env step) length [s]; 100 slots = 9000 s, three battery endurances")
+    substeps: int = documented(9, "Physics sub-steps per slot")
+    episode_steps: int = documented(100, "Slots per episode (Section 5.1: 100)")
+    area_m: float = documented(10_000.0, "Side of the square area [m] (Section 5.1)")
+    r_cu_m: float = documented(100.0, "USV communication range R_CU [m] (Table 1)")
+    l_min_m: float = documented(5.0, "USV safe distance L_min [m] (Table 1)")
+    collision_penalty: float = documented(10.0, "R_d magnitude of Eq. (36)")
+    k_reward_wh: float = documented(5.0, "Basic charging reward k of Eq. (34) [Wh-equivalent]")
+    idle_energy_weight: float = documented(
         0.01, "Weight w_e of the added -w_e*E_cost term (0 = the paper's Eq. (32))"
     )
-    capture_radius_m: float = _h(
+    capture_radius_m: float = documented(
         20.0, "Horizontal distance at which a UAV starts its descent onto a deck [m]"
     )
-    charge_to_frac: float = _h(
+    charge_to_frac: float = documented(
         0.9, "A charge ends at this fraction of E_max (the constant-power model has no CV taper)"
     )
-    request_margin_wh: float = _h(
+    request_margin_wh: float = documented(
         12.0, "Reserve on top of E_th + reach + landing at which a UAV requests [Wh]"
     )
-    critical_margin_wh: float = _h(
+    critical_margin_wh: float = documented(
         4.0, "Reserve above E_th + two landings at which a waiting UAV takes the deck [Wh]"
     )
-    deck_aware_request: bool = _h(
+    deck_aware_request: bool = documented(
         True, "Request rule counts the wait for a busy deck (as the UAV agent does)"
     )
-    park_on_water: bool = _h(
+    park_on_water: bool = documented(
         True,
         "A UAV still waiting at FleetConstants.park_wh lands on the water (motors off); False: deck handovers",
     )
-    park_margin_wh: float = _h(
+    park_margin_wh: float = documented(
         2.0, "Reserve above E_th + the descent + the hop onto a deck at which a waiting UAV parks [Wh]"
     )
-    parked_is_late: bool = _h(
+    parked_is_late: bool = documented(
         True, "R_l (Eq. (35)) also counts UAVs waiting on the water (not charged in time)"
     )
-    waiting_is_late: bool = _h(
+    waiting_is_late: bool = documented(
         False, "R_l also counts every UAV with an open request (a waiting-time cost; not the paper's)"
     )
-    yield_min_frac: float = _h(
+    yield_min_frac: float = documented(
         0.4, "A charging UAV yields its deck to a critical one only once above this fraction of E_max"
     )
-    e0_min_frac: float = _h(0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)")
-    e0_max_frac: float = _h(1.00, "See e0_min_frac")
-    assigner: Literal["assign", "auction", "none"] = _h(
+    e0_min_frac: float = documented(
+        0.30, "Initial UAV energy ~ U[e0_min_frac, e0_max_frac] E_max (Section 5.1)"
+    )
+    e0_max_frac: float = documented(1.00, "See e0_min_frac")
+    assigner: Literal["assign", "auction", "none"] = documented(
         "assign",
         "Matching used in learned mode: urgency assignment, auction, or none (each UAV flies to its nearest USV; "
         "the USVs' motion alone decides who serves whom)",
     )
-    dead_zone: float = _h(0.05, "Action-norm dead zone below which a USV holds still")
+    dead_zone: float = documented(0.05, "Action-norm dead zone below which a USV holds still")
 
 
 class ChargingEnv:
@@ -295,12 +299,12 @@ class ChargingEnv:
             new[e, torch.as_tensor(ms)] = torch.as_tensor(idx)
         self.assigned = torch.where(pend, new, torch.full_like(new, -1))
 
-    def scheduler_inputs(self, e: int) -> tuple[list[ChargingRequest], list[USVStatus], list[UAVStatus]]:
+    def scheduler_inputs(self, e: int) -> tuple[list[OpenRequest], list[USVStatus], list[UAVStatus]]:
         """World ``e`` as the records a :class:`Scheduler` receives (ids are slot indices)."""
         pend = self.pending()[e]
         urg = self.urgency()[e]
         reqs = [
-            ChargingRequest(
+            OpenRequest(
                 m,
                 (float(self.uav_pos[e, m, 0]), float(self.uav_pos[e, m, 1])),
                 float(self.energy[e, m]),

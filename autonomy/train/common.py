@@ -1,4 +1,5 @@
-"""Pieces every trainer shares: seeding, MLPs, soft target updates, a tensor replay buffer.
+"""Pieces every trainer shares: seeding, soft target updates, a tensor replay buffer (the networks are
+:mod:`seasar.autonomy.nets`, which the onboard policies load too).
 
 Kept deliberately small; each algorithm (``maac.py``, ``maddpg.py``) reads top to bottom on its own and
 imports only these.
@@ -7,7 +8,6 @@ imports only these.
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,20 +23,6 @@ def seed_everything(seed: int) -> torch.Generator:
     g = torch.Generator()
     g.manual_seed(seed)
     return g
-
-
-def mlp(
-    sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU, out_activation: nn.Module | None = None
-) -> nn.Sequential:
-    """A plain MLP ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between layers (ReLU, Section 5.1)."""
-    layers: list[nn.Module] = []
-    for i in range(len(sizes) - 1):
-        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-        if i < len(sizes) - 2:
-            layers.append(activation())
-    if out_activation is not None:
-        layers.append(out_activation)
-    return nn.Sequential(*layers)
 
 
 @torch.no_grad()

@@ -35,43 +35,48 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from seasar.autonomy.train.common import ReplayBuffer, mlp, seed_everything, soft_update
+from seasar.autonomy.nets import mlp
+from seasar.autonomy.train.common import ReplayBuffer, seed_everything, soft_update
 from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_headings
-from seasar.sitl.configlib import documented as _h
+from seasar.sitl.configlib import documented
 
 
 @dataclass(frozen=True)
 class MAACConfig:
     """Every knob of ``seasar train acs`` (TOML: top-level keys and an ``[env]`` table)."""
 
-    seed: int = _h(0, "Seed of networks, action sampling, replay sampling and training episodes")
-    env: SearchEnvConfig = _h(SearchEnvConfig(), "The search MDP (autonomy.train.search_env.SearchEnvConfig)")
-    n_envs: int = _h(16, "Parallel environments E of Algorithm 1")
-    rounds: int = _h(80, "Training rounds; one round = one episode in each of the E environments")
-    max_minutes: float = _h(28.0, "Wall-clock budget; training stops after the round that passes it")
-    threads: int = _h(1, "torch intra-op threads")
-    buffer_size: int = _h(50_000, "Replay capacity in environment steps (each holds all M agents)")
-    batch_size: int = _h(256, "Mini-batch size S (Table 1 has 1024; 256 fits the 2-core CPU budget)")
-    gamma: float = _h(0.95, "Discount factor (Table 1)")
-    tau: float = _h(0.01, "Target soft update rate (Table 1)")
-    actor_lr: float = _h(
+    seed: int = documented(0, "Seed of networks, action sampling, replay sampling and training episodes")
+    env: SearchEnvConfig = documented(
+        SearchEnvConfig(), "The search MDP (autonomy.train.search_env.SearchEnvConfig)"
+    )
+    n_envs: int = documented(16, "Parallel environments E of Algorithm 1")
+    rounds: int = documented(80, "Training rounds; one round = one episode in each of the E environments")
+    max_minutes: float = documented(28.0, "Wall-clock budget; training stops after the round that passes it")
+    threads: int = documented(1, "torch intra-op threads")
+    buffer_size: int = documented(50_000, "Replay capacity in environment steps (each holds all M agents)")
+    batch_size: int = documented(256, "Mini-batch size S (Table 1 has 1024; 256 fits the 2-core CPU budget)")
+    gamma: float = documented(0.95, "Discount factor (Table 1)")
+    tau: float = documented(0.01, "Target soft update rate (Table 1)")
+    actor_lr: float = documented(
         3e-4, "Adam learning rate of the actor (Table 1's 0.01 diverges with Adam; see assumptions)"
     )
-    critic_lr: float = _h(1e-3, "Adam learning rate of the critic")
-    alpha_lr: float = _h(3e-4, "Adam learning rate of log(alpha)")
-    alpha_init: float = _h(0.05, "Initial entropy temperature alpha of Eqs. (25)-(26)")
-    target_entropy_frac: float = _h(0.15, "Target policy entropy as a fraction of log(n_headings)")
-    hidden: int = _h(128, "Actor hidden width (two ReLU layers, Section 5.1)")
-    critic_hidden: int = _h(64, "Critic embedding width")
-    heads: int = _h(4, "Attention heads of the critic")
-    steps_per_update: int = _h(32, "T_update threshold of Algorithm 1 (transitions between update bursts)")
-    critic_updates: int = _h(1, "Critic updates per burst (Algorithm 1 line 13)")
-    policy_updates: int = _h(1, "Actor updates per burst (Algorithm 1 line 17)")
-    grad_clip: float = _h(10.0, "Gradient-norm clip (MAAC's default)")
-    warmup_rounds: int = _h(1, "Rounds of uniform random actions before the policy acts")
-    eval_every: int = _h(5, "Evaluate and checkpoint every this many rounds")
-    eval_envs: int = _h(10, "Fixed-seed evaluation episodes (one per seed)")
-    eval_seed: int = _h(10_000, "First evaluation seed (reporting uses other seeds)")
+    critic_lr: float = documented(1e-3, "Adam learning rate of the critic")
+    alpha_lr: float = documented(3e-4, "Adam learning rate of log(alpha)")
+    alpha_init: float = documented(0.05, "Initial entropy temperature alpha of Eqs. (25)-(26)")
+    target_entropy_frac: float = documented(0.15, "Target policy entropy as a fraction of log(n_headings)")
+    hidden: int = documented(128, "Actor hidden width (two ReLU layers, Section 5.1)")
+    critic_hidden: int = documented(64, "Critic embedding width")
+    heads: int = documented(4, "Attention heads of the critic")
+    steps_per_update: int = documented(
+        32, "T_update threshold of Algorithm 1 (transitions between update bursts)"
+    )
+    critic_updates: int = documented(1, "Critic updates per burst (Algorithm 1 line 13)")
+    policy_updates: int = documented(1, "Actor updates per burst (Algorithm 1 line 17)")
+    grad_clip: float = documented(10.0, "Gradient-norm clip (MAAC's default)")
+    warmup_rounds: int = documented(1, "Rounds of uniform random actions before the policy acts")
+    eval_every: int = documented(5, "Evaluate and checkpoint every this many rounds")
+    eval_envs: int = documented(10, "Fixed-seed evaluation episodes (one per seed)")
+    eval_seed: int = documented(10_000, "First evaluation seed (reporting uses other seeds)")
 
 
 # ---------------------------------------------------------------------------------------------- networks

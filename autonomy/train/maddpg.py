@@ -38,35 +38,35 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from seasar.autonomy.train.common import Batch, mlp, soft_update
-from seasar.sitl.configlib import ConfigError, check
-from seasar.sitl.configlib import documented as _h
+from seasar.autonomy.nets import mlp
+from seasar.autonomy.train.common import Batch, soft_update
+from seasar.sitl.configlib import ConfigError, check, documented
 
 
 @dataclass(frozen=True)
 class MADDPGConfig:
-    hidden: tuple[int, ...] = _h((64, 64), "Hidden layer widths of actor and critic (ReLU)")
-    actor_lr: float = _h(1e-3, "Adam learning rate of the actor (Table 1 lists 0.01; see module doc)")
-    critic_lr: float = _h(1e-3, "Adam learning rate of the critic")
-    gamma: float = _h(0.95, "Discount factor gamma (Table 1)")
-    tau: float = _h(0.01, "Soft target update tau, Eq. (40) (Table 1)")
-    batch_size: int = _h(1024, "Mini-batch size S (Table 1)")
-    grad_clip: float = _h(1.0, "Gradient-norm clip for actor and critic (0 = off)")
-    share_params: bool = _h(True, "One actor and one critic for all (homogeneous) agents")
-    independent: bool = _h(False, "IDDPG: critics see only their own observation and action")
-    action_l2: float = _h(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
-    bc_alpha: float = _h(
+    hidden: tuple[int, ...] = documented((64, 64), "Hidden layer widths of actor and critic (ReLU)")
+    actor_lr: float = documented(1e-3, "Adam learning rate of the actor (Table 1 lists 0.01; see module doc)")
+    critic_lr: float = documented(1e-3, "Adam learning rate of the critic")
+    gamma: float = documented(0.95, "Discount factor gamma (Table 1)")
+    tau: float = documented(0.01, "Soft target update tau, Eq. (40) (Table 1)")
+    batch_size: int = documented(1024, "Mini-batch size S (Table 1)")
+    grad_clip: float = documented(1.0, "Gradient-norm clip for actor and critic (0 = off)")
+    share_params: bool = documented(True, "One actor and one critic for all (homogeneous) agents")
+    independent: bool = documented(False, "IDDPG: critics see only their own observation and action")
+    action_l2: float = documented(1e-3, "L2 penalty on the actor's pre-tanh output (keeps tanh unsaturated)")
+    bc_alpha: float = documented(
         0.0, "TD3+BC weight alpha: actor loss -alpha Q / mean|Q| + (mu - a_demo)^2 (0 = plain DDPG)"
     )
-    twin_critics: bool = _h(
+    twin_critics: bool = documented(
         False, "MATD3: two critics per agent, the target takes their minimum (clipped double Q)"
     )
-    target_noise: float = _h(
+    target_noise: float = documented(
         0.0, "MATD3 target policy smoothing: std of the noise on the target actions (0 = off)"
     )
-    target_noise_clip: float = _h(0.5, "Clip of that noise")
-    policy_delay: int = _h(1, "Critic updates per actor update (MATD3: 2)")
-    ego_critic: bool = _h(
+    target_noise_clip: float = documented(0.5, "Clip of that noise")
+    policy_delay: int = documented(1, "Critic updates per actor update (MATD3: 2)")
+    ego_critic: bool = documented(
         False,
         "Shared centralised critic sees its own agent's observation and action first "
         "(then the others'), instead of a fixed order and a one-hot index",

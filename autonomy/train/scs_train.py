@@ -34,8 +34,7 @@ from seasar.autonomy.charging.features import (
 from seasar.autonomy.train.charging_env import ChargingEnv, ChargingEnvConfig
 from seasar.autonomy.train.common import ReplayBuffer, seed_everything
 from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
-from seasar.sitl.configlib import ConfigError, check, to_dict
-from seasar.sitl.configlib import documented as _h
+from seasar.sitl.configlib import ConfigError, check, documented, to_dict
 
 
 def _default_env() -> ChargingEnvConfig:
@@ -50,27 +49,33 @@ def _default_learner() -> MADDPGConfig:
 
 @dataclass(frozen=True)
 class SCSTrainConfig:
-    algo: Literal["maddpg", "iddpg"] = _h(
+    algo: Literal["maddpg", "iddpg"] = documented(
         "maddpg", "maddpg (SCS, centralised critics) or iddpg (independent)"
     )
-    seed: int = _h(1, "Seed of python, numpy, torch and the env")
-    total_steps: int = _h(3000, "Env steps (each steps all n_envs worlds)")
-    learning_starts: int = _h(200, "Env steps of noisy random-ish play before the first update")
-    updates_per_step: int = _h(2, "Gradient updates (Algorithm 3 lines 12-17) per env step")
-    noise_start: float = _h(0.2, "Std of the Gaussian exploration noise N(t) at the start")
-    noise_end: float = _h(0.05, "Std at the end (linear decay over total_steps)")
-    reward_scale: float = _h(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
-    team_reward: bool = _h(False, "Every USV learns from the fleet's mean Eq. (32) reward instead of its own")
-    buffer_size: int = _h(200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)")
-    demo_steps: int = _h(
+    seed: int = documented(1, "Seed of python, numpy, torch and the env")
+    total_steps: int = documented(3000, "Env steps (each steps all n_envs worlds)")
+    learning_starts: int = documented(200, "Env steps of noisy random-ish play before the first update")
+    updates_per_step: int = documented(2, "Gradient updates (Algorithm 3 lines 12-17) per env step")
+    noise_start: float = documented(0.2, "Std of the Gaussian exploration noise N(t) at the start")
+    noise_end: float = documented(0.05, "Std at the end (linear decay over total_steps)")
+    reward_scale: float = documented(0.1, "Rewards are multiplied by this before storage (keeps Q small)")
+    team_reward: bool = documented(
+        False, "Every USV learns from the fleet's mean Eq. (32) reward instead of its own"
+    )
+    buffer_size: int = documented(
+        200_000, "Replay capacity in transitions (Table 1: 1e6; runs here never fill 2e5)"
+    )
+    demo_steps: int = documented(
         200, "Of learning_starts, env steps played by the heuristic demonstrator (0 = random play)"
     )
-    bc_steps: int = _h(400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)")
-    critic_warmup_updates: int = _h(400, "Critic-only updates after cloning, before the actor learns")
-    eval_every: int = _h(100, "Env steps between deterministic evaluations / checkpoints")
-    eval_seeds: tuple[int, ...] = _h((1001, 1002), "Fixed seeds of the evaluation episodes")
-    eval_envs: int = _h(8, "Worlds per evaluation seed")
-    out_dir: str = _h("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")
+    bc_steps: int = documented(
+        400, "Behaviour-cloning steps of the actor on the demonstrator's actions (0 = none)"
+    )
+    critic_warmup_updates: int = documented(400, "Critic-only updates after cloning, before the actor learns")
+    eval_every: int = documented(100, "Env steps between deterministic evaluations / checkpoints")
+    eval_seeds: tuple[int, ...] = documented((1001, 1002), "Fixed seeds of the evaluation episodes")
+    eval_envs: int = documented(8, "Worlds per evaluation seed")
+    out_dir: str = documented("runs/scs", "Where checkpoint.pt, log.csv and policy.pt go")
     env: ChargingEnvConfig = field(default_factory=_default_env, metadata={"help": "Charging env (training)"})
     learner: MADDPGConfig = field(
         default_factory=_default_learner, metadata={"help": "MADDPG hyper-parameters"}

@@ -60,31 +60,42 @@ import numpy as np
 import torch
 
 from seasar.autonomy.probmap import log_odds_step, neighbours, probability
-from seasar.autonomy.search import SearchGrid, SearchObs, SearchPolicy
+from seasar.autonomy.search.base import SearchGrid, SearchObs, SearchPolicy, search_grid
 from seasar.autonomy.search.features import COARSE, acs_features, feature_dim, move, move_looks
-from seasar.sitl.configlib import documented as _f
-from seasar.sitl.models import footprint_half_cells, observe, uav_energy_step_wh
-from seasar.sitl.scenario import Scenario, load_scenario
+from seasar.sitl.configlib import documented
+from seasar.sitl.models import observe, uav_energy_step_wh
+from seasar.sitl.scenario import Scenario, SearchConfig, load_scenario
+
+_ONBOARD = SearchConfig()
 
 
 @dataclass(frozen=True)
 class SearchEnvConfig:
     """The search MDP around the scenario (docs/assumptions.md, "ACS search")."""
 
-    scenario: str = _f("paper", "Scenario name or TOML path (area, grid, fleet, camera, UAV, targets)")
-    episode_steps: int = _f(300, "Decision steps per episode (Section 5.1)")
-    step_m: float = _f(500.0, "Longest move per decision step [m]; the step lasts step_m / cruise speed")
-    r_cm_m: float = _f(3000.0, "UAV communication range R_CM for map fusion and peer positions [m]")
-    n_headings: int = _f(8, "Discrete headings of the action space (full-length moves)")
-    d_min_m: float = _f(3.0, "Safe distance D_min between UAVs of Eq. (20) [m] (Table 1)")
-    collision_penalty: float = _f(-10.0, "R_p of Eq. (20) when closer than D_min")
-    epsilon: float = _f(0.95, "Threshold epsilon on P for a marked target, Eq. (18)")
-    lam: float = _f(1.0, "lambda of Eq. (18), reward per newly marked cell")
-    kappa: float = _f(
+    scenario: str = documented(
+        "paper", "Scenario name or TOML path (area, grid, fleet, camera, UAV, targets)"
+    )
+    # The four settings the onboard agents take from the scenario's [search] table, with its defaults.
+    episode_steps: int = documented(_ONBOARD.episode_steps, "Decision steps per episode (Section 5.1)")
+    step_m: float = documented(
+        _ONBOARD.step_m, "Longest move per decision step [m]; the step lasts step_m / cruise speed"
+    )
+    r_cm_m: float = documented(
+        _ONBOARD.r_cm_m, "UAV communication range R_CM for map fusion and peer positions [m]"
+    )
+    n_headings: int = documented(
+        _ONBOARD.n_headings, "Discrete headings of the action space (full-length moves)"
+    )
+    d_min_m: float = documented(3.0, "Safe distance D_min between UAVs of Eq. (20) [m] (Table 1)")
+    collision_penalty: float = documented(-10.0, "R_p of Eq. (20) when closer than D_min")
+    epsilon: float = documented(0.95, "Threshold epsilon on P for a marked target, Eq. (18)")
+    lam: float = documented(1.0, "lambda of Eq. (18), reward per newly marked cell")
+    kappa: float = documented(
         1.0 / 15.0, "kappa of Eq. (19), penalty per wasted look (1/15: one full step wasted = -1)"
     )
-    beta1: float = _f(1.0, "beta_1 of Eq. (21), weight of R_search")
-    beta2: float = _f(1.0, "beta_2 of Eq. (21), weight of R_cover")
+    beta1: float = documented(1.0, "beta_1 of Eq. (21), weight of R_search")
+    beta2: float = documented(1.0, "beta_2 of Eq. (21), weight of R_cover")
 
 
 _EMPTY = np.zeros(0, dtype=np.int64)
@@ -126,19 +137,9 @@ def _clear_threshold(up: float, down: float, eps: float, n_max: int) -> float | 
 
 
 def make_grid(sc: Scenario, cfg: SearchEnvConfig) -> SearchGrid:
-    """The ``SearchGrid`` of a scenario under an env config (also what the onboard agents use)."""
-    return SearchGrid(
-        size_m=sc.area.grid.size_m,
-        cell_m=sc.area.grid.cell_m,
-        n_cells=sc.n_cells,
-        half_cells=footprint_half_cells(sc.footprint_m, sc.area.grid.cell_m),
-        step_m=cfg.step_m,
-        step_s=cfg.step_m / sc.uav.cruise_speed_m_s,
-        r_cm_m=cfg.r_cm_m,
-        detect_p=sc.camera.detect_p,
-        false_p=sc.camera.false_p,
-        episode_steps=cfg.episode_steps,
-        n_headings=cfg.n_headings,
+    """The env's ``SearchGrid``: the scenario's, with the config's four search settings."""
+    return search_grid(
+        sc, step_m=cfg.step_m, r_cm_m=cfg.r_cm_m, n_headings=cfg.n_headings, episode_steps=cfg.episode_steps
     )
 
 

@@ -3,7 +3,7 @@
 The algorithm is ``autonomy.train.maddpg.MADDPG`` (generic, shared with the SCS charging trainer); this file
 is only its use on search: the actor maps the same observation Eq. (16) as ACS (``acs_features``) to a
 continuous action ``a in [-1, 1]^2`` read as Eq. (17)'s next position in the direction of ``a`` at the full
-step, ``p + step_m * a / |a|`` (see ``waypoints_from_action``). The centralised critics see the env's compact global
+step, ``p + step_m * a / |a|`` (see ``seasar.autonomy.search.learned.waypoints_from_action``). The centralised critics see the env's compact global
 state (``SearchEnv.state``: all positions and energies, the step, the fleet map's unseen fraction in
 10 x 10 blocks; Eq. (15)) instead of the five concatenated 420-number observations, which would make
 every critic pass five times dearer on this CPU. Exploration is Gaussian noise on the action, decaying
@@ -22,44 +22,35 @@ from pathlib import Path
 
 import torch
 
+from seasar.autonomy.search.learned import waypoints_from_action
 from seasar.autonomy.train.common import ReplayBuffer, seed_everything
 from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
 from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig
-from seasar.sitl.configlib import documented as _h
+from seasar.sitl.configlib import documented
 
 
 @dataclass(frozen=True)
 class SearchMADDPGConfig:
     """Every knob of ``seasar train maddpg-search`` (TOML: top-level keys, ``[env]`` and ``[maddpg]``)."""
 
-    seed: int = _h(0, "Seed of networks, noise, replay sampling and training episodes")
-    env: SearchEnvConfig = _h(SearchEnvConfig(), "The search MDP (same as ACS)")
-    maddpg: MADDPGConfig = _h(
+    seed: int = documented(0, "Seed of networks, noise, replay sampling and training episodes")
+    env: SearchEnvConfig = documented(SearchEnvConfig(), "The search MDP (same as ACS)")
+    maddpg: MADDPGConfig = documented(
         MADDPGConfig(hidden=(128, 128), batch_size=256), "MADDPG hyper-parameters (autonomy.train.maddpg)"
     )
-    n_envs: int = _h(16, "Parallel environments")
-    rounds: int = _h(60, "Training rounds; one round = one episode in each environment")
-    max_minutes: float = _h(15.0, "Wall-clock budget; training stops after the round that passes it")
-    threads: int = _h(1, "torch intra-op threads")
-    buffer_size: int = _h(50_000, "Replay capacity in environment steps")
-    steps_per_update: int = _h(32, "Transitions between updates")
-    updates: int = _h(1, "Updates per burst")
-    noise_start: float = _h(0.5, "Exploration noise std at the start")
-    noise_end: float = _h(0.05, "Exploration noise std at the end")
-    warmup_rounds: int = _h(1, "Rounds of uniform random actions first")
-    eval_every: int = _h(5, "Evaluate and checkpoint every this many rounds")
-    eval_envs: int = _h(10, "Fixed-seed evaluation episodes")
-    eval_seed: int = _h(10_000, "First evaluation seed")
-
-
-def waypoints_from_action(pos_m: torch.Tensor, act: torch.Tensor, step_m: float) -> torch.Tensor:
-    """Eq. (17): a continuous heading. ``pos [E, M, 2] + step_m * act / |act| -> next positions [E, M, 2]``.
-
-    The action's direction is the heading and the move is always the full step, the continuous
-    counterpart of ACS's 8 headings (a tanh actor starts near 0, and reading |a| as the distance made
-    the untrained policy hover).
-    """
-    return pos_m + step_m * act / act.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    n_envs: int = documented(16, "Parallel environments")
+    rounds: int = documented(60, "Training rounds; one round = one episode in each environment")
+    max_minutes: float = documented(15.0, "Wall-clock budget; training stops after the round that passes it")
+    threads: int = documented(1, "torch intra-op threads")
+    buffer_size: int = documented(50_000, "Replay capacity in environment steps")
+    steps_per_update: int = documented(32, "Transitions between updates")
+    updates: int = documented(1, "Updates per burst")
+    noise_start: float = documented(0.5, "Exploration noise std at the start")
+    noise_end: float = documented(0.05, "Exploration noise std at the end")
+    warmup_rounds: int = documented(1, "Rounds of uniform random actions first")
+    eval_every: int = documented(5, "Evaluate and checkpoint every this many rounds")
+    eval_envs: int = documented(10, "Fixed-seed evaluation episodes")
+    eval_seed: int = documented(10_000, "First evaluation seed")
 
 
 @torch.no_grad()

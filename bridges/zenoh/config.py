@@ -8,12 +8,12 @@ interface. That is forbidden in this project, so nothing outside this module may
   (``multihop: false``, so a peer only learns of peers one hop away, from the sessions it is linked to);
   listen on ``tcp/127.0.0.1:0`` (a free loopback port) unless told otherwise. A peer that is given
   ``connect`` endpoints still listens on loopback: a peer with no listen endpoint that connects to a hub
-  does not receive the other leaves' data (``NOTES.md``).
+  does not receive the other leaves' data (seen with eclipse-zenoh 1.10 over loopback).
 * **router mode** (:func:`router_config`): what ``seasar router`` runs for fleets spread over several
   machines; listens on ``tcp/127.0.0.1:7447`` unless told otherwise.
 
-Multi-machine runs give endpoint lists, from a scenario's ``[zenoh]`` table (:class:`sitl.scenario.ZenohConfig`)
-or from the command line (:func:`add_arguments` / :func:`settings_from_args`). Endpoints are Zenoh locators,
+Multi-machine runs give endpoint lists (a scenario's ``[zenoh]`` table, or the command line's
+``--zenoh-connect`` / ``--zenoh-listen``) to :class:`ZenohSettings`. Endpoints are Zenoh locators,
 ``<proto>/<host>:<port>`` (``tcp/10.0.0.5:7447``).
 
 Topology on one machine: with multicast off nobody finds anybody by chance, so one process of a run (the
@@ -33,7 +33,6 @@ Typical use::
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import re
@@ -43,8 +42,6 @@ from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:  # pragma: no cover
     import zenoh
-
-    from seasar.sitl.scenario import ZenohConfig
 
 LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
 """The default listen endpoint of a peer: any free TCP port on loopback."""
@@ -122,52 +119,6 @@ class ZenohSettings:
     def loopback_only(self) -> bool:
         """True when every endpoint, listen and connect, stays on this machine."""
         return all(is_loopback(e) for e in self.connect + self.listen_endpoints)
-
-
-def settings_from_scenario(
-    zcfg: ZenohConfig | None,
-    *,
-    connect: Sequence[str] | None = None,
-    listen: Sequence[str] | None = None,
-    mode: Mode = "peer",
-) -> ZenohSettings:
-    """Settings from a scenario's ``[zenoh]`` table, with command-line lists (when given) taking precedence."""
-    c = tuple(connect) if connect else tuple(zcfg.connect if zcfg is not None else ())
-    ls = tuple(listen) if listen else tuple(zcfg.listen if zcfg is not None else ())
-    return ZenohSettings(mode=mode, connect=c, listen=ls or None)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--zenoh-connect`` / ``--zenoh-listen`` (repeatable) to a command's parser."""
-    parser.add_argument(
-        "--zenoh-connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (a router); repeatable",
-    )
-    parser.add_argument(
-        "--zenoh-listen",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help=f"Zenoh endpoint to listen on (default {LOOPBACK_LISTEN}); repeatable",
-    )
-
-
-def settings_from_args(args: argparse.Namespace, zcfg: ZenohConfig | None = None) -> ZenohSettings:
-    """Settings from the options of :func:`add_arguments`, over a scenario's ``[zenoh]`` table if given.
-
-    Raises ``seasar.cli.UsageError`` (one line, exit 2) for a malformed endpoint.
-    """
-    from seasar.cli import UsageError
-
-    try:
-        return settings_from_scenario(
-            zcfg, connect=getattr(args, "zenoh_connect", None), listen=getattr(args, "zenoh_listen", None)
-        )
-    except EndpointError as e:
-        raise UsageError(str(e)) from None
 
 
 def free_loopback_endpoint() -> str:

@@ -28,11 +28,9 @@ seconds, ``stamp_ns / 1e9``):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import re
-import tomllib
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -40,365 +38,31 @@ from typing import Any
 
 import numpy as np
 
+from seasar.analysis.logview import (
+    VIEW_STREAMS,
+    FleetMap,
+    LogSettings,
+    decoded,
+    settings_from_metadata,
+    time_ordered,
+    view_topics,
+)
+from seasar.analysis.results import (
+    EPSILON_P,
+    ChargingService,
+    LossReport,
+    MissionMetrics,
+    TargetResult,
+    UsvEnergy,
+)
 from seasar.autonomy.probmap import probability
 from seasar.bridges.mcap_io import LogMessage, LogReader, LogReport
 from seasar.bridges.zenoh import codecs, keys
 
-EPSILON_P = 0.95  # P at which a cell counts as a found target (autonomy.train.search_env, Eq. (18))
 CONFIRM_CELLS = 1  # a confirmation within this many cells (Chebyshev) of a truth target matches it
 _TOUCHDOWN = re.compile(r"UAV (\d+) touched down on USV (\d+)")
 _LIFTOFF = re.compile(r"UAV (\d+) lifted off USV (\d+)")
 _NS = 1e9
-
-# The streams metrics and replay read; camera and sensor frames (the bulk of a log) are left out.
-VIEW_STREAMS = frozenset(
-    {
-        keys.Stream.TELEMETRY,
-        keys.Stream.PROBMAP,
-        keys.Stream.CHARGE_REQUEST,
-        keys.Stream.CHARGE_ASSIGNMENT,
-        keys.Stream.PLAN,
-        keys.Stream.TARGET,
-        keys.Stream.EVENTS,
-        keys.Stream.TRUTH_TARGETS,
-    }
-)
-
-
-# --------------------------------------------------------------------------------------- log helpers
-
-
-@dataclass(frozen=True)
-class LogSettings:
-    """What reading a log needs to know of its scenario (from its metadata, else the paper's values)."""
-
-    detect_p: float = 0.9
-    false_p: float = 0.1
-    e_max_wh: float = 97.58
-    cell_m: float = 100.0
-    size_m: float = 10_000.0
-    scenario: str = ""
-    seed: str = ""
-    usv_detect_p: float = 0.98  # the USV's verification sensor (USV maps)
-    usv_false_p: float = 0.02
-
-
-def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
-    """Camera d/f, E_max and the grid from the log's ``seasar.scenario`` TOML (or its ``seasar.run`` name)."""
-    from seasar.sitl.configlib import ConfigError, from_dict
-    from seasar.sitl.scenario import Scenario, load_scenario
-
-    run = metadata.get("seasar.run", {})
-    sc = None
-    toml = metadata.get("seasar.scenario", {}).get("toml", "")
-    try:
-        if toml:
-            sc = from_dict(Scenario, tomllib.loads(toml))
-        elif run.get("scenario"):
-            sc = load_scenario(run["scenario"])
-    except (ConfigError, tomllib.TOMLDecodeError, OSError):
-        sc = None
-    if sc is None:
-        return LogSettings(scenario=run.get("scenario", ""), seed=run.get("seed", ""))
-    return LogSettings(
-        detect_p=sc.camera.detect_p,
-        false_p=sc.camera.false_p,
-        e_max_wh=sc.uav.e_max_wh,
-        cell_m=sc.area.grid.cell_m,
-        size_m=sc.area.grid.size_m,
-        scenario=run.get("scenario", sc.name),
-        seed=run.get("seed", str(sc.seed)),
-        usv_detect_p=sc.usv_sensor.detect_p,
-        usv_false_p=sc.usv_sensor.false_p,
-    )
-
-
-def view_topics(reader: LogReader) -> list[str]:
-    """The log's topics that replay and metrics read (:data:`VIEW_STREAMS` plus agents' ``sync``)."""
-    out = []
-    for topic in reader.topics():
-        try:
-            stream = keys.stream_of(topic)
-        except keys.KeyFormatError:
-            continue
-        if stream in VIEW_STREAMS or stream is keys.Stream.SYNC:
-            out.append(topic)
-    return sorted(out)
-
-
-def time_ordered(reader: LogReader, topics: Iterable[str] | None = None) -> Iterator[LogMessage]:
-    """Messages in log-time order (stable: messages of one stamp keep their recorded order).
-
-    A clean (indexed) file comes sorted from ``reader`` (which decompresses only the chunks holding wanted
-    channels); a crashed file is read straight through (keeping every complete chunk and filling in the
-    reader's loss report) and sorted here. Damaged chunks are skipped either way and counted in the
-    reader's report.
-    """
-    if reader.report.indexed:
-        yield from reader.messages(topics)
-        return
-    yield from sorted(reader.messages(topics), key=lambda m: m.log_time_ns)
-
-
-def decoded(messages: Iterable[LogMessage], undecodable: dict[str, int]) -> Iterator[tuple[str, Any, int]]:
-    """``(key, message, log_time_ns)`` for every message that decodes; the others are counted per topic."""
-    for m in messages:
-        try:
-            msg = m.decode()
-        except (codecs.CodecError, keys.KeyFormatError):
-            undecodable[m.topic] = undecodable.get(m.topic, 0) + 1
-            continue
-        yield m.topic, msg, m.log_time_ns
-
-
-# ------------------------------------------------------------------------------------------- results
-
-
-@dataclass
-class TargetResult:
-    id: int
-    north_m: float
-    east_m: float
-    detected_s: float | None = None
-    confirmed_s: float | None = None
-    confirmed_by: int | None = None  # USV sysid
-
-
-@dataclass
-class ChargingService:
-    """One charging request and the session that served it (``start_s`` None: never served)."""
-
-    request_id: str
-    uav_id: int
-    request_s: float
-    withdrawn_s: float | None = None
-    assigned_usv: int | None = None
-    assigned_s: float | None = None
-    usv_id: int | None = None  # the deck it charged on
-    start_s: float | None = None
-    end_s: float | None = None
-    battery_start_wh: float | None = None
-    battery_end_wh: float | None = None
-    on_water_s: float | None = None  # when the UAV said it waits on the water for a deck (None: never)
-
-    @property
-    def response_s(self) -> float | None:
-        """Fig. 8: request to start of charging."""
-        return None if self.start_s is None else self.start_s - self.request_s
-
-    @property
-    def energy_wh(self) -> float | None:
-        """Fig. 7: battery gained over the session."""
-        if self.battery_start_wh is None or self.battery_end_wh is None:
-            return None
-        return self.battery_end_wh - self.battery_start_wh
-
-
-@dataclass
-class UsvEnergy:
-    usv_id: int
-    start_wh: float
-    end_wh: float
-
-    @property
-    def consumed_wh(self) -> float:
-        return self.start_wh - self.end_wh
-
-
-@dataclass
-class LossReport:
-    complete: bool
-    bytes_lost: int
-    messages_read: int
-    sequence_gaps: int  # messages missing between recorded sequence numbers of a channel
-    sync_missing: int  # messages agents counted as published (Sync) that the log lacks
-    undecodable: int
-    describe: str
-    chunks_damaged: int = 0  # skipped by the reader (failed to decompress or to match their CRC)
-    # Those both detectors may have counted: per agent key, the smaller of its sequence gaps and its Sync
-    # shortfall (a hole in the middle of a run shows in both).
-    counted_twice: int = 0
-
-    def state(self) -> str:
-        """``log complete``, ``log damaged, ...`` or ``log truncated, ...`` (a few words for summaries)."""
-        damaged = f"{self.chunks_damaged} damaged chunk{'s' if self.chunks_damaged != 1 else ''} skipped"
-        if not self.complete:
-            return f"log truncated, {self.bytes_lost} bytes lost" + (
-                f", {damaged}" if self.chunks_damaged else ""
-            )
-        return f"log damaged, {damaged}" if self.chunks_damaged else "log complete"
-
-    @property
-    def messages_lost(self) -> int:
-        """Messages known to be missing, each counted once (a lower bound: per agent key the larger of its
-        sequence gaps and its Sync shortfall; a crashed log's lost tail is counted in bytes only)."""
-        return self.sequence_gaps + self.sync_missing - self.counted_twice + self.undecodable
-
-
-@dataclass
-class MissionMetrics:
-    """The numbers of one run (see the module docstring for the definitions); times in simulated s."""
-
-    path: str
-    scenario: str
-    seed: str
-    start_s: float
-    end_s: float
-    coverage: list[tuple[float, float]]  # (t_s, fraction of cells looked at)
-    targets: list[TargetResult]
-    false_confirmations: int
-    services: list[ChargingService]
-    usv_energy: list[UsvEnergy]
-    lowest_uav_battery: dict[str, float] | None  # uav_id, battery_wh, battery_pct, t_s
-    loss: LossReport
-    epsilon_p: float = EPSILON_P
-
-    @property
-    def duration_s(self) -> float:
-        return self.end_s - self.start_s
-
-    @property
-    def final_coverage(self) -> float:
-        return self.coverage[-1][1] if self.coverage else 0.0
-
-    @property
-    def targets_detected(self) -> int:
-        return sum(t.detected_s is not None for t in self.targets)
-
-    @property
-    def targets_confirmed(self) -> int:
-        return sum(t.confirmed_s is not None for t in self.targets)
-
-    @property
-    def served(self) -> list[ChargingService]:
-        return [s for s in self.services if s.start_s is not None]
-
-    @property
-    def mean_response_s(self) -> float | None:
-        r = [s.response_s for s in self.served]
-        return float(np.mean(r)) if r else None
-
-    @property
-    def mean_energy_per_service_wh(self) -> float | None:
-        e = [s.energy_wh for s in self.served if s.energy_wh is not None]
-        return float(np.mean(e)) if e else None
-
-    @property
-    def usv_energy_total_wh(self) -> float:
-        return float(sum(u.consumed_wh for u in self.usv_energy))
-
-    def coverage_at(self, t_s: float) -> float:
-        """Coverage at simulated time ``t_s`` (0 before the first map)."""
-        c = 0.0
-        for t, v in self.coverage:
-            if t > t_s:
-                break
-            c = v
-        return c
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: the summary figures plus per-target and per-service detail (coverage subsampled to
-        at most 200 points)."""
-        step = max(1, len(self.coverage) // 200)
-        cov = self.coverage[::step]
-        if self.coverage and cov[-1] != self.coverage[-1]:
-            cov.append(self.coverage[-1])
-        return {
-            "path": self.path,
-            "scenario": self.scenario,
-            "seed": self.seed,
-            "start_s": self.start_s,
-            "end_s": self.end_s,
-            "duration_s": self.duration_s,
-            "final_coverage": self.final_coverage,
-            "coverage": [[t, c] for t, c in cov],
-            "epsilon_p": self.epsilon_p,
-            "targets_total": len(self.targets),
-            "targets_detected": self.targets_detected,
-            "targets_confirmed": self.targets_confirmed,
-            "false_confirmations": self.false_confirmations,
-            "targets": [dataclasses.asdict(t) for t in self.targets],
-            "charging_requests": len(self.services),
-            "charging_served": len(self.served),
-            "mean_response_s": self.mean_response_s,
-            "mean_energy_per_service_wh": self.mean_energy_per_service_wh,
-            "services": [
-                {**dataclasses.asdict(s), "response_s": s.response_s, "energy_wh": s.energy_wh}
-                for s in self.services
-            ],
-            "usv_energy": [{**dataclasses.asdict(u), "consumed_wh": u.consumed_wh} for u in self.usv_energy],
-            "usv_energy_total_wh": self.usv_energy_total_wh,
-            "lowest_uav_battery": self.lowest_uav_battery,
-            "loss": {**dataclasses.asdict(self.loss), "messages_lost": self.loss.messages_lost},
-        }
-
-    def summary_lines(self) -> list[str]:
-        """Human-readable report, one figure a line."""
-
-        def f(v: float | None, fmt: str) -> str:
-            return "-" if v is None else format(v, fmt)
-
-        lines = [
-            f"log        {self.path}  (scenario {self.scenario or '?'}, seed {self.seed or '?'})",
-            f"time       {self.start_s:.0f} s .. {self.end_s:.0f} s  ({self.duration_s / 60:.1f} min simulated)",
-            f"coverage   {self.final_coverage:.1%} final"
-            + "".join(
-                f", {self.coverage_at(t):.1%} at {t / 60:.0f} min"
-                for t in (1800.0, 3600.0, 7200.0)
-                if t < self.end_s
-            ),
-            f"targets    {self.targets_detected}/{len(self.targets)} detected (P >= {self.epsilon_p}), "
-            f"{self.targets_confirmed}/{len(self.targets)} confirmed, "
-            f"{self.false_confirmations} false confirmations",
-        ]
-        for t in self.targets:
-            lines.append(
-                f"  target {t.id:<3d} ({t.north_m:7.0f} N, {t.east_m:7.0f} E)  detected {f(t.detected_s, '.0f')} s"
-                f"  confirmed {f(t.confirmed_s, '.0f')} s"
-                + (f" by USV {t.confirmed_by}" if t.confirmed_by is not None else "")
-            )
-        waited = sum(s.on_water_s is not None for s in self.services)
-        lines.append(
-            f"charging   {len(self.served)}/{len(self.services)} requests served, mean response "
-            f"{f(self.mean_response_s, '.0f')} s, mean energy per service {f(self.mean_energy_per_service_wh, '.1f')} Wh"
-            + (f", {waited} waited on the water" if waited else "")
-        )
-        for s in self.services:
-            lines.append(
-                f"  {s.request_id:<10s} UAV {s.uav_id} at {s.request_s:.0f} s -> "
-                + (
-                    f"USV {s.usv_id} at {s.start_s:.0f} s (response {s.response_s:.0f} s, "
-                    f"{f(s.energy_wh, '+.1f')} Wh)"
-                    if s.start_s is not None
-                    else "not served"
-                )
-                + (f", on the water from {s.on_water_s:.0f} s" if s.on_water_s is not None else "")
-            )
-        lines.append(
-            "USV energy "
-            + (", ".join(f"USV {u.usv_id} {u.consumed_wh:.1f} Wh" for u in self.usv_energy) or "-")
-            + f"  (total {self.usv_energy_total_wh:.1f} Wh)"
-        )
-        lo = self.lowest_uav_battery
-        lines.append(
-            "lowest UAV battery "
-            + (
-                f"{lo['battery_wh']:.1f} Wh ({lo['battery_pct']:.0f} %) on UAV {lo['uav_id']:.0f} at {lo['t_s']:.0f} s"
-                if lo
-                else "-"
-            )
-        )
-        lines.append(
-            f"lost       {self.loss.messages_lost} messages known missing ({self.loss.sequence_gaps} sequence "
-            f"gaps, {self.loss.sync_missing} counted by agents"
-            + (f", {self.loss.counted_twice} of them in both" if self.loss.counted_twice else "")
-            + f", {self.loss.undecodable} undecodable); "
-            + self.loss.state()
-        )
-        return lines
-
-
-# --------------------------------------------------------------------------------------- accumulator
 
 
 @dataclass
@@ -420,8 +84,7 @@ class MetricsAccumulator:
     def __init__(self, settings: LogSettings | None = None, epsilon_p: float = EPSILON_P) -> None:
         self.settings = settings or LogSettings()
         self.epsilon_p = epsilon_p
-        self.uav_maps: dict[int, codecs.ProbMap] = {}
-        self.fused: tuple[np.ndarray, np.ndarray] | None = None
+        self.fleet_map = FleetMap()
         self.grid_cell_m = self.settings.cell_m
         self.grid_origin_m = (0.0, 0.0)
         self.coverage: list[tuple[float, float]] = []
@@ -489,18 +152,16 @@ class MetricsAccumulator:
         tr.docked_on.append(docked)
 
     def _probmap(self, uav_id: int, m: codecs.ProbMap, t_s: float) -> None:
-        self.uav_maps[uav_id] = m
         self.grid_cell_m = m.cell_m or self.grid_cell_m
         self.grid_origin_m = (m.origin_north_m, m.origin_east_m)
-        shapes = {mm.shape for mm in self.uav_maps.values()}
-        if len(shapes) != 1:  # maps of different grids cannot be fused; keep the latest only
-            self.uav_maps = {uav_id: m}
-        maps = list(self.uav_maps.values())
-        n_pos = np.max(np.stack([mm.n_pos for mm in maps]), axis=0)
-        n_neg = np.max(np.stack([mm.n_neg for mm in maps]), axis=0)  # Eq. (13), fleet-wide
-        self.fused = (n_pos, n_neg)
-        self.coverage.append((t_s, float(np.mean((n_pos + n_neg) > 0))))
+        self.fleet_map.update(uav_id, m)
+        self.coverage.append((t_s, self.fleet_map.coverage))
         self._check_detections(t_s)
+
+    @property
+    def fused(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The fleet-wide fused counts ``(N(+), N(-))`` so far (None before the first UAV map)."""
+        return self.fleet_map.fused
 
     def _cell(self, north_m: float, east_m: float) -> tuple[int, int]:
         c = self.grid_cell_m
@@ -752,151 +413,3 @@ def metrics_from_log(
         u = np.unique(np.asarray(s))
         gaps[topic] = int(u[-1] - u[0] + 1 - len(u))
     return acc.result(str(path), reader.report, sum(undecodable.values()), gaps), acc
-
-
-# ------------------------------------------------------------------------------------------- picture
-
-
-def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str | os.PathLike) -> None:
-    """The mission at a glance (matplotlib, Agg): final fused map with tracks, USV routes and targets;
-    coverage over time; battery of every vehicle over time, charging sessions shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(14, 7.5), dpi=110)
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.05, 1.0], hspace=0.32, wspace=0.32)
-    ax_map = fig.add_subplot(gs[:, 0])
-    ax_cov = fig.add_subplot(gs[0, 1])
-    ax_bat = fig.add_subplot(gs[1, 1], sharex=ax_cov)
-    km = 1e-3
-    if acc.fused is not None:
-        n_pos, n_neg = acc.fused
-        p = probability(n_pos, n_neg, acc.settings.detect_p, acc.settings.false_p)
-        h, w = p.shape
-        o_n, o_e = acc.grid_origin_m
-        c = acc.grid_cell_m
-        img = ax_map.imshow(
-            p,
-            origin="lower",
-            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
-            cmap="viridis",
-            vmin=0.0,
-            vmax=1.0,
-            interpolation="nearest",
-        )
-        fig.colorbar(img, ax=ax_map, fraction=0.046, pad=0.02, label="target probability P (fused map)")
-        unseen = np.ma.masked_where((n_pos + n_neg) > 0, np.ones_like(p))
-        ax_map.imshow(
-            unseen,
-            origin="lower",
-            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
-            cmap="Greys",
-            vmin=0,
-            vmax=1.6,
-            alpha=0.55,
-            interpolation="nearest",
-        )
-    cmap = plt.get_cmap("tab10")
-    # One colour per vehicle in both panels: UAVs first, then USVs (drawn thicker on the map, dotted below).
-    colour = {v: cmap(i % 10) for i, v in enumerate(sorted(acc.telemetry, key=lambda v: (v[0] != "uav", v)))}
-    for (kind, vid), tr in sorted(acc.telemetry.items()):
-        e = np.asarray(tr.east_m) * km
-        n = np.asarray(tr.north_m) * km
-        style = {"lw": 0.8, "alpha": 0.9} if kind == "uav" else {"lw": 2.0, "alpha": 0.9, "ls": "-"}
-        color = colour[(kind, vid)]
-        ax_map.plot(e, n, color=color, label=f"{kind.upper()} {vid}", **style)
-        if len(e):
-            ax_map.plot(e[-1], n[-1], marker="^" if kind == "uav" else "s", color=color, mec="k", ms=7)
-    for kind, marker in (("uav", "^"), ("usv", "s")):
-        if any(k == kind for k, _ in acc.telemetry):  # legend entries for the end-of-run markers
-            ax_map.plot(
-                [], [], ls="", marker=marker, color="w", mec="k", ms=7, label=f"{kind.upper()} at the end"
-            )
-    routed = False
-    for _, plan in sorted(acc.plans.items()):
-        if plan.waypoints:
-            wp = np.asarray(plan.waypoints) * km
-            ax_map.plot(wp[:, 1], wp[:, 0], ls="--", marker=".", ms=4, color="orange", lw=1.0,
-                        label=None if routed else "USV planned routes")  # fmt: skip
-            routed = True
-    if metrics.targets:
-        tn = np.array([t.north_m for t in metrics.targets]) * km
-        te = np.array([t.east_m for t in metrics.targets]) * km
-        det = np.array([t.detected_s is not None for t in metrics.targets])
-        ax_map.scatter(te, tn, marker="x", c="red", s=40, label="targets (truth)", zorder=5)
-        if det.any():
-            ax_map.scatter(
-                te[det], tn[det], marker="o", facecolors="none", edgecolors="red", s=120,
-                label="detected (P >= eps)", zorder=5,
-            )  # fmt: skip
-    if acc.confirmations:
-        ax_map.scatter(
-            [c.east_m * km for c in acc.confirmations],
-            [c.north_m * km for c in acc.confirmations],
-            marker="*", c="yellow", edgecolors="k", s=160, label="confirmed by USV", zorder=6,
-        )  # fmt: skip
-    ax_map.set_xlabel("east [km]")
-    ax_map.set_ylabel("north [km]")
-    ax_map.set_title("final fused map, tracks, routes, targets")
-    if ax_map.get_legend_handles_labels()[0]:
-        ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
-    ax_map.set_aspect("equal")
-
-    minutes = 1.0 / 60.0
-    if metrics.coverage:
-        t, c = zip(*metrics.coverage, strict=True)
-        ax_cov.step(np.asarray(t) * minutes, np.asarray(c) * 100, where="post", color="C0")
-    for tg in metrics.targets:
-        if tg.detected_s is not None:
-            ax_cov.axvline(tg.detected_s * minutes, color="red", lw=0.6, alpha=0.6)
-        if tg.confirmed_s is not None:
-            ax_cov.axvline(tg.confirmed_s * minutes, color="gold", lw=1.0, alpha=0.9)
-    ax_cov.set_ylabel("coverage [%]")
-    ax_cov.set_ylim(0, 100)
-    ax_cov.set_title(
-        f"coverage {metrics.final_coverage:.1%}; targets {metrics.targets_detected}/{len(metrics.targets)} "
-        f"detected (red), {metrics.targets_confirmed} confirmed (gold)",
-        fontsize=9,
-    )
-    ax_cov.grid(alpha=0.3)
-
-    for (kind, vid), tr in sorted(acc.telemetry.items()):
-        ax_bat.plot(
-            np.asarray(tr.t_s) * minutes,
-            tr.battery_pct,
-            color=colour[(kind, vid)],
-            ls="-" if kind == "uav" else ":",
-            lw=1.0 if kind == "uav" else 1.4,
-            label=f"{kind.upper()} {vid}",
-        )
-    for s in metrics.served:  # shaded in the colour of the UAV being charged
-        ax_bat.axvspan(
-            s.start_s * minutes,
-            (s.end_s or s.start_s) * minutes,
-            color=colour.get(("uav", s.uav_id), "green"),
-            alpha=0.15,
-        )
-    ax_bat.set_xlabel("simulated time [min]")
-    ax_bat.set_ylabel("battery [%]")
-    ax_bat.set_ylim(0, 105)
-    resp = metrics.mean_response_s
-    ax_bat.set_title(
-        f"battery (charging shaded in the UAV's colour): {len(metrics.served)}/{len(metrics.services)} "
-        "requests served, "
-        f"mean response {'-' if resp is None else f'{resp:.0f} s'}",
-        fontsize=9,
-    )
-    if ax_bat.get_legend_handles_labels()[0]:
-        ax_bat.legend(loc="lower left", fontsize=7, ncol=4, framealpha=0.8)
-    ax_bat.grid(alpha=0.3)
-    name = os.path.basename(metrics.path)
-    fig.suptitle(
-        f"{name}: scenario {metrics.scenario or '?'}, seed {metrics.seed or '?'}, "
-        f"{metrics.duration_s / 60:.0f} min simulated"
-        + ("" if metrics.loss.complete and not metrics.loss.chunks_damaged else f" ({metrics.loss.state()})"),
-        fontsize=11,
-    )
-    fig.savefig(out_png, bbox_inches="tight")
-    plt.close(fig)

@@ -2,25 +2,21 @@
 live view that ``seasar sitl --rerun`` shows while a mission flies. Both feed one :class:`RerunSink`
 (:mod:`seasar.analysis.rerun_sink`), so a log replays exactly as it looked live.
 
-* :func:`replay` reads a log with :class:`bridges.mcap_io.LogReader` (a crashed log too: every complete
-  chunk is replayed and the loss is reported in the result and as a line in the events view).
-* :func:`start_viewer` spawns the native viewer **bound to 127.0.0.1** (``rerun --bind 127.0.0.1``; the
-  SDK's ``spawn`` would bind all interfaces) and returns its gRPC URL.
+* :func:`replay` reads a log with :class:`seasar.bridges.mcap_io.LogReader` (a crashed log too: every
+  complete chunk is replayed and the loss is reported in the result and as a line in the events view).
+* :func:`screenshot` replays into a headless viewer and saves a picture of it.
 * :class:`LiveView` subscribes to ``sar/**`` on a Zenoh session and drives a sink from its own thread
   (Zenoh callbacks only enqueue), for the launcher's ``--rerun``.
 
-Same setup and teardown in every entry point: :func:`open_recording` (save or connect, blueprint sent),
-sink, feed, ``sink.close()``, :func:`close_recording`.
+The viewer process and the recording streams are :mod:`seasar.bridges.rerun_io`. Same setup and teardown
+in every entry point: ``open_recording`` (save or connect, blueprint sent), sink, feed, ``sink.close()``,
+``close_recording``.
 """
 
 from __future__ import annotations
 
 import os
 import queue
-import shutil
-import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterable
@@ -28,91 +24,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from seasar.analysis import metrics as _m
-from seasar.analysis.rerun_sink import is_drawn
+from seasar.analysis.logview import LogSettings, decoded, settings_from_metadata, time_ordered, view_topics
+from seasar.analysis.rerun_view import is_drawn
 from seasar.bridges.mcap_io import LogReader, LogReport
+from seasar.bridges.rerun_io import (
+    close_recording,
+    headless_viewer,
+    open_recording,
+    save_screenshot,
+    start_viewer,
+)
 from seasar.bridges.zenoh import keys
 
-APPLICATION_ID = "seasar"
-BIND = "127.0.0.1"
 
-
-class ViewerError(RuntimeError):
-    """The Rerun viewer could not be started."""
-
-
-def rerun_executable() -> str:
-    """The ``rerun`` CLI next to this interpreter (the venv's), else the one on PATH."""
-    here = Path(sys.executable).with_name("rerun")
-    if here.exists():
-        return str(here)
-    found = shutil.which("rerun")
-    if found is None:
-        raise ViewerError("the rerun viewer is not installed (pip install rerun-sdk)")
-    return found
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind((BIND, 0))
-        return int(s.getsockname()[1])
-
-
-def start_viewer(port: int | None = None, memory_limit: str = "75%", timeout_s: float = 20.0) -> str:
-    """Spawn the native viewer on 127.0.0.1 (detached) and wait until it listens; returns the gRPC URL.
-
-    Raises :class:`ViewerError` when it exits or does not listen within ``timeout_s`` (e.g. no display).
-    """
-    port = port or _free_port()
-    cmd = [rerun_executable(), "--bind", BIND, "--port", str(port), "--memory-limit", memory_limit]
-    proc = subprocess.Popen(
-        cmd,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if proc.poll() is not None:
-            err = (proc.stderr.read() if proc.stderr else b"").decode(errors="replace").strip().splitlines()
-            raise ViewerError(
-                f"the rerun viewer exited ({proc.returncode}): {err[-1] if err else 'no output'}"
-            )
-        try:
-            with socket.create_connection((BIND, port), timeout=0.2):
-                return f"rerun+http://{BIND}:{port}/proxy"
-        except OSError:
-            time.sleep(0.1)
-    proc.kill()
-    raise ViewerError(f"the rerun viewer did not listen on {BIND}:{port} within {timeout_s:.0f} s")
-
-
-def open_recording(
-    *, save: str | os.PathLike | None = None, connect_url: str | None = None, blueprint: Any = None,
-    recording_id: str | None = None,
-) -> Any:  # fmt: skip
-    """A ``rerun.RecordingStream`` saving to ``save`` (.rrd) or connected to ``connect_url``, blueprint sent."""
-    import rerun as rr
-
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    if save is not None:
-        Path(save).parent.mkdir(parents=True, exist_ok=True)
-        rec.save(str(save), default_blueprint=blueprint)
-    elif connect_url is not None:
-        rec.connect_grpc(connect_url, default_blueprint=blueprint)
-    else:
-        raise ValueError("open_recording needs save or connect_url")
-    return rec
-
-
-def close_recording(rec: Any) -> None:
-    """Flush everything to the sink (file or viewer) and disconnect."""
-    rec.flush()
-    rec.disconnect()
-
-
-def sink_for(rec: Any, settings: _m.LogSettings, **kw: Any) -> Any:
+def sink_for(rec: Any, settings: LogSettings, **kw: Any) -> Any:
     """A :class:`seasar.analysis.rerun_sink.RerunSink` with the log's (or scenario's) camera and USV-sensor d/f."""
     from seasar.analysis.rerun_sink import RerunSink
 
@@ -168,8 +93,8 @@ def replay(
 
     t0 = time.perf_counter()
     reader = LogReader(path)
-    settings = _m.settings_from_metadata(reader.metadata())
-    topics = _m.view_topics(reader)
+    settings = settings_from_metadata(reader.metadata())
+    topics = view_topics(reader)
     uavs, usvs = fleet_ids(topics)
     bp = make_blueprint(uavs, usvs, settings.size_m)
     run = reader.metadata().get("seasar.run", {})
@@ -188,7 +113,7 @@ def replay(
     n = 0
     last_ns = 0
     wanted = [t for t in topics if keys.stream_of(t) is not keys.Stream.SYNC]
-    for key, msg, t_ns in _m.decoded(_m.time_ordered(reader, wanted), undecodable):
+    for key, msg, t_ns in decoded(time_ordered(reader, wanted), undecodable):
         sink.on_message(key, msg, t_ns)
         n += 1
         last_ns = t_ns
@@ -200,9 +125,6 @@ def replay(
     return ReplayResult(str(path), out, n, sum(undecodable.values()), rep, time.perf_counter() - t0)
 
 
-LAVAPIPE_ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"  # Debian's mesa-vulkan-drivers
-
-
 def screenshot(
     path: str | os.PathLike,
     png: str | os.PathLike,
@@ -211,76 +133,14 @@ def screenshot(
     settle_s: float = 8.0,
     timeout_s: float = 120.0,
 ) -> ReplayResult:
-    """Replay ``path`` into a headless viewer and save a screenshot of the whole window to ``png``.
-
-    Needs a Vulkan adapter: a GPU, or Mesa's lavapipe software rasterizer (Debian ``mesa-vulkan-drivers``;
-    its ICD is selected when ``VK_ICD_FILENAMES`` is unset). The viewer's GL backend does not start on
-    llvmpipe. The viewer is bound to 127.0.0.1 and stopped afterwards. Raises :class:`ViewerError`.
-    """
-    import tempfile
-
-    from rerun.experimental import ViewerClient
-
-    port = _free_port()
-    env = dict(os.environ)
-    args = [rerun_executable(), "--bind", BIND, "--port", str(port), "--headless", "--hide-welcome-screen",
-            "--window-size", window_size, "--memory-limit", "50%"]  # fmt: skip
-    if "VK_ICD_FILENAMES" not in env and Path(LAVAPIPE_ICD).exists():
-        env["VK_ICD_FILENAMES"] = LAVAPIPE_ICD
-        args += ["--renderer", "vulkan"]
-    runtime = tempfile.mkdtemp(prefix="seasar-rerun-")
-    env.setdefault("XDG_RUNTIME_DIR", runtime)
-    out = Path(png).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        out.unlink()
-    log = Path(runtime) / "viewer.log"
-    with open(log, "wb") as lf:
-        # Own process group: the ``rerun`` entry point runs the viewer binary as a child, and both must go.
-        proc = subprocess.Popen(
-            args, stdin=subprocess.DEVNULL, stdout=lf, stderr=lf, env=env, start_new_session=True
-        )
-    try:
-        url = f"rerun+http://{BIND}:{port}/proxy"
-        t_start = time.monotonic()
-        while True:
-            if proc.poll() is not None:
-                raise ViewerError(f"the headless viewer exited ({proc.returncode}); see {log}")
-            try:
-                with socket.create_connection((BIND, port), timeout=0.2):
-                    break
-            except OSError:
-                if time.monotonic() > t_start + 30:
-                    raise ViewerError(f"the headless viewer did not listen within 30 s; see {log}") from None
-                time.sleep(0.1)
+    """Replay ``path`` into a headless viewer (:func:`seasar.bridges.rerun_io.headless_viewer`: a GPU or
+    Mesa's lavapipe) and save a screenshot of the whole window to ``png``. Raises :class:`ViewerError`."""
+    with headless_viewer(window_size) as url:
         result = replay(path, connect_url=url)
         time.sleep(settle_s)  # let the viewer ingest and lay out (software rendering is slow)
-        t_end = time.monotonic() + timeout_s
-        last = ""
-        while not out.exists():
-            if time.monotonic() > t_end:
-                raise ViewerError(f"no screenshot within {timeout_s:.0f} s ({last}); viewer log: {log}")
-            try:  # each request waits up to 15 s for the viewer; a busy software renderer can miss that
-                ViewerClient.connect(url).save_screenshot(str(out))
-            except Exception as e:  # the client raises its own error types (timeouts, connection)
-                last = str(e).splitlines()[0] if str(e) else type(e).__name__
-            for _ in range(50):
-                if out.exists():
-                    break
-                time.sleep(0.2)
-        time.sleep(0.5)  # the file is written in one go; give it a moment to be complete
-        result.output = str(out)
-        return result
-    finally:
-        import signal
-
-        for sig, wait_s in ((signal.SIGTERM, 10), (signal.SIGKILL, 5)):
-            try:
-                os.killpg(proc.pid, sig)
-                proc.wait(wait_s)
-                break
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                continue
+        save_screenshot(url, png, timeout_s)
+    result.output = str(Path(png).resolve())
+    return result
 
 
 class LiveView:
@@ -318,7 +178,7 @@ class LiveView:
         if save is None and connect_url is None:
             connect_url = start_viewer()
         self.rec = open_recording(save=save, connect_url=connect_url, blueprint=bp)
-        settings = _m.LogSettings(
+        settings = LogSettings(
             detect_p=detect_p,
             false_p=false_p,
             size_m=size_m,

@@ -1,33 +1,12 @@
 """Decoded name-tree messages -> a Rerun recording: the one code path of ``seasar replay`` and live view.
 
 :class:`RerunSink` takes ``(key, message, stamp_ns)`` as they come (from a log, or live from the Zenoh
-fabric) and logs them to a ``rerun.RecordingStream``; :func:`make_blueprint` lays the views out. Entity
+fabric) and logs them to a ``rerun.RecordingStream``; :func:`~seasar.analysis.rerun_view.make_blueprint` lays the views out. Entity
 paths are the keys (``sar/uav/3/probmap``), with the fields of a stream below its key
 (``sar/uav/3/telemetry/battery_pct``); what no key carries is derived under ``derived/`` (the fused map
 and the coverage curve). The timeline is ``sim_time``, the messages' simulated time (a duration).
 
-What is drawn where:
-
-=========================================  ==========================================================
-``sar/uav/<id>/probmap``                   the UAV's map as an image, P (Eq. (14)) through viridis;
-                                           cells never looked at in dark grey (``sar/usv/<id>/probmap``
-                                           likewise, the USV's verification-sensor map)
-``derived/fused_probmap``                  element-wise max of the latest UAV counts (Eq. (13))
-``derived/coverage``                       fraction of fused-map cells with any look (columnar)
-``sar/<kind>/<id>/telemetry/position``     the vehicle on the sea area (Points2D, columnar)
-``sar/<kind>/<id>/telemetry/track``        its track so far (LineStrips2D, every ``track_period_s``)
-``sar/<kind>/<id>/telemetry/battery_pct``  battery series (columnar), ``battery_wh`` likewise
-``sar/usv/<id>/plan``                      the USV's planned route (LineStrips2D)
-``sar/sim/truth/targets``                  ground-truth targets (Points2D)
-``sar/usv/<id>/target``                    targets that USV confirmed (Points2D, cumulative)
-``sar/uav/<id>/charge_request``            an open request at the UAV (Points2D with its urgency)
-``sar/usv/<id>/charge_assignment``         links UAV -> USV of its open assignments (LineStrips2D)
-``sar/**/events``, ``sar/sim/events``      TextLog
-=========================================  ==========================================================
-
-The sea area is one 2D space in metres: ``x = east_m``, ``y = -north_m`` (the 2D view's y axis points
-down, so north is up on screen; hovering shows minus the north coordinate). Images carry a
-``Transform3D`` that places their cells there.
+What is drawn where, and in which coordinates: :mod:`seasar.analysis.rerun_view`.
 
 Long series (positions, batteries, coverage) and the map images are buffered and sent with ``send_columns``, at
 :meth:`RerunSink.flush` (called by :meth:`close`, and every ``flush_every_s`` of simulated time when set,
@@ -38,133 +17,30 @@ pass them and they are ignored.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from seasar.autonomy.probmap import probability
+from seasar.analysis.logview import FleetMap
+from seasar.analysis.rerun_view import (
+    CONFIRMED_COLOR,
+    COVERAGE,
+    FUSED_MAP,
+    LEVELS,
+    LINK_COLOR,
+    PLAN_COLOR,
+    REPORT,
+    REQUEST_COLOR,
+    TIMELINE,
+    TRUTH_COLOR,
+    USV_COLOR,
+    probability_rgb,
+    sea_xy,
+    uav_color,
+    viridis_lut,
+)
 from seasar.bridges.zenoh import codecs, keys
-
-FUSED_MAP = "derived/fused_probmap"
-COVERAGE = "derived/coverage"
-REPORT = "derived/log_report"
-TIMELINE = "sim_time"
-
-_UNSEEN_RGB = (45, 45, 45)
-_UAV_COLORS = [
-    (31, 119, 180),
-    (255, 127, 14),
-    (44, 160, 44),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-    (127, 127, 127),
-    (188, 189, 34),
-    (23, 190, 207),
-]  # fmt: skip  (tab10)
-_USV_COLOR = (250, 250, 250)
-_TRUTH_COLOR = (255, 40, 40)
-_CONFIRMED_COLOR = (255, 215, 0)
-_PLAN_COLOR = (255, 165, 0)
-_LINK_COLOR = (0, 255, 128)
-_REQUEST_COLOR = (255, 0, 255)
-_LEVELS = {
-    codecs.LogLevel.UNKNOWN: "INFO",
-    codecs.LogLevel.DEBUG: "DEBUG",
-    codecs.LogLevel.INFO: "INFO",
-    codecs.LogLevel.WARNING: "WARN",
-    codecs.LogLevel.ERROR: "ERROR",
-    codecs.LogLevel.FATAL: "CRITICAL",
-}
-
-
-def viridis_lut() -> np.ndarray:
-    """``[257, 3]`` uint8: matplotlib's viridis in rows 0-255 (the colour map of every probability image)
-    and, in row 256, the dark grey of cells never looked at."""
-    import matplotlib
-
-    lut = (matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round()
-    return np.vstack([lut, [_UNSEEN_RGB]]).astype(np.uint8)
-
-
-def probability_rgb(
-    n_pos: np.ndarray, n_neg: np.ndarray, detect_p: float, false_p: float, lut: np.ndarray
-) -> np.ndarray:
-    """Counts ``[H, W]`` -> ``[H, W, 3]`` uint8 image of P (Eq. (14)) through ``lut`` (:func:`viridis_lut`),
-    north row first (flipped: row 0 of the grid is its south edge)."""
-    idx = (probability(n_pos, n_neg, detect_p, false_p) * 255.0).astype(np.intp)  # P in [0, 1] -> 0..255
-    idx[(n_pos + n_neg) == 0] = 256
-    return np.take(lut, idx[::-1], axis=0)
-
-
-def uav_color(uav_id: int) -> tuple[int, int, int]:
-    return _UAV_COLORS[(uav_id - 1) % len(_UAV_COLORS)]
-
-
-def sea_xy(north_m: float, east_m: float) -> tuple[float, float]:
-    """A NED position in the sea view's 2D coordinates (``x = east``, ``y = -north``)."""
-    return (float(east_m), -float(north_m))
-
-
-def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float = 10_000.0) -> Any:
-    """The layout: the sea area (fused map, vehicles, tracks, routes, targets, links) on the left; the
-    coverage curve, batteries and events on the right; every UAV's (and USV's) own map in tabs below."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    uavs, usvs = sorted(uav_ids), sorted(usv_ids)
-    own_maps = [f"- /{keys.probmap('uav', u)}" for u in uavs] + [f"- /{keys.probmap('usv', s)}" for s in usvs]
-    sea = rrb.Spatial2DView(
-        name="sea area",
-        origin="/",
-        contents=[
-            f"+ /{FUSED_MAP}",
-            "+ /sar/**",
-            "- /sar/**/battery_pct",
-            "- /sar/**/battery_wh",
-            "- /sar/**/events",
-            *own_maps,
-        ],
-        visual_bounds=rrb.VisualBounds2D(x_range=[0.0, size_m], y_range=[-size_m, 0.0]),
-    )
-    map_views = [
-        rrb.Spatial2DView(name=f"UAV {u} map", origin=f"/{keys.probmap('uav', u)}") for u in uavs
-    ] + [rrb.Spatial2DView(name=f"USV {s} sensor map", origin=f"/{keys.probmap('usv', s)}") for s in usvs]
-    enc = rr.encodings
-    whole = rrb.TimeAxis(view_range=enc.TimeRange(start=enc.TimeRangeBoundary.infinite(),
-                                                  end=enc.TimeRangeBoundary.infinite()))  # fmt: skip
-    right = rrb.Vertical(
-        rrb.TimeSeriesView(
-            name="coverage", origin=f"/{COVERAGE}", axis_x=whole, axis_y=rrb.ScalarAxis(range=(0.0, 1.0))
-        ),  # fmt: skip
-        rrb.TimeSeriesView(
-            name="UAV battery [%]",
-            origin="/sar/uav",
-            contents=[f"+ /{keys.telemetry('uav', u)}/battery_pct" for u in uavs] or "$origin/**/battery_pct",
-            axis_x=whole,
-            axis_y=rrb.ScalarAxis(range=(0.0, 100.0)),
-        ),
-        rrb.TimeSeriesView(
-            name="USV energy [Wh]",
-            origin="/sar/usv",
-            contents=[f"+ /{keys.telemetry('usv', s)}/battery_wh" for s in usvs] or "$origin/**/battery_wh",
-            axis_x=whole,
-        ),
-        rrb.TextLogView(
-            name="events",
-            origin="/",
-            contents=["+ /sar/sim/events", f"+ /{REPORT}"]
-            + [f"+ /{keys.events('uav', u)}" for u in uavs]
-            + [f"+ /{keys.events('usv', s)}" for s in usvs],
-        ),
-        row_shares=[1, 1.2, 1, 1.4],
-    )
-    top = rrb.Horizontal(sea, right, column_shares=[1.4, 1.0])
-    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[4, 1.2]) if map_views else top
-    return rrb.Blueprint(body, collapse_panels=True)
 
 
 @dataclass
@@ -235,7 +111,7 @@ class RerunSink:
         self._scalars: dict[str, _Series] = defaultdict(_Series)
         self._points: dict[str, _Series] = defaultdict(_Series)
         self._vehicles: dict[tuple[str, int], _Vehicle] = {}
-        self._uav_counts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._fleet_map = FleetMap()
         self._placed: set[str] = set()  # image entities whose transform is logged
         self._images: dict[str, _Series] = defaultdict(_Series)
         self._image_shape: dict[str, tuple[int, int]] = {}
@@ -338,7 +214,7 @@ class RerunSink:
 
             v = self._vehicles[(kind, vid)] = _Vehicle(kind, vid)
             base = keys.telemetry(kind, vid)
-            color = uav_color(vid) if kind == "uav" else _USV_COLOR
+            color = uav_color(vid) if kind == "uav" else USV_COLOR
             label = f"{kind.upper()} {vid}"
             self.rec.log(f"{base}/position", rr.Points2D.from_fields(
                 colors=[color], radii=[60.0 if kind == "uav" else 90.0], labels=[label], show_labels=True,
@@ -378,7 +254,7 @@ class RerunSink:
         if len(v.track) < 1:
             return
         strip = [*v.track, sea_xy(v.north_m, v.east_m)]
-        color = uav_color(v.vid) if v.kind == "uav" else _USV_COLOR
+        color = uav_color(v.vid) if v.kind == "uav" else USV_COLOR
         self._time(stamp_ns)
         self.rec.log(
             f"{keys.telemetry(v.kind, v.vid)}/track",
@@ -451,15 +327,10 @@ class RerunSink:
             return
         uav = int(parts.vehicle_id or 0)
         self._image(key, m.n_pos, m.n_neg, m, self.detect_p, self.false_p, stamp_ns)
-        shape = m.shape
-        if any(p.shape != shape for p, _ in self._uav_counts.values()):
-            self._uav_counts.clear()  # a map of another grid: start the fusion over
-        self._uav_counts[uav] = (m.n_pos, m.n_neg)
-        pos = np.max(np.stack([p for p, _ in self._uav_counts.values()]), axis=0)  # Eq. (13), fleet-wide
-        neg = np.max(np.stack([n for _, n in self._uav_counts.values()]), axis=0)
+        pos, neg = self._fleet_map.update(uav, m)  # Eq. (13), fleet-wide
         ser = self._scalars[COVERAGE]
         ser.t_ns.append(stamp_ns)
-        ser.values.append(float(np.mean((pos + neg) > 0)))
+        ser.values.append(self._fleet_map.coverage)
         self._fused_pending = (pos, neg, m, stamp_ns)
         if stamp_ns >= self._next_fused_ns:
             self._emit_fused()
@@ -481,7 +352,7 @@ class RerunSink:
         self._last_truth = sig
         self._time(stamp_ns)
         self.rec.log(key, rr.Points2D(
-            [sea_xy(t.north_m, t.east_m) for t in m.targets], colors=[_TRUTH_COLOR], radii=[50.0],
+            [sea_xy(t.north_m, t.east_m) for t in m.targets], colors=[TRUTH_COLOR], radii=[50.0],
             labels=[f"T{t.id}" for t in m.targets], show_labels=False, draw_order=35.0))  # fmt: skip
 
     def _confirmed_target(
@@ -493,7 +364,7 @@ class RerunSink:
         got.append(m)
         self._time(stamp_ns)
         self.rec.log(key, rr.Points2D(
-            [sea_xy(c.north_m, c.east_m) for c in got], colors=[_CONFIRMED_COLOR], radii=[90.0],
+            [sea_xy(c.north_m, c.east_m) for c in got], colors=[CONFIRMED_COLOR], radii=[90.0],
             labels=[f"confirmed by USV {c.usv_id} at {c.stamp_ns / 1e9:.0f} s" for c in got], draw_order=45.0))  # fmt: skip
 
     def _plan(self, key: str, m: codecs.UsvPlan, stamp_ns: int) -> None:
@@ -507,7 +378,7 @@ class RerunSink:
         strip = ([sea_xy(v.north_m, v.east_m)] if v is not None else []) + [
             sea_xy(n, e) for n, e in m.waypoints
         ]
-        self.rec.log(key, rr.LineStrips2D([strip], colors=[_PLAN_COLOR], radii=[15.0], draw_order=25.0))
+        self.rec.log(key, rr.LineStrips2D([strip], colors=[PLAN_COLOR], radii=[15.0], draw_order=25.0))
 
     def _request(self, key: str, m: codecs.ChargingRequest, stamp_ns: int) -> None:
         import rerun as rr
@@ -521,7 +392,7 @@ class RerunSink:
             return
         self._requests[uav] = m
         self.rec.log(key, rr.Points2D(
-            [sea_xy(m.north_m, m.east_m)], colors=[_REQUEST_COLOR], radii=[110.0],
+            [sea_xy(m.north_m, m.east_m)], colors=[REQUEST_COLOR], radii=[110.0],
             labels=[f"{m.request_id}: {m.energy_wh:.1f} Wh, urgency {m.urgency:.2f}" + (", on the water" if m.on_water else "")],
             show_labels=True,
             draw_order=30.0))  # fmt: skip
@@ -556,7 +427,7 @@ class RerunSink:
             strips.append([p for p in (start, meet, end) if p is not None])
             labels.append(f"{a.request_id} -> USV {usv}, ETA {a.eta_stamp_ns / 1e9:.0f} s")
         self.rec.log(
-            path, rr.LineStrips2D(strips, colors=[_LINK_COLOR], radii=[18.0], labels=labels, draw_order=30.0)
+            path, rr.LineStrips2D(strips, colors=[LINK_COLOR], radii=[18.0], labels=labels, draw_order=30.0)
         )
 
     def _end_links(self, uav: int, stamp_ns: int) -> None:
@@ -582,13 +453,4 @@ def _text_log(m: codecs.Event) -> Any:
     import rerun as rr
 
     who = f"[{m.name}] " if m.name else ""
-    return rr.TextLog(f"{who}{m.message}", level=_LEVELS.get(m.level, "INFO"))
-
-
-def is_drawn(key: str) -> bool:
-    """Whether :class:`RerunSink` draws anything for ``key`` (live view can skip decoding the rest)."""
-    try:
-        s = keys.stream_of(key)
-    except keys.KeyFormatError:
-        return False
-    return s not in (keys.Stream.CAMERA, keys.Stream.SENSOR, keys.Stream.CLOCK, keys.Stream.SYNC)
+    return rr.TextLog(f"{who}{m.message}", level=LEVELS.get(m.level, "INFO"))

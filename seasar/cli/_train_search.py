@@ -30,7 +30,7 @@ def time_to_eval(log_csv: Path, threshold: float) -> dict[str, float] | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser, export_example: str) -> None:
-    from seasar.cli import nonneg_int, positive_float
+    from seasar.cli.args import nonneg_int, positive_float
 
     parser.add_argument(
         "--config", metavar="FILE", help="TOML file of the trainer config (unknown keys fail)"
@@ -58,7 +58,7 @@ def run_training(kind: str, args: argparse.Namespace) -> int:
 
     from seasar.autonomy.search.learned import load_learned_policy
     from seasar.autonomy.train.search_env import evaluate_policy
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.sitl.configlib import load_toml
 
     if kind == "acs":

@@ -9,13 +9,9 @@ HELP = "run onboard agents for vehicles of a running SITL fleet"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from seasar.cli import nonneg_int, zenoh_endpoint
-    from seasar.cli.sitl import add_policy_arguments
+    from seasar.cli.args import add_policy_arguments, add_scenario_arguments, zenoh_endpoint
 
-    p.add_argument("--scenario", default="paper", help="scenario name or TOML file (as given to seasar sitl)")
-    p.add_argument("--uavs", type=nonneg_int, help="fleet size override (as given to seasar sitl)")
-    p.add_argument("--usvs", type=nonneg_int, help="fleet size override (as given to seasar sitl)")
-    p.add_argument("--seed", type=nonneg_int, help="seed override (as given to seasar sitl)")
+    add_scenario_arguments(p, note="; as given to seasar sitl")
     p.add_argument("--vehicle", action="append", required=True, metavar="KIND/SYSID=ADDRESS",
                    help="a vehicle to run an agent for, e.g. uav/1=udpout:127.0.0.1:14600; repeatable")  # fmt: skip
     p.add_argument("--hub", required=True, type=zenoh_endpoint,
@@ -28,7 +24,7 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
     """``KIND/SYSID=ADDRESS`` -> ``(kind, sysid, address)``; the address is a UDP MAVLink address
     (:func:`bridges.mavlink.parse_connection`, which checks the port). Raises ``UsageError``."""
     from seasar.bridges.mavlink import parse_connection
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     try:
         name, addr = text.split("=", 1)
@@ -48,16 +44,10 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from seasar.autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
-    from seasar.cli import UsageError
-    from seasar.cli.sitl import check_learned_scheduler, check_learned_search
-    from seasar.sitl.scenario import load_scenario
+    from seasar.cli.args import UsageError, check_learned_policies, scenario_from_args
 
-    sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
-    if args.seed is not None:
-        sc = dataclasses.replace(sc, seed=args.seed)
+    sc = scenario_from_args(args)
     specs = [AgentSpec(*parse_vehicle(v)) for v in args.vehicle]
     uavs, usvs = sysids(sc)
     for s in specs:
@@ -69,8 +59,7 @@ def run(args: argparse.Namespace) -> int:
                 else f"it has no {s.kind.upper()}s"
             )
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
-    check_learned_scheduler(args.scheduler)
-    check_learned_search(args.search)
+    check_learned_policies(args)
     return run_agents(
         sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced
     )

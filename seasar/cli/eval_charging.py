@@ -10,7 +10,7 @@ HELP = "Figs. 6-8: USV energy, charging energy per service, response time (SCS, 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli import nonneg_int
+    from seasar.cli.args import nonneg_int
 
     parser.add_argument("--worlds", type=nonneg_int, default=10,
                         help="Episodes (worlds) per fleet size and method, >= 1; the paper's figures use >= 10 "
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import torch
 
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.evals.charging import METHODS, REFERENCE, as_table, fleet_grid, sweep
 
     torch.set_num_threads(1)

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     from seasar.autonomy.plan import OBJECTIVES, plan_routes
     from seasar.autonomy.plan.instances import CELL_M, SIZE_M, clustered_instance
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.cli.plan import sfs_config
 
     cfg = sfs_config(args)

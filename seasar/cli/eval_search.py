@@ -24,10 +24,11 @@ LABELS = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli import SEARCH_POLICIES, nonneg_int
+    from seasar.autonomy.search import POLICIES
+    from seasar.cli.args import nonneg_int
 
     parser.add_argument("--policies", default="acs,maddpg,lma,partitioned,greedy_ig",
-                        help=f"comma-separated names from {', '.join(SEARCH_POLICIES)} (default: %(default)s)")  # fmt: skip
+                        help=f"comma-separated names from {', '.join(POLICIES.names)} (default: %(default)s)")  # fmt: skip
     parser.add_argument(
         "--seeds", type=nonneg_int, default=10, help="episodes, one per seed (default: %(default)s)"
     )
@@ -49,11 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _policy(name: str, args: argparse.Namespace):  # noqa: ANN202
     from seasar.autonomy.search import make_policy
 
-    if name == "acs":
-        return make_policy("acs", path=args.acs)
-    if name == "maddpg":
-        return make_policy("maddpg", path=args.maddpg)
-    return make_policy(name, seed=args.seed_base)
+    # Each policy takes the options it has: a weights file (the learned ones), a seed (those that draw).
+    return make_policy(name, seed=args.seed_base, path={"acs": args.acs, "maddpg": args.maddpg}.get(name))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,15 +63,15 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import torch
 
-    from seasar.autonomy.search import POLICY_NAMES
+    from seasar.autonomy.search import POLICIES
     from seasar.autonomy.train.search_env import SearchEnv, SearchEnvConfig, evaluate_policy
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     torch.set_num_threads(1)
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
     for n in names + [args.map_policy]:
-        if n not in POLICY_NAMES:
-            raise UsageError(f"--policies: unknown policy {n!r} (known: {', '.join(POLICY_NAMES)})")
+        if n not in POLICIES:
+            raise UsageError(f"--policies: unknown policy {n!r} (known: {', '.join(POLICIES.names)})")
     if args.seeds < 1:
         raise UsageError("--seeds must be >= 1")
     try:
@@ -202,7 +200,7 @@ def _training_curves(spec: str, path: object) -> None:
 
     import matplotlib.pyplot as plt
 
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110)
     for item in spec.split(","):

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", default="acs", help="search policy (default acs, the shipped MAAC policy)"
     )
-    from seasar.cli import nonneg_int
+    from seasar.cli.args import nonneg_int
 
     parser.add_argument("--seeds", type=nonneg_int, default=5, help="episodes, one per seed (default 5)")
     parser.add_argument(
@@ -50,15 +50,15 @@ def run(args: argparse.Namespace) -> int:
     import tomli_w
     import torch
 
-    from seasar.autonomy.search import POLICY_NAMES, make_policy
+    from seasar.autonomy.search import POLICIES, make_policy
     from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.evals.search_sitl import env_episode, episode_scenario, fly, log_curve
     from seasar.sitl.models import uav_power_w
     from seasar.sitl.scenario import load_scenario
 
-    if args.policy not in POLICY_NAMES:
-        raise UsageError(f"--policy: unknown policy {args.policy!r} (known: {', '.join(POLICY_NAMES)})")
+    if args.policy not in POLICIES:
+        raise UsageError(f"--policy: unknown policy {args.policy!r} (known: {', '.join(POLICIES.names)})")
     if args.seeds < 1 or args.steps < 1:
         raise UsageError("--seeds and --steps must be >= 1")
     torch.set_num_threads(1)
@@ -71,9 +71,8 @@ def run(args: argparse.Namespace) -> int:
     steps = [s for s in REPORT_STEPS if s <= args.steps] or [args.steps]
     rows = []
     for seed in range(args.seed_base, args.seed_base + args.seeds):
-        kw = {"seed": seed} if args.policy not in ("acs", "maddpg") else {}
-        ep = env_episode(make_policy(args.policy, **kw), cfg, seed)
-        tree, duration = episode_scenario(cfg.scenario, ep, grid.step_s, args.steps, cruise_w)
+        ep = env_episode(make_policy(args.policy, seed=seed), cfg, seed)
+        tree, duration = episode_scenario(cfg, ep, grid.step_s, cruise_w)
         scen, log = out / f"scenario-s{seed}.toml", out / f"sitl-s{seed}.mcap"
         if not args.from_logs:
             scen.write_text("# written by seasar eval search-sitl\n" + tomli_w.dumps(tree))

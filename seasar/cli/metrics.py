@@ -30,7 +30,7 @@ def check_plot_path(path: str, flag: str = "--plot") -> None:
 
     from matplotlib.backend_bases import FigureCanvasBase
 
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     formats = FigureCanvasBase.get_supported_filetypes()
     if Path(path).suffix.lower().lstrip(".") not in formats:
@@ -43,9 +43,11 @@ def check_plot_path(path: str, flag: str = "--plot") -> None:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from seasar.analysis.metrics import EPSILON_P, metrics_from_log, plot_mission
+    from seasar.analysis.metrics import metrics_from_log
+    from seasar.analysis.plot import plot_mission
+    from seasar.analysis.results import EPSILON_P
     from seasar.bridges.mcap_io import LogError
-    from seasar.cli import UsageError, check_output_path
+    from seasar.cli.args import UsageError, check_output_path
 
     eps = EPSILON_P if args.epsilon is None else args.epsilon
     if not 0.5 < eps < 1.0:

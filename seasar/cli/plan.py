@@ -18,7 +18,8 @@ HELP = "Plan USV search paths over waypoints (SFS, greedy or K-means)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli import PLANNERS, finite_float, nonneg_float, nonneg_int, positive_float
+    from seasar.autonomy.plan import PLANNERS
+    from seasar.cli.args import finite_float, nonneg_float, nonneg_int, positive_float
 
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument(
@@ -34,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cell-m", type=positive_float, default=100.0, help="map cell side in metres (default 100)"
     )
-    parser.add_argument("--method", default="sfs", help=f"{', '.join(PLANNERS)} (default sfs)")
+    parser.add_argument("--method", default="sfs", help=f"{', '.join(PLANNERS.names)} (default sfs)")
     parser.add_argument("--objective", default="sum", help="sum (Eq. (28), default) or max (makespan)")
     parser.add_argument(
         "--seed", type=nonneg_int, default=0, help="seed of the planner's random choices (default 0)"
@@ -51,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_sfs_arguments(parser: argparse.ArgumentParser) -> None:
     """The SFS constants as options (defaults: ``autonomy.plan.sfs.SFSConfig``)."""
-    from seasar.cli import positive_float
+    from seasar.cli.args import positive_float
 
     g = parser.add_argument_group("SFS genetic algorithm")
     g.add_argument("--population", type=int, default=None, help="plans per generation (N of Algorithm 2)")
@@ -67,7 +68,7 @@ def sfs_config(args: argparse.Namespace):
     from dataclasses import replace
 
     from seasar.autonomy.plan import SFSConfig
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     cfg = SFSConfig()
     for flag, field, low in (
@@ -86,7 +87,7 @@ def sfs_config(args: argparse.Namespace):
 
 
 def _read_json(path: Path) -> dict:
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     try:
         doc = json.loads(path.read_text())
@@ -102,7 +103,7 @@ def _read_json(path: Path) -> dict:
 def _array(doc: dict, key: str, path: Path):
     import numpy as np
 
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     if key not in doc:
         raise UsageError(f"{path} has no key {key!r}")
@@ -117,7 +118,7 @@ def _load_map(path: Path):  # noqa: ANN202 - np.ndarray, numpy imported lazily
     """The real-valued array held in the .npy file ``path``; raises ``UsageError`` for anything else."""
     import numpy as np
 
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     try:
         with path.open("rb") as f:
@@ -143,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
 
     from seasar.autonomy.plan import PlanInputError, plan_routes
     from seasar.autonomy.plan.waypoints import waypoints_from_map
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     if args.map is not None:
         if args.threshold is None or args.starts is None:

@@ -2,7 +2,7 @@
 
 Prints ``seasar record: recording <key expr> to <path>`` (flushed) once subscribed, records until SIGINT
 or SIGTERM (or ``--duration-s`` of wall time), then finishes the file (summary and indexes) and prints the
-message count. Killed with SIGKILL it leaves a file ``bridges.mcap_io`` recovers up to the last chunk.
+message count. Killed with SIGKILL it leaves a file :mod:`seasar.bridges.mcap_io` recovers up to the last chunk.
 """
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ HELP = "Record the Zenoh fabric (sar/**) into an MCAP log"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.bridges.zenoh import config as zconfig
-    from seasar.cli import nonneg_float, nonneg_int, positive_float
+    from seasar.cli.args import add_zenoh_arguments, nonneg_float, nonneg_int, positive_float
 
     parser.add_argument(
         "output",
@@ -39,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", action="append", default=[], metavar="ROLE=NAME", help="a policy, for the run metadata"
     )
-    zconfig.add_arguments(parser)
+    add_zenoh_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,8 +46,7 @@ def run(args: argparse.Namespace) -> int:
     import threading
 
     from seasar.bridges.recorder import Compression, RunInfo, record
-    from seasar.bridges.zenoh.config import settings_from_args
-    from seasar.cli import UsageError, check_output_path
+    from seasar.cli.args import UsageError, check_output_path, zenoh_settings
 
     if not 16 <= args.chunk_kib <= 4096:
         raise UsageError("--chunk-kib must lie in [16, 4096]")
@@ -58,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not role or not name:
             raise UsageError(f"--policy expects ROLE=NAME, got {p!r}")
         policies[role] = name
-    settings = settings_from_args(args)  # endpoints checked here (one line each)
+    settings = zenoh_settings(args)  # endpoints checked here (one line each)
     check_output_path(args.output, "output")
     stop = threading.Event()
     ready = threading.Event()

@@ -22,7 +22,7 @@ def window_size(text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli import port
+    from seasar.cli.args import port
 
     parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
     out = parser.add_mutually_exclusive_group()
@@ -48,9 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from seasar.analysis.replay import ViewerError, replay, screenshot, start_viewer
+    from seasar.analysis.replay import replay, screenshot
     from seasar.bridges.mcap_io import LogError
-    from seasar.cli import UsageError, check_output_path
+    from seasar.bridges.rerun_io import ViewerError, start_viewer
+    from seasar.cli.args import UsageError, check_output_path
 
     if args.save is not None and not str(args.save).endswith(".rrd"):
         raise UsageError(f"--save expects a .rrd path, got {args.save!r}")

@@ -16,7 +16,7 @@ HELP = "Run a Zenoh router (for fleets spread over several machines)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from seasar.bridges.zenoh.config import DEFAULT_ROUTER_ENDPOINT
-    from seasar.cli import zenoh_endpoint
+    from seasar.cli.args import zenoh_endpoint
 
     parser.add_argument(
         "--listen",
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     import threading
 
     from seasar.bridges.zenoh.config import EndpointError, ZenohSettings, open_session
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
 
     try:
         settings = ZenohSettings("router", tuple(args.connect), tuple(args.listen) or None)

@@ -9,26 +9,16 @@ NAME = "sitl"
 HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
 
 
-def add_policy_arguments(p: argparse.ArgumentParser) -> None:
-    """``--search``, ``--planner`` and ``--scheduler`` (shared with ``seasar agent``)."""
-    from seasar.cli import PLANNERS, SCHEDULERS, SEARCH_POLICIES
-
-    for flag, names, default, what in (
-        ("--search", SEARCH_POLICIES, "partitioned", "UAV search policy"),
-        ("--planner", PLANNERS, "greedy", "USV route planner"),
-        ("--scheduler", SCHEDULERS, "assign", "USV charging scheduler"),
-    ):
-        p.add_argument(flag, choices=names, default=default, metavar="NAME",
-                       help=f"{what}: {', '.join(names)} (default: {default})")  # fmt: skip
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from seasar.cli import nonneg_float, nonneg_int, positive_float
+    from seasar.cli.args import (
+        add_policy_arguments,
+        add_scenario_arguments,
+        nonneg_float,
+        nonneg_int,
+        positive_float,
+    )
 
-    p.add_argument("--scenario", default="paper", help="bundled scenario name or TOML file (default: paper)")
-    p.add_argument("--uavs", type=nonneg_int, help="number of UAVs (overrides the scenario)")
-    p.add_argument("--usvs", type=nonneg_int, help="number of USVs (overrides the scenario)")
-    p.add_argument("--seed", type=nonneg_int, help="random seed (overrides the scenario)")
+    add_scenario_arguments(p)
     p.add_argument(
         "--duration-s", type=positive_float, help="simulated seconds to run, > 0 (default: the scenario's)"
     )
@@ -65,74 +55,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
+    from seasar.cli.args import UsageError, scenario_from_args
     from seasar.sitl.fleet import LoopOptions
-    from seasar.sitl.scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
-    sc = sc.with_fleet(args.uavs, args.usvs)
-    if args.seed is not None:
-        sc = dataclasses.replace(sc, seed=args.seed)
-    ml = sc.mavlink
-    if args.bind:
-        ml = dataclasses.replace(ml, bind=args.bind)
-    if args.base_port is not None:
-        ml = dataclasses.replace(
-            ml, uav_base_port=args.base_port, usv_base_port=args.base_port + 100 if args.base_port else 0
-        )
-    sc = dataclasses.replace(sc, mavlink=ml)
+    sc = scenario_from_args(args)
     duration = args.duration_s if args.duration_s is not None else sc.time.duration_s
     speedup = None if not args.speedup else args.speedup
     if args.speedup is None and not args.lockstep:
         speedup = 1.0
     opts = LoopOptions(lockstep=args.lockstep, speedup=speedup, lockstep_peers=args.lockstep_peers)
-    from seasar.cli import UsageError
-
     try:
         return _mission(args, sc, duration, opts)
     except (OSError, TimeoutError) as e:
         raise UsageError(str(e)) from None
 
 
-def check_learned_search(name: str) -> None:
-    """Load a learned search policy once here, so a file that is missing or not such a policy is one line
-    from the launcher, not a traceback in every UAV agent process (and a fleet left waiting for them)."""
-    from seasar.cli import UsageError
-
-    if name in ("acs", "maddpg"):
-        from seasar.autonomy.search import make_policy
-
-        try:
-            make_policy(name)
-        except (OSError, ValueError) as e:
-            raise UsageError(f"--search {name}: {e}") from None
-
-
-def check_learned_scheduler(name: str) -> None:
-    """Load a learned scheduler's policy once here, so a file that cannot fly is one line from the launcher,
-    not a traceback in every USV agent process."""
-    from seasar.cli import UsageError
-
-    if name in ("scs", "iddpg"):
-        from seasar.autonomy.charging import make_scheduler
-
-        try:
-            make_scheduler(name)
-        except (OSError, ValueError) as e:
-            raise UsageError(f"--scheduler {name}: {e}") from None
-
-
 def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noqa: ANN001
     import time
     from pathlib import Path
 
-    from seasar.cli import check_output_path
-    from seasar.launcher import StopFlag
-    from seasar.mission import MissionOptions, print_summary, run_mission
+    from seasar.cli.args import check_learned_policies, check_output_path
+    from seasar.mission import MissionOptions, StopFlag, print_summary, run_mission
 
-    check_learned_scheduler(args.scheduler)
-    check_learned_search(args.search)
+    check_learned_policies(args)
     if args.rerun_save:
         check_output_path(args.rerun_save, "--rerun-save")
     import tempfile
@@ -144,12 +89,8 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     else:
         log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
         check_output_path(log, "--log")
-    overrides = []
-    for flag, v in (("--uavs", args.uavs), ("--usvs", args.usvs), ("--seed", args.seed)):
-        if v is not None:
-            overrides += [flag, str(v)]
-    mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, args.scenario, tuple(overrides),
-                           rerun=args.rerun, rerun_save=args.rerun_save, keep_existing=True)  # fmt: skip
+    mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, rerun=args.rerun,
+                           rerun_save=args.rerun_save, keep_existing=True)  # fmt: skip
     stop = StopFlag()
     stop.install()
     try:

@@ -11,7 +11,7 @@ ALGO = "maddpg"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli import nonneg_int
+    from seasar.cli.args import nonneg_int
 
     parser.add_argument(
         "--config",
@@ -68,7 +68,7 @@ def run_algo(args: argparse.Namespace, algo: str) -> int:
 
     from seasar.autonomy.charging.scs import policy_path
     from seasar.autonomy.train.scs_train import SCSTrainConfig, train
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.sitl.configlib import load_toml
 
     cfg = load_toml(SCSTrainConfig, args.config) if args.config else SCSTrainConfig(out_dir=f"runs/{algo}")

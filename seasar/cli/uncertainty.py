@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--passes", type=int, default=2, help="complete camera passes over the sea (default 2)"
     )
     parser.add_argument("--replicas", type=int, default=4, help="independent seas averaged (default 4)")
-    from seasar.cli import nonneg_int
+    from seasar.cli.args import nonneg_int
 
     parser.add_argument("--seed", type=nonneg_int, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--json", action="store_true", help="print the tables as JSON")
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from seasar.autonomy import uncertainty as unc
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError
     from seasar.sitl.scenario import load_scenario
 
     if args.passes < 1 or args.replicas < 1:

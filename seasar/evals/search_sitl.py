@@ -19,10 +19,15 @@ import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from seasar.sitl.scenario import scenario_path
+
+if TYPE_CHECKING:  # pragma: no cover
+    from seasar.autonomy.search import SearchPolicy
+    from seasar.autonomy.train.search_env import SearchEnvConfig
 
 BATTERY_MARGIN = 1.6  # battery = this x the episode's cruise energy (never a charging request, no failsafe)
 TAKEOFF_ALLOWANCE_S = 120.0  # simulated time allowed for take-off and climb before the first decision
@@ -36,7 +41,7 @@ class Episode:
     env_curve: np.ndarray  # [steps + 1] fleet coverage after each step in the env
 
 
-def env_episode(policy: object, cfg: object, seed: int) -> Episode:
+def env_episode(policy: SearchPolicy, cfg: SearchEnvConfig, seed: int) -> Episode:
     """The env's episode of ``seed`` under ``policy``: start positions, targets and coverage curve."""
     import torch
 
@@ -54,10 +59,10 @@ def env_episode(policy: object, cfg: object, seed: int) -> Episode:
     return Episode(seed, starts.astype(float), targets.astype(float), np.asarray(curve))
 
 
-def episode_scenario(
-    base: str, ep: Episode, step_s: float, steps: int, cruise_w: float
-) -> tuple[dict, float]:
-    """(TOML tree of the SITL scenario of ``ep``, simulated duration [s]) on the bundled/base scenario."""
+def episode_scenario(cfg: SearchEnvConfig, ep: Episode, step_s: float, cruise_w: float) -> tuple[dict, float]:
+    """(TOML tree of the SITL scenario of ``ep``, simulated duration [s]) on the env config ``cfg``'s scenario,
+    with its search settings; the episode lasts ``cfg.episode_steps`` decision steps of ``step_s``."""
+    base, steps = cfg.scenario, cfg.episode_steps
     with open(scenario_path(base), "rb") as f:
         tree = tomllib.load(f)
     duration = TAKEOFF_ALLOWANCE_S + steps * step_s + 10.0
@@ -74,6 +79,13 @@ def episode_scenario(
     )
     tree.setdefault("uav", {})["e_max_wh"] = round(BATTERY_MARGIN * cruise_w * duration / 3600.0, 1)
     tree.setdefault("time", {})["duration_s"] = duration
+    # The onboard agents fly the env's search settings (decision step, R_CM, headings, episode length).
+    tree["search"] = {
+        "step_m": float(cfg.step_m),
+        "r_cm_m": float(cfg.r_cm_m),
+        "n_headings": int(cfg.n_headings),
+        "episode_steps": int(cfg.episode_steps),
+    }
     tree["name"] = f"{tree.get('name', base)}-env-s{ep.seed}"
     tree["seed"] = int(ep.seed)
     return tree, duration

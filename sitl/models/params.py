@@ -10,33 +10,37 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from seasar.sitl.configlib import documented as _f
+from seasar.sitl.configlib import documented
 
 
 @dataclass(frozen=True)
 class UAVParams:
     """Rotary-wing UAV: power model Eq. (9), battery, flight envelope."""
 
-    p0_w: float = _f(79.8563, "Blade profile power in hover P0 [W] (Zeng et al. 2019, Table I)")
-    py_w: float = _f(88.6279, "Induced power in hover Py [W] (Zeng et al. 2019, Table I)")
-    u_tip_m_s: float = _f(120.0, "Rotor blade tip speed U_tip [m/s] (Zeng et al. 2019)")
-    v0_m_s: float = _f(4.03, "Mean rotor-induced velocity in hover v0 [m/s] (Zeng et al. 2019)")
-    d0: float = _f(0.6, "Fuselage drag ratio d0 (Table 1)")
-    rho_kg_m3: float = _f(1.225, "Air density rho_a [kg/m^3] (Table 1)")
-    solidity: float = _f(0.05, "Rotor solidity S_R (Table 1)")
-    disc_area_m2: float = _f(0.18, "Total rotor disc area A_s [m^2] (Table 1)")
-    p_com_w: float = _f(5.0, "Fixed communication power P_com [W] (assumptions: communication power)")
-    e_max_wh: float = _f(97.58, "Battery capacity E_max [Wh] (Table 1)")
-    e_th_frac: float = _f(0.20, "Reserve threshold E_th as a fraction of E_max (Table 1)")
-    cruise_speed_km_h: float = _f(40.0, "Level cruise speed v [km/h] (Table 1)")
-    max_speed_m_s: float = _f(15.0, "Horizontal speed limit [m/s] (assumptions: kinematics)")
-    max_accel_m_s2: float = _f(2.5, "Horizontal acceleration limit [m/s^2] (assumptions: kinematics)")
-    climb_rate_m_s: float = _f(
+    p0_w: float = documented(79.8563, "Blade profile power in hover P0 [W] (Zeng et al. 2019, Table I)")
+    py_w: float = documented(88.6279, "Induced power in hover Py [W] (Zeng et al. 2019, Table I)")
+    u_tip_m_s: float = documented(120.0, "Rotor blade tip speed U_tip [m/s] (Zeng et al. 2019)")
+    v0_m_s: float = documented(4.03, "Mean rotor-induced velocity in hover v0 [m/s] (Zeng et al. 2019)")
+    d0: float = documented(0.6, "Fuselage drag ratio d0 (Table 1)")
+    rho_kg_m3: float = documented(1.225, "Air density rho_a [kg/m^3] (Table 1)")
+    solidity: float = documented(0.05, "Rotor solidity S_R (Table 1)")
+    disc_area_m2: float = documented(0.18, "Total rotor disc area A_s [m^2] (Table 1)")
+    p_com_w: float = documented(5.0, "Fixed communication power P_com [W] (assumptions: communication power)")
+    e_max_wh: float = documented(97.58, "Battery capacity E_max [Wh] (Table 1)")
+    e_th_frac: float = documented(0.20, "Reserve threshold E_th as a fraction of E_max (Table 1)")
+    cruise_speed_km_h: float = documented(40.0, "Level cruise speed v [km/h] (Table 1)")
+    max_speed_m_s: float = documented(15.0, "Horizontal speed limit [m/s] (assumptions: kinematics)")
+    max_accel_m_s2: float = documented(2.5, "Horizontal acceleration limit [m/s^2] (assumptions: kinematics)")
+    climb_rate_m_s: float = documented(
         3.0, "Climb rate during take-off [m/s] (ArduCopter WPNAV_SPEED_UP default 2.5)"
     )
-    descent_rate_m_s: float = _f(1.5, "Descent rate during landing [m/s] (ArduCopter LAND_SPEED 0.5-1.5)")
-    search_alt_m: float = _f(150.0, "Search altitude above sea level [m] (assumptions: camera)")
-    battery_voltage_v: float = _f(22.2, "Nominal pack voltage, 6S LiPo [V], only to report mAh and volts")
+    descent_rate_m_s: float = documented(
+        1.5, "Descent rate during landing [m/s] (ArduCopter LAND_SPEED 0.5-1.5)"
+    )
+    search_alt_m: float = documented(150.0, "Search altitude above sea level [m] (assumptions: camera)")
+    battery_voltage_v: float = documented(
+        22.2, "Nominal pack voltage, 6S LiPo [V], only to report mAh and volts"
+    )
 
     @property
     def cruise_speed_m_s(self) -> float:
@@ -51,28 +55,28 @@ class UAVParams:
 class USVParams:
     """Surface vessel: travel energy Eqs. (6)-(8) and its envelope."""
 
-    alpha_wh_m: float = _f(
+    alpha_wh_m: float = documented(
         0.05, "Travel energy coefficient alpha [Wh/m] of Eq. (7) (assumptions: USV energy)"
     )
-    r_es_w: float = _f(
+    r_es_w: float = documented(
         50.0, "Resistance / hotel load R_es of Eq. (7) as a power [W] (assumptions: USV energy)"
     )
-    cruise_speed_m_s: float = _f(5.0, "Cruise speed v_s [m/s] (~10 kn, assumptions: USV)")
-    max_speed_m_s: float = _f(7.0, "Speed limit [m/s]")
-    max_accel_m_s2: float = _f(0.5, "Acceleration limit [m/s^2]")
-    deck_height_m: float = _f(1.0, "Height of the landing/charging pad above sea level [m]")
-    battery_wh: float = _f(20000.0, "USV energy store [Wh], large enough that USVs do not run out")
+    cruise_speed_m_s: float = documented(5.0, "Cruise speed v_s [m/s] (~10 kn, assumptions: USV)")
+    max_speed_m_s: float = documented(7.0, "Speed limit [m/s]")
+    max_accel_m_s2: float = documented(0.5, "Acceleration limit [m/s^2]")
+    deck_height_m: float = documented(1.0, "Height of the landing/charging pad above sea level [m]")
+    battery_wh: float = documented(20000.0, "USV energy store [Wh], large enough that USVs do not run out")
 
 
 @dataclass(frozen=True)
 class ChargerParams:
     """Inductive charging chain of Section 3.3: P_in = V_in I_in, P_boost, P_recv."""
 
-    v_in_v: float = _f(24.0, "Charger input voltage V_in [V] (assumptions: charging)")
-    i_in_a: float = _f(10.0, "Charger input current I_in [A] (assumptions: charging)")
-    eta_boost: float = _f(0.95, "Boost converter efficiency")
-    eta_coupling: float = _f(0.85, "Magnetic coupling efficiency")
-    eta_rect: float = _f(0.95, "Rectifier efficiency")
+    v_in_v: float = documented(24.0, "Charger input voltage V_in [V] (assumptions: charging)")
+    i_in_a: float = documented(10.0, "Charger input current I_in [A] (assumptions: charging)")
+    eta_boost: float = documented(0.95, "Boost converter efficiency")
+    eta_coupling: float = documented(0.85, "Magnetic coupling efficiency")
+    eta_rect: float = documented(0.95, "Rectifier efficiency")
 
     @property
     def p_in_w(self) -> float:
@@ -91,13 +95,13 @@ class ChargerParams:
 class CameraParams:
     """Downward UAV camera: the footprint follows from altitude and field of view."""
 
-    hfov_deg: float = _f(90.0, "Horizontal (and vertical) field of view of the nadir camera [deg]")
-    detect_p: float = _f(0.9, "Detection probability d (Table 1)")
-    false_p: float = _f(0.1, "False-alarm probability f (Table 1)")
-    trigger_dist_m: float = _f(
+    hfov_deg: float = documented(90.0, "Horizontal (and vertical) field of view of the nadir camera [deg]")
+    detect_p: float = documented(0.9, "Detection probability d (Table 1)")
+    false_p: float = documented(0.1, "False-alarm probability f (Table 1)")
+    trigger_dist_m: float = documented(
         100.0, "Distance flown between frames [m] (ArduPilot CAM_TRIGG_DIST; one cell)"
     )
-    max_period_s: float = _f(30.0, "Longest time between frames while hovering [s]")
+    max_period_s: float = documented(30.0, "Longest time between frames while hovering [s]")
 
     def footprint_m(self, altitude_m: float) -> float:
         """Side of the square ground footprint at ``altitude_m`` [m]."""
@@ -108,19 +112,19 @@ class CameraParams:
 class USVSensorParams:
     """Short-range, higher-accuracy USV sensor (camera/sonar) used to confirm targets."""
 
-    range_m: float = _f(
+    range_m: float = documented(
         75.0, "Detection radius around the hull [m]: covers a 100 m cell seen from its centre"
     )
-    detect_p: float = _f(0.98, "Detection probability")
-    false_p: float = _f(0.02, "False-alarm probability")
+    detect_p: float = documented(0.98, "Detection probability")
+    false_p: float = documented(0.02, "False-alarm probability")
 
 
 @dataclass(frozen=True)
 class GridParams:
     """The square sea area and its search grid."""
 
-    size_m: float = _f(10_000.0, "Side of the square search area [m] (Section 5.1)")
-    cell_m: float = _f(100.0, "Grid cell side [m] (assumptions: grid)")
+    size_m: float = documented(10_000.0, "Side of the square search area [m] (Section 5.1)")
+    cell_m: float = documented(100.0, "Grid cell side [m] (assumptions: grid)")
 
     @property
     def n_cells(self) -> int:

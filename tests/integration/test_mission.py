@@ -162,7 +162,7 @@ def test_no_agent_listens_to_ground_truth():
         on_ready(fleet)
         fleet.sync_sinks.append(check)
 
-    opts = MissionOptions(agents="inproc", log_path=None, overrides=("--uavs", "2", "--usvs", "1"))
+    opts = MissionOptions(agents="inproc", log_path=None)
     run_mission(
         sc, 120.0, LoopOptions(lockstep=True), opts, stop=lambda: False, quiet=True, on_ready=on_ready_all
     )
@@ -286,7 +286,7 @@ def test_uavs_queued_for_one_deck_wait_on_the_water_and_are_picked_up(tmp_path: 
 
 
 def test_agents_that_die_before_the_start_abort_the_mission(tmp_path: Path):
-    """Agents that cannot start (here: their scenario file is gone) end the run with one error at once,
+    """Agents that cannot start (here: a search policy no agent knows) end the run with one error at once,
     instead of lockstep holding time at 0 until the join timeout."""
     import dataclasses
     import time
@@ -296,7 +296,7 @@ def test_agents_that_die_before_the_start_abort_the_mission(tmp_path: Path):
 
     sc = dataclasses.replace(SC, fleet=dataclasses.replace(SC.fleet, uavs=1, usvs=0))
     sc = dataclasses.replace(sc, mavlink=dataclasses.replace(sc.mavlink, uav_base_port=0, usv_base_port=0))
-    opts = MissionOptions(agents="proc", scenario_arg=str(tmp_path / "gone.toml"))
+    opts = MissionOptions(agents="proc", search="no-such-policy")
     t0 = time.monotonic()
     with pytest.raises(
         OSError, match=r"1 of 1 agent processes exited before the mission started \(exit code 2"

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from seasar.analysis.replay import rerun_executable
 from seasar.bridges.recorder import Compression
+from seasar.bridges.rerun_io import rerun_executable
 from seasar.cli import main
 from tests.unit.mini_mission import mission_messages, write_mission
 

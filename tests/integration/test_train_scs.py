@@ -119,14 +119,14 @@ def test_bad_config_is_one_line_usage_error(tmp_path: Path):
 
 @pytest.mark.parametrize("name", ["scs", "iddpg"])
 def test_shipped_policy_serves_a_scripted_request(name):
-    from seasar.autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+    from seasar.autonomy.charging import FleetConstants, OpenRequest, USVStatus, make_scheduler
     from seasar.autonomy.charging.scs import policy_path
 
     if not policy_path(name).exists():
         pytest.skip(f"{name}.pt not shipped")
     c = FleetConstants.from_params()
     s = make_scheduler(name)
-    req = ChargingRequest(4, (3000.0, 3000.0), 40.0, float(c.urgency(np.asarray(40.0))), 0.0)
+    req = OpenRequest(4, (3000.0, 3000.0), 40.0, float(c.urgency(np.asarray(40.0))), 0.0)
     usvs = [USVStatus(0, (2000.0, 2000.0)), USVStatus(1, (9000.0, 9000.0)), USVStatus(2, (500.0, 9500.0))]
     with torch.no_grad():
         plan = s.plan([req], usvs, 0.0)

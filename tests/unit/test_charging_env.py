@@ -295,12 +295,12 @@ def test_without_parking_the_same_wait_ends_below_e_th():
 
 def test_schedulers_send_the_usv_to_a_uav_on_the_water():
     from seasar.autonomy.charging.assign import UrgencyAssignment
-    from seasar.autonomy.charging.base import ChargingRequest, USVStatus
+    from seasar.autonomy.charging.base import OpenRequest, USVStatus
 
     c = _env().c
     usv = USVStatus(0, (0.0, 0.0))
     for water in (False, True):
-        req = ChargingRequest(1, (0.0, 2000.0), 30.0, 0.5, 0.0, on_water=water)
+        req = OpenRequest(1, (0.0, 2000.0), 30.0, 0.5, 0.0, on_water=water)
         plan = UrgencyAssignment(c).plan([req], [usv], 0.0)
         tgt = plan.commands[0].target_m
         eta = plan.assignments[0].eta_s

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seasar.autonomy.charging import ChargingRequest, FleetConstants, USVStatus, make_scheduler
+from seasar.autonomy.charging import FleetConstants, OpenRequest, USVStatus, make_scheduler
 from seasar.autonomy.charging.assign import urgency_assignment
 from seasar.autonomy.charging.auction import auction_bids
 from seasar.autonomy.charging.base import intercept_point, start_estimate
@@ -14,7 +14,7 @@ C = FleetConstants.from_params()
 
 
 def _req(i, pos, e, t=0.0):
-    return ChargingRequest(i, pos, e, float(C.urgency(np.asarray(e))), t)
+    return OpenRequest(i, pos, e, float(C.urgency(np.asarray(e))), t)
 
 
 def test_constants_come_from_the_models():

@@ -62,9 +62,13 @@ def test_a_policy_trained_without_matching_is_refused_onboard(tmp_path):
 def test_the_launcher_reports_a_policy_that_cannot_fly_in_one_line(tmp_path, monkeypatch):
     """``seasar sitl`` / ``seasar agent`` load the learned scheduler once before spawning agents, so a
     policy that cannot fly is a usage error, not a traceback in every USV process."""
+    from argparse import Namespace
+
     import seasar.autonomy.charging.scs as scs
-    from seasar.cli import UsageError
-    from seasar.cli.sitl import check_learned_scheduler
+    from seasar.cli.args import UsageError, check_learned_policies
+
+    def check_learned_scheduler(name: str) -> None:
+        check_learned_policies(Namespace(search="partitioned", planner="greedy", scheduler=name))
 
     payload = torch.load(policy_path("scs"), weights_only=False)
     payload["env"] = dict(payload["env"], assigner="none")

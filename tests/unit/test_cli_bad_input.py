@@ -217,18 +217,6 @@ def test_help_texts(capsys):
     assert "greedy_ig" in help_of("agent")
 
 
-def test_policy_names_match_autonomy():
-    """The CLI lists the names without importing autonomy (torch); they must stay the real ones."""
-    from seasar import cli
-    from seasar.autonomy.charging import SCHEDULERS
-    from seasar.autonomy.plan import PLANNERS
-    from seasar.autonomy.search import POLICY_NAMES
-
-    assert set(cli.SEARCH_POLICIES) == set(POLICY_NAMES)
-    assert set(cli.PLANNERS) == set(PLANNERS)
-    assert set(cli.SCHEDULERS) == set(SCHEDULERS)
-
-
 # ------------------------------------------------------------------------------------ existing logs
 
 

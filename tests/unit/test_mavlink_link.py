@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+import random
 import socket
 import time
 
@@ -40,7 +40,10 @@ def test_a_sender_of_garbage_never_becomes_a_peer(vehicle: MavlinkUdp) -> None:
     hb = bytearray(heartbeat_bytes())
     hb[-1] ^= 0xFF  # bad CRC
     unknown_id = bytes([0xFD, 2, 0, 0, 1, 200, 190, 0xFF, 0xFF, 0xFF, 1, 2, 0, 0])  # no CRC extra to check
-    for data in (os.urandom(200), b"\xfd" + os.urandom(30), bytes(hb), unknown_id, b""):
+    # Seeded junk: unseeded random bytes now and then hold a frame of an unknown id by chance (such a
+    # frame has no CRC extra to check), which made the count below flaky.
+    rng = random.Random(7)
+    for data in (rng.randbytes(200), b"\xfd" + rng.randbytes(30), bytes(hb), unknown_id, b""):
         junk.sendto(data, ("127.0.0.1", vehicle.port))
     drain(vehicle)
     assert vehicle.peers == {}
@@ -61,8 +64,9 @@ def test_a_flood_of_junk_senders_does_not_evict_a_client(vehicle: MavlinkUdp) ->
     client.sendto(heartbeat_bytes(), ("127.0.0.1", vehicle.port))
     drain(vehicle)
     socks = [udp() for _ in range(2 * MAX_PEERS)]
+    rng = random.Random(11)
     for s in socks:
-        s.sendto(os.urandom(64), ("127.0.0.1", vehicle.port))
+        s.sendto(rng.randbytes(64), ("127.0.0.1", vehicle.port))
     drain(vehicle)
     assert list(vehicle.peers) == [client.getsockname()]
     assert vehicle.stats.peers_dropped == 0

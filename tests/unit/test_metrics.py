@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from seasar.analysis import metrics
+from seasar.analysis import logview, metrics, results
 from seasar.bridges.mcap_io import LogReader
 from seasar.bridges.recorder import Compression
 from seasar.cli import main
@@ -25,7 +25,7 @@ def mini_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def check_expected(m: metrics.MissionMetrics) -> None:
+def check_expected(m: results.MissionMetrics) -> None:
     assert [(t, pytest.approx(c)) for t, c in m.coverage] == EXPECTED["coverage"]  # USV map left out
     assert {t.id: t.detected_s for t in m.targets} == EXPECTED["detected_s"]
     assert {t.id: t.confirmed_s for t in m.targets} == EXPECTED["confirmed_s"]
@@ -59,7 +59,7 @@ def test_accumulator_pure() -> None:
     from seasar.sitl.scenario import Scenario
 
     sc = from_dict(Scenario, tomllib.loads(SCENARIO_TOML))
-    acc = metrics.MetricsAccumulator(metrics.LogSettings(sc.camera.detect_p, sc.camera.false_p, 97.58, 100.0))
+    acc = metrics.MetricsAccumulator(logview.LogSettings(sc.camera.detect_p, sc.camera.false_p, 97.58, 100.0))
     for key, msg in mission_messages():
         acc.on_message(key, msg, msg.stamp_ns)
     m = acc.result()
@@ -75,7 +75,7 @@ def test_metrics_from_log(mini_log: Path) -> None:
     assert m.loss.sync_missing == 1 and m.loss.messages_lost == 1  # UAV 2's dropped telemetry
 
 
-def metrics_from_log_checked(path: Path) -> tuple[metrics.MissionMetrics, metrics.MetricsAccumulator]:
+def metrics_from_log_checked(path: Path) -> tuple[results.MissionMetrics, metrics.MetricsAccumulator]:
     m, acc = metrics.metrics_from_log(path)
     assert m.loss.describe
     return m, acc
@@ -85,7 +85,7 @@ def test_fast_reader_matches_mcap(mini_log: Path) -> None:
     from mcap.reader import make_reader
 
     reader = LogReader(mini_log)
-    topics = metrics.view_topics(reader)
+    topics = logview.view_topics(reader)
     assert "sar/sim/uav/1/camera" not in topics and "sar/sim/clock" not in topics
     with open(mini_log, "rb") as f:  # mcap's own reader, in log-time order
         ref = [
@@ -254,7 +254,7 @@ def test_messages_lost_counts_the_topics_read(tmp_path: Path) -> None:
     with open(full, "rb") as f:
         ci = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)[3]
     reader = LogReader(bad)
-    topics = metrics.view_topics(reader)
+    topics = logview.view_topics(reader)
     got = {(m.topic, m.log_time_ns, m.sequence) for m in reader.messages(topics)}
     want = {(m.topic, m.log_time_ns, m.sequence) for m in LogReader(full).messages(topics)}
     lost = want - got
@@ -271,8 +271,8 @@ def test_holes_on_different_keys_are_not_cancelled() -> None:
 
     tele, probmap = keys.telemetry("uav", 2), keys.probmap("uav", 2)
 
-    def run(counts: dict[str, int], gaps: dict[str, int]) -> metrics.LossReport:
-        acc = metrics.MetricsAccumulator(metrics.LogSettings(0.9, 0.1, 97.58, 100.0))
+    def run(counts: dict[str, int], gaps: dict[str, int]) -> results.LossReport:
+        acc = metrics.MetricsAccumulator(logview.LogSettings(0.9, 0.1, 97.58, 100.0))
         for t in range(5):  # five telemetry messages recorded before the Sync at t = 10 s
             acc.on_message(tele, _state(t, 2, 0.0, 0.0, 50.0), t * 1_000_000_000)
         sync = codecs.Sync(10_000_000_000, "uav/2", sum(counts.values()), counts)

@@ -8,7 +8,7 @@ import pytest
 
 from seasar.autonomy.agents.uav import PARK_CLEAR_M, PeerInfo, Phase, UAVBrain
 from seasar.autonomy.agents.usv import ALONGSIDE_M, PREPOSITION_LINGER_S, PREPOSITION_MIN_SPEED_M_S, USVBrain
-from seasar.autonomy.train.search_env import SearchEnvConfig, make_grid
+from seasar.autonomy.search import search_grid
 from seasar.bridges.mavlink import mav
 from seasar.bridges.zenoh.codecs import ChargingAssignment, ChargingRequest, LandedState, VehicleState
 from seasar.sitl.scenario import load_scenario
@@ -69,7 +69,7 @@ class _Node:
 
 
 def _uav(energy_wh: float, usv_at: tuple[float, float], deck_taken: bool) -> tuple[UAVBrain, _Node]:
-    b = UAVBrain(SC, make_grid(SC, SearchEnvConfig()), 0, 2, (1, 2))
+    b = UAVBrain(SC, search_grid(SC), 0, 2, (1, 2))
     node = _Node(1, _Client(5000.0, 5000.0, energy_wh))
     b.phase = Phase.TRANSIT
     b.assigned_usv = 101
@@ -80,7 +80,7 @@ def _uav(energy_wh: float, usv_at: tuple[float, float], deck_taken: bool) -> tup
 
 
 def test_park_reserve_covers_the_descent_and_the_later_hop_onto_the_deck():
-    c = UAVBrain(SC, make_grid(SC, SearchEnvConfig()), 0, 1, (1,)).constants
+    c = UAVBrain(SC, search_grid(SC), 0, 1, (1,)).constants
     assert c.park_wh == pytest.approx(c.e_th_wh + c.e_land_wh + c.e_hop_wh + c.park_margin_wh)
     # the hop: up 10 m at 3 m/s, down 9 m onto the 1 m deck at 1.5 m/s, at hover power
     assert c.hop_s == pytest.approx(10.0 / 3.0 + 9.0 / 1.5)

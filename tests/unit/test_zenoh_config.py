@@ -13,7 +13,7 @@ from seasar.bridges.zenoh import config as zc
 from seasar.sitl.scenario import ZenohConfig
 
 ROOT = Path(__file__).resolve().parents[2]
-SCANNED = ("sitl", "autonomy", "bridges", "tests", "bench")
+SCANNED = ("seasar", "sitl", "autonomy", "bridges", "tests", "bench")
 BUILDER = ROOT / "bridges" / "zenoh" / "config.py"
 # Built from pieces so this file does not match itself.
 FORBIDDEN = [
@@ -73,16 +73,18 @@ def test_connect_keeps_a_loopback_listener() -> None:
 
 
 def test_scenario_and_command_line() -> None:
+    from seasar.cli.args import add_zenoh_arguments, zenoh_settings
+
     scen = ZenohConfig(connect=("tcp/10.0.0.5:7447",), listen=("tcp/10.0.0.9:0",))
-    s = zc.settings_from_scenario(scen)
+    p = argparse.ArgumentParser()
+    add_zenoh_arguments(p)
+    s = zenoh_settings(p.parse_args([]), scen.connect, scen.listen)
     assert s.connect == ("tcp/10.0.0.5:7447",) and s.listen_endpoints == ("tcp/10.0.0.9:0",)
     assert not s.loopback_only
-    p = argparse.ArgumentParser()
-    zc.add_arguments(p)
     args = p.parse_args(["--zenoh-connect", "tcp/192.168.1.2:7447"])
-    s = zc.settings_from_args(args, scen)
+    s = zenoh_settings(args, scen.connect, scen.listen)  # the flag replaces the scenario's list
     assert s.connect == ("tcp/192.168.1.2:7447",) and s.listen_endpoints == ("tcp/10.0.0.9:0",)
-    assert zc.settings_from_args(p.parse_args([])) == zc.ZenohSettings()
+    assert zenoh_settings(p.parse_args([])) == zc.ZenohSettings()
 
 
 @pytest.mark.parametrize(
@@ -102,12 +104,12 @@ def test_bad_endpoints(bad: str) -> None:
 
 
 def test_bad_endpoint_on_the_command_line_is_a_usage_error() -> None:
-    from seasar.cli import UsageError
+    from seasar.cli.args import UsageError, add_zenoh_arguments, zenoh_settings
 
     p = argparse.ArgumentParser()
-    zc.add_arguments(p)
-    with pytest.raises(UsageError):
-        zc.settings_from_args(p.parse_args(["--zenoh-listen", "nonsense"]))
+    add_zenoh_arguments(p)
+    with pytest.raises(UsageError, match="bad Zenoh endpoint 'nonsense'"):
+        zenoh_settings(p.parse_args(["--zenoh-listen", "nonsense"]))
 
 
 def test_hub_and_leaf() -> None:

@@ -1,0 +1,156 @@
+"""The mission at a glance: one picture of a run drawn from its log alone (``seasar metrics RUN --plot``)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from seasar.analysis.metrics import MetricsAccumulator
+from seasar.analysis.results import MissionMetrics
+from seasar.autonomy.probmap import probability
+
+
+def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str | os.PathLike) -> None:
+    """The mission at a glance (matplotlib, Agg): final fused map with tracks, USV routes and targets;
+    coverage over time; battery of every vehicle over time, charging sessions shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(14, 7.5), dpi=110)
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.05, 1.0], hspace=0.32, wspace=0.32)
+    ax_map = fig.add_subplot(gs[:, 0])
+    ax_cov = fig.add_subplot(gs[0, 1])
+    ax_bat = fig.add_subplot(gs[1, 1], sharex=ax_cov)
+    km = 1e-3
+    if acc.fused is not None:
+        n_pos, n_neg = acc.fused
+        p = probability(n_pos, n_neg, acc.settings.detect_p, acc.settings.false_p)
+        h, w = p.shape
+        o_n, o_e = acc.grid_origin_m
+        c = acc.grid_cell_m
+        img = ax_map.imshow(
+            p,
+            origin="lower",
+            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
+            cmap="viridis",
+            vmin=0.0,
+            vmax=1.0,
+            interpolation="nearest",
+        )
+        fig.colorbar(img, ax=ax_map, fraction=0.046, pad=0.02, label="target probability P (fused map)")
+        unseen = np.ma.masked_where((n_pos + n_neg) > 0, np.ones_like(p))
+        ax_map.imshow(
+            unseen,
+            origin="lower",
+            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
+            cmap="Greys",
+            vmin=0,
+            vmax=1.6,
+            alpha=0.55,
+            interpolation="nearest",
+        )
+    cmap = plt.get_cmap("tab10")
+    # One colour per vehicle in both panels: UAVs first, then USVs (drawn thicker on the map, dotted below).
+    colour = {v: cmap(i % 10) for i, v in enumerate(sorted(acc.telemetry, key=lambda v: (v[0] != "uav", v)))}
+    for (kind, vid), tr in sorted(acc.telemetry.items()):
+        e = np.asarray(tr.east_m) * km
+        n = np.asarray(tr.north_m) * km
+        style = {"lw": 0.8, "alpha": 0.9} if kind == "uav" else {"lw": 2.0, "alpha": 0.9, "ls": "-"}
+        color = colour[(kind, vid)]
+        ax_map.plot(e, n, color=color, label=f"{kind.upper()} {vid}", **style)
+        if len(e):
+            ax_map.plot(e[-1], n[-1], marker="^" if kind == "uav" else "s", color=color, mec="k", ms=7)
+    for kind, marker in (("uav", "^"), ("usv", "s")):
+        if any(k == kind for k, _ in acc.telemetry):  # legend entries for the end-of-run markers
+            ax_map.plot(
+                [], [], ls="", marker=marker, color="w", mec="k", ms=7, label=f"{kind.upper()} at the end"
+            )
+    routed = False
+    for _, plan in sorted(acc.plans.items()):
+        if plan.waypoints:
+            wp = np.asarray(plan.waypoints) * km
+            ax_map.plot(wp[:, 1], wp[:, 0], ls="--", marker=".", ms=4, color="orange", lw=1.0,
+                        label=None if routed else "USV planned routes")  # fmt: skip
+            routed = True
+    if metrics.targets:
+        tn = np.array([t.north_m for t in metrics.targets]) * km
+        te = np.array([t.east_m for t in metrics.targets]) * km
+        det = np.array([t.detected_s is not None for t in metrics.targets])
+        ax_map.scatter(te, tn, marker="x", c="red", s=40, label="targets (truth)", zorder=5)
+        if det.any():
+            ax_map.scatter(
+                te[det], tn[det], marker="o", facecolors="none", edgecolors="red", s=120,
+                label="detected (P >= eps)", zorder=5,
+            )  # fmt: skip
+    if acc.confirmations:
+        ax_map.scatter(
+            [c.east_m * km for c in acc.confirmations],
+            [c.north_m * km for c in acc.confirmations],
+            marker="*", c="yellow", edgecolors="k", s=160, label="confirmed by USV", zorder=6,
+        )  # fmt: skip
+    ax_map.set_xlabel("east [km]")
+    ax_map.set_ylabel("north [km]")
+    ax_map.set_title("final fused map, tracks, routes, targets")
+    if ax_map.get_legend_handles_labels()[0]:
+        ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
+    ax_map.set_aspect("equal")
+
+    minutes = 1.0 / 60.0
+    if metrics.coverage:
+        t, c = zip(*metrics.coverage, strict=True)
+        ax_cov.step(np.asarray(t) * minutes, np.asarray(c) * 100, where="post", color="C0")
+    for tg in metrics.targets:
+        if tg.detected_s is not None:
+            ax_cov.axvline(tg.detected_s * minutes, color="red", lw=0.6, alpha=0.6)
+        if tg.confirmed_s is not None:
+            ax_cov.axvline(tg.confirmed_s * minutes, color="gold", lw=1.0, alpha=0.9)
+    ax_cov.set_ylabel("coverage [%]")
+    ax_cov.set_ylim(0, 100)
+    ax_cov.set_title(
+        f"coverage {metrics.final_coverage:.1%}; targets {metrics.targets_detected}/{len(metrics.targets)} "
+        f"detected (red), {metrics.targets_confirmed} confirmed (gold)",
+        fontsize=9,
+    )
+    ax_cov.grid(alpha=0.3)
+
+    for (kind, vid), tr in sorted(acc.telemetry.items()):
+        ax_bat.plot(
+            np.asarray(tr.t_s) * minutes,
+            tr.battery_pct,
+            color=colour[(kind, vid)],
+            ls="-" if kind == "uav" else ":",
+            lw=1.0 if kind == "uav" else 1.4,
+            label=f"{kind.upper()} {vid}",
+        )
+    for s in metrics.served:  # shaded in the colour of the UAV being charged
+        ax_bat.axvspan(
+            s.start_s * minutes,
+            (s.end_s or s.start_s) * minutes,
+            color=colour.get(("uav", s.uav_id), "green"),
+            alpha=0.15,
+        )
+    ax_bat.set_xlabel("simulated time [min]")
+    ax_bat.set_ylabel("battery [%]")
+    ax_bat.set_ylim(0, 105)
+    resp = metrics.mean_response_s
+    ax_bat.set_title(
+        f"battery (charging shaded in the UAV's colour): {len(metrics.served)}/{len(metrics.services)} "
+        "requests served, "
+        f"mean response {'-' if resp is None else f'{resp:.0f} s'}",
+        fontsize=9,
+    )
+    if ax_bat.get_legend_handles_labels()[0]:
+        ax_bat.legend(loc="lower left", fontsize=7, ncol=4, framealpha=0.8)
+    ax_bat.grid(alpha=0.3)
+    name = os.path.basename(metrics.path)
+    fig.suptitle(
+        f"{name}: scenario {metrics.scenario or '?'}, seed {metrics.seed or '?'}, "
+        f"{metrics.duration_s / 60:.0f} min simulated"
+        + ("" if metrics.loss.complete and not metrics.loss.chunks_damaged else f" ({metrics.loss.state()})"),
+        fontsize=11,
+    )
+    fig.savefig(out_png, bbox_inches="tight")
+    plt.close(fig)

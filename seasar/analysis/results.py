@@ -1,0 +1,258 @@
+"""What :mod:`.metrics` measures in a run log, as plain dataclasses: targets, charging services, USV
+energy, losses, and the whole mission (:class:`MissionMetrics`, with its JSON form and its report lines).
+Definitions are in :mod:`.metrics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+EPSILON_P = 0.95  # P at which a cell counts as a found target (autonomy.train.search_env, Eq. (18))
+
+
+@dataclass
+class TargetResult:
+    id: int
+    north_m: float
+    east_m: float
+    detected_s: float | None = None
+    confirmed_s: float | None = None
+    confirmed_by: int | None = None  # USV sysid
+
+
+@dataclass
+class ChargingService:
+    """One charging request and the session that served it (``start_s`` None: never served)."""
+
+    request_id: str
+    uav_id: int
+    request_s: float
+    withdrawn_s: float | None = None
+    assigned_usv: int | None = None
+    assigned_s: float | None = None
+    usv_id: int | None = None  # the deck it charged on
+    start_s: float | None = None
+    end_s: float | None = None
+    battery_start_wh: float | None = None
+    battery_end_wh: float | None = None
+    on_water_s: float | None = None  # when the UAV said it waits on the water for a deck (None: never)
+
+    @property
+    def response_s(self) -> float | None:
+        """Fig. 8: request to start of charging."""
+        return None if self.start_s is None else self.start_s - self.request_s
+
+    @property
+    def energy_wh(self) -> float | None:
+        """Fig. 7: battery gained over the session."""
+        if self.battery_start_wh is None or self.battery_end_wh is None:
+            return None
+        return self.battery_end_wh - self.battery_start_wh
+
+
+@dataclass
+class UsvEnergy:
+    usv_id: int
+    start_wh: float
+    end_wh: float
+
+    @property
+    def consumed_wh(self) -> float:
+        return self.start_wh - self.end_wh
+
+
+@dataclass
+class LossReport:
+    complete: bool
+    bytes_lost: int
+    messages_read: int
+    sequence_gaps: int  # messages missing between recorded sequence numbers of a channel
+    sync_missing: int  # messages agents counted as published (Sync) that the log lacks
+    undecodable: int
+    describe: str
+    chunks_damaged: int = 0  # skipped by the reader (failed to decompress or to match their CRC)
+    # Those both detectors may have counted: per agent key, the smaller of its sequence gaps and its Sync
+    # shortfall (a hole in the middle of a run shows in both).
+    counted_twice: int = 0
+
+    def state(self) -> str:
+        """``log complete``, ``log damaged, ...`` or ``log truncated, ...`` (a few words for summaries)."""
+        damaged = f"{self.chunks_damaged} damaged chunk{'s' if self.chunks_damaged != 1 else ''} skipped"
+        if not self.complete:
+            return f"log truncated, {self.bytes_lost} bytes lost" + (
+                f", {damaged}" if self.chunks_damaged else ""
+            )
+        return f"log damaged, {damaged}" if self.chunks_damaged else "log complete"
+
+    @property
+    def messages_lost(self) -> int:
+        """Messages known to be missing, each counted once (a lower bound: per agent key the larger of its
+        sequence gaps and its Sync shortfall; a crashed log's lost tail is counted in bytes only)."""
+        return self.sequence_gaps + self.sync_missing - self.counted_twice + self.undecodable
+
+
+@dataclass
+class MissionMetrics:
+    """The numbers of one run (see the module docstring for the definitions); times in simulated s."""
+
+    path: str
+    scenario: str
+    seed: str
+    start_s: float
+    end_s: float
+    coverage: list[tuple[float, float]]  # (t_s, fraction of cells looked at)
+    targets: list[TargetResult]
+    false_confirmations: int
+    services: list[ChargingService]
+    usv_energy: list[UsvEnergy]
+    lowest_uav_battery: dict[str, float] | None  # uav_id, battery_wh, battery_pct, t_s
+    loss: LossReport
+    epsilon_p: float = EPSILON_P
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    @property
+    def final_coverage(self) -> float:
+        return self.coverage[-1][1] if self.coverage else 0.0
+
+    @property
+    def targets_detected(self) -> int:
+        return sum(t.detected_s is not None for t in self.targets)
+
+    @property
+    def targets_confirmed(self) -> int:
+        return sum(t.confirmed_s is not None for t in self.targets)
+
+    @property
+    def served(self) -> list[ChargingService]:
+        return [s for s in self.services if s.start_s is not None]
+
+    @property
+    def mean_response_s(self) -> float | None:
+        r = [s.response_s for s in self.served]
+        return float(np.mean(r)) if r else None
+
+    @property
+    def mean_energy_per_service_wh(self) -> float | None:
+        e = [s.energy_wh for s in self.served if s.energy_wh is not None]
+        return float(np.mean(e)) if e else None
+
+    @property
+    def usv_energy_total_wh(self) -> float:
+        return float(sum(u.consumed_wh for u in self.usv_energy))
+
+    def coverage_at(self, t_s: float) -> float:
+        """Coverage at simulated time ``t_s`` (0 before the first map)."""
+        c = 0.0
+        for t, v in self.coverage:
+            if t > t_s:
+                break
+            c = v
+        return c
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the summary figures plus per-target and per-service detail (coverage subsampled to
+        at most 200 points)."""
+        step = max(1, len(self.coverage) // 200)
+        cov = self.coverage[::step]
+        if self.coverage and cov[-1] != self.coverage[-1]:
+            cov.append(self.coverage[-1])
+        return {
+            "path": self.path,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "start_s": self.start_s,
+            "end_s": self.end_s,
+            "duration_s": self.duration_s,
+            "final_coverage": self.final_coverage,
+            "coverage": [[t, c] for t, c in cov],
+            "epsilon_p": self.epsilon_p,
+            "targets_total": len(self.targets),
+            "targets_detected": self.targets_detected,
+            "targets_confirmed": self.targets_confirmed,
+            "false_confirmations": self.false_confirmations,
+            "targets": [dataclasses.asdict(t) for t in self.targets],
+            "charging_requests": len(self.services),
+            "charging_served": len(self.served),
+            "mean_response_s": self.mean_response_s,
+            "mean_energy_per_service_wh": self.mean_energy_per_service_wh,
+            "services": [
+                {**dataclasses.asdict(s), "response_s": s.response_s, "energy_wh": s.energy_wh}
+                for s in self.services
+            ],
+            "usv_energy": [{**dataclasses.asdict(u), "consumed_wh": u.consumed_wh} for u in self.usv_energy],
+            "usv_energy_total_wh": self.usv_energy_total_wh,
+            "lowest_uav_battery": self.lowest_uav_battery,
+            "loss": {**dataclasses.asdict(self.loss), "messages_lost": self.loss.messages_lost},
+        }
+
+    def summary_lines(self) -> list[str]:
+        """Human-readable report, one figure a line."""
+
+        def f(v: float | None, fmt: str) -> str:
+            return "-" if v is None else format(v, fmt)
+
+        lines = [
+            f"log        {self.path}  (scenario {self.scenario or '?'}, seed {self.seed or '?'})",
+            f"time       {self.start_s:.0f} s .. {self.end_s:.0f} s  ({self.duration_s / 60:.1f} min simulated)",
+            f"coverage   {self.final_coverage:.1%} final"
+            + "".join(
+                f", {self.coverage_at(t):.1%} at {t / 60:.0f} min"
+                for t in (1800.0, 3600.0, 7200.0)
+                if t < self.end_s
+            ),
+            f"targets    {self.targets_detected}/{len(self.targets)} detected (P >= {self.epsilon_p}), "
+            f"{self.targets_confirmed}/{len(self.targets)} confirmed, "
+            f"{self.false_confirmations} false confirmations",
+        ]
+        for t in self.targets:
+            lines.append(
+                f"  target {t.id:<3d} ({t.north_m:7.0f} N, {t.east_m:7.0f} E)  detected {f(t.detected_s, '.0f')} s"
+                f"  confirmed {f(t.confirmed_s, '.0f')} s"
+                + (f" by USV {t.confirmed_by}" if t.confirmed_by is not None else "")
+            )
+        waited = sum(s.on_water_s is not None for s in self.services)
+        lines.append(
+            f"charging   {len(self.served)}/{len(self.services)} requests served, mean response "
+            f"{f(self.mean_response_s, '.0f')} s, mean energy per service {f(self.mean_energy_per_service_wh, '.1f')} Wh"
+            + (f", {waited} waited on the water" if waited else "")
+        )
+        for s in self.services:
+            lines.append(
+                f"  {s.request_id:<10s} UAV {s.uav_id} at {s.request_s:.0f} s -> "
+                + (
+                    f"USV {s.usv_id} at {s.start_s:.0f} s (response {s.response_s:.0f} s, "
+                    f"{f(s.energy_wh, '+.1f')} Wh)"
+                    if s.start_s is not None
+                    else "not served"
+                )
+                + (f", on the water from {s.on_water_s:.0f} s" if s.on_water_s is not None else "")
+            )
+        lines.append(
+            "USV energy "
+            + (", ".join(f"USV {u.usv_id} {u.consumed_wh:.1f} Wh" for u in self.usv_energy) or "-")
+            + f"  (total {self.usv_energy_total_wh:.1f} Wh)"
+        )
+        lo = self.lowest_uav_battery
+        lines.append(
+            "lowest UAV battery "
+            + (
+                f"{lo['battery_wh']:.1f} Wh ({lo['battery_pct']:.0f} %) on UAV {lo['uav_id']:.0f} at {lo['t_s']:.0f} s"
+                if lo
+                else "-"
+            )
+        )
+        lines.append(
+            f"lost       {self.loss.messages_lost} messages known missing ({self.loss.sequence_gaps} sequence "
+            f"gaps, {self.loss.sync_missing} counted by agents"
+            + (f", {self.loss.counted_twice} of them in both" if self.loss.counted_twice else "")
+            + f", {self.loss.undecodable} undecodable); "
+            + self.loss.state()
+        )
+        return lines

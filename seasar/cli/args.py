@@ -1,0 +1,224 @@
+"""What the ``seasar`` commands share: the user-error type, argument types, checks on output paths, and
+the flag groups several commands take (the scenario and its overrides, the policies, Zenoh endpoints).
+
+Errors a user can fix (bad flags, malformed files) raise :class:`UsageError` or an ``argparse``
+``ArgumentTypeError``; :func:`seasar.cli.main` prints either as one line ``seasar: error: ...`` with exit
+code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from seasar.autonomy.registry import Registry
+    from seasar.bridges.zenoh.config import ZenohSettings
+    from seasar.sitl.scenario import Scenario
+
+
+class UsageError(Exception):
+    """A user error (bad input file, impossible option); printed as one line, exit code 2."""
+
+
+# Argument types: argparse prints an ArgumentTypeError as one line naming the flag, exit code 2 ---------------
+
+
+def finite_float(text: str) -> float:
+    """A finite number (``nan`` and ``inf`` are refused)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """A finite number >= 0."""
+    v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    v = finite_float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return v
+
+
+def _int(text: str, noun: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+
+
+def nonneg_int(text: str) -> int:
+    """An integer >= 0 (counts, seeds)."""
+    v = _int(text, "an integer")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def port(text: str) -> int:
+    """A UDP/TCP port number, 0-65535."""
+    v = _int(text, "a port number")
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"a port must lie in 0-65535: {text!r}")
+    return v
+
+
+def check_endpoint(endpoint: str) -> str:
+    """A Zenoh locator ``<proto>/<host>:<port>`` (:func:`seasar.bridges.zenoh.config.check_endpoint`);
+    returns it, or raises :class:`UsageError`."""
+    from seasar.bridges.zenoh.config import EndpointError
+    from seasar.bridges.zenoh.config import check_endpoint as check
+
+    try:
+        return check(endpoint)
+    except EndpointError as e:
+        raise UsageError(str(e)) from None
+
+
+def zenoh_endpoint(text: str) -> str:
+    """Argument type of :func:`check_endpoint`."""
+    try:
+        return check_endpoint(text)
+    except UsageError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+# Output paths ----------------------------------------------------------------------------------------------
+
+
+def check_output_path(path: str | os.PathLike, flag: str, *, parents: bool = True) -> Path:
+    """Fail early, with a :class:`UsageError`, when a file cannot be written at ``path``.
+
+    The folder it goes into must exist (``parents=False``), or its nearest existing ancestor must (``parents=True``,
+    for writers that create missing folders); that folder must accept a new file, which is tried by creating
+    and removing a scratch file (permission bits say nothing for root or for ``/proc``).
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{flag} {p}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parents and not parent.is_dir():
+        raise UsageError(f"{flag} {p}: no such directory {parent}")
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{flag} {p}: {parent} is not a directory")
+    try:
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".seasar-probe-"):
+            pass
+    except OSError as e:
+        raise UsageError(f"{flag} {p}: cannot write into {parent} ({e.strerror or e})") from None
+    return p
+
+
+# Flag groups ------------------------------------------------------------------------------------------------
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser, note: str = "") -> None:
+    """``--scenario`` and its overrides ``--uavs``, ``--usvs``, ``--seed`` (:func:`scenario_from_args`)."""
+    p.add_argument(
+        "--scenario", default="paper", help=f"bundled scenario name or TOML file (default: paper){note}"
+    )
+    p.add_argument("--uavs", type=nonneg_int, help=f"number of UAVs (overrides the scenario){note}")
+    p.add_argument("--usvs", type=nonneg_int, help=f"number of USVs (overrides the scenario){note}")
+    p.add_argument("--seed", type=nonneg_int, help=f"random seed (overrides the scenario){note}")
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario of :func:`add_scenario_arguments`' flags, overrides applied: the one place a command
+    resolves a scenario (the mission hands the result to its agents as a file, no overrides left).
+
+    ``--bind`` and ``--base-port`` (``seasar sitl``) override the MAVLink table when the command has them.
+    Raises ``ConfigError`` (one line) for a missing or malformed file."""
+    from seasar.sitl.scenario import load_scenario
+
+    sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
+    if args.seed is not None:
+        sc = dataclasses.replace(sc, seed=args.seed)
+    ml = sc.mavlink
+    if getattr(args, "bind", None):
+        ml = dataclasses.replace(ml, bind=args.bind)
+    base = getattr(args, "base_port", None)
+    if base is not None:
+        ml = dataclasses.replace(ml, uav_base_port=base, usv_base_port=base + 100 if base else 0)
+    return dataclasses.replace(sc, mavlink=ml)
+
+
+# The policy flags: one per family, choices and help from the family's registry (importing a registry
+# imports no policy code and no torch, so ``seasar --help`` stays fast).
+POLICY_FLAGS = (
+    ("--search", "seasar.autonomy.search:POLICIES", "partitioned", "UAV search policy"),
+    ("--planner", "seasar.autonomy.plan:PLANNERS", "greedy", "USV route planner"),
+    ("--scheduler", "seasar.autonomy.charging:SCHEDULERS", "assign", "USV charging scheduler"),
+)
+
+
+def _registry(target: str) -> Registry:
+    import importlib
+
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def add_policy_arguments(p: argparse.ArgumentParser) -> None:
+    """``--search``, ``--planner`` and ``--scheduler``, with their registries' names as choices."""
+    for flag, target, default, what in POLICY_FLAGS:
+        reg = _registry(target)
+        p.add_argument(flag, choices=reg.names, default=default, metavar="NAME",
+                       help=f"{what}: {', '.join(reg.names)} (default: {default})")  # fmt: skip
+
+
+def check_learned_policies(args: argparse.Namespace) -> None:
+    """Load each learned policy named by the policy flags once, here, so a weights file that is missing or
+    not such a policy is one line from the command (not a traceback in every agent process, and a fleet
+    left waiting for them). Raises :class:`UsageError`."""
+    for flag, target, _default, _what in POLICY_FLAGS:
+        reg = _registry(target)
+        name = getattr(args, flag.lstrip("-"))
+        if reg.entry(name).learned:
+            try:
+                reg.build(name)
+            except (OSError, ValueError) as e:
+                raise UsageError(f"{flag} {name}: {e}") from None
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--zenoh-connect`` / ``--zenoh-listen`` (repeatable); :func:`zenoh_settings` reads them."""
+    from seasar.bridges.zenoh.config import LOOPBACK_LISTEN
+
+    parser.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                        help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (a router); repeatable")  # fmt: skip
+    parser.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                        help=f"Zenoh endpoint to listen on (default {LOOPBACK_LISTEN}); repeatable")  # fmt: skip
+
+
+def zenoh_settings(
+    args: argparse.Namespace, connect: Sequence[str] = (), listen: Sequence[str] = ()
+) -> ZenohSettings:
+    """Peer settings from :func:`add_zenoh_arguments`' flags; a flag given replaces the ``connect`` /
+    ``listen`` lists passed in (a scenario's ``[zenoh]`` table). Raises :class:`UsageError`."""
+    from seasar.bridges.zenoh.config import EndpointError, ZenohSettings
+
+    c = tuple(getattr(args, "zenoh_connect", None) or connect)
+    ls = tuple(getattr(args, "zenoh_listen", None) or listen)
+    try:
+        return ZenohSettings("peer", c, ls or None)
+    except EndpointError as e:
+        raise UsageError(str(e)) from None

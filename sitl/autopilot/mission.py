@@ -1,0 +1,156 @@
+"""The MAVLink mission protocol of an autopilot: upload, download, set current, clear, and mission progress.
+
+Mission item 0 is the home position, as in ArduPilot, and AUTO starts at item 1. Only the plain mission
+type is stored: a fence or rally download is an empty list and an upload of one is refused
+(MAV_MISSION_UNSUPPORTED). An upload is requested item by item with MISSION_REQUEST_INT from the one
+address that sent MISSION_COUNT.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from seasar.bridges.mavlink import mav
+from seasar.sitl.autopilot.enums import ACCEPTED, DENIED
+
+
+@dataclass
+class MissionItem:
+    """A stored mission item; x/y are degrees * 1e7 for global frames, as MISSION_ITEM_INT carries them."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+
+    @classmethod
+    def from_msg(cls, m: object) -> MissionItem:
+        x, y = m.x, m.y
+        if m.get_type() == "MISSION_ITEM":  # float degrees
+            x, y = int(round(m.x * 1e7)), int(round(m.y * 1e7))
+        return cls(m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3, m.param4,
+                   int(x), int(y), float(m.z))  # fmt: skip
+
+
+class MissionProtocol:
+    """Mixin: the stored mission, the MISSION_* messages, and moving through the mission in AUTO.
+
+    Expects from the class it is mixed into: ``mission`` (a list of :class:`MissionItem`), ``mission_seq``
+    and ``_upload`` (the upload in progress or None), all set at construction; ``MODES`` (with an
+    ``"AUTO"`` mode), ``set_mode()``, ``link`` (a :class:`seasar.bridges.mavlink.MavlinkUdp`: ``send`` and
+    ``mav``), ``text()``, ``position_ne()``, ``local_from_global()`` and ``home_alt_m``. Subclasses may
+    override :meth:`on_mission_item_changed` and :meth:`on_mission_complete`.
+    """
+
+    # Missions ---------------------------------------------------------------------------------------------
+    def _on_mission(self, m: object, addr: tuple[str, int]) -> None:
+        t = m.get_type()
+        mtype = getattr(m, "mission_type", 0)
+        send = self.link.send
+        enc = self.link.mav
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if mtype != mav.MAV_MISSION_TYPE_MISSION:
+            if t == "MISSION_REQUEST_LIST":
+                send(enc.mission_count_encode(*src, 0, mtype), addr)
+            elif t == "MISSION_COUNT":
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_UNSUPPORTED, mtype), addr)
+            return
+        if t == "MISSION_COUNT":
+            if m.count == 0:
+                self.mission = []
+                self.mission_seq = 0
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
+                return
+            self._upload = {"count": m.count, "items": [None] * m.count, "addr": addr, "src": src}
+            send(enc.mission_request_int_encode(*src, 0, 0), addr)
+        elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            up = self._upload
+            if up is None or addr != up["addr"]:
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_OPERATION_CANCELLED, 0), addr)
+                return
+            seq = m.seq
+            nxt = next((i for i, it in enumerate(up["items"]) if it is None), None)
+            if seq != nxt:
+                if nxt is not None:
+                    send(enc.mission_request_int_encode(*src, nxt, 0), addr)
+                return
+            up["items"][seq] = MissionItem.from_msg(m)
+            if seq + 1 < up["count"]:
+                send(enc.mission_request_int_encode(*src, seq + 1, 0), addr)
+            else:
+                self.mission = up["items"]
+                self.mission_seq = 1 if len(self.mission) > 1 else 0
+                self._upload = None
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
+                self.text(mav.MAV_SEVERITY_INFO, f"Mission: {len(self.mission)} items")
+        elif t == "MISSION_REQUEST_LIST":
+            send(enc.mission_count_encode(*src, len(self.mission), 0), addr)
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            if 0 <= m.seq < len(self.mission):
+                it = self.mission[m.seq]
+                if t == "MISSION_REQUEST_INT":
+                    msg = enc.mission_item_int_encode(
+                        *src, it.seq, it.frame, it.command, int(it.seq == self.mission_seq), it.autocontinue,
+                        it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0,
+                    )  # fmt: skip
+                else:
+                    msg = enc.mission_item_encode(
+                        *src, it.seq, it.frame, it.command, int(it.seq == self.mission_seq), it.autocontinue,
+                        it.param1, it.param2, it.param3, it.param4, it.x / 1e7, it.y / 1e7, it.z, 0,
+                    )  # fmt: skip
+                send(msg, addr)
+            else:
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_INVALID_SEQUENCE, 0), addr)
+        elif t == "MISSION_CLEAR_ALL":
+            self.mission = []
+            self.mission_seq = 0
+            send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
+        elif t == "MISSION_SET_CURRENT":
+            if 0 <= m.seq < len(self.mission):
+                self.mission_seq = max(1, m.seq) if len(self.mission) > 1 else m.seq
+                self.on_mission_item_changed()
+                send(enc.mission_current_encode(self.mission_seq, len(self.mission)), addr)
+
+    def start_mission(self, first: int = 0) -> int:
+        if len(self.mission) < 2:
+            return DENIED
+        self.mission_seq = max(1, first)
+        self.set_mode(self.MODES["AUTO"])
+        self.on_mission_item_changed()
+        return ACCEPTED
+
+    def on_mission_item_changed(self) -> None:
+        pass
+
+    def mission_item_done(self) -> None:
+        """Mark the current item reached and move to the next (or stop at the end)."""
+        self.link.send(self.link.mav.mission_item_reached_encode(self.mission_seq))
+        if self.mission_seq + 1 < len(self.mission):
+            self.mission_seq += 1
+            self.on_mission_item_changed()
+        else:
+            self.mission_seq = len(self.mission)  # past the end: mission complete
+            self.text(mav.MAV_SEVERITY_INFO, "Mission complete")
+            self.on_mission_complete()
+
+    def on_mission_complete(self) -> None:
+        pass
+
+    def item_target(self, it: MissionItem) -> tuple[float, float, float]:
+        """Local (north, east, altitude above sea) of a mission item; lat/lon 0 means 'here'."""
+        if it.x == 0 and it.y == 0:
+            n, e = self.position_ne()
+        else:
+            n, e = self.local_from_global(it.x, it.y)
+        alt = it.z
+        if it.frame in (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            alt = self.home_alt_m + it.z
+        return n, e, alt
