@@ -332,14 +332,3 @@ def record(
                 time.sleep(0.05)
             sub.undeclare()
     return rec.stats
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m bridges.recorder OUT.mcap [options]``: the same as ``seasar record``."""
-    from seasar.cli import main as cli_main
-
-    return cli_main(["record", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -89,7 +89,7 @@ def replay(
 
     Raises :class:`bridges.mcap_io.LogError` for a file that is not MCAP (one line, exit code 2 in the CLI).
     """
-    from seasar.analysis.rerun_sink import make_blueprint
+    from seasar.analysis.rerun_view import make_blueprint
 
     t0 = time.perf_counter()
     reader = LogReader(path)
@@ -171,7 +171,7 @@ class LiveView:
         usv_detect_p: float = 0.98,
         usv_false_p: float = 0.02,
     ) -> None:
-        from seasar.analysis.rerun_sink import make_blueprint
+        from seasar.analysis.rerun_view import make_blueprint
 
         self.session = session
         bp = make_blueprint(uav_ids, usv_ids, size_m)
