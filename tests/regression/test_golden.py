@@ -7,6 +7,7 @@ truncated copy still replays and reports the loss. Regenerate with ``python -m t
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -61,5 +62,18 @@ def test_truncated_golden_replays_and_reports_the_loss(tmp_path: Path):
     m = subprocess.run([sys.executable, "-m", "seasar", "metrics", str(cut), "--json"], capture_output=True,
                        text=True, timeout=120)  # fmt: skip
     assert m.returncode == 0, m.stderr
-    assert '"bytes_lost"' in m.stdout or "lost" in m.stdout
+    loss = json.loads(m.stdout)["loss"]
+    # The cut keeps 60 % of the file: the bytes past its last complete chunk are lost, and with the rest of
+    # the file some messages.
+    assert loss["complete"] is False and 0 < loss["bytes_lost"] < cut.stat().st_size
+    whole = json.loads(
+        subprocess.run(
+            [sys.executable, "-m", "seasar", "metrics", str(src), "--json"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=True,
+        ).stdout  # fmt: skip
+    )["loss"]
+    assert whole["complete"] is True and 0 < loss["messages_read"] < whole["messages_read"]
     shutil.rmtree(tmp_path, ignore_errors=True)

@@ -76,8 +76,11 @@ def test_metrics_from_log(mini_log: Path) -> None:
 
 
 def metrics_from_log_checked(path: Path) -> tuple[results.MissionMetrics, metrics.MetricsAccumulator]:
+    """Metrics of an intact mini-mission log, whose reader report says it lost nothing."""
     m, acc = metrics.metrics_from_log(path)
-    assert m.loss.describe
+    # Every message metrics read came back: all of the mission but the clock (121) and camera (12) frames.
+    assert m.loss.messages_read == len(mission_messages()) - 121 - 12
+    assert m.loss.describe.endswith(f"{m.loss.messages_read} messages in 1 chunks (indexed), nothing lost")
     return m, acc
 
 

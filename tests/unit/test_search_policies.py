@@ -56,8 +56,9 @@ def test_lawnmower_sweeps_east_west_lanes_one_footprint_apart() -> None:
         obs, *_ = env.step(waypoints_m=pol.act(obs))
         norths.add(round(float(obs.pos_m[0, 0, 0]), 1))
     lanes = sorted(norths)
-    gaps = {round(b - a, 1) for a, b in zip(lanes, lanes[1:], strict=False)}
-    assert gaps <= {300.0}  # lanes spaced one 300 m footprint apart
+    gaps = [round(b - a, 1) for a, b in zip(lanes, lanes[1:], strict=False)]
+    # 45 steps of 500 m (22.5 km) on 10 km lanes: at least two lane changes, each one 300 m footprint.
+    assert len(gaps) >= 2 and set(gaps) == {300.0}
 
 
 def test_partitioned_covers_everything_and_lma_plateaus_below() -> None:

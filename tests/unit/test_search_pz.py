@@ -21,3 +21,6 @@ def test_reset_seed_determinism() -> None:
     rb = b.step(acts)[1]
     assert all((oa[k] == ob[k]).all() for k in oa) and ra == rb
     assert a.state().shape == (5 * a.observation_space("uav_0").shape[0],)
+    c = SearchParallelEnv()
+    oc, _ = c.reset(seed=12)  # another seed: other start positions, so other observations
+    assert any(not (oa[k] == oc[k]).all() for k in oa)
