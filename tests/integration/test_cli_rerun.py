@@ -55,12 +55,14 @@ def test_replay_save_twice_keeps_the_first_recording(tmp_path: Path):
     from tests.unit.mini_mission import write_mission
 
     write_mission(tmp_path / "run.mcap")
+    recordings = []
     for _ in range(2):
         r = _seasar("replay", "run.mcap", "--save", "run.rrd", cwd=tmp_path, timeout_s=60)
         assert r.returncode == 0, r.stderr
+        recordings.append((tmp_path / "run.rrd").read_bytes())
     assert r.stderr.strip() == "seasar: run.rrd exists; moved it to run.1.rrd"
-    first, second = (tmp_path / "run.1.rrd").read_bytes(), (tmp_path / "run.rrd").read_bytes()
-    assert first[:4] == second[:4] == b"RRF2" and len(first) > 1000
+    assert (tmp_path / "run.1.rrd").read_bytes() == recordings[0]  # the first recording, moved aside whole
+    assert recordings[1][:4] == b"RRF2" and len(recordings[1]) > 1000
 
 
 def test_sitl_whose_log_cannot_be_read_back_says_so(tmp_path: Path, monkeypatch, capsys):

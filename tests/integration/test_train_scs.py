@@ -132,10 +132,11 @@ def test_shipped_policy_serves_a_scripted_request(name):
         plan = s.plan([req], usvs, 0.0)
     assert plan.usv_of(4) == 0  # the nearest free USV serves it
     cmd = {k.usv_id: k for k in plan.commands}
-    assert 0.0 <= cmd[0].speed_m_s <= 5.0 + 1e-6
+    assert 2.0 < cmd[0].speed_m_s <= 5.0 + 1e-6  # the actor moves the serving USV (measured: 4.2-4.3 m/s)
     d_before = np.hypot(1000.0, 1000.0)
     d_after = np.hypot(*np.subtract(cmd[0].target_m, req.pos_m))
-    assert d_after <= d_before + 1e-6  # the serving USV does not steam away from its UAV
+    # ... towards its UAV: a slot (90 s) at 5 m/s closes at most 450 m; the shipped actors close ~380 m.
+    assert d_after < d_before - 200.0
 
 
 def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):

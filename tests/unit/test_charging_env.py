@@ -63,7 +63,9 @@ def test_charge_stops_at_target_level_and_releases_the_deck():
     env = _env()
     _park_on_deck(env, 0.9 * E_MAX - 1.0)  # 1 Wh short of the 90 % target
     env.step_plans([_hold_plan(env)])
-    assert float(env.energy[0, 0]) <= 0.9 * E_MAX + P_RECV_W * 10.0 / 3600.0 + 1e-4
+    # 10 s sub-steps of P_recv: 1 Wh short takes two (0.511 Wh each), the second crosses the target, and the
+    # charge stops there (the UAV then leaves the deck and flies, so its energy says nothing more).
+    assert float(env.metrics["delivered_wh"][0]) == pytest.approx(2 * P_RECV_W * 10.0 / 3600.0, abs=1e-3)
     assert int(env.occupant[0, 0]) == -1  # deck free again
     assert float(env.metrics["sessions"][0]) == 1.0
 
@@ -154,6 +156,12 @@ def test_collision_detected_below_l_min():
     env.energy[:] = 95.0
     _, _, info = env.step_plans([_hold_plan(env)])
     assert bool(info["collide"].all())
+    far = _env(n_uavs=1, n_usvs=2)
+    far.usv_pos[0] = torch.tensor([[5000.0, 5000.0], [5000.0, 5006.0]])  # 6 m: clear of L_min
+    far.uav_pos[:] = 100.0
+    far.energy[:] = 95.0
+    _, _, info = far.step_plans([_hold_plan(far)])
+    assert not bool(info["collide"].any())
 
 
 # ---------------------------------------------------------------- mechanics
@@ -201,12 +209,16 @@ def test_seeded_reset_is_deterministic():
         oa, ra, _, _ = a.step(act)
         ob, rb, _, _ = b.step(act)
     assert torch.equal(oa, ob) and torch.equal(ra, rb)
+    assert not torch.equal(a.reset(seed=43), b.reset(seed=42))  # another seed, another world
 
 
 def test_start_energy_in_paper_range():
     env = ChargingEnv(ChargingEnvConfig(n_envs=64, n_uavs=5, n_usvs=3))
     env.reset(seed=3)
-    assert float(env.energy.min()) >= 0.30 * E_MAX - 1e-4 and float(env.energy.max()) <= E_MAX + 1e-4
+    frac = env.energy.double() / E_MAX  # 320 draws of U[0.3, 1]: mean 0.65, std 0.7 / sqrt(12) = 0.202
+    assert float(frac.min()) >= 0.30 - 1e-6 and float(frac.max()) <= 1.0 + 1e-6
+    assert abs(float(frac.mean()) - 0.65) < 0.035 and abs(float(frac.std()) - 0.202) < 0.03
+    assert float(frac.min()) < 0.33 and float(frac.max()) > 0.97
 
 
 def test_action_decoding_is_egocentric():

@@ -48,9 +48,14 @@ def test_assignment_sends_the_urgent_uav_to_the_free_deck():
     energy = np.array([30.0, 70.0])
     usv = np.array([[0.0, 0.0], [0.0, 3000.0]])
     free = np.array([1500.0, 0.0])
-    idx, _ = urgency_assignment(pos, energy, C.urgency(energy), usv, free, C)
-    assert idx[0] == 1  # the low one cannot wait 1500 s: it goes to the free USV
-    assert set(idx) <= {0, 1}
+    idx, start = urgency_assignment(pos, energy, C.urgency(energy), usv, free, C)
+    # The low one cannot wait 1500 s: it goes to the free USV (2900 m closing at both speeds, then a
+    # landing). The other waits for USV 1's second slot rather than 1500 s for USV 0: a session at USV 1
+    # (charging to the target from E_th + margin) ends sooner.
+    closing = C.uav_speed_m_s + C.usv_speed_m_s
+    assert idx.tolist() == [1, 1]
+    assert start[0] == pytest.approx(2900.0 / closing + C.land_s, abs=0.01)  # 279.33 s
+    assert start[1] < free[0] + C.land_s  # 1299.6 s, before USV 0's deck would take it
 
 
 def test_assign_scheduler_plan_contract():
@@ -61,14 +66,21 @@ def test_assign_scheduler_plan_contract():
     assert plan.usv_of(7) == 101 and plan.unassigned == ()
     cmd = {c.usv_id: c for c in plan.commands}
     assert cmd[101].speed_m_s == pytest.approx(C.usv_speed_m_s) and cmd[102].speed_m_s == 0.0
-    assert np.hypot(*np.subtract(cmd[101].target_m, (1000.0, 1000.0))) < np.hypot(1000.0, 1000.0)
+    # The intercept point: the USV's share of the closing distance, then the landing.
+    share = C.usv_speed_m_s / (C.usv_speed_m_s + C.uav_speed_m_s)
+    assert cmd[101].target_m == pytest.approx((1000.0 * share, 1000.0 * share), abs=0.01)  # 310.34 m each
+    eta = np.hypot(1000.0, 1000.0) / (C.usv_speed_m_s + C.uav_speed_m_s) + C.land_s
+    assert plan.assignments[0].eta_s == pytest.approx(eta, abs=0.01)  # 187.11 s
 
 
 def test_auction_highest_bidder_wins_and_is_online():
     bids, t = auction_bids(
         np.array([0.0, 500.0]), 60.0, np.array([[0.0, 0.0], [0.0, 5000.0]]), np.zeros(2), C
     )
-    assert bids[0] > bids[1] and t[0] < t[1]
+    # start = closing distance / (both speeds) + landing; bid = 1 / (1 + start / tau), tau = 600 s
+    want_t = np.array([500.0, 4500.0]) / (C.uav_speed_m_s + C.usv_speed_m_s) + C.land_s
+    assert t == pytest.approx(want_t, abs=0.01)  # 130.37 s, 378.64 s
+    assert bids == pytest.approx(1.0 / (1.0 + want_t / 600.0), abs=1e-4)  # 0.8215, 0.6131
     s = make_scheduler("auction", C)
     usvs = [USVStatus(0, (0.0, 0.0)), USVStatus(1, (0.0, 5000.0))]
     p1 = s.plan([_req(1, (0.0, 500.0), 60.0)], usvs, 0.0)

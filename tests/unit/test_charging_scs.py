@@ -34,6 +34,8 @@ def test_scheduler_matches_env_batched_path(name):
         sched = LearnedScheduler(actor, payload["env"], name=name, constants=env.c)
         reqs, usvs, uavs = env.scheduler_inputs(e)
         plan = sched.plan(reqs, usvs, env.t_s, uavs)
+        assert len(plan.assignments) == int(env.pending()[e].sum())  # every open request is served
+        assert len(plan.commands) == env.N  # and every USV commanded
         for a in plan.assignments:
             assert a.usv_id == int(env.assigned[e, a.uav_id])
         for c in plan.commands:

@@ -112,9 +112,20 @@ def test_protobuf_schema_decodes_without_our_classes(stream: Stream) -> None:
         pool.Add(f)
     cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(codec.schema.name))
     msg = cls.FromString(codec.encode(sample(stream)))
-    assert msg.IsInitialized()
+    from google.protobuf.unknown_fields import UnknownFieldSet
+
+    assert len(UnknownFieldSet(msg)) == 0  # every field on the wire is one the schema declares
+    s = sample(stream)
     if stream is Stream.TELEMETRY:
         assert msg.system_id == 3 and msg.mode_name == "GUIDED"
+    elif stream in (Stream.CAMERA, Stream.SENSOR):
+        assert list(msg.rows) == s.cells[:, 0].tolist()
+    elif stream is Stream.EVENTS:
+        assert msg.message == "UAV 3 landed on USV 101"
+    elif stream is Stream.PROBMAP:
+        assert msg.column_count == 30
+    else:
+        pytest.fail(f"no value check for {stream}")
 
 
 @pytest.mark.parametrize(
@@ -129,7 +140,7 @@ def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
     assert isinstance(obj["stamp_ns"], int)
     # a field added later is optional in the schema, and a message written before it still decodes
     older = {k: v for k, v in obj.items() if k in schema["required"]}
-    assert codec.decode(json.dumps(older).encode()) is not None
+    assert codec.decode(json.dumps(older).encode()) == sample(stream)  # the optional fields' defaults
 
 
 def test_charging_request_from_before_on_water_decodes_as_airborne() -> None:

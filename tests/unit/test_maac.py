@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import torch
 import torch.nn.functional as F
@@ -74,7 +75,7 @@ def test_updates_run_and_move_parameters() -> None:
     c_loss = agent.update_critic(obs, a_idx, torch.randn(32, M), obs.flip(0), torch.zeros(32))
     a_loss, entropy = agent.update_actor(obs)
     agent.update_targets()
-    assert all(map(lambda x: x == x, (c_loss, a_loss, entropy)))  # finite, not NaN
+    assert all(math.isfinite(float(x)) for x in (c_loss, a_loss, entropy))
     assert 0.0 < entropy <= torch.log(torch.tensor(float(A))) + 1e-5
     assert any(not torch.equal(a, b) for a, b in zip(before_c, agent.critic.parameters(), strict=True))
     assert any(not torch.equal(a, b) for a, b in zip(before_a, agent.actor.parameters(), strict=True))

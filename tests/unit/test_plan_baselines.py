@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from seasar.autonomy.plan import plan_routes
 
@@ -36,13 +37,24 @@ def test_kmeans_one_cluster_per_usv_matched_to_the_nearest_start():
 
 def test_kmeans_with_more_usvs_than_waypoints_leaves_some_idle():
     plan = plan_routes([[0, 0], [50, 50], [100, 100]], [[1.0, 1.0], [99.0, 99.0]], "kmeans")
-    assert sorted(i for r in plan.routes for i in r) == [0, 1]
-    assert sum(1 for r in plan.routes if not r) == 1
+    assert plan.routes == ((0,), (), (1,))  # each point to its nearest USV, the middle one idle
 
 
-def test_kmeans_is_seeded():
+def test_kmeans_is_seeded(monkeypatch: pytest.MonkeyPatch):
+    """The seed reaches the clustering (on most instances K-means converges to one partition whatever
+    its seed, so equal routes alone would not show it)."""
+    import sklearn.cluster
+
+    seen = []
+    real = sklearn.cluster.KMeans
+
+    def spy(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        seen.append(kwargs.get("random_state"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sklearn.cluster, "KMeans", spy)
     rng = np.random.default_rng(3)
     starts, points = rng.uniform(0, 1000, (3, 2)), rng.uniform(0, 1000, (40, 2))
     a = plan_routes(starts, points, "kmeans", seed=5)
     b = plan_routes(starts, points, "kmeans", seed=5)
-    assert a.routes == b.routes
+    assert a.routes == b.routes and seen == [5, 5]

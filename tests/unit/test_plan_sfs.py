@@ -60,6 +60,8 @@ def test_same_seed_same_routes():
     c = plan_routes(inst.starts_m, inst.points_m, "sfs", "max", seed=4, sfs_config=FAST)
     d = plan_routes(inst.starts_m, inst.points_m, "sfs", "max", seed=4, sfs_config=FAST)
     assert c.routes == d.routes
+    other = plan_routes(inst.starts_m, inst.points_m, "sfs", seed=5, sfs_config=FAST)
+    assert other.routes != a.routes  # the seed drives the search
 
 
 def test_sfs_beats_the_baselines_on_a_clustered_instance():
@@ -115,6 +117,10 @@ def test_split_sum_is_exact_for_its_tour():
     assert got == pytest.approx(best)
     seq = split_max(tour, full, n, k, 5.0, 0.0)
     assert sorted(seq.tolist()) == list(range(n + k))
+    # Exact min-max: USV 0 takes tour[:c], USV 1 the rest, at the best cut c (by brute force).
+    got_max = route_times_s(ls.routes_from_cycle(seq, n, k), d, 5.0, 0.0).max()
+    best_max = min(route_times_s([list(tour[:c]), list(tour[c:])], d, 5.0, 0.0).max() for c in range(n + 1))
+    assert got_max == pytest.approx(best_max)
 
 
 def test_genetic_operators_give_permutations():

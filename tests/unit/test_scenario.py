@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,8 @@ def test_world_is_seeded_and_batteries_uniform_in_range():
     frac = a.uav_energy_wh / sc.uav.e_max_wh
     assert frac.min() >= 0.3 and frac.max() <= 1.0 and frac.std() > 0.15
     assert (a.targets_m >= 0).all() and (a.targets_m <= 10_000).all()
+    c = World(dataclasses.replace(sc, seed=1))  # another seed, another world
+    assert not (c.uav_energy_wh == a.uav_energy_wh).all() and not (c.targets_m == a.targets_m).all()
 
 
 @pytest.mark.parametrize(

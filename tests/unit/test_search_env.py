@@ -47,13 +47,14 @@ def test_episode_length_coverage_and_feature_shape() -> None:
     env = SearchEnv(SearchEnvConfig(episode_steps=12), n_envs=2, seed=0)
     obs = env.reset(seed=0)
     assert env.features(obs).shape == (2, 5, feature_dim(5))
-    prev = env.coverage()
+    prev = start = env.coverage()
     for t in range(12):
         obs, r, done, info = env.step(action=torch.zeros((2, 5), dtype=torch.long))
         assert done == (t == 11)
         assert r.shape == (2, 5)
         assert torch.all(info["coverage"] >= prev)
         prev = info["coverage"]
+    assert torch.all(prev > start)  # the moves looked at new cells
     assert isinstance(obs, SearchObs)
 
 

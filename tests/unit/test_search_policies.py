@@ -75,10 +75,15 @@ def test_expected_gain_is_largest_on_unseen_cells() -> None:
     g = expected_gain_bits(n_pos, n_neg, 0.9, 0.1)
     assert g[0, 0] == pytest.approx(0.531, abs=1e-3)  # H(0.5) - H(0.9) at d = 0.9, f = 0.1
     assert g[0, 0] > g[0, 1] > 0 and g[0, 0] > g[0, 2] > 0
+    # I = H(f + (d - f) P) - P H(d) - (1 - P) H(f): 4 negatives give P = 1/6562, 3 positives P = 729/730.
+    assert float(g[0, 1]) == pytest.approx(3.863e-4, rel=1e-3)
+    assert float(g[0, 2]) == pytest.approx(3.464e-3, rel=1e-3)
 
 
 def test_random_policy_is_seeded() -> None:
     env = SearchEnv(SearchEnvConfig(), n_envs=1, seed=0)
     obs = env.reset(seed=0)
     a, b = make_policy("random", seed=5), make_policy("random", seed=5)
-    assert torch.equal(a.act(obs), b.act(obs))
+    wa = a.act(obs)
+    assert torch.equal(wa, b.act(obs))
+    assert not torch.equal(make_policy("random", seed=6).act(obs), wa)

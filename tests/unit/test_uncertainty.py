@@ -60,4 +60,9 @@ def test_cli_prints_both_tables(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["uncertainty", "--replicas", "1", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["paper"][4][0] == 0.305 and doc["shape_violations"] == []
+    # The simulated table against the exact expectation (2 passes, 12 targets on 100 x 100 cells); at
+    # d = f = 0.5 a look carries no information: P stays 0.5, one bit per cell.
+    assert doc["simulated"][0][4] == 1.0
+    exact = [[unc.expected_uncertainty(d, f, 2, 12 / 100**2) for f in doc["f"]] for d in doc["d"]]
+    assert np.allclose(doc["simulated"], exact, atol=0.02)
     assert main(["uncertainty", "--passes", "0"]) == 2

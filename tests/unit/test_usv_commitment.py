@@ -85,4 +85,5 @@ def test_the_deck_owner_keeps_serving_and_nobody_reschedules_the_landing_uav():
     # The same inputs without the rule: the urgent UAV 2 takes the deck UAV 1 is coming down onto.
     owner, pub_owner, pub_other = _run_both(commit=False)
     assert _assigned(pub_owner, 2) == [(101, False)]
-    assert (101, True) in _assigned(pub_owner, 1) or 1 not in owner.serving
+    # ... and UAV 1 is told: its assignment is cancelled, and the owner no longer serves it.
+    assert _assigned(pub_owner, 1) == [(101, True)] and 1 not in owner.serving
