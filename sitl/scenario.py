@@ -21,6 +21,7 @@ from seasar.sitl.models.params import (
     USVParams,
     USVSensorParams,
 )
+from seasar.sitl.sar import SARCase
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,9 @@ class Scenario:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
+    # A SAR case: survivors drifting from a datum (seasar.sitl.sar). Absent: the paper's static targets of
+    # the [targets] table; present, it replaces them.
+    sar: SARCase | None = None
     uav: UAVParams = field(default_factory=UAVParams)
     usv: USVParams = field(default_factory=USVParams)
     charger: ChargerParams = field(default_factory=ChargerParams)
@@ -219,6 +223,9 @@ class Scenario:
             check(0.0 < getattr(self.charger, name) <= 1.0, f"charger.{name}", "must lie in (0, 1]")
         check(self.uav.search_alt_m > 0, "uav.search_alt_m", "must be > 0")
         size = self.area.grid.size_m
+        if self.sar is not None:
+            check(0.0 <= self.sar.datum_north_m <= size and 0.0 <= self.sar.datum_east_m <= size, "sar.datum",
+                  f"the datum must lie in the area, [0, {size:g}] m")  # fmt: skip
         for key, pts in (
             ("fleet.uav_start_m", self.fleet.uav_start_m),
             ("targets.positions_m", self.targets.positions_m),

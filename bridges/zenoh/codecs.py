@@ -465,6 +465,87 @@ class TruthTargets(_JsonMessage):
 
 
 @dataclass(frozen=True)
+class TruthDetections(_JsonMessage):
+    """Ground truth (``sar/sim/truth/detections``): the survivors (ids of :class:`TruthTargets`) that one camera
+    frame of ``uav_id`` saw with theta = 1 at their cell, with their positions. Agents never subscribe."""
+
+    SCHEMA: ClassVar[Schema] = json_schema("seasar.TruthDetections", jsonschemas.TRUTH_DETECTIONS)
+
+    stamp_ns: int
+    uav_id: int
+    detections: tuple[TruthTarget, ...] = field(default_factory=tuple)
+
+    def _to_dict(self) -> dict[str, Any]:
+        return {
+            "stamp_ns": self.stamp_ns,
+            "uav_id": self.uav_id,
+            "detections": [{"id": t.id, "north_m": t.north_m, "east_m": t.east_m} for t in self.detections],
+        }
+
+    @classmethod
+    def decode(cls, data: bytes) -> TruthDetections:
+        d = _json_load(data, cls)
+        try:
+            d["detections"] = tuple(TruthTarget(**t) for t in d.get("detections", ()))
+        except TypeError as e:
+            raise CodecError(f"TruthDetections: {e}") from None
+        return _from_fields(cls, d)
+
+
+@dataclass(frozen=True)
+class Look:
+    """One camera frame of a SAR search: its UAV, time, cells in view ``[(row, col), ...]`` and theta each."""
+
+    uav: int
+    stamp_ns: int
+    cells: tuple[tuple[int, int], ...]
+    theta: tuple[bool, ...]
+
+    @property
+    def key(self) -> tuple[int, int]:
+        """What makes a look unique (a UAV takes at most one frame a stamp)."""
+        return (self.uav, self.stamp_ns)
+
+
+@dataclass(frozen=True)
+class Looks(_JsonMessage):
+    """Looks a UAV publishes (``sar/uav/<id>/looks``): its own new frames and the ones it relays."""
+
+    SCHEMA: ClassVar[Schema] = json_schema("seasar.Looks", jsonschemas.LOOKS)
+
+    stamp_ns: int
+    uav_id: int
+    looks: tuple[Look, ...] = field(default_factory=tuple)
+
+    def _to_dict(self) -> dict[str, Any]:
+        return {
+            "stamp_ns": self.stamp_ns,
+            "uav_id": self.uav_id,
+            "looks": [
+                {"uav": k.uav, "stamp_ns": k.stamp_ns, "rows": [int(r) for r, _ in k.cells],
+                 "cols": [int(c) for _, c in k.cells], "theta": [bool(x) for x in k.theta]}
+                for k in self.looks
+            ],
+        }  # fmt: skip
+
+    @classmethod
+    def decode(cls, data: bytes) -> Looks:
+        d = _json_load(data, cls)
+        try:
+            looks = []
+            for k in d.get("looks", ()):
+                rows, cols, theta = k["rows"], k["cols"], k["theta"]
+                if not len(rows) == len(cols) == len(theta):
+                    raise CodecError("Looks: rows, cols and theta differ in length")
+                cells = tuple((int(r), int(c)) for r, c in zip(rows, cols, strict=True))
+                looks.append(Look(int(k["uav"]), int(k["stamp_ns"]), cells, tuple(bool(x) for x in theta)))
+            d["looks"] = tuple(looks)
+        except (KeyError, TypeError, ValueError) as e:
+            raise CodecError(f"Looks: {e}") from None
+        return _from_fields(cls, d)
+
+
+@dataclass(frozen=True)
 class Clock(_JsonMessage):
     """Simulated time (``sar/sim/clock``); ``live`` names the vehicles (``"uav/3"``) whose agents are in
     lockstep, so the agents know whose :class:`Sync` to wait for; ``counts`` how many messages the simulator
@@ -553,6 +634,8 @@ _BY_STREAM: dict[keys.Stream, type] = {
     keys.Stream.PLAN: UsvPlan,
     keys.Stream.TARGET: ConfirmedTarget,
     keys.Stream.TRUTH_TARGETS: TruthTargets,
+    keys.Stream.TRUTH_DETECTIONS: TruthDetections,
+    keys.Stream.LOOKS: Looks,
     keys.Stream.CLOCK: Clock,
     keys.Stream.SYNC: Sync,
 }

@@ -43,11 +43,13 @@ class Stream(enum.StrEnum):
     TARGET = "target"  # a target a USV confirmed
     EVENTS = "events"  # log lines (foxglove.Log)
     SYNC = "sync"  # an agent's end-of-period marker in lockstep
+    LOOKS = "looks"  # a UAV's camera looks of a SAR case, its own and relayed (the drift map's state)
     # published under sar/sim/<kind>/<id>/...
     CAMERA = "camera"  # UAV camera: cells in view with theta
     SENSOR = "sensor"  # USV short-range sensor: cells in view with theta
     # published under sar/sim/...
     TRUTH_TARGETS = "truth/targets"  # ground truth; no agent subscribes
+    TRUTH_DETECTIONS = "truth/detections"  # ground truth: which survivor a camera frame saw (theta = 1)
     CLOCK = "clock"  # simulated time
 
 
@@ -61,10 +63,12 @@ VEHICLE_STREAMS = frozenset(
         Stream.TARGET,
         Stream.EVENTS,
         Stream.SYNC,
+        Stream.LOOKS,
     }
 )
 SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR})
-SIM_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.CLOCK, Stream.EVENTS})  # events: simulator log lines
+SIM_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS, Stream.CLOCK, Stream.EVENTS})
+TRUTH_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS})
 
 ALL = f"{ROOT}/**"
 """Every stream (what the recorder subscribes to)."""
@@ -161,6 +165,14 @@ def truth_targets() -> str:
     return sim_key(Stream.TRUTH_TARGETS)
 
 
+def truth_detections() -> str:
+    return sim_key(Stream.TRUTH_DETECTIONS)
+
+
+def looks(uav_id: int) -> str:
+    return vehicle_key(Kind.UAV, uav_id, Stream.LOOKS)
+
+
 def clock() -> str:
     return sim_key(Stream.CLOCK)
 
@@ -206,7 +218,7 @@ class KeyParts:
 
     @property
     def is_truth(self) -> bool:
-        return self.stream is Stream.TRUTH_TARGETS
+        return self.stream in TRUTH_STREAMS
 
 
 @functools.lru_cache(maxsize=8192)

@@ -48,6 +48,11 @@ def sample(stream: Stream) -> object:
         return codecs.ConfirmedTarget(9, 102, 550.0, 650.0, 5, 6)
     if stream is Stream.TRUTH_TARGETS:
         return codecs.TruthTargets(0, (codecs.TruthTarget(0, 1.0, 2.0), codecs.TruthTarget(1, 3.5, -4.0)))
+    if stream is Stream.TRUTH_DETECTIONS:
+        return codecs.TruthDetections(11, 2, (codecs.TruthTarget(1, 3.5, -4.0),))
+    if stream is Stream.LOOKS:
+        look = codecs.Look(2, 10_000_000_000, ((4, 5), (4, 6)), (True, False))
+        return codecs.Looks(12, 3, (look, codecs.Look(3, 11_000_000_000, ((0, 0),), (False,))))
     if stream is Stream.CLOCK:
         return codecs.Clock(42, ("uav/1", "usv/101"))
     if stream is Stream.SYNC:

@@ -109,6 +109,52 @@ TRUTH_TARGETS = _obj(
     },
 )
 
+TRUTH_DETECTIONS = _obj(
+    "seasar.TruthDetections",
+    "Ground truth (sar/sim/truth/detections): the survivors a camera frame saw with theta = 1 at their cell, "
+    "and where they were; for logs and metrics, never for agents.",
+    {
+        "stamp_ns": _STAMP,
+        "uav_id": _SYSID,
+        "detections": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"id": {"type": "integer"}, "north_m": _M, "east_m": _M},
+                "required": ["id", "north_m", "east_m"],
+                "additionalProperties": False,
+            },
+        },
+    },
+)
+
+_CELL = {"type": "integer", "minimum": 0}
+LOOKS = _obj(
+    "seasar.Looks",
+    "Camera looks of a SAR case that a UAV publishes (sar/uav/<id>/looks): its own and those it relays, each "
+    "once. A look is one camera frame: its UAV, its time, the cells in view and theta per cell. A drift map is "
+    "the set of its looks, so fusing two maps is the union of their looks (keyed by uav and stamp).",
+    {
+        "stamp_ns": _STAMP,
+        "uav_id": _SYSID,
+        "looks": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "uav": _SYSID,
+                    "stamp_ns": _STAMP,
+                    "rows": {"type": "array", "items": _CELL},
+                    "cols": {"type": "array", "items": _CELL},
+                    "theta": {"type": "array", "items": {"type": "boolean"}},
+                },
+                "required": ["uav", "stamp_ns", "rows", "cols", "theta"],
+                "additionalProperties": False,
+            },
+        },
+    },
+)
+
 CLOCK = _obj(
     "seasar.Clock",
     "Simulated time (sar/sim/clock), published at every lockstep sync period before the vehicles' TIMESYNC "
