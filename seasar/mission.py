@@ -126,7 +126,11 @@ def run_mission(
             Path(opts.log_path).parent.mkdir(parents=True, exist_ok=True)
             if opts.keep_existing:
                 move_aside(opts.log_path)
+            from seasar.sitl.configlib import dumps_toml
+
+            # the resolved scenario goes into the log, so the log alone rebuilds what the agents planned on
             info = RunInfo(scenario=sc.name, seed=sc.seed, mode="lockstep" if loop.lockstep else "paced",
+                           scenario_toml=dumps_toml(sc),
                            policies={"search": opts.search, "planner": opts.planner, "scheduler": opts.scheduler},
                            extra={"uavs": str(sc.fleet.uavs), "usvs": str(sc.fleet.usvs),
                                   "duration_s": f"{duration_s:g}", "dt_s": f"{sc.time.dt_s:g}"})  # fmt: skip

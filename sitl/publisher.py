@@ -11,7 +11,15 @@ from typing import Any
 
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.bus import Publisher
-from seasar.bridges.zenoh.codecs import CameraDetections, Clock, Event, LogLevel, TruthTarget, TruthTargets
+from seasar.bridges.zenoh.codecs import (
+    CameraDetections,
+    Clock,
+    Event,
+    LogLevel,
+    TruthDetections,
+    TruthTarget,
+    TruthTargets,
+)
 from seasar.sitl.fleet import Fleet
 from seasar.sitl.world import CameraFrame, WorldEvents
 
@@ -57,6 +65,13 @@ class SimPublisher:
                 down_m=-alt, yaw_rad=0.0, cell_m=self.cell_m,
             )  # fmt: skip
             self.put(names[f.vehicle], msg)
+            if f.hits:  # a SAR case's survivors this frame saw (ground truth, for the log)
+                pos = self.fleet.world.targets_m
+                seen = tuple(TruthTarget(i, float(pos[i, 0]), float(pos[i, 1])) for i in f.hits)
+                self.put(
+                    keys.truth_detections(),
+                    TruthDetections(f.stamp_ns, self.fleet.uavs[f.vehicle].sysid, seen),
+                )
 
     def on_sync(self, now_ns: int, live: list[str]) -> None:
         if now_ns >= self._next_truth_ns:

@@ -136,24 +136,44 @@ class SARCase:
         return w / w.sum()
 
 
-def forecast_fields(case: SARCase, size_m: float, seed: int) -> tuple[Field, Field]:
-    """The (wind, current) forecast every planner of a run gets: the truth with one draw of the case's
-    forecast error (seeded by the run's seed, the same for every agent)."""
+@dataclass(frozen=True)
+class FieldError:
+    """One draw of a forecast error, as it acts on a (wind, current) pair: the wind's uniform part (mean and
+    tide) turned clockwise by ``wind_turn_deg`` and all of it scaled by ``wind_scale``; the current scaled
+    by ``current_scale`` and its mean offset by ``current_offset_m_s`` (north, east)."""
+
+    wind_scale: float = 1.0
+    wind_turn_deg: float = 0.0
+    current_scale: float = 1.0
+    current_offset_m_s: tuple[float, float] = (0.0, 0.0)
+
+    def apply(self, wind: Field, current: Field) -> tuple[Field, Field]:
+        return (wind.scaled(self.wind_scale, self.wind_turn_deg),
+                current.scaled(self.current_scale, 0.0, self.current_offset_m_s))  # fmt: skip
+
+
+def draw_field_errors(fe: ForecastError, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """``n`` draws of :class:`ForecastError`'s spread as arrays ``[n]``: wind scale, wind turn [rad], current
+    scale, current offset ``[n, 2]`` (scales clipped at 0)."""
+    w_scale = np.maximum(0.0, 1.0 + fe.wind_speed_sd_frac * rng.standard_normal(n))
+    w_turn = np.radians(fe.wind_dir_sd_deg) * rng.standard_normal(n)
+    c_scale = np.maximum(0.0, 1.0 + fe.current_speed_sd_frac * rng.standard_normal(n))
+    c_off = fe.current_sd_m_s * rng.standard_normal((n, 2))
+    return w_scale, w_turn, c_scale, c_off
+
+
+def forecast_error(case: SARCase, seed: int) -> FieldError:
+    """The forecast error of a run (seeded by the run's seed: every agent of the run gets the same)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EA5A2]))
-    return perturbed_fields(case, case.wind.build(size_m), case.current.build(size_m), rng)
+    ws, wt, cs, co = draw_field_errors(case.forecast, rng, 1)
+    return FieldError(
+        float(ws[0]), float(np.degrees(wt[0])), float(cs[0]), (float(co[0, 0]), float(co[0, 1]))
+    )
 
 
-def perturbed_fields(
-    case: SARCase, wind: Field, current: Field, rng: np.random.Generator
-) -> tuple[Field, Field]:
-    """``(wind, current)`` with one draw of the case's forecast error (see :class:`ForecastError`)."""
-    fe = case.forecast
-    w = wind.scaled(max(0.0, 1.0 + fe.wind_speed_sd_frac * rng.standard_normal()),
-                    fe.wind_dir_sd_deg * rng.standard_normal())  # fmt: skip
-    off = fe.current_sd_m_s * rng.standard_normal(2)
-    c = current.scaled(max(0.0, 1.0 + fe.current_speed_sd_frac * rng.standard_normal()), 0.0,
-                       (float(off[0]), float(off[1])))  # fmt: skip
-    return w, c
+def forecast_fields(case: SARCase, size_m: float, seed: int) -> tuple[Field, Field]:
+    """The (wind, current) forecast every planner of a run gets: the truth with the run's forecast error."""
+    return forecast_error(case, seed).apply(case.wind.build(size_m), case.current.build(size_m))
 
 
 @dataclass

@@ -6,7 +6,13 @@ writing setpoints into :class:`UAVCommands` / :class:`USVCommands` and reading s
 (UAVs as one batch, USVs as another), so the SITL flies exactly the functions the trainers use.
 
 Randomness comes from one ``numpy.random.SeedSequence`` of the scenario seed, split into independent streams
-(targets, initial state, sensors), so a seed fixes everything the world does given the same commands.
+(targets, initial state, sensors, and the survivors' drift of a SAR case), so a seed fixes everything the
+world does given the same commands.
+
+With a SAR case (the scenario's ``[sar]`` table) the targets are its survivors (:mod:`seasar.sitl.sar`):
+drawn about the datum at the distress, drifted to the search start under the true wind and current, and
+drifted on at every step; a camera frame that sees one with theta = 1 at its cell records it
+(:attr:`CameraFrame.hits`), which the simulator publishes as ground truth.
 """
 
 from __future__ import annotations
@@ -35,8 +41,10 @@ from seasar.sitl.models import (
     usv_energy_step_wh,
     usv_travel_distance_m,
 )
+from seasar.sitl.sar import draw_survivors, drift
 from seasar.sitl.scenario import Scenario
 
+SURVIVOR_UPDATE_S = 1.0  # survivors drift in steps of this much simulated time (at most 0.5 m at a time)
 DECK_CAPTURE_RADIUS_M = 25.0  # precision-landing beacon acquisition radius (assumptions: docking)
 LANDED_EPS_M = 0.05
 
@@ -82,6 +90,7 @@ class CameraFrame:
     alt_m: float
     cells: np.ndarray  # [K, 2] int (row = north, col = east), only valid cells
     theta: np.ndarray  # [K] bool
+    hits: tuple[int, ...] = ()  # SAR case: the survivors seen with theta = 1 at their cell (ground truth)
 
 
 @dataclass
@@ -130,8 +139,14 @@ class World:
         margin = min(500.0, size / 10.0)
 
         # Targets (ground truth) ----------------------------------------------------------------------
-        self.targets_m = place_targets(sc, rng_targets)  # [T, 2]
-        self.target_cells = np.floor(self.targets_m / sc.area.grid.cell_m).astype(int).clip(0, sc.n_cells - 1)
+        self.survivors = None  # a SAR case's drifting survivors (seasar.sitl.sar.Drifters)
+        if sc.sar is None:
+            self.targets_m = place_targets(sc, rng_targets)  # [T, 2]
+            self.target_cells = (
+                np.floor(self.targets_m / sc.area.grid.cell_m).astype(int).clip(0, sc.n_cells - 1)
+            )
+        else:
+            self._init_survivors()
 
         # USVs ----------------------------------------------------------------------------------------
         self.usv_pos = rng_init.uniform(margin, size - margin, size=(n, 2))
@@ -184,6 +199,29 @@ class World:
         self.usv_sensor_last_ns = np.full(n, -(10**18), dtype=np.int64)
         self.events = WorldEvents()
 
+    def _init_survivors(self) -> None:
+        sc, case = self.sc, self.sc.sar
+        assert case is not None
+        # a fourth stream of the seed (the first three are the static scenario's, left as they were)
+        self.rng_drift = np.random.default_rng(np.random.SeedSequence(sc.seed).spawn(4)[3])
+        size = sc.area.grid.size_m
+        self.wind, self.current = case.wind.build(size), case.current.build(size)
+        self.survivors = draw_survivors(case, self.rng_drift)
+        self.drifted_to_s = drift(self.survivors, self.wind, self.current, -case.distress_age_s, 0.0,
+                                  case.drift_step_s, self.rng_drift, case.jibe_per_hour)  # fmt: skip
+        self._survivor_cells()
+
+    def _survivor_cells(self) -> None:
+        """Targets from the survivors' positions; one outside the area is in no cell (row -1)."""
+        s = self.survivors
+        assert s is not None
+        self.targets_m = s.pos_m
+        n, c = self.sc.n_cells, self.sc.area.grid.cell_m
+        cells = np.floor(s.pos_m / c).astype(int)
+        out = ((cells < 0) | (cells >= n)).any(-1)
+        cells[out] = -1
+        self.target_cells = cells
+
     # Derived values ----------------------------------------------------------------------------------
     @property
     def now_s(self) -> float:
@@ -221,6 +259,11 @@ class World:
             self.events.charge_full.append(int(i))
         self.uav_energy_wh = after
         self.now_ns += self.dt_ns
+        if self.survivors is not None and self.now_s >= self.drifted_to_s + SURVIVOR_UPDATE_S - 1e-9:
+            case = sc.sar
+            self.drifted_to_s = drift(self.survivors, self.wind, self.current, self.drifted_to_s, self.now_s,
+                                      case.drift_step_s, self.rng_drift, case.jibe_per_hour)  # fmt: skip
+            self._survivor_cells()
         self.step_count += 1
         return self.events
 
@@ -357,21 +400,27 @@ class World:
             half = self.footprint_half(float(self.uav_alt[i]))
             c = sc.camera
             out.append(self._frame(int(i), self.uav_pos[i], float(self.uav_alt[i]), half, self.target_cells,
-                                   c.detect_p, c.false_p))  # fmt: skip
+                                   c.detect_p, c.false_p, hits=self.survivors is not None))  # fmt: skip
             self.camera_last_pos[i] = self.uav_pos[i]
             self.camera_last_ns[i] = self.now_ns
         return out
 
     def _frame(self, vehicle: int, pos_m: np.ndarray, alt_m: float, half: int, target_cells: np.ndarray,
-               detect_p: float, false_p: float) -> CameraFrame:  # fmt: skip
-        """One sensor frame over the block of cells around ``pos_m``: theta by Eq. (1)'s model."""
+               detect_p: float, false_p: float, hits: bool = False) -> CameraFrame:  # fmt: skip
+        """One sensor frame over the block of cells around ``pos_m``: theta by Eq. (1)'s model; with
+        ``hits``, which of ``target_cells`` (by index) it saw with theta = 1."""
         sc = self.sc
         idx, valid = footprint_cells(pos_m[None], sc.area.grid.cell_m, sc.n_cells, half)
         present = targets_in_cells(target_cells, idx)
         theta = observe(present, self.rng_sensor.random(present.shape), detect_p, false_p)
         keep = valid[0]
+        seen: tuple[int, ...] = ()
+        if hits and len(target_cells):
+            # which targets sit in a cell reported theta = 1: [K, T] -> the targets with any
+            at = (idx[0][:, None, :] == target_cells[None, :, :]).all(-1) & (theta[0] & keep)[:, None]
+            seen = tuple(int(i) for i in np.flatnonzero(at.any(0)))
         return CameraFrame(vehicle, self.now_ns, (float(pos_m[0]), float(pos_m[1])), alt_m, idx[0][keep],
-                           theta[0][keep])  # fmt: skip
+                           theta[0][keep], seen)  # fmt: skip
 
     def usv_sensor_frames(self, period_s: float) -> list[CameraFrame]:
         """The USVs' short-range sensor: cells within ``usv_sensor.range_m`` with its higher (d, f)."""

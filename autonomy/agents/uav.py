@@ -30,8 +30,9 @@ import torch
 
 from seasar.autonomy.agents.node import Brain, Node
 from seasar.autonomy.charging.base import FleetConstants
+from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for
 from seasar.autonomy.probmap import coverage, scatter_observations
-from seasar.autonomy.search import SearchGrid, SearchObs, make_policy
+from seasar.autonomy.search import SarView, SearchGrid, SearchObs, make_policy
 from seasar.bridges.mavlink import mav
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import (
@@ -39,6 +40,8 @@ from seasar.bridges.zenoh.codecs import (
     ChargingAssignment,
     ChargingRequest,
     LogLevel,
+    Look,
+    Looks,
     ProbMap,
     VehicleState,
 )
@@ -49,7 +52,8 @@ LAND_CAPTURE_M = 15.0  # start the descent this close to the deck (the beacon is
 REQUEST_REPEAT_NS = 10_000_000_000
 MAX_WAIT_ON_WATER_NS = 20_000_000_000
 PARK_CLEAR_M = 40.0  # park at least this far from any USV (a descent within 25 m acquires its beacon)
-PICKUP_M = 30.0  # take off from the water once the assigned USV is this close and its deck is free
+PICKUP_M = 30.0
+DRIFT_HORIZON_MARGIN_S = 600.0  # the particles' trajectories run this far past the mission's end  # take off from the water once the assigned USV is this close and its deck is free
 
 
 class Phase(Enum):
@@ -100,6 +104,9 @@ class UAVBrain(Brain):
     request_on_water: bool = False
     picked_up: bool = False
     _policy: Any = None
+    drift_map: DriftMap | None = None  # a SAR case: the predictive map (looks over the case's particles)
+    _unsent: list[Look] = field(default_factory=list)  # looks taken or heard since the last Looks sent
+    _now_s: float = 0.0  # the time of the decision being made
 
     def __post_init__(self) -> None:
         n = self.grid.n_cells
@@ -107,6 +114,14 @@ class UAVBrain(Brain):
         self.n_neg = np.zeros((n, n), dtype=np.int32)
         if self.constants is None:
             self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
+        case = self.sc.sar
+        if (
+            case is not None
+        ):  # the same particles in every agent: the case, the run's seed, the mission's length
+            spec = CloudSpec(case, self.grid.size_m, (self.sc.seed,), case.particles,
+                             self.sc.time.duration_s + DRIFT_HORIZON_MARGIN_S)  # fmt: skip
+            self.drift_map = DriftMap(cloud_for(spec), self.grid.detect_p, self.grid.false_p, self.grid.cell_m,
+                                      self.grid.n_cells)  # fmt: skip
 
     # Fabric --------------------------------------------------------------------------------------------
     def subscriptions(self) -> list[str]:
@@ -117,7 +132,7 @@ class UAVBrain(Brain):
             keys.all_of_stream("uav", "telemetry"),
             keys.all_of_stream("usv", "telemetry"),
             keys.all_of_stream("usv", "charge_assignment"),
-        ]
+        ] + ([keys.all_of_stream("uav", "looks")] if self.drift_map is not None else [])
 
     def start(self, node: Node) -> None:
         self._policy = make_policy(self.policy_name, seed=self.sc.seed)
@@ -178,6 +193,14 @@ class UAVBrain(Brain):
                     self.n_pos[None], self.n_neg[None], idx, np.ones((1, k), bool), theta
                 )
                 self.n_pos, self.n_neg = p[0], n[0]
+                if self.drift_map is not None:  # the frame is a look of this UAV's
+                    cells = tuple((int(r), int(c)) for r, c in idx[0])
+                    self._unsent += self.drift_map.add(
+                        [Look(me, int(msg.stamp_ns), cells, tuple(bool(x) for x in theta[0]))]
+                    )
+            elif isinstance(msg, Looks):
+                if msg.uav_id != me and self._heard(msg.uav_id, self._pos(node)):  # in range: take, relay
+                    self._unsent += self.drift_map.add(msg.looks)
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
@@ -201,6 +224,13 @@ class UAVBrain(Brain):
                         if self.assigned_usv != msg.usv_id:
                             node.log(msg.stamp_ns, f"assigned to USV {msg.usv_id}")
                         self.assigned_usv = msg.usv_id
+
+    def _heard(self, sysid: int, pos: tuple[float, float] | None) -> bool:
+        """Whether a peer is within R_CM of ``pos`` (by its latest telemetry)."""
+        info = self.peers.get(sysid)
+        if info is None or pos is None:
+            return False
+        return (info.pos_m[0] - pos[0]) ** 2 + (info.pos_m[1] - pos[1]) ** 2 <= self.grid.r_cm_m**2
 
     def _fuse(self, pos: tuple[float, float]) -> None:
         """Eq. (13): max-fuse the maps of the UAVs heard within R_CM (their latest positions)."""
@@ -473,6 +503,7 @@ class UAVBrain(Brain):
 
     def _decide(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         self._fuse(pos)
+        self._now_s = now_ns / 1e9
         b = node.client.latest.get("BATTERY_STATUS")
         obs = self._obs(pos, b.energy_consumed / 36.0 if b is not None else 0.0)
         if self.decisions == 0:
@@ -491,6 +522,9 @@ class UAVBrain(Brain):
         self.next_decision_ns = due if now_ns < due <= now_ns + step else now_ns + step
         node.publish(keys.probmap("uav", node.sysid), ProbMap(now_ns, self.n_pos.copy(), self.n_neg.copy(),
                                                                self.grid.cell_m))  # fmt: skip
+        if self._unsent:  # the looks this UAV took or heard since its last decision, each sent once
+            node.publish(keys.looks(node.sysid), Looks(now_ns, node.sysid, tuple(self._unsent)))
+            self._unsent = []
 
     def _obs(self, pos: tuple[float, float], energy_used_wh: float, slots: int | None = None) -> SearchObs:
         others = [s for s in self.uav_sysids if s != self.uav_sysids[self.uav_index]]
@@ -512,6 +546,13 @@ class UAVBrain(Brain):
             d2 = (info.pos_m[0] - pos[0]) ** 2 + (info.pos_m[1] - pos[1]) ** 2
             peers_pos[0, 0, j] = torch.tensor(info.pos_m)
             peers_valid[0, 0, j] = d2 <= self.grid.r_cm_m**2
+        poc, sar = None, None
+        if self.drift_map is not None:
+            t_s = self._now_s
+            poc = torch.from_numpy(self.drift_map.poc(t_s))[None, None]
+            datum, vel, radius = self.drift_map.cloud.datum(t_s)
+            sar = SarView(torch.from_numpy(datum).float(), torch.from_numpy(vel).float(),
+                          torch.from_numpy(radius).float(), t_s)  # fmt: skip
         return SearchObs(
             pos_m=torch.tensor([[pos]], dtype=torch.float32),
             n_pos=torch.from_numpy(self.n_pos.copy())[None, None],
@@ -523,4 +564,6 @@ class UAVBrain(Brain):
             fleet_size=self.fleet_size,
             step=self.decisions,
             grid=self.grid,
+            poc=poc,
+            sar=sar,
         )

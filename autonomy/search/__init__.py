@@ -32,7 +32,7 @@ from __future__ import annotations
 from typing import Any
 
 from seasar.autonomy.registry import Entry, Registry
-from seasar.autonomy.search.base import SearchGrid, SearchObs, SearchPolicy, search_grid
+from seasar.autonomy.search.base import SarView, SearchGrid, SearchObs, SearchPolicy, search_grid
 
 _HERE = "seasar.autonomy.search"
 
@@ -45,6 +45,12 @@ POLICIES = Registry(
               "the area split in strips, one lawnmower per UAV"),
         Entry("greedy_ig", f"{_HERE}.greedy_ig:GreedyIGPolicy", "expected entropy reduction per distance"),
         Entry("random", f"{_HERE}.learned:RandomHeadingPolicy", "a uniformly random heading each step"),
+        Entry("parallel_sweep", f"{_HERE}.iamsar:ParallelSweepPolicy",
+              "IAMSAR parallel sweep over the drifting search area, a strip per UAV"),
+        Entry("expanding_square", f"{_HERE}.iamsar:ExpandingSquarePolicy",
+              "IAMSAR expanding square from the drifting datum, the UAVs' tracks interleaved"),
+        Entry("sector_search", f"{_HERE}.iamsar:SectorSearchPolicy",
+              "IAMSAR sector search about the drifting datum, the UAVs' legs fanned out"),
         Entry("acs", f"{_HERE}.learned:load_acs", "ACS, the MAAC actor (autonomy/policies/acs.pt)", learned=True),
         Entry("maddpg", f"{_HERE}.learned:load_maddpg",
               "the MADDPG actor (autonomy/policies/maddpg_search.pt)", learned=True),
@@ -59,4 +65,4 @@ def make_policy(name: str, **options: Any) -> SearchPolicy:
     return POLICIES.build(name, **options)
 
 
-__all__ = ["POLICIES", "SearchGrid", "SearchObs", "SearchPolicy", "make_policy", "search_grid"]
+__all__ = ["POLICIES", "SarView", "SearchGrid", "SearchObs", "SearchPolicy", "make_policy", "search_grid"]

@@ -67,6 +67,19 @@ class SearchObs:
     fleet_size: int
     step: int  # decision steps taken so far in the episode
     grid: SearchGrid
+    # A SAR case (drifting survivors, seasar.autonomy.driftmap); None for the paper's static targets.
+    poc: torch.Tensor | None = None  # [E, M, H, W] float, each UAV's predicted probability of containment
+    sar: SarView | None = None
+
+
+@dataclass
+class SarView:
+    """What a planner knows of a SAR case at a decision, from its particle cloud (shapes as SearchObs)."""
+
+    datum_m: torch.Tensor  # [E, 2] the drifted datum: the cloud's centroid now
+    datum_vel_m_s: torch.Tensor  # [E, 2] its drift velocity now
+    radius_m: torch.Tensor  # [E] the radius about the datum that holds 90 % of the cloud
+    t_s: float  # time since the search started
 
 
 class SearchPolicy(Protocol):

@@ -13,17 +13,27 @@ Two tiers per decision step:
    the block of 5 x 5 cells with the largest gain / (distance + one step), among the blocks nearer to this
    UAV than to any peer it can hear (a Voronoi split of the remaining work, so UAVs in range do not chase
    the same hole).
+
+On a SAR case (``obs.poc`` given, drifting survivors) the gain of a look at a cell is the probability of
+success it adds, ``d x POC``: the chance that a survivor is there and the camera reports it. Per heading the
+policy sums that gain along a straight ray, in footprint-sized boxes, over horizons of 1, 2, 4 and 8 steps,
+and scores the heading by the best gain per step among the horizons (so a mass a few steps away pulls as
+much as the cells just ahead); boxes nearer to a peer it hears than to itself count for that peer. When no
+ray reaches any mass it heads for the drifted datum.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 
 from seasar.autonomy.probmap import cell_entropy_bits, probability
 from seasar.autonomy.search.base import SearchObs
-from seasar.autonomy.search.features import first_occurrence, look_cells, move
+from seasar.autonomy.search.features import box_sums, first_occurrence, integral_image, look_cells, move
 
 BLOCK_CELLS = 5
+HORIZONS = (1, 2, 4, 8)  # decision steps a POC ray looks ahead
 
 
 def expected_gain_bits(
@@ -48,6 +58,8 @@ class GreedyIGPolicy:
         self.prev = torch.zeros(obs.pos_m.shape[:2], dtype=torch.long)
 
     def act(self, obs: SearchObs) -> torch.Tensor:
+        if obs.poc is not None:
+            return self._act_poc(obs)
         g = obs.grid
         e, m, h, w = obs.n_pos.shape
         b = e * m
@@ -87,4 +99,47 @@ class GreedyIGPolicy:
         use_local = best_gain >= self.min_gain_bits
         wp = torch.where(use_local[:, None], local_wp, far_wp)
         self.prev = torch.where(use_local, best, self.prev.reshape(b)).reshape(e, m)
+        return wp.reshape(e, m, 2)
+
+    def _act_poc(self, obs: SearchObs) -> torch.Tensor:
+        """Headings by POS gained along rays (the module docstring's SAR case)."""
+        assert obs.poc is not None
+        g = obs.grid
+        e, m, h, w = obs.poc.shape
+        b = e * m
+        pos = obs.pos_m.reshape(b, 2)
+        heads = g.headings().to(pos)  # [A, 2]
+        a = heads.shape[0]
+        side = 2 * g.half_cells + 1  # a footprint, in cells
+        foot = side * g.cell_m
+        n_pts = int(math.ceil(max(HORIZONS) * g.step_m / foot))
+        dist = (torch.arange(n_pts, dtype=pos.dtype) + 0.5) * foot  # [J] along the ray
+        pts = pos[:, None, None, :] + dist[None, None, :, None] * heads[None, :, None, :]  # [B, A, J, 2]
+        inside = ((pts >= 0) & (pts < g.size_m)).all(-1)
+        ii = integral_image(g.detect_p * obs.poc.reshape(b, h, w))
+        cell = torch.floor(pts / g.cell_m).long() - g.half_cells  # the box's low corner
+        gain = box_sums(ii, cell[..., 0].reshape(b, -1), cell[..., 1].reshape(b, -1), side).reshape(
+            b, a, n_pts
+        )
+        gain = torch.where(inside, gain, torch.zeros_like(gain))
+        # a box nearer to a peer heard than to me is that peer's
+        peers = obs.peers_pos_m.reshape(b, -1, 2)
+        if peers.shape[1]:
+            pv = obs.peers_valid.reshape(b, -1)
+            d_peer = (pts[:, :, :, None, :] - peers[:, None, None, :, :]).norm(dim=-1)  # [B, A, J, P]
+            d_peer = torch.where(pv[:, None, None, :], d_peer, torch.full_like(d_peer, float("inf")))
+            gain = torch.where(dist[None, None, :] <= d_peer.amin(-1), gain, torch.zeros_like(gain))
+        cum = gain.cumsum(-1)  # [B, A, J]
+        scores = []
+        for k in HORIZONS:
+            j = min(n_pts, int(math.ceil(k * g.step_m / foot))) - 1
+            scores.append(cum[:, :, j] / k)
+        score = torch.stack(scores, -1).amax(-1)  # [B, A]
+        score = score + 1e-9 * (torch.arange(a)[None, :] == self.prev.reshape(b, 1)).float()
+        best = score.argmax(-1)
+        wp = pos + g.step_m * heads[best]
+        if obs.sar is not None:  # nothing within reach: towards the drifted datum
+            datum = obs.sar.datum_m[:, None, :].expand(e, m, 2).reshape(b, 2).to(pos)
+            wp = torch.where((score.amax(-1) > 1e-7)[:, None], wp, datum)
+        self.prev = best.reshape(e, m)
         return wp.reshape(e, m, 2)

@@ -9,13 +9,16 @@ from __future__ import annotations
 import tomllib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from seasar.autonomy.probmap import coverage, fuse_all
 from seasar.bridges.mcap_io import LogMessage, LogReader
 from seasar.bridges.zenoh import codecs, keys
+
+if TYPE_CHECKING:  # pragma: no cover
+    from seasar.sitl.scenario import Scenario
 
 # The streams metrics and replay read; camera and sensor frames (the bulk of a log) are left out.
 VIEW_STREAMS = frozenset(
@@ -28,6 +31,8 @@ VIEW_STREAMS = frozenset(
         keys.Stream.TARGET,
         keys.Stream.EVENTS,
         keys.Stream.TRUTH_TARGETS,
+        keys.Stream.TRUTH_DETECTIONS,
+        keys.Stream.LOOKS,
     }
 )
 
@@ -45,6 +50,7 @@ class LogSettings:
     seed: str = ""
     usv_detect_p: float = 0.98  # the USV's verification sensor (USV maps)
     usv_false_p: float = 0.02
+    scenario_obj: Scenario | None = None  # the whole scenario, when the log holds it (a SAR case needs it)
 
 
 def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
@@ -74,6 +80,7 @@ def settings_from_metadata(metadata: dict[str, dict[str, str]]) -> LogSettings:
         seed=run.get("seed", str(sc.seed)),
         usv_detect_p=sc.usv_sensor.detect_p,
         usv_false_p=sc.usv_sensor.false_p,
+        scenario_obj=sc,
     )
 
 

@@ -85,6 +85,12 @@ class MetricsAccumulator:
         self.settings = settings or LogSettings()
         self.epsilon_p = epsilon_p
         self.fleet_map = FleetMap()
+        sc = self.settings.scenario_obj
+        self.sar = None
+        if sc is not None and sc.sar is not None:
+            from seasar.analysis.sar import SarAccumulator
+
+            self.sar = SarAccumulator(sc)
         self.grid_cell_m = self.settings.cell_m
         self.grid_origin_m = (0.0, 0.0)
         self.coverage: list[tuple[float, float]] = []
@@ -115,6 +121,8 @@ class MetricsAccumulator:
         self.end_ns = max(self.end_ns, stamp_ns)
         t_s = stamp_ns / _NS
         s = parts.stream
+        if self.sar is not None:
+            self.sar.on_message(msg, t_s)
         if parts.kind is not None and not parts.sim:
             vid = (parts.kind.value, int(parts.vehicle_id or 0))
             if s is keys.Stream.SYNC:
@@ -375,6 +383,7 @@ class MetricsAccumulator:
             lowest_uav_battery=lo,
             loss=loss,
             epsilon_p=self.epsilon_p,
+            sar=None if self.sar is None else self.sar.result(self.end_ns / _NS),
         )
 
 

@@ -7,9 +7,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from seasar.analysis.sar import SarMetrics
 
 EPSILON_P = 0.95  # P at which a cell counts as a found target (autonomy.train.search_env, Eq. (18))
 
@@ -112,6 +115,7 @@ class MissionMetrics:
     lowest_uav_battery: dict[str, float] | None  # uav_id, battery_wh, battery_pct, t_s
     loss: LossReport
     epsilon_p: float = EPSILON_P
+    sar: SarMetrics | None = None  # a SAR case: expected POS and the survivors found (seasar.analysis.sar)
 
     @property
     def duration_s(self) -> float:
@@ -190,6 +194,7 @@ class MissionMetrics:
             "usv_energy_total_wh": self.usv_energy_total_wh,
             "lowest_uav_battery": self.lowest_uav_battery,
             "loss": {**dataclasses.asdict(self.loss), "messages_lost": self.loss.messages_lost},
+            "sar": None if self.sar is None else self.sar.to_dict(),
         }
 
     def summary_lines(self) -> list[str]:
@@ -217,6 +222,8 @@ class MissionMetrics:
                 f"  confirmed {f(t.confirmed_s, '.0f')} s"
                 + (f" by USV {t.confirmed_by}" if t.confirmed_by is not None else "")
             )
+        if self.sar is not None:
+            lines += self.sar.summary_lines()
         waited = sum(s.on_water_s is not None for s in self.services)
         lines.append(
             f"charging   {len(self.served)}/{len(self.services)} requests served, mean response "

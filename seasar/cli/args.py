@@ -145,13 +145,16 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The scenario of :func:`add_scenario_arguments`' flags, overrides applied: the one place a command
     resolves a scenario (the mission hands the result to its agents as a file, no overrides left).
 
-    ``--bind`` and ``--base-port`` (``seasar sitl``) override the MAVLink table when the command has them.
-    Raises ``ConfigError`` (one line) for a missing or malformed file."""
+    ``--duration-s``, ``--bind`` and ``--base-port`` (``seasar sitl``) override the time and MAVLink tables
+    when the command has them (the agents then plan for the mission's real length). Raises ``ConfigError``
+    (one line) for a missing or malformed file."""
     from seasar.sitl.scenario import load_scenario
 
     sc = load_scenario(args.scenario).with_fleet(args.uavs, args.usvs)
     if args.seed is not None:
         sc = dataclasses.replace(sc, seed=args.seed)
+    if getattr(args, "duration_s", None) is not None:
+        sc = dataclasses.replace(sc, time=dataclasses.replace(sc.time, duration_s=args.duration_s))
     ml = sc.mavlink
     if getattr(args, "bind", None):
         ml = dataclasses.replace(ml, bind=args.bind)

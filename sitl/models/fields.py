@@ -78,6 +78,16 @@ def field_at(f: Field, pos_m: np.ndarray, t_s: float) -> np.ndarray:
     return out
 
 
+def field_parts(f: Field, pos_m: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The field split as a forecast error acts on it: ``(uniform [2], eddies [N, 2])``, the mean plus the
+    tide (the same everywhere, which an error turns and scales) and the eddies (which it scales). Their
+    sum is :func:`field_at`."""
+    no_mean = Field((0.0, 0.0), f.eddies)
+    here = np.zeros((1, 2))
+    uniform = field_at(Field(f.mean_m_s, (), f.tide_m_s, f.tide_period_s, f.tide_phase_deg), here, t_s)[0]
+    return uniform, field_at(no_mean, pos_m, t_s)
+
+
 def random_eddies(
     rng: np.random.Generator, count: int, size_m: float, radius_m: float, speed_m_s: float
 ) -> tuple[Eddy, ...]:

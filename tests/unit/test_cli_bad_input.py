@@ -213,7 +213,11 @@ def test_help_texts(capsys):
     search = help_of("eval", "search")
     assert "(default: acs,maddpg,lma,partitioned,greedy_ig)" in search and "(default: 10)" in search
     sitl = help_of("sitl")
-    assert "paced at real time" in sitl and "lma, partitioned, greedy_ig, random, acs, maddpg" in sitl
+    assert "paced at real time" in sitl
+    assert (
+        "lma, partitioned, greedy_ig, random, parallel_sweep, expanding_square, sector_search, acs, maddpg"
+        in sitl
+    )
     assert "greedy_ig" in help_of("agent")
 
 

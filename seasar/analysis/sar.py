@@ -1,0 +1,126 @@
+"""What a SAR case's log says: the search's expected probability of success and who was found when.
+
+From the log alone (its scenario, recorded at the start, rebuilds the particles every agent planned on):
+
+* **Expected POS** over time: the cumulative POS (:meth:`seasar.autonomy.driftmap.DriftMap.expected_pos`)
+  of the fleet's looks, every look any UAV published on ``sar/uav/<id>/looks`` up to that time (the union
+  of the agents' maps: what the fleet as a whole has searched);
+* **Found**: each survivor's first ground-truth detection (``sar/sim/truth/detections``: a camera frame
+  that reported theta = 1 at its cell), and its USV confirmation (the confirmations of the metrics);
+* the times by which half and all of the survivors were found, and how many were found within their
+  survival time (counted from the distress).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for
+from seasar.bridges.zenoh import codecs
+from seasar.sitl.scenario import Scenario
+
+POS_EVERY_S = 60.0  # the POS curve's resolution [s of simulated time]
+REPORT_AT_S = (3600.0, 7200.0, 14400.0)  # the figures a case reports (1 h, 2 h, 4 h)
+
+
+@dataclass
+class SarMetrics:
+    """A SAR case's figures (times in simulated seconds from the search start)."""
+
+    survivors: int
+    distress_age_s: float
+    survival_time_s: float
+    pos: list[tuple[float, float]]  # (t_s, expected POS)
+    detected_s: dict[int, float]  # survivor id -> first detection
+    looks: int
+
+    def pos_at(self, t_s: float) -> float:
+        v = 0.0
+        for t, x in self.pos:
+            if t > t_s:
+                break
+            v = x
+        return v
+
+    def found_by(self, t_s: float) -> int:
+        return sum(1 for t in self.detected_s.values() if t <= t_s)
+
+    def time_to_find(self, frac: float) -> float | None:
+        """When the first ``frac`` of the survivors were found (None: never)."""
+        need = max(1, int(-(-frac * self.survivors // 1))) if self.survivors else 0
+        times = sorted(self.detected_s.values())
+        return times[need - 1] if 0 < need <= len(times) else None
+
+    @property
+    def found_alive(self) -> int:
+        return sum(1 for t in self.detected_s.values() if t + self.distress_age_s <= self.survival_time_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "survivors": self.survivors,
+            "looks": self.looks,
+            "pos": {f"{t / 3600:g}h": round(self.pos_at(t), 4) for t in REPORT_AT_S},
+            "found_frac": {
+                f"{t / 3600:g}h": self.found_by(t) / self.survivors if self.survivors else None
+                for t in REPORT_AT_S
+            },  # fmt: skip
+            "t50_s": self.time_to_find(0.5),
+            "t100_s": self.time_to_find(1.0),
+            "found_within_survival": self.found_alive,
+            "detected_s": {str(k): v for k, v in sorted(self.detected_s.items())},
+            "pos_curve": [[t, round(x, 4)] for t, x in self.pos],
+        }
+
+    def summary_lines(self) -> list[str]:
+        def f(v: float | None) -> str:
+            return "-" if v is None else f"{v / 60:.0f} min"
+
+        n = self.survivors
+        return [
+            "survivors  "
+            + ", ".join(f"{self.found_by(t)}/{n} found by {t / 3600:g} h" for t in REPORT_AT_S)
+            + f"; half found at {f(self.time_to_find(0.5))}, all at {f(self.time_to_find(1.0))}; "
+            f"{self.found_alive}/{n} within the survival time",
+            "POS        "
+            + ", ".join(f"{100 * self.pos_at(t):.1f} % at {t / 3600:g} h" for t in REPORT_AT_S)
+            + f" (expected, from the fleet's {self.looks} looks)",
+        ]
+
+
+@dataclass
+class SarAccumulator:
+    """Fed the decoded messages of a SAR log in time order; :meth:`result` gives :class:`SarMetrics`."""
+
+    sc: Scenario
+    map: DriftMap = field(init=False)
+    pos: list[tuple[float, float]] = field(default_factory=list)
+    detected_s: dict[int, float] = field(default_factory=dict)
+    _next_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        case = self.sc.sar
+        assert case is not None
+        g = self.sc.area.grid
+        spec = CloudSpec(case, g.size_m, (self.sc.seed,), case.particles, self.sc.time.duration_s + 600.0)
+        self.map = DriftMap(
+            cloud_for(spec), self.sc.camera.detect_p, self.sc.camera.false_p, g.cell_m, self.sc.n_cells
+        )
+
+    def on_message(self, msg: Any, t_s: float) -> None:
+        while t_s >= self._next_s:  # the curve holds the POS of the looks before each sample time
+            self.pos.append((self._next_s, self.map.expected_pos()))
+            self._next_s += POS_EVERY_S
+        if isinstance(msg, codecs.Looks):
+            self.map.add(msg.looks)
+        elif isinstance(msg, codecs.TruthDetections):
+            for d in msg.detections:
+                self.detected_s.setdefault(int(d.id), msg.stamp_ns / 1e9)
+
+    def result(self, end_s: float) -> SarMetrics:
+        self.on_message(None, end_s)
+        self.pos.append((end_s, self.map.expected_pos()))
+        case = self.sc.sar
+        assert case is not None
+        return SarMetrics(case.survivors, case.distress_age_s, case.survival_time_s, self.pos,
+                          dict(self.detected_s), len(self.map))  # fmt: skip
