@@ -90,9 +90,7 @@ class ParticleCloud:
         w_scale, w_turn, c_scale, c_off = (np.concatenate(x) for x in (ws, wt, cs, co))
         pos = np.concatenate(pos)
         objs = [draw_objects(c, r) for c, r in zip(cls, rngs, strict=True)]
-        objs = LeewayObjects(
-            *(np.concatenate([getattr(o, f) for o in objs]) for f in ("cls", "branch", "z_dw", "z_cw"))
-        )
+        objs = LeewayObjects.concatenate(objs)
         jibes = np.random.default_rng(np.random.SeedSequence([*spec.seeds, _SALT, len(spec.seeds)]))
         cos, sin = np.cos(w_turn), np.sin(w_turn)
 

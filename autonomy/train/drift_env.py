@@ -105,7 +105,7 @@ class DriftSearchEnv:
         self.S = case.survivors
         self.survivors = Drifters(
             np.concatenate([d.pos_m for d in surv]),
-            LeewayObjects(*(np.concatenate([getattr(d.objs, f) for d in surv]) for f in ("cls", "branch", "z_dw", "z_cw"))),
+            LeewayObjects.concatenate([d.objs for d in surv]),
         )  # fmt: skip
         self._drift_rng = np.random.default_rng(np.random.SeedSequence([self.seed, _SURVIVOR_SALT, E]))
         size = g.size_m

@@ -161,16 +161,12 @@ def paired_difference(a: dict, b: dict, key: str, level: float = 0.95) -> tuple[
     spread in difficulty; what remains is how differently the two methods play out in each world. A world
     where either method has no value (NaN) is left out of the pairing.
     """
-    from scipy import stats
+    from seasar.evals.stats import paired_mean_ci
 
     d = np.asarray(a["per_world"][PAIRED_KEYS[key]], float) - np.asarray(
         b["per_world"][PAIRED_KEYS[key]], float
     )
-    d = d[np.isfinite(d)]  # worlds where either method had nothing to average drop out of the pairing
-    if d.size < 2:
-        raise ValueError("a paired comparison needs at least two worlds with a value for both methods")
-    half = float(stats.t.ppf(0.5 + level / 2, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size))
-    return float(d.mean()), float(d.mean() - half), float(d.mean() + half)
+    return paired_mean_ci(d, level)  # worlds where either method had nothing to average drop out
 
 
 def summary_arrays(rows: list[dict], key: str) -> dict[tuple[str, int, int], float]:

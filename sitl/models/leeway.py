@@ -5,7 +5,8 @@ water driven by the wind 10 m above the sea (U10). Per object class the leeway h
 and a crosswind component, each linear in the wind speed, ``slope * U10 + offset``, with a regression error
 ``eps`` drawn once per object (an object of a class keeps its own coefficients for the whole drift). The
 crosswind component has two branches, the object drifting to one side of downwind or to the other, and an
-object changes branch now and then ("jibing", about 4 % per hour). The coefficients of every class are the
+object changes side now and then ("jibing", about 4 % per hour): as in the USCG's implementation (which
+OpenDrift reproduces), a jibe flips the sign of the object's crosswind slope and keeps its offset and error. The coefficients of every class are the
 SAROPS/Leeway object table (``OBJECTPROP.DAT`` as shipped with OpenDrift; values in docs/assumptions.md).
 
 For one object, with ``eps_d = z_d * std_d`` and ``eps_c = z_c * std_c`` of its branch (``z ~ N(0, 1)``,
@@ -84,18 +85,26 @@ def coefficient_table() -> np.ndarray:
 @dataclass
 class LeewayObjects:
     """The per-object state of N drifting objects (numpy arrays ``[N]``), fixed at drawing but for the
-    branch, which jibing changes."""
+    jibes, which flip ``flipped``."""
 
     cls: np.ndarray  # [N] int, class index into CLASS_NAMES
-    branch: np.ndarray  # [N] int, 0: the table's "right" column, 1: its "left" column
+    branch: np.ndarray  # [N] int, the branch drawn: 0 the table's "right" column, 1 its "left" column
     z_dw: np.ndarray  # [N] float, the downwind error's N(0, 1) draw
     z_cw: np.ndarray  # [N] float, the crosswind error's N(0, 1) draw (scaled by the branch's std)
+    flipped: np.ndarray | None = None  # [N] bool, an odd number of jibes so far (the slope's sign flipped)
+
+    def __post_init__(self) -> None:
+        if self.flipped is None:
+            self.flipped = np.zeros(len(self.cls), dtype=bool)
 
     def __len__(self) -> int:
         return len(self.cls)
 
-    def take(self, idx: np.ndarray) -> LeewayObjects:
-        return LeewayObjects(self.cls[idx], self.branch[idx], self.z_dw[idx], self.z_cw[idx])
+    FIELDS = ("cls", "branch", "z_dw", "z_cw", "flipped")
+
+    @classmethod
+    def concatenate(cls, parts: list[LeewayObjects]) -> LeewayObjects:
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls.FIELDS))
 
 
 def draw_objects(cls: np.ndarray, rng: np.random.Generator) -> LeewayObjects:
@@ -125,6 +134,7 @@ def leeway_components_m_s(objs: LeewayObjects, wind_speed_m_s: Array) -> tuple[n
     side = 3 + 3 * objs.branch  # column of the branch's slope
     slope_c = np.take_along_axis(row, side[:, None], 1)[:, 0]
     offset_c = np.take_along_axis(row, side[:, None] + 1, 1)[:, 0]
+    slope_c = np.where(objs.flipped, -slope_c, slope_c)
     eps_c = objs.z_cw * np.take_along_axis(row, side[:, None] + 2, 1)[:, 0]
     u = np.asarray(wind_speed_m_s, dtype=np.float64)
     down = (row[:, 0] + eps_d / 20.0) * u + row[:, 1] + eps_d / 2.0
@@ -155,10 +165,9 @@ def jibe_probability(dt_s: float, per_hour: float = JIBE_PER_HOUR) -> float:
 
 
 def jibe(objs: LeewayObjects, u: np.ndarray, dt_s: float, per_hour: float = JIBE_PER_HOUR) -> None:
-    """Change branch where ``u [N]`` (uniform samples) falls below the step's jibe probability (in place).
-    A jibing object takes the other branch's coefficients; its crosswind error draw stays its own."""
-    flip = u < jibe_probability(dt_s, per_hour)
-    objs.branch = np.where(flip, 1 - objs.branch, objs.branch)
+    """Jibe where ``u [N]`` (uniform samples) falls below the step's jibe probability (in place): the
+    object's crosswind slope changes sign, its offset and error stay (the USCG implementation's rule)."""
+    objs.flipped = objs.flipped ^ (u < jibe_probability(dt_s, per_hour))
 
 
 def drift_step(pos_m: np.ndarray, objs: LeewayObjects, wind_m_s: np.ndarray, current_m_s: np.ndarray,

@@ -1,0 +1,158 @@
+"""``seasar eval drift``: search policies on drifting survivors, cumulative POS and the time to find them.
+
+Every policy flies the same held-out episodes of each bundled SAR case in the batched drift env
+(:mod:`seasar.evals.drift`). Prints a table per case (expected POS and the fraction of survivors found
+after 1, 2 and 4 h, the mean time to find half of them) and, for the first policy against each other one,
+the paired difference over the same episodes with its 95 % interval; ``--json`` prints
+``{"cases": {CASE: {"policies": {NAME: {"pos": {"1h": ..}, "found_frac": {..}, "t50_s": ..}}, "paired": ..}}}``
+to stdout instead. Writes ``pos_<case>.png`` (cumulative POS against time) and ``found_<case>.png`` (the
+share of survivors found against time) into ``--out-dir``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "drift"
+GROUP = "eval"
+HELP = "search policies on drifting survivors: cumulative POS and the time to find them, per SAR case"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from seasar.autonomy.search import POLICIES
+    from seasar.cli.args import nonneg_int, positive_float
+    from seasar.evals.drift import CASES
+    from seasar.evals.drift import POLICIES as DEFAULT
+
+    parser.add_argument("--case", action="append", metavar="NAME",
+                        help=f"a SAR scenario (bundled name or TOML); repeatable (default: {', '.join(CASES)})")  # fmt: skip
+    parser.add_argument("--policies", default=",".join(DEFAULT),
+                        help=f"comma-separated, the first compared with each other one; from {', '.join(POLICIES.names)} "
+                        "(default: %(default)s)")  # fmt: skip
+    parser.add_argument(
+        "--seeds", type=nonneg_int, default=20, help="held-out episodes per case (default: %(default)s)"
+    )
+    parser.add_argument("--seed-base", type=nonneg_int, default=30_000,
+                        help="first episode's seed (the trainers use others; default: %(default)s)")  # fmt: skip
+    parser.add_argument("--particles", type=nonneg_int, default=2000,
+                        help="the planner's particles per episode (default: %(default)s)")  # fmt: skip
+    parser.add_argument(
+        "--hours", type=positive_float, default=4.0, help="episode length (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--out-dir", default="runs/eval-drift", help="where the PNG files go (default: %(default)s)"
+    )
+    parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+    from pathlib import Path
+
+    import torch
+
+    from seasar.autonomy.search import POLICIES
+    from seasar.cli.args import UsageError, check_output_path
+    from seasar.evals.drift import CASES, REPORT_S, hours, paired, run_policy
+    from seasar.sitl.scenario import load_scenario
+
+    torch.set_num_threads(1)
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    for n in names:
+        if n not in POLICIES:
+            raise UsageError(f"--policies: unknown policy {n!r} (known: {', '.join(POLICIES.names)})")
+    if args.seeds < 2:
+        raise UsageError("--seeds must be >= 2 (the paired intervals need two episodes)")
+    if args.particles < 100:
+        raise UsageError("--particles must be >= 100")
+    cases = args.case or list(CASES)
+    for c in cases:
+        if load_scenario(c).sar is None:
+            raise UsageError(f"--case {c}: the scenario has no [sar] case")
+    out = Path(args.out_dir)
+    check_output_path(out / "pos.png", "--out-dir")
+    out.mkdir(parents=True, exist_ok=True)
+    say = (
+        (lambda *a: print(*a, file=sys.stderr, flush=True))
+        if args.json
+        else (lambda *a: print(*a, flush=True))
+    )
+    result: dict = {"seeds": f"{args.seed_base}..{args.seed_base + args.seeds - 1}", "particles": args.particles,
+                    "cases": {}}  # fmt: skip
+    for case in cases:
+        runs = {}
+        for n in names:
+            runs[n] = run_policy(case, n, args.seeds, args.seed_base, args.particles, args.hours * 3600.0)
+            say(f"{case}: {n} in {runs[n].wall_s:.0f} s")
+        res = {"policies": {n: r.summary() for n, r in runs.items()}, "paired": {}}
+        first = names[0]
+        for n in names[1:]:
+            res["paired"][f"{first} - {n}"] = paired(runs[first], runs[n])
+        result["cases"][case] = res
+        if not args.json:
+            _print_case(case, res, [t for t in REPORT_S if t <= args.hours * 3600.0 + 1e-6], hours)
+        _plot(case, runs, out)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"wrote {out}/pos_<case>.png and {out}/found_<case>.png")
+    return 0
+
+
+def _print_case(case: str, res: dict, report: list[float], hours) -> None:  # noqa: ANN001
+    print(f"\n{case}: expected POS and survivors found (mean over episodes)")
+    head = f"{'policy':<18}" + "".join(f"{'POS ' + hours(t):>9}" for t in report)
+    head += "".join(f"{'found ' + hours(t):>11}" for t in report) + f"{'t50':>9}"
+    print(head)
+    for n, s in res["policies"].items():
+        t50 = "-" if s["t50_s"] is None else f"{s['t50_s'] / 60:.0f} min"
+        print(f"{n:<18}" + "".join(f"{100 * s['pos'][hours(t)]:>8.1f}%" for t in report)
+              + "".join(f"{100 * s['found_frac'][hours(t)]:>10.1f}%" for t in report) + f"{t50:>9}"
+              + ("" if s["t50_reached"] == s["episodes"] else f"  (half found in {s['t50_reached']}/{s['episodes']})"))  # fmt: skip
+    for k, p in res["paired"].items():
+        cells = "  ".join(f"POS {hours(t)} {100 * p[f'pos_{hours(t)}'][0]:+.1f} [{100 * p[f'pos_{hours(t)}'][1]:+.1f}, "
+                          f"{100 * p[f'pos_{hours(t)}'][2]:+.1f}]" for t in report)  # fmt: skip
+        t50 = p["t50_s"]
+        t50s = "-" if t50 is None else f"{t50[0] / 60:+.0f} min [{t50[1] / 60:+.0f}, {t50[2] / 60:+.0f}]"
+        print(f"  {k}: {cells}  t50 {t50s} (sooner in {p['t50_sooner']} episodes)")
+
+
+def _plot(case: str, runs: dict, out) -> None:  # noqa: ANN001
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    for n, r in runs.items():
+        m = r.pos.mean(0)
+        lo, hi = np.percentile(r.pos, [10, 90], axis=0)
+        ax.plot(r.t_s / 3600, 100 * m, label=n, lw=1.6)
+        ax.fill_between(r.t_s / 3600, 100 * lo, 100 * hi, alpha=0.12)
+    ax.set_xlabel("time since the search started [h]")
+    ax.set_ylabel("cumulative POS [%] (expected)")
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    k = next(iter(runs.values())).pos.shape[0]
+    ax.set_title(f"{case}: cumulative POS, mean and 10-90 % band over {k} episodes", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / f"pos_{case}.png")
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    for n, r in runs.items():
+        t = np.sort(r.detected_s[np.isfinite(r.detected_s)]) / 3600
+        total = r.detected_s.size
+        ax.step(np.concatenate([[0], t, [r.t_s[-1] / 3600]]), 100 * np.concatenate([[0], np.arange(1, len(t) + 1), [len(t)]]) / total,
+                where="post", label=n, lw=1.6)  # fmt: skip
+    ax.set_xlabel("time since the search started [h]")
+    ax.set_ylabel("survivors found [%] (all episodes)")
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"{case}: time to find, every survivor of {k} episodes", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / f"found_{case}.png")
+    plt.close(fig)

@@ -1,0 +1,107 @@
+"""Search policies on the bundled SAR cases, in the batched drift env (what ``seasar eval drift`` runs).
+
+Every policy flies the same held-out episodes of each case: episode ``k`` is the run of seed
+``seed_base + k`` (its forecast, its planner's particles, its survivors, its UAV starts), so policies are
+compared pair by pair on the same episodes. Per episode: the expected POS (the fleet's, from its particles)
+after 1, 2 and 4 h, the fraction of survivors found by then (a ground-truth detection), and the time by which
+half of them were found.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.train.drift_env import DriftEnvConfig, DriftSearchEnv
+from seasar.evals.stats import paired_mean_ci
+
+CASES = ("drift-piw", "drift-raft", "drift-mixed")
+POLICIES = ("greedy_ig", "parallel_sweep", "expanding_square", "sector_search", "partitioned")
+REPORT_S = (3600.0, 7200.0, 14400.0)
+
+
+def hours(t_s: float) -> str:
+    return f"{t_s / 3600:g}h"
+
+
+@dataclass
+class PolicyRun:
+    """One policy on a case's episodes: per episode ``[K]`` arrays and curves ``[K, T + 1]``."""
+
+    policy: str
+    t_s: np.ndarray  # [T + 1] decision times
+    pos: np.ndarray  # [K, T + 1] expected POS
+    found: np.ndarray  # [K, T + 1] fraction found
+    detected_s: np.ndarray  # [K, S] each survivor's detection time (nan: never)
+    wall_s: float
+
+    def at(self, curve: np.ndarray, t_s: float) -> np.ndarray:
+        """``curve`` at the last decision at or before ``t_s``, ``[K]``."""
+        k = int(np.searchsorted(self.t_s, t_s + 1e-6)) - 1
+        return curve[:, max(k, 0)]
+
+    @property
+    def t50_s(self) -> np.ndarray:
+        """Per episode, when half the survivors were found (the ceil(S / 2)-th detection); nan: never."""
+        s = self.detected_s.shape[1]
+        need = max(1, math.ceil(s / 2))
+        srt = np.sort(self.detected_s, axis=1)  # nan sorts last
+        return srt[:, need - 1] if s else np.full(len(srt), np.nan)
+
+    def summary(self) -> dict:
+        t50 = self.t50_s
+        return {
+            "pos": {hours(t): round(float(self.at(self.pos, t).mean()), 4) for t in REPORT_S},
+            "found_frac": {hours(t): round(float(self.at(self.found, t).mean()), 4) for t in REPORT_S},
+            "t50_s": None if np.isnan(t50).all() else round(float(np.nanmean(t50)), 1),
+            "t50_reached": int(np.isfinite(t50).sum()),
+            "episodes": int(len(t50)),
+        }
+
+
+def run_policy(
+    case: str, policy: str, episodes: int, seed_base: int, particles: int, episode_s: float
+) -> PolicyRun:
+    """``policy`` on ``episodes`` episodes of ``case``, all in one batched env."""
+    import time
+
+    t0 = time.perf_counter()
+    env = DriftSearchEnv(
+        DriftEnvConfig(scenario=case, episode_s=episode_s, particles=particles), episodes, seed_base
+    )
+    obs = env.observe()
+    pol = make_policy(policy, seed=seed_base)
+    pol.reset(obs)
+    pos, found, times = [np.zeros(episodes)], [np.zeros(episodes)], [0.0]
+    with torch.no_grad():
+        for _ in range(env.steps):
+            obs, _, _, info = env.step(pol.act(obs))
+            pos.append(info["pos"].numpy().astype(float))
+            found.append(info["found"].numpy().astype(float))
+            times.append(env.t_s)
+    return PolicyRun(policy, np.asarray(times), np.stack(pos, 1), np.stack(found, 1), env.found_s.numpy().astype(float),
+                     time.perf_counter() - t0)  # fmt: skip
+
+
+def paired(a: PolicyRun, b: PolicyRun) -> dict:
+    """``a`` minus ``b`` over the same episodes: POS at each report time and t50 (95 % intervals)."""
+    out = {}
+    for t in REPORT_S:
+        m, lo, hi = paired_mean_ci(a.at(a.pos, t) - b.at(b.pos, t))
+        out[f"pos_{hours(t)}"] = [round(m, 4), round(lo, 4), round(hi, 4)]
+    never = 1e9  # an episode where half were never found ranks after every time
+    d = np.where(np.isnan(a.t50_s), never, a.t50_s) - np.where(np.isnan(b.t50_s), never, b.t50_s)
+    d = np.where(np.abs(d) >= never / 2, np.nan, d)  # a pair with one side never found has no difference
+    try:
+        m, lo, hi = paired_mean_ci(d)
+        out["t50_s"] = [round(m, 1), round(lo, 1), round(hi, 1)]
+    except ValueError:
+        out["t50_s"] = None
+    out["t50_sooner"] = int(
+        np.sum(np.where(np.isnan(a.t50_s), np.inf, a.t50_s) < np.where(np.isnan(b.t50_s), np.inf, b.t50_s))
+    )
+    return out
