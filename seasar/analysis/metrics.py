@@ -85,6 +85,7 @@ class MetricsAccumulator:
         self.settings = settings or LogSettings()
         self.epsilon_p = epsilon_p
         self.fleet_map = FleetMap()
+        self.truth_tracks: dict[int, list[tuple[float, float, float]]] = defaultdict(list)  # id -> (t, n, e)
         sc = self.settings.scenario_obj
         self.sar = None
         if sc is not None and sc.sar is not None:
@@ -199,6 +200,7 @@ class MetricsAccumulator:
 
     def _truth(self, m: codecs.TruthTargets, t_s: float) -> None:
         for tt in m.targets:
+            self.truth_tracks[tt.id].append((t_s, tt.north_m, tt.east_m))
             cur = self.targets.get(tt.id)
             if cur is None:
                 self.targets[tt.id] = TargetResult(tt.id, tt.north_m, tt.east_m)

@@ -25,33 +25,10 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     ax_cov = fig.add_subplot(gs[0, 1])
     ax_bat = fig.add_subplot(gs[1, 1], sharex=ax_cov)
     km = 1e-3
-    if acc.fused is not None:
-        n_pos, n_neg = acc.fused
-        p = probability(n_pos, n_neg, acc.settings.detect_p, acc.settings.false_p)
-        h, w = p.shape
-        o_n, o_e = acc.grid_origin_m
-        c = acc.grid_cell_m
-        img = ax_map.imshow(
-            p,
-            origin="lower",
-            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
-            cmap="viridis",
-            vmin=0.0,
-            vmax=1.0,
-            interpolation="nearest",
-        )
-        fig.colorbar(img, ax=ax_map, fraction=0.046, pad=0.02, label="target probability P (fused map)")
-        unseen = np.ma.masked_where((n_pos + n_neg) > 0, np.ones_like(p))
-        ax_map.imshow(
-            unseen,
-            origin="lower",
-            extent=(o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km),
-            cmap="Greys",
-            vmin=0,
-            vmax=1.6,
-            alpha=0.55,
-            interpolation="nearest",
-        )
+    if metrics.sar is not None and acc.sar is not None:
+        _sar_background(fig, ax_map, metrics, acc)
+    elif acc.fused is not None:
+        _count_background(fig, ax_map, acc)
     cmap = plt.get_cmap("tab10")
     # One colour per vehicle in both panels: UAVs first, then USVs (drawn thicker on the map, dotted below).
     colour = {v: cmap(i % 10) for i, v in enumerate(sorted(acc.telemetry, key=lambda v: (v[0] != "uav", v)))}
@@ -75,7 +52,9 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
             ax_map.plot(wp[:, 1], wp[:, 0], ls="--", marker=".", ms=4, color="orange", lw=1.0,
                         label=None if routed else "USV planned routes")  # fmt: skip
             routed = True
-    if metrics.targets:
+    if metrics.sar is not None:
+        _survivor_tracks(ax_map, acc)
+    elif metrics.targets:
         tn = np.array([t.north_m for t in metrics.targets]) * km
         te = np.array([t.east_m for t in metrics.targets]) * km
         det = np.array([t.detected_s is not None for t in metrics.targets])
@@ -93,28 +72,17 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
         )  # fmt: skip
     ax_map.set_xlabel("east [km]")
     ax_map.set_ylabel("north [km]")
-    ax_map.set_title("final fused map, tracks, routes, targets")
+    ax_map.set_title("the fleet's POC at the end, tracks, survivors' drift" if metrics.sar is not None
+                     else "final fused map, tracks, routes, targets")  # fmt: skip
     if ax_map.get_legend_handles_labels()[0]:
         ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
     ax_map.set_aspect("equal")
 
     minutes = 1.0 / 60.0
-    if metrics.coverage:
-        t, c = zip(*metrics.coverage, strict=True)
-        ax_cov.step(np.asarray(t) * minutes, np.asarray(c) * 100, where="post", color="C0")
-    for tg in metrics.targets:
-        if tg.detected_s is not None:
-            ax_cov.axvline(tg.detected_s * minutes, color="red", lw=0.6, alpha=0.6)
-        if tg.confirmed_s is not None:
-            ax_cov.axvline(tg.confirmed_s * minutes, color="gold", lw=1.0, alpha=0.9)
-    ax_cov.set_ylabel("coverage [%]")
-    ax_cov.set_ylim(0, 100)
-    ax_cov.set_title(
-        f"coverage {metrics.final_coverage:.1%}; targets {metrics.targets_detected}/{len(metrics.targets)} "
-        f"detected (red), {metrics.targets_confirmed} confirmed (gold)",
-        fontsize=9,
-    )
-    ax_cov.grid(alpha=0.3)
+    if metrics.sar is not None:
+        _pos_panel(ax_cov, metrics)
+    else:
+        _coverage_panel(ax_cov, metrics)
 
     for (kind, vid), tr in sorted(acc.telemetry.items()):
         ax_bat.plot(
@@ -154,3 +122,108 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
     )
     fig.savefig(out_png, bbox_inches="tight")
     plt.close(fig)
+
+
+def _count_background(fig, ax, acc: MetricsAccumulator) -> None:  # noqa: ANN001
+    """The fleet's fused count map as P (Eq. (14)), cells never looked at greyed."""
+    km = 1e-3
+    n_pos, n_neg = acc.fused
+    p = probability(n_pos, n_neg, acc.settings.detect_p, acc.settings.false_p)
+    h, w = p.shape
+    o_n, o_e = acc.grid_origin_m
+    c = acc.grid_cell_m
+    extent = (o_e * km, (o_e + w * c) * km, o_n * km, (o_n + h * c) * km)
+    img = ax.imshow(
+        p, origin="lower", extent=extent, cmap="viridis", vmin=0.0, vmax=1.0, interpolation="nearest"
+    )
+    fig.colorbar(img, ax=ax, fraction=0.046, pad=0.02, label="target probability P (fused map)")
+    unseen = np.ma.masked_where((n_pos + n_neg) > 0, np.ones_like(p))
+    ax.imshow(unseen, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=1.6, alpha=0.55,
+              interpolation="nearest")  # fmt: skip
+
+
+def _sar_background(fig, ax, metrics: MissionMetrics, acc: MetricsAccumulator) -> None:  # noqa: ANN001
+    """The fleet's POC of an undetected survivor at the end (every look of every UAV), and the drifted
+    datum's track (the particle cloud's centroid) from the search start."""
+    km = 1e-3
+    m = acc.sar.map
+    sc = acc.sar.sc
+    size = sc.area.grid.size_m
+    poc = m.poc(metrics.end_s)
+    img = ax.imshow(poc / max(float(poc.max()), 1e-12), origin="lower", extent=(0, size * km, 0, size * km),
+                    cmap="magma", vmin=0.0, vmax=1.0, interpolation="nearest")  # fmt: skip
+    fig.colorbar(img, ax=ax, fraction=0.046, pad=0.02,
+                 label=f"POC of an undetected survivor / its max ({float(poc.sum()):.1%} left in the area)")  # fmt: skip
+    ts = np.linspace(0.0, metrics.end_s, 40)
+    track = np.array([m.cloud.datum(t)[0][0] for t in ts])
+    ax.plot(
+        track[:, 1] * km, track[:, 0] * km, ls="--", color="w", lw=1.2, label="datum (the cloud's centroid)"
+    )
+    case = sc.sar
+    ax.plot(case.datum_east_m * km, case.datum_north_m * km, marker="P", color="w", mec="k", ms=10, ls="",
+            label="last known position")  # fmt: skip
+
+
+def _survivor_tracks(ax, acc: MetricsAccumulator) -> None:  # noqa: ANN001
+    """Every survivor's true drift (ground truth), its detection marked."""
+    km = 1e-3
+    first = True
+    for _sid, tr in sorted(acc.truth_tracks.items()):
+        a = np.asarray(tr)  # [K, 3] t, north, east
+        ax.plot(
+            a[:, 2] * km,
+            a[:, 1] * km,
+            color="cyan",
+            lw=1.4,
+            label="survivors' drift (truth)" if first else None,
+        )
+        ax.plot(a[-1, 2] * km, a[-1, 1] * km, marker="x", color="cyan", ms=8, mew=2, ls="")
+        first = False
+    hits = acc.sar.detections if acc.sar is not None else {}
+    if hits:
+        pts = np.array([p for _, p in sorted(hits.items())])
+        ax.scatter(pts[:, 1] * km, pts[:, 0] * km, marker="o", facecolors="none", edgecolors="lime", s=140, lw=2,
+                   label="found (first detection)", zorder=6)  # fmt: skip
+
+
+def _pos_panel(ax, metrics: MissionMetrics) -> None:  # noqa: ANN001
+    """The expected POS of the fleet's looks over time, and the share of survivors found."""
+    minutes = 1.0 / 60.0
+    s = metrics.sar
+    t, p = zip(*s.pos, strict=True)
+    ax.plot(
+        np.asarray(t) * minutes, 100 * np.asarray(p), color="C0", label="expected POS (the fleet's looks)"
+    )
+    found = sorted(s.detected_s.values())
+    if s.survivors:
+        xs = np.concatenate([[0.0], found, [metrics.end_s]]) * minutes
+        ys = 100 * np.concatenate([[0], np.arange(1, len(found) + 1), [len(found)]]) / s.survivors
+        ax.step(xs, ys, where="post", color="lime", lw=1.6, label="survivors found (truth)")
+    ax.set_ylabel("POS, found [%]")
+    ax.set_ylim(0, 101)
+    half = s.time_to_find(0.5)
+    ax.set_title(f"POS {100 * s.pos[-1][1]:.1f} % at the end; {len(found)}/{s.survivors} survivors found"
+                 + ("" if half is None else f", half by {half / 60:.0f} min"), fontsize=9)  # fmt: skip
+    ax.legend(loc="lower right", fontsize=7)
+    ax.grid(alpha=0.3)
+
+
+def _coverage_panel(ax_cov, metrics: MissionMetrics) -> None:  # noqa: ANN001
+    """Coverage over time, the targets' detections (red) and confirmations (gold)."""
+    minutes = 1.0 / 60.0
+    if metrics.coverage:
+        t, c = zip(*metrics.coverage, strict=True)
+        ax_cov.step(np.asarray(t) * minutes, np.asarray(c) * 100, where="post", color="C0")
+    for tg in metrics.targets:
+        if tg.detected_s is not None:
+            ax_cov.axvline(tg.detected_s * minutes, color="red", lw=0.6, alpha=0.6)
+        if tg.confirmed_s is not None:
+            ax_cov.axvline(tg.confirmed_s * minutes, color="gold", lw=1.0, alpha=0.9)
+    ax_cov.set_ylabel("coverage [%]")
+    ax_cov.set_ylim(0, 100)
+    ax_cov.set_title(
+        f"coverage {metrics.final_coverage:.1%}; targets {metrics.targets_detected}/{len(metrics.targets)} "
+        f"detected (red), {metrics.targets_confirmed} confirmed (gold)",
+        fontsize=9,
+    )
+    ax_cov.grid(alpha=0.3)

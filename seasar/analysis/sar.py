@@ -96,6 +96,7 @@ class SarAccumulator:
     map: DriftMap = field(init=False)
     pos: list[tuple[float, float]] = field(default_factory=list)
     detected_s: dict[int, float] = field(default_factory=dict)
+    detections: dict[int, tuple[float, float]] = field(default_factory=dict)  # id -> where it was found
     _next_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -115,7 +116,9 @@ class SarAccumulator:
             self.map.add(msg.looks)
         elif isinstance(msg, codecs.TruthDetections):
             for d in msg.detections:
-                self.detected_s.setdefault(int(d.id), msg.stamp_ns / 1e9)
+                if int(d.id) not in self.detected_s:
+                    self.detected_s[int(d.id)] = msg.stamp_ns / 1e9
+                    self.detections[int(d.id)] = (d.north_m, d.east_m)
 
     def result(self, end_s: float) -> SarMetrics:
         self.on_message(None, end_s)
