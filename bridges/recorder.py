@@ -19,7 +19,7 @@ Use::
         rec.write(key, payload_bytes)            # thread-safe; log time from the payload's stamp_ns
 
 or :func:`record` to subscribe to a Zenoh fabric until a stop event is set, or from a shell
-``seasar record OUT.mcap`` (``python -m bridges.recorder OUT.mcap``).
+``seasar record OUT.mcap``.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def seasar_process(
     *args: str, cwd: Path | None = None, timeout_s: float = 120
 ) -> subprocess.CompletedProcess:
-    """``python -m bridges ARGS`` in a fresh process (this checkout first on the path); output captured."""
+    """``python -m seasar ARGS`` in a fresh process (this checkout first on the path); output captured."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     return subprocess.run(
         [sys.executable, "-m", "seasar", *args],

@@ -72,7 +72,9 @@ class DriftSearchEnv:
         self.reset(seed)
 
     # ------------------------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> SearchObs:
+    def reset(self, seed: int | None = None, starts_m: np.ndarray | None = None) -> SearchObs:
+        """New episodes (environment ``e`` the run of seed ``seed + e``); ``starts_m [E, M, 2]`` puts the UAVs
+        where a SITL run's started (to fly the same episode), instead of the seed's own starts."""
         if seed is not None:
             self.seed = seed
         self.gen.manual_seed(self.seed)
@@ -112,7 +114,7 @@ class DriftSearchEnv:
         self.wind, self.current = case.wind.build(size), case.current.build(size)
         drift(self.survivors, self.wind, self.current, -case.distress_age_s, 0.0, case.drift_step_s,
               self._drift_rng, case.jibe_per_hour)  # fmt: skip
-        self.start_m = np.stack(starts)  # [E, M, 2]
+        self.start_m = np.stack(starts) if starts_m is None else np.asarray(starts_m, float).reshape(E, M, 2)
         self.pos_m = torch.from_numpy(self.start_m.astype(np.float32))
         self.found_s = torch.full((E, self.S), float("nan"))
         self.t = 0

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out-dir", default="runs/eval-drift", help="where the PNG files go (default: %(default)s)"
     )
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    parser.add_argument("--sitl", type=nonneg_int, default=0, metavar="N",
+                        help="also fly the first policy in the SITL on the first N episodes of each case and set its POS "
+                        "from the log beside the env's on the same episode (slow: minutes each; default: 0)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,6 +95,25 @@ def run(args: argparse.Namespace) -> int:
         result["cases"][case] = res
         if not args.json:
             _print_case(case, res, [t for t in REPORT_S if t <= args.hours * 3600.0 + 1e-6], hours)
+        if args.sitl:
+            from seasar.evals.drift import sitl_vs_env
+
+            res["sitl"] = []
+            for k in range(args.sitl):
+                seed = args.seed_base + k
+                say(f"{case}: flying {names[0]} in the SITL, seed {seed} ({args.hours:g} h simulated) ...")
+                try:
+                    row = sitl_vs_env(case, names[0], seed, args.hours, out)
+                except RuntimeError as e:  # the mission failed: its last line says why
+                    raise UsageError(str(e)) from None
+                res["sitl"].append(row)
+                say(
+                    "  POS SITL (log) "
+                    + ", ".join(f"{k2} {100 * v:.1f} %" for k2, v in row["sitl"].items())
+                    + "; env "
+                    + ", ".join(f"{k2} {100 * v:.1f} %" for k2, v in row["env"].items())
+                    + f"; {row['found_sitl']}/{row['survivors']} found in the SITL"
+                )
         _plot(case, runs, out)
     if args.json:
         print(json.dumps(result, indent=1))

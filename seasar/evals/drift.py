@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -104,4 +105,69 @@ def paired(a: PolicyRun, b: PolicyRun) -> dict:
     out["t50_sooner"] = int(
         np.sum(np.where(np.isnan(a.t50_s), np.inf, a.t50_s) < np.where(np.isnan(b.t50_s), np.inf, b.t50_s))
     )
+    return out
+
+
+def sitl_vs_env(case: str, policy: str, seed: int, hours_: float, out_dir: Path) -> dict:
+    """``policy`` on the case's run of ``seed`` in the env, and flown in the SITL on the same episode:
+    ``seasar sitl`` (MAVLink vehicles, onboard agents over Zenoh) on the case with that seed (the same
+    forecast and planner's particles), the env's UAV starts, and batteries that outlast the episode (the
+    env has no charging; as ``eval search-sitl`` does). Returns both expected POS at the report times, the
+    SITL's from its log alone."""
+    import subprocess
+    import sys
+    import tomllib
+
+    import tomli_w
+
+    from seasar.analysis.metrics import metrics_from_log
+    from seasar.evals.search_sitl import BATTERY_MARGIN, TAKEOFF_ALLOWANCE_S
+    from seasar.sitl.models import uav_power_w
+    from seasar.sitl.scenario import load_scenario, scenario_path
+
+    # the case's own particle count: the env's planner then has the very particles of the SITL's agents
+    n = load_scenario(case).sar.particles
+    env = DriftSearchEnv(DriftEnvConfig(scenario=case, episode_s=hours_ * 3600.0, particles=n), 1, seed)
+    obs = env.observe()
+    starts = env.start_m[0]
+    pol = make_policy(policy, seed=seed)
+    pol.reset(obs)
+    env_pos = {0.0: 0.0}
+    with torch.no_grad():
+        for _ in range(env.steps):
+            obs, _, _, info = env.step(pol.act(obs))
+            env_pos[env.t_s] = float(info["pos"][0])
+    with open(scenario_path(case), "rb") as f:
+        tree = tomllib.load(f)
+    sc = load_scenario(case)
+    duration = hours_ * 3600.0
+    cruise_w = float(uav_power_w(np.asarray([sc.uav.cruise_speed_m_s]), sc.uav)[0])
+    tree["seed"] = int(seed)
+    tree["name"] = f"{tree.get('name', case)}-s{seed}"
+    tree.setdefault("fleet", {}).update(usvs=0, uav_battery_min_frac=1.0, uav_battery_max_frac=1.0,
+                                        uav_start="random", uav_start_m=[[float(n), float(e)] for n, e in starts])  # fmt: skip
+    tree.setdefault("uav", {})["e_max_wh"] = round(
+        BATTERY_MARGIN * cruise_w * (duration + TAKEOFF_ALLOWANCE_S) / 3600.0, 1
+    )
+    tree.setdefault("time", {})["duration_s"] = duration
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scen, log = out_dir / f"sitl-{case}-s{seed}.toml", out_dir / f"sitl-{case}-s{seed}.mcap"
+    scen.write_text(
+        "# written by seasar eval drift --sitl: the env's episode for the SITL\n" + tomli_w.dumps(tree)
+    )
+    cmd = [sys.executable, "-m", "seasar", "sitl", "--scenario", str(scen), "--lockstep", "--agents", "inproc",
+           "--search", policy, "--base-port", "0", "--log", str(log), "--quiet"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RuntimeError(f"seasar sitl failed on {scen} (exit {r.returncode}): {last}")
+    m, _ = metrics_from_log(log)
+    assert m.sar is not None
+    times = np.array(sorted(env_pos))
+    report = [t for t in REPORT_S if t <= duration + 1e-6]
+    out = {"case": case, "policy": policy, "seed": seed, "log": str(log), "sitl": {}, "env": {},
+           "found_sitl": m.sar.found_by(duration), "survivors": m.sar.survivors}  # fmt: skip
+    for t in report:
+        out["sitl"][hours(t)] = round(m.sar.pos_at(t), 4)
+        out["env"][hours(t)] = round(env_pos[float(times[np.searchsorted(times, t + 1e-6) - 1])], 4)
     return out

@@ -2,7 +2,7 @@
 
 Most cases call ``seasar.cli.main`` in process (it returns argparse's exit code too); the cases whose
 traceback came from deep inside a run (the fleet loop, the autopilot, rerun, the recorder thread) go through
-a real ``python -m bridges`` process that fails before it opens anything. Re-running a logging command
+a real ``python -m seasar`` process that fails before it opens anything. Re-running a logging command
 (real sessions over loopback) is in ``tests/integration/test_cli_rerun.py``.
 """
 
