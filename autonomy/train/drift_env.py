@@ -87,6 +87,7 @@ class DriftSearchEnv:
         self.n_neg = torch.zeros((E, self.P), dtype=torch.int32)
         self._miss = torch.ones((E, self.P), dtype=torch.float64)  # (1 - d)^(looks), for the expected POS
         self._w = torch.ones((E, self.P), dtype=torch.float64)  # posterior weights, up to a factor per env
+        self._w_unfound = torch.ones((E, self.P), dtype=torch.float32)  # the same, 0 where a look said 1
         self._pos_buf = torch.zeros((E, H * H + 1), dtype=torch.int32)  # scratch: a step's looks per cell
         self._poc_buf = torch.zeros((E, H * H + 1), dtype=torch.float32)
         self._log_up = math.log(g.detect_p / g.false_p)  # a particle's log-likelihood ratio per look
@@ -147,12 +148,8 @@ class DriftSearchEnv:
         (:meth:`seasar.autonomy.driftmap.DriftMap.poc`: the posterior weights of the particles no look saw
         with theta = 1, summed per cell, over the whole posterior)."""
         cells = self._particle_cells() if cells is None else cells
-        w = self._w.float()  # (renormalised: max 1)
-        total = w.sum(1, keepdim=True)
-        grid = self._poc_buf.zero_().scatter_add_(
-            1, cells, torch.where(self.n_pos == 0, w, torch.zeros_like(w))
-        )
-        grid /= total
+        grid = self._poc_buf.zero_().scatter_add_(1, cells, self._w_unfound)
+        grid /= self._w.sum(1, keepdim=True).float()
         return grid[:, :-1].reshape(self.E, self.H, self.H).clone()
 
     def observe(self, cells: torch.Tensor | None = None) -> SearchObs:
@@ -226,8 +223,13 @@ class DriftSearchEnv:
         # weights: times (d/f)^n(+) ((1-d)/(1-f))^n(-); the chance each was missed, (1 - d)^n
         self._w.view(-1)[at] *= torch.exp(a_pos.double() * self._log_up + a_neg.double() * self._log_down)
         self._miss.view(-1)[at] *= torch.pow(1.0 - g.detect_p, (a_pos + a_neg).double())
-        # renormalised every step (the POC map takes the weights in float32)
-        self._w /= self._w.amax(1, keepdim=True)
+        w_at = self._w.view(-1)[at]
+        self._w_unfound.view(-1)[at] = torch.where(self.n_pos.view(-1)[at] == 0, w_at, 0.0).float()
+        mx = self._w.amax(1, keepdim=True)  # renormalise an env long before float32 could underflow
+        low = mx[:, 0] < 1e-20
+        if bool(low.any()):
+            self._w[low] /= mx[low]
+            self._w_unfound[low] /= mx[low].float()
         pos_now = (1.0 - self._miss.mean(1)).float()
         reward = ((pos_now - self.pos_expected) / M)[:, None].expand(E, M).clone()
         self.pos_expected = pos_now

@@ -43,6 +43,7 @@ FLOORS = (
     ("seasar.autonomy.charging", 7),
     ("seasar.autonomy.uncertainty", 7),
     ("seasar.autonomy.probmap", 6),
+    ("seasar.autonomy.driftmap", 6),
     ("seasar.autonomy.nets", 6),
     ("seasar.autonomy.registry", 6),
     ("seasar.sitl", 4),
