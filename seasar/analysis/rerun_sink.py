@@ -26,6 +26,7 @@ from seasar.analysis.logview import FleetMap
 from seasar.analysis.rerun_view import (
     CONFIRMED_COLOR,
     COVERAGE,
+    FOUND_COLOR,
     FUSED_MAP,
     LEVELS,
     LINK_COLOR,
@@ -69,7 +70,7 @@ class _Vehicle:
 @dataclass
 class SinkStats:
     messages: int = 0
-    ignored: int = 0  # streams not drawn (camera, sensor, clock, sync)
+    ignored: int = 0  # streams not drawn (camera, sensor, clock, sync, looks)
     images: int = 0
 
 
@@ -121,6 +122,7 @@ class RerunSink:
         self.image_batch = image_batch
         self._confirmed: dict[int, list[codecs.ConfirmedTarget]] = defaultdict(list)
         self._last_truth: tuple | None = None
+        self._found_at: dict[int, tuple[float, float, int, int]] = {}  # survivor -> first detection
         self._requests: dict[int, codecs.ChargingRequest] = {}  # uav -> open request
         self._assignments: dict[int, dict[str, codecs.ChargingAssignment]] = defaultdict(
             dict
@@ -159,6 +161,8 @@ class RerunSink:
             self._request(key, msg, stamp_ns)
         elif s is keys.Stream.CHARGE_ASSIGNMENT:
             self._assignment(parts, msg, stamp_ns)
+        elif s is keys.Stream.TRUTH_DETECTIONS:
+            self._found(key, msg, stamp_ns)
         else:
             self.stats.ignored += 1
         if self.flush_every_ns is not None:
@@ -354,6 +358,18 @@ class RerunSink:
         self.rec.log(key, rr.Points2D(
             [sea_xy(t.north_m, t.east_m) for t in m.targets], colors=[TRUTH_COLOR], radii=[50.0],
             labels=[f"T{t.id}" for t in m.targets], show_labels=False, draw_order=35.0))  # fmt: skip
+
+    def _found(self, key: str, m: codecs.TruthDetections, stamp_ns: int) -> None:
+        """A SAR case's survivors at their first detection (ground truth), cumulative."""
+        import rerun as rr
+
+        for d in m.detections:
+            self._found_at.setdefault(d.id, (d.north_m, d.east_m, m.stamp_ns, m.uav_id))
+        self._time(stamp_ns)
+        got = sorted(self._found_at.items())
+        self.rec.log(key, rr.Points2D(
+            [sea_xy(n, e) for _, (n, e, _, _) in got], colors=[FOUND_COLOR], radii=[110.0],
+            labels=[f"survivor {i} found by UAV {u} at {s / 1e9:.0f} s" for i, (_, _, s, u) in got], draw_order=46.0))  # fmt: skip
 
     def _confirmed_target(
         self, key: str, parts: keys.KeyParts, m: codecs.ConfirmedTarget, stamp_ns: int

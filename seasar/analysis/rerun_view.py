@@ -16,6 +16,7 @@ What is drawn where:
 ``sar/usv/<id>/plan``                      the USV's planned route (LineStrips2D)
 ``sar/sim/truth/targets``                  ground-truth targets (Points2D)
 ``sar/usv/<id>/target``                    targets that USV confirmed (Points2D, cumulative)
+``sar/sim/truth/detections``               a SAR case's survivors where first found (Points2D, cumulative)
 ``sar/uav/<id>/charge_request``            an open request at the UAV (Points2D with its urgency)
 ``sar/usv/<id>/charge_assignment``         links UAV -> USV of its open assignments (LineStrips2D)
 ``sar/**/events``, ``sar/sim/events``      TextLog
@@ -57,6 +58,7 @@ UAV_COLORS = [
 USV_COLOR = (250, 250, 250)
 TRUTH_COLOR = (255, 40, 40)
 CONFIRMED_COLOR = (255, 215, 0)
+FOUND_COLOR = (0, 255, 64)
 PLAN_COLOR = (255, 165, 0)
 LINK_COLOR = (0, 255, 128)
 REQUEST_COLOR = (255, 0, 255)
@@ -162,4 +164,10 @@ def is_drawn(key: str) -> bool:
         s = keys.stream_of(key)
     except keys.KeyFormatError:
         return False
-    return s not in (keys.Stream.CAMERA, keys.Stream.SENSOR, keys.Stream.CLOCK, keys.Stream.SYNC)
+    return s not in (
+        keys.Stream.CAMERA,
+        keys.Stream.SENSOR,
+        keys.Stream.CLOCK,
+        keys.Stream.SYNC,
+        keys.Stream.LOOKS,
+    )

@@ -72,18 +72,29 @@ class SarMetrics:
             "pos_curve": [[t, round(x, 4)] for t, x in self.pos],
         }
 
+    @property
+    def end_s(self) -> float:
+        return self.pos[-1][0] if self.pos else 0.0
+
     def summary_lines(self) -> list[str]:
         def f(v: float | None) -> str:
             return "-" if v is None else f"{v / 60:.0f} min"
 
         n = self.survivors
+        at = [t for t in REPORT_AT_S if t <= self.end_s + 1e-6]
+        if not at or at[-1] < self.end_s - 1e-6:
+            at.append(self.end_s)  # and at the end of a run that is not a report time
+
+        def when(t: float) -> str:
+            return f"{t / 3600:g} h" if t in REPORT_AT_S else f"the end ({t / 60:.0f} min)"
+
         return [
             "survivors  "
-            + ", ".join(f"{self.found_by(t)}/{n} found by {t / 3600:g} h" for t in REPORT_AT_S)
+            + ", ".join(f"{self.found_by(t)}/{n} found by {when(t)}" for t in at)
             + f"; half found at {f(self.time_to_find(0.5))}, all at {f(self.time_to_find(1.0))}; "
             f"{self.found_alive}/{n} within the survival time",
             "POS        "
-            + ", ".join(f"{100 * self.pos_at(t):.1f} % at {t / 3600:g} h" for t in REPORT_AT_S)
+            + ", ".join(f"{100 * self.pos_at(t):.1f} % at {when(t)}" for t in at)
             + f" (expected, from the fleet's {self.looks} looks)",
         ]
 

@@ -69,6 +69,8 @@ def test_sink_counts_and_skips(tmp_path) -> None:
         ("sar/usv/101/telemetry", True),
         ("sar/sim/truth/targets", True),
         ("sar/uav/1/charge_request", True),
+        ("sar/uav/1/looks", False),
+        ("sar/sim/truth/detections", True),
         ("not/a/key", False),
     ],
 )
