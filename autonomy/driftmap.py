@@ -21,8 +21,8 @@ fusion exact under delays and repetition.
 From the counts:
 
 * the probability of containment (POC) of each cell at a time, of a survivor not yet detected: the
-  posterior mass of the particles there that no look saw with theta = 1 (a survivor where a look said 1
-  would have been detected then);
+  posterior of the particles there that no look saw with theta = 1 (a survivor where a look said 1 would
+  have been detected then), normalised over those particles;
 * the expected probability of success so far, ``POS = 1 - mean_i (1 - d)^n_i`` with ``n_i`` the looks that
   covered particle i: the chance that the looks made would have detected a survivor drawn from the case
   (Koopman's cumulative POS, what SAROPS reports for a search plan).
@@ -269,14 +269,20 @@ class DriftMap:
     def poc(self, t_s: float) -> np.ndarray:
         """Probability of containment, per cell at ``t_s``, of a survivor not yet detected: ``[H, W]`` float32
         (row 0 the south edge). A survivor in a cell a look reported theta = 1 would have been detected
-        there, so a particle so seen holds no undetected mass; a negative look leaves it the factor
-        ``(1 - d) / (1 - f)``. It is the posterior mass of the particles never seen positive (over the whole
-        posterior, detected hypotheses included), so it sums to P(not yet detected) at most, less the mass
-        outside the area. This is what a search should look for next (SAROPS's POC after search)."""
+        there, so a particle so seen holds none of it; a negative look leaves a particle the factor
+        ``(1 - d) / (1 - f)``. So it is the posterior of the particles never seen positive, normalised over
+        them: where the survivor is, given that it has not been found (SAROPS's POC after search). It sums
+        to 1 less the mass outside the area."""
         cells = self._cells(t_s)
-        w = self.posterior() * (self.n_pos == 0)
-        inside = cells >= 0
-        grid = np.bincount(cells[inside], weights=w[inside], minlength=self.n_cells * self.n_cells)
+        unseen = self.n_pos == 0
+        grid = np.zeros(self.n_cells * self.n_cells)
+        if unseen.any():  # in log space over those particles alone (no underflow against the others)
+            logw = self.n_neg[unseen] * math.log((1.0 - self.detect_p) / (1.0 - self.false_p))
+            w = np.exp(logw - logw.max())
+            w /= w.sum()
+            c = cells[unseen]
+            inside = c >= 0
+            grid = np.bincount(c[inside], weights=w[inside], minlength=self.n_cells * self.n_cells)
         return grid.reshape(self.n_cells, self.n_cells).astype(np.float32)
 
     def expected_pos(self) -> float:

@@ -86,11 +86,10 @@ class DriftSearchEnv:
         self.n_pos = torch.zeros((E, self.P), dtype=torch.int32)  # per particle, as DriftMap keeps them
         self.n_neg = torch.zeros((E, self.P), dtype=torch.int32)
         self._miss = torch.ones((E, self.P), dtype=torch.float64)  # (1 - d)^(looks), for the expected POS
-        self._w = torch.ones((E, self.P), dtype=torch.float64)  # posterior weights, up to a factor per env
-        self._w_unfound = torch.ones((E, self.P), dtype=torch.float32)  # the same, 0 where a look said 1
+        # the posterior weights of the particles no look saw positive (0 for those it did), up to a factor
+        self._w_unfound = torch.ones((E, self.P), dtype=torch.float32)
         self._pos_buf = torch.zeros((E, H * H + 1), dtype=torch.int32)  # scratch: a step's looks per cell
         self._poc_buf = torch.zeros((E, H * H + 1), dtype=torch.float32)
-        self._log_up = math.log(g.detect_p / g.false_p)  # a particle's log-likelihood ratio per look
         self._log_down = math.log((1.0 - g.detect_p) / (1.0 - g.false_p))
         self.cell_pos = torch.zeros((E, H, H), dtype=torch.int32)  # the fleet's per-cell count maps
         self.cell_neg = torch.zeros((E, H, H), dtype=torch.int32)
@@ -146,10 +145,10 @@ class DriftSearchEnv:
     def poc(self, cells: torch.Tensor | None = None) -> torch.Tensor:
         """Probability of containment of a survivor not yet detected, per cell now, ``[E, H, W]``
         (:meth:`seasar.autonomy.driftmap.DriftMap.poc`: the posterior weights of the particles no look saw
-        with theta = 1, summed per cell, over the whole posterior)."""
+        with theta = 1, summed per cell, over their total)."""
         cells = self._particle_cells() if cells is None else cells
         grid = self._poc_buf.zero_().scatter_add_(1, cells, self._w_unfound)
-        grid /= self._w.sum(1, keepdim=True).float()
+        grid /= self._w_unfound.sum(1, keepdim=True).clamp_min(1e-30)
         return grid[:, :-1].reshape(self.E, self.H, self.H).clone()
 
     def observe(self, cells: torch.Tensor | None = None) -> SearchObs:
@@ -220,16 +219,15 @@ class DriftSearchEnv:
         a_pos, a_neg = add[at] & 0xFFFF, add[at] >> 16
         self.n_pos.view(-1)[at] += a_pos
         self.n_neg.view(-1)[at] += a_neg
-        # weights: times (d/f)^n(+) ((1-d)/(1-f))^n(-); the chance each was missed, (1 - d)^n
-        self._w.view(-1)[at] *= torch.exp(a_pos.double() * self._log_up + a_neg.double() * self._log_down)
+        # the chance each particle was missed so far, (1 - d)^n; the undetected weights: a positive look
+        # leaves none, a negative one the factor (1 - d) / (1 - f)
         self._miss.view(-1)[at] *= torch.pow(1.0 - g.detect_p, (a_pos + a_neg).double())
-        w_at = self._w.view(-1)[at]
-        self._w_unfound.view(-1)[at] = torch.where(self.n_pos.view(-1)[at] == 0, w_at, 0.0).float()
-        mx = self._w.amax(1, keepdim=True)  # renormalise an env long before float32 could underflow
-        low = mx[:, 0] < 1e-20
+        wu = self._w_unfound.view(-1)
+        wu[at] = torch.where(a_pos == 0, wu[at] * torch.exp(a_neg.float() * self._log_down), 0.0)
+        mx = self._w_unfound.amax(1, keepdim=True)  # renormalised long before float32 could underflow
+        low = (mx[:, 0] < 1e-20) & (mx[:, 0] > 0)
         if bool(low.any()):
-            self._w[low] /= mx[low]
-            self._w_unfound[low] /= mx[low].float()
+            self._w_unfound[low] /= mx[low]
         pos_now = (1.0 - self._miss.mean(1)).float()
         reward = ((pos_now - self.pos_expected) / M)[:, None].expand(E, M).clone()
         self.pos_expected = pos_now

@@ -58,6 +58,8 @@ def test_pos_is_the_particles_missed_chance_and_grows(env: DriftSearchEnv) -> No
 
 
 def test_poc_is_the_undetected_mass(env: DriftSearchEnv) -> None:
+    """Normalised over the particles never seen positive: it sums to the share inside the area, and the
+    looks move its mass away from the cells looked at (against the prior's, on the same particles)."""
     obs = env.reset(8)
     assert obs.poc is not None and obs.sar is not None
     assert float(obs.poc[:, 0].sum((1, 2)).max()) <= 1.0 + 1e-5
@@ -66,8 +68,15 @@ def test_poc_is_the_undetected_mass(env: DriftSearchEnv) -> None:
     pol.reset(obs)
     for _ in range(6):
         obs, *_ = env.step(pol.act(obs))
-    left = obs.poc[:, 0].sum((1, 2))
-    assert torch.all(left < 0.99)  # looks removed mass (negative looks, detections)
+    cells = env._particle_cells()
+    prior = torch.zeros((env.E, env.H * env.H + 1)).scatter_add_(1, cells, torch.ones(cells.shape)) / env.P
+    looked = ((env.cell_pos + env.cell_neg) > 0).reshape(env.E, -1)
+    poc = obs.poc[:, 0].reshape(env.E, -1)
+    assert torch.all((poc * looked).sum(1) < (prior[:, :-1] * looked).sum(1))
+    assert float(obs.poc[:, 0].sum((1, 2)).max()) <= 1.0 + 1e-5
+    assert torch.all(
+        obs.poc.reshape(env.E, env.M, -1).sum(-1) > 0.5
+    )  # not the collapsed whole-posterior share
 
 
 def test_greedy_heads_for_the_mass_and_patterns_for_the_datum() -> None:

@@ -120,7 +120,7 @@ def test_posterior_and_poc_equal_brute_force_bayes(cloud: ParticleCloud) -> None
     t = 1800.0
     at = _cell_of(cloud, t)
     want = np.zeros(N * N)
-    np.add.at(want, at[at >= 0], undet[at >= 0])
+    np.add.at(want, at[at >= 0], undet[at >= 0] / undet.sum())  # given not yet detected
     assert m.poc(t).reshape(-1) == pytest.approx(want, rel=1e-5, abs=1e-9)
     assert m.poc(t).sum() <= 1.0 + 1e-6
 
