@@ -56,8 +56,21 @@ class _PatternPolicy:
         self.next = torch.zeros(0, dtype=torch.long)
         self.frame = torch.zeros(0)
 
-    def _patterns(self, obs: SearchObs, radius: torch.Tensor) -> list[list[torch.Tensor]]:
+    def _points(self, uav: int, fleet: int, radius_m: float, spacing_m: float) -> list[tuple[float, float]]:
+        """UAV ``uav``'s waypoints (along the drift, to its right) about the datum, of a fleet of ``fleet``."""
         raise NotImplementedError
+
+    def _patterns(self, obs: SearchObs, radius: torch.Tensor) -> list[list[torch.Tensor]]:
+        """Every environment's and UAV's waypoints, for search radii ``radius [E]``."""
+        e, m = obs.pos_m.shape[:2]
+        s = (2 * obs.grid.half_cells + 1) * obs.grid.cell_m  # the track spacing: a footprint
+        return [
+            [
+                torch.tensor(self._points(mi, m, float(radius[ei]), s), dtype=obs.pos_m.dtype)
+                for mi in range(m)
+            ]
+            for ei in range(e)
+        ]
 
     def _plan(self, obs: SearchObs, which: torch.Tensor | None = None) -> None:
         datum, vel, radius = _datum(obs)
@@ -102,80 +115,53 @@ class _PatternPolicy:
         return out.clamp(0.0, obs.grid.size_m)
 
 
-def _spacing(obs: SearchObs) -> float:
-    return (2 * obs.grid.half_cells + 1) * obs.grid.cell_m
-
-
 class ParallelSweepPolicy(_PatternPolicy):
     """``parallel_sweep``: see the module docstring."""
 
-    def _patterns(self, obs: SearchObs, radius: torch.Tensor) -> list[list[torch.Tensor]]:
-        e, m = obs.pos_m.shape[:2]
-        s = _spacing(obs)
-        out = []
-        for ei in range(e):
-            r = max(float(radius[ei]), s)
-            legs = max(1, int(math.ceil(2 * r / s)))
-            per = max(1, int(math.ceil(legs / m)))
-            row = []
-            for mi in range(m):
-                pts = []
-                for j in range(per):
-                    lane = mi * per + j
-                    if lane >= legs and j > 0:
-                        break
-                    v = -r + (min(lane, legs - 1) + 0.5) * s
-                    ends = (-r, r) if j % 2 == 0 else (r, -r)
-                    pts += [(ends[0], v), (ends[1], v)]
-                row.append(torch.tensor(pts, dtype=obs.pos_m.dtype))
-            out.append(row)
-        return out
+    def _points(self, uav: int, fleet: int, radius_m: float, spacing_m: float) -> list[tuple[float, float]]:
+        r, s = max(radius_m, spacing_m), spacing_m
+        legs = max(1, int(math.ceil(2 * r / s)))
+        per = max(1, int(math.ceil(legs / fleet)))
+        pts = []
+        for j in range(per):
+            lane = uav * per + j
+            if lane >= legs and j > 0:
+                break
+            v = -r + (min(lane, legs - 1) + 0.5) * s
+            ends = (-r, r) if j % 2 == 0 else (r, -r)
+            pts += [(ends[0], v), (ends[1], v)]
+        return pts
 
 
 class ExpandingSquarePolicy(_PatternPolicy):
     """``expanding_square``: see the module docstring."""
 
-    def _patterns(self, obs: SearchObs, radius: torch.Tensor) -> list[list[torch.Tensor]]:
-        e, m = obs.pos_m.shape[:2]
-        s = _spacing(obs)
-        unit = m * s
+    def _points(self, uav: int, fleet: int, radius_m: float, spacing_m: float) -> list[tuple[float, float]]:
+        unit = fleet * spacing_m
+        r = max(radius_m, unit)
         dirs = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))  # along, right, back, left (turning right)
-        out = []
-        for ei in range(e):
-            r = max(float(radius[ei]), unit)
-            row = []
-            for mi in range(m):
-                u = v = mi * s  # UAV i's square, offset i S on both axes
-                pts = [(u, v)]
-                leg = 0
-                while max(abs(u), abs(v)) < r + unit:
-                    length = unit * (leg // 2 + 1)
-                    du, dv = dirs[leg % 4]
-                    u, v = u + du * length, v + dv * length
-                    pts.append((u, v))
-                    leg += 1
-                row.append(torch.tensor(pts, dtype=obs.pos_m.dtype))
-            out.append(row)
-        return out
+        u = v = uav * spacing_m  # UAV i's square, offset i S on both axes
+        pts = [(u, v)]
+        leg = 0
+        while max(abs(u), abs(v)) < r + unit:
+            length = unit * (leg // 2 + 1)
+            du, dv = dirs[leg % 4]
+            u, v = u + du * length, v + dv * length
+            pts.append((u, v))
+            leg += 1
+        return pts
 
 
 class SectorSearchPolicy(_PatternPolicy):
     """``sector_search``: see the module docstring."""
 
-    def _patterns(self, obs: SearchObs, radius: torch.Tensor) -> list[list[torch.Tensor]]:
-        e, m = obs.pos_m.shape[:2]
-        out = []
-        for ei in range(e):
-            r = max(float(radius[ei]), _spacing(obs))
-            row = []
-            for mi in range(m):
-                turn = math.radians(120.0 / m * mi)
-                pts = [(0.0, 0.0)]
-                for tri in range(3):  # each triangle: out, across (120 degrees right), back to the datum
-                    a = turn + math.radians(120.0 * tri)
-                    pts.append((r * math.cos(a), r * math.sin(a)))
-                    pts.append((r * math.cos(a + math.radians(60.0)), r * math.sin(a + math.radians(60.0))))
-                    pts.append((0.0, 0.0))
-                row.append(torch.tensor(pts, dtype=obs.pos_m.dtype))
-            out.append(row)
-        return out
+    def _points(self, uav: int, fleet: int, radius_m: float, spacing_m: float) -> list[tuple[float, float]]:
+        r = max(radius_m, spacing_m)
+        turn = math.radians(120.0 / fleet * uav)
+        pts = [(0.0, 0.0)]
+        for tri in range(3):  # each triangle: out, across (120 degrees right), back to the datum
+            a = turn + math.radians(120.0 * tri)
+            pts.append((r * math.cos(a), r * math.sin(a)))
+            pts.append((r * math.cos(a + math.radians(60.0)), r * math.sin(a + math.radians(60.0))))
+            pts.append((0.0, 0.0))
+        return pts

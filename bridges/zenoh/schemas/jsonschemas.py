@@ -92,6 +92,13 @@ CONFIRMED_TARGET = _obj(
     },
 )
 
+_TARGET = {
+    "type": "object",
+    "properties": {"id": {"type": "integer"}, "north_m": _M, "east_m": _M},
+    "required": ["id", "north_m", "east_m"],
+    "additionalProperties": False,
+}
+
 TRUTH_TARGETS = _obj(
     "seasar.TruthTargets",
     "Ground-truth target positions (sar/sim/truth/targets); for logs and metrics, never for agents.",
@@ -99,12 +106,7 @@ TRUTH_TARGETS = _obj(
         "stamp_ns": _STAMP,
         "targets": {
             "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {"id": {"type": "integer"}, "north_m": _M, "east_m": _M},
-                "required": ["id", "north_m", "east_m"],
-                "additionalProperties": False,
-            },
+            "items": _TARGET,
         },
     },
 )
@@ -118,12 +120,7 @@ TRUTH_DETECTIONS = _obj(
         "uav_id": _SYSID,
         "detections": {
             "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {"id": {"type": "integer"}, "north_m": _M, "east_m": _M},
-                "required": ["id", "north_m", "east_m"],
-                "additionalProperties": False,
-            },
+            "items": _TARGET,
         },
     },
 )
