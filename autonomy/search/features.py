@@ -164,6 +164,11 @@ def acs_features(obs: SearchObs, unseen_blocks: torch.Tensor | None = None) -> t
     ``unseen_blocks [E*M, h', w']``, if given, is the first of those: the unseen fraction of each map's
     ``COARSE[0][0]``-cell blocks exactly as ``avg_pool2d`` gives it (``ceil_mode``), kept up to date by a
     caller that can (the training env); otherwise it is pooled here from the whole maps.
+
+    On a SAR case (``obs.poc`` given) the map the features read is the predicted probability of containment
+    of an undetected survivor instead of the unseen cells: the crop's first channel and the coarse summaries
+    are the POC over its largest value in the UAV's map (cells, then blocks), in [0, 1] like the unseen
+    fraction they replace.
     """
     g = obs.grid
     e, m, h, w = obs.n_pos.shape
@@ -188,15 +193,23 @@ def acs_features(obs: SearchObs, unseen_blocks: torch.Tensor | None = None) -> t
     zero = torch.zeros((), dtype=n_pos.dtype, device=n_pos.device)
     cp = torch.where(inside, n_pos.gather(1, flat), zero)
     cn = torch.where(inside, n_neg.gather(1, flat), zero)
-    crop_u = (inside & ((cp + cn) == 0)).to(torch.float32)  # unseen, 0 outside
     crop_s = (probability(cp, cn, g.detect_p, g.false_p) > 0.5).float() * (cp + cn > 0)
     coarse = []
-    if unseen_blocks is None:
-        unseen = ((n_pos + n_neg) == 0).to(torch.float32).reshape(b, 1, h, w)
+    if obs.poc is not None:  # a SAR case: the POC, relative to its largest value
+        poc = obs.poc.reshape(b, h * w).float()
+        rel = poc / poc.amax(1, keepdim=True).clamp_min(1e-30)
+        crop_u = torch.where(inside, rel.gather(1, flat), torch.zeros((), dtype=rel.dtype))
         first = COARSE[0][0]
-        blocks = torch.nn.functional.avg_pool2d(unseen, first, stride=first, ceil_mode=True)
+        blocks = torch.nn.functional.avg_pool2d(poc.reshape(b, 1, h, w), first, stride=first, ceil_mode=True)
+        blocks = blocks / blocks.amax((2, 3), keepdim=True).clamp_min(1e-30)
     else:
-        blocks = unseen_blocks[:, None]  # [B, 1, h', w']
+        crop_u = (inside & ((cp + cn) == 0)).to(torch.float32)  # unseen, 0 outside
+        if unseen_blocks is None:
+            unseen = ((n_pos + n_neg) == 0).to(torch.float32).reshape(b, 1, h, w)
+            first = COARSE[0][0]
+            blocks = torch.nn.functional.avg_pool2d(unseen, first, stride=first, ceil_mode=True)
+        else:
+            blocks = unseen_blocks[:, None]  # [B, 1, h', w']
     done = COARSE[0][0]  # blocks pooled in stages (5 x 5 cells, then 5 x 5 of those)
     for k, (side, n) in enumerate(COARSE):
         if k:

@@ -159,3 +159,18 @@ def test_sector_search_triangles() -> None:
     assert legs == pytest.approx(np.full(9, r), rel=1e-6)  # every leg the radius: equilateral triangles
     turn = math.degrees(math.atan2(*p.plans[0][1].numpy()[1][::-1]) - math.atan2(*pts[1][::-1]))
     assert turn == pytest.approx(120.0 / 5)  # the next UAV's pattern turned by 120 / M degrees
+
+
+def test_learned_policies_read_the_poc_on_a_sar_case(env: DriftSearchEnv) -> None:
+    """Eq. (16)'s map channels become the POC relative to its largest value (the unseen cells otherwise)."""
+    import dataclasses
+
+    from seasar.autonomy.search.features import acs_features
+
+    obs = env.reset(9)
+    with_poc = acs_features(obs)
+    without = acs_features(dataclasses.replace(obs, poc=None, sar=None))
+    assert with_poc.shape == without.shape
+    assert not torch.equal(with_poc, without)
+    assert float(with_poc.min()) >= -1.0 and float(with_poc[..., 4 + 3 * (env.M - 1) :].max()) <= 1.0 + 1e-6
+    make_policy("acs").act(obs)  # the shipped policy flies a SAR case (trained on the static one)
