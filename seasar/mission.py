@@ -36,13 +36,14 @@ class MissionOptions:
     search: str = "partitioned"
     planner: str = "greedy"
     scheduler: str = "assign"
-    agents: str = "proc"  # proc | inproc | none
+    agents: str = "proc"  # proc | inproc | none | N (processes, UAVs and USVs apart)
     log_path: str | None = None  # None: no log
     rerun: bool = False  # live Rerun view in a spawned viewer (bound to 127.0.0.1)
     rerun_save: str | None = None  # or stream the live view into this .rrd file
     keep_existing: bool = (
         False  # move an existing log / .rrd aside (bridges.recorder.move_aside), not overwrite
     )
+    profile_dir: str | None = None  # each agent process writes its profile here (agents-<i>.json)
 
 
 @dataclass
@@ -77,14 +78,45 @@ def _spawn_agents(
             "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
     if not lockstep:
         base.append("--paced")
-    specs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.vehicles]
-    groups = [specs] if opts.agents == "inproc" else [[s] for s in specs]
+    uavs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.uavs]
+    usvs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.usvs]
     env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     procs = []
-    for g in groups:
+    for i, g in enumerate(agent_groups(uavs, usvs, opts.agents)):
         cmd = base + [a for s in g for a in ("--vehicle", s)]
+        if opts.profile_dir:
+            cmd += ["--profile", str(Path(opts.profile_dir) / f"agents-{i}.json")]
         procs.append(subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL))
     return procs
+
+
+def agent_groups(uavs: list[str], usvs: list[str], layout: str) -> list[list[str]]:
+    """The agents of each process: one per vehicle (``proc``), all in one (``inproc``), or spread over N
+    processes (a number), UAVs and USVs in processes of their own kind (a USV agent then never imports the
+    UAVs' torch) in proportion to their counts, each kind in contiguous runs of near-equal size."""
+    if layout == "none":
+        return []
+    if layout == "proc":
+        return [[s] for s in uavs + usvs]
+    if layout == "inproc":
+        return [uavs + usvs] if uavs or usvs else []
+    n = int(layout)
+    if not uavs or not usvs or n < 2:
+        return [g for g in _split(uavs + usvs, n) if g]
+    n_usv = min(len(usvs), max(1, round(n * len(usvs) / (len(uavs) + len(usvs)))))
+    n_uav = min(len(uavs), max(1, n - n_usv))
+    return [g for g in _split(uavs, n_uav) + _split(usvs, n_usv) if g]
+
+
+def _split(items: list[str], n: int) -> list[list[str]]:
+    n = max(1, min(n, len(items))) if items else 1
+    k, r = divmod(len(items), n)
+    out, i = [], 0
+    for j in range(n):
+        m = k + (1 if j < r else 0)
+        out.append(items[i : i + m])
+        i += m
+    return out
 
 
 def _stop_all(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
@@ -214,10 +246,11 @@ def run_mission(
                               progress_every_s=max(60.0, duration_s / 30))  # fmt: skip
             if not quiet:
                 how = f"stopped by {stop.reason}" if getattr(stop, "stopped", False) else "done"
-                print(
-                    f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time)",
-                    flush=True,
-                )
+                held = ""
+                if lockstep and pacer.wall_elapsed_s() > 0:
+                    held = f"; the fleet waited on its agents {100 * pacer.held_s / pacer.wall_elapsed_s():.0f} % of it"
+                print(f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time{held})",
+                      flush=True)  # fmt: skip
         finally:
             _stop_all(procs)
             if workdir is not None:

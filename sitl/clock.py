@@ -17,6 +17,7 @@ class Pacer:
     """Holds ``speedup`` x real time (``None``: as fast as possible)."""
 
     speedup: float | None = None
+    held_s: float = 0.0  # wall seconds lockstep has held the fleet for its participants
 
     def __post_init__(self) -> None:
         self._t0 = time.monotonic()
@@ -42,6 +43,10 @@ class Pacer:
         """Real-time factor so far: simulated seconds per wall second."""
         wall = self.wall_elapsed_s()
         return (sim_ns - self._sim0_ns) / 1e9 / wall if wall > 0 else float("inf")
+
+    def held(self, since: float) -> None:
+        """Count the wall time from ``since`` (a :meth:`deadline` of 0 s) as lockstep holding the fleet."""
+        self.held_s += time.monotonic() - since
 
     @staticmethod
     def deadline(seconds: float) -> float:

@@ -117,6 +117,7 @@ class Fleet:
 
     def _sync(self, now_ns: int, opts: LoopOptions, pacer: Pacer) -> None:
         """Send the TIMESYNC request of this sync tick and wait for every participant's answer."""
+        since = pacer.deadline(0.0)
         waiting: dict[Autopilot, set] = {}
         for ap in self.vehicles:
             if not ap.link.peers:
@@ -146,6 +147,7 @@ class Fleet:
                         print(f"seasar sitl: lockstep peer {a[0]}:{a[1]} of {ap.name} silent, dropped",
                               file=sys.stderr)  # fmt: skip
                 break
+        pacer.held(since)
 
     def live_agents(self) -> list[str]:
         """Names (``uav/3``) of the vehicles with at least one lockstep participant on their link."""

@@ -5,7 +5,8 @@ from __future__ import annotations
 import signal
 from dataclasses import dataclass
 
-from seasar.autonomy.agents.node import Node, run_nodes
+from seasar.autonomy.agents.node import Fanout, Node, run_nodes
+from seasar.autonomy.agents.profile import Profile
 from seasar.sitl.scenario import Scenario
 
 
@@ -33,7 +34,10 @@ def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
             tuple(m.usv_base_sysid + j for j in range(sc.fleet.usvs)))  # fmt: skip
 
 
-def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool) -> Node:
+def make_node(
+    sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool,
+    profile: Profile | None = None, fanout: Fanout | None = None,
+) -> Node:  # fmt: skip
     uavs, usvs = sysids(sc)
     if spec.kind == "uav":  # imported here: only UAV agents need torch (the search policies run on it)
         from seasar.autonomy.agents.uav import UAVBrain
@@ -45,15 +49,16 @@ def make_node(sc: Scenario, spec: AgentSpec, session: object, policies: Policies
 
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
-    return Node(
-        spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep, sc.time.agent_period_ns
-    )
+    return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep,
+                sc.time.agent_period_ns, profile, fanout)  # fmt: skip
 
 
 def run_agents(
-    sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool
-) -> int:
-    """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT."""
+    sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool,
+    profile_path: str | None = None,
+) -> int:  # fmt: skip
+    """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT;
+    with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out."""
     import os
 
     from seasar.bridges.zenoh.config import leaf_settings, open_session
@@ -70,12 +75,17 @@ def run_agents(
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
     with open_session(leaf_settings(hub_endpoint)) as session:
-        nodes = [make_node(sc, s, session, policies, lockstep) for s in specs]
+        profile = Profile() if profile_path else None
+        fanout = Fanout(session, profile)
+        nodes = [make_node(sc, s, session, policies, lockstep, profile, fanout) for s in specs]
         for n in nodes:
             n.open()
         try:
             run_nodes(nodes, stop)
         finally:
+            fanout.close()
             for n in nodes:
                 n.close()
+            if profile is not None:
+                profile.write(profile_path)
     return 0

@@ -26,11 +26,15 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
+from seasar.autonomy.agents.profile import Profile, Timer
 from seasar.bridges.mavlink import mav
 from seasar.bridges.mavlink_client import VehicleClient
 from seasar.bridges.telemetry import state_from_mavlink
@@ -64,6 +68,7 @@ class Inbox:
     seq: int = 0
     decode_errors: int = 0
     want: bool = True  # wake the node on every arrival (set and cleared under the lock)
+    profile: Profile | None = None  # times the decoding of each sample, per message kind
 
     def __post_init__(self) -> None:
         self.wake_r, self._wake_w = socket.socketpair()
@@ -88,12 +93,23 @@ class Inbox:
         self._wake_w.close()
 
     def on_sample(self, key: str, payload: bytes) -> None:
+        """A sample of one of this inbox's own subscriptions: decode it and keep it."""
+        t0 = time.perf_counter() if self.profile is not None else 0.0
         try:
             msg = decode_key(key, payload)
         except Exception:  # noqa: BLE001 - a malformed payload is dropped and counted, never raised
-            with self.lock:
-                self.decode_errors += 1
+            self.undecodable()
             return
+        if self.profile is not None:
+            self.profile.received(key, len(payload), time.perf_counter() - t0)
+        self.deliver(key, msg)
+
+    def undecodable(self) -> None:
+        with self.lock:
+            self.decode_errors += 1
+
+    def deliver(self, key: str, msg: Any) -> None:
+        """Keep a decoded message (a :class:`Fanout` decodes once for every inbox of its process)."""
         with self.lock:
             if isinstance(msg, Clock):
                 self.clocks[msg.stamp_ns] = msg
@@ -123,6 +139,60 @@ class Inbox:
         return [(k, m) for _, k, _, m in out]
 
 
+class Fanout:
+    """The Zenoh subscriptions of the nodes that share a process (and its session): one subscriber per key
+    expression, each sample decoded once and handed to every inbox subscribed to that expression, in the
+    order they subscribed. Per-node subscribers would have Zenoh call back, and the codec decode, once per
+    node: with a fleet's agents in one process, most of their receiving.
+
+    The inboxes share the decoded message, so its arrays are made read-only: a brain that wrote into a
+    peer's map would otherwise change what the other nodes of the process see.
+    """
+
+    def __init__(self, session: Any, profile: Profile | None = None) -> None:
+        self.session = session
+        self.profile = profile
+        self._inboxes: dict[str, list[Inbox]] = {}
+        self._subs: list[Any] = []
+
+    def subscribe(self, expr: str, inbox: Inbox) -> None:
+        targets = self._inboxes.get(expr)
+        if targets is None:
+            targets = self._inboxes[expr] = []
+            self._subs.append(self.session.declare_subscriber(
+                expr, lambda s, t=targets: self._on_sample(t, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
+        targets.append(inbox)
+
+    def _on_sample(self, targets: list[Inbox], key: str, payload: bytes) -> None:
+        t0 = time.perf_counter() if self.profile is not None else 0.0
+        try:
+            msg = decode_key(key, payload)
+        except Exception:  # noqa: BLE001 - a malformed payload is dropped and counted, never raised
+            for ib in targets:
+                ib.undecodable()
+            return
+        if self.profile is not None:
+            self.profile.received(key, len(payload), time.perf_counter() - t0)
+        if len(targets) > 1:
+            _freeze_arrays(msg)
+        for ib in list(targets):
+            ib.deliver(key, msg)
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001 - the session may already be closed
+                pass
+        self._subs.clear()
+
+
+def _freeze_arrays(msg: Any) -> None:
+    for v in vars(msg).values() if hasattr(msg, "__dict__") else ():
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+
+
 class Brain:
     """What a node runs each period; subclasses in ``uav.py`` and ``usv.py``."""
 
@@ -140,7 +210,8 @@ class Node:
     """One onboard agent: ``name`` is ``uav/<sysid>`` or ``usv/<sysid>``."""
 
     def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
-                 e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS) -> None:  # fmt: skip
+                 e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS,
+                 profile: Profile | None = None, fanout: Fanout | None = None) -> None:  # fmt: skip
         self.kind = kind
         self.period_ns = int(period_ns)
         self.streams_set = False
@@ -154,7 +225,10 @@ class Node:
             mav_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, lockstep=lockstep,
         )  # fmt: skip
         self.session = session
-        self.inbox = Inbox()
+        self.fanout = fanout
+        self.profile = profile
+        self.inbox = Inbox(profile=profile)
+        self._request_wall: tuple[int, float] | None = None  # (ts1, wall time) of the request seen first
         self._subs = []
         self._pubs: dict[str, Publisher] = {}
         self.published = 0
@@ -175,11 +249,11 @@ class Node:
         for expr in self._exprs:
             if expr.startswith(keys.TRUTH_PREFIX):
                 raise ValueError(f"agents never subscribe to ground truth ({expr})")
-            self._subs.append(
-                self.session.declare_subscriber(
-                    expr, lambda s: self.inbox.on_sample(str(s.key_expr), s.payload.to_bytes())
-                )
-            )
+            if self.fanout is not None:
+                self.fanout.subscribe(expr, self.inbox)
+            else:
+                self._subs.append(self.session.declare_subscriber(
+                    expr, lambda s: self.inbox.on_sample(str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
         self.client.send_heartbeat()
         self.brain.start(self)
 
@@ -271,25 +345,39 @@ class Node:
 
     def service(self) -> bool:
         """Receive, and run one period if one is due; True if it ran one."""
-        self.client.poll(0)
-        t = self.due_period()
+        prof, kind = self.profile, self.kind
+        with Timer(prof, kind, "mavlink"):
+            self.client.poll(0)
+        with Timer(prof, kind, "check"):
+            t = self.due_period()
+            if prof is not None and self.client.pending_sync is not None:
+                if self._request_wall is None or self._request_wall[0] != self.client.pending_sync:
+                    self._request_wall = (self.client.pending_sync, time.perf_counter())
         if t is None:
             return False
+        if prof is not None:
+            prof.period(t)
+            if self._request_wall is not None and self._request_wall[0] == t:
+                prof.add(kind, "wait", time.perf_counter() - self._request_wall[1], 0.0)
         if not self.streams_set:
             self.set_streams()
-        inputs = self.inbox.take(t, t)
-        self.brain.period(self, t, inputs)
-        state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
-        if state is not None:
-            self.publish(keys.telemetry(self.kind, self.sysid), state)
-        self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
+        with Timer(prof, kind, "inputs"):
+            inputs = self.inbox.take(t, t)
+        with Timer(prof, kind, "brain"):
+            self.brain.period(self, t, inputs)
+        with Timer(prof, kind, "publish"):
+            state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
+            if state is not None:
+                self.publish(keys.telemetry(self.kind, self.sysid), state)
+            self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
         self.last_period_ns = t
         with self.inbox.lock:  # forget clocks older than the previous period; sleep until the next request
             self.inbox.want = not self.lockstep
             for k in [k for k in self.inbox.clocks if k < t - self.period_ns]:
                 del self.inbox.clocks[k]
         if self.lockstep:
-            self.client.answer_sync()
+            with Timer(prof, kind, "answer"):
+                self.client.answer_sync()
         return True
 
 
@@ -297,10 +385,14 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
     """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket and the inbox."""
     import select
 
+    owner = {n.client.link.sock.fileno(): n for n in nodes} | {n.inbox.wake_r.fileno(): n for n in nodes}
     socks = [n.client.link.sock for n in nodes] + [n.inbox.wake_r for n in nodes]
     while not stop():
-        select.select(socks, [], [], timeout_s)
-        for n in nodes:
+        ready, _, _ = select.select(socks, [], [], timeout_s)
+        # Only a node with a datagram or a wake-up can have a period due; a quiet spell services every node
+        # (a client still announcing itself to its vehicle repeats its heartbeat on wall time).
+        woken = {id(n): n for n in (owner[s.fileno()] for s in ready)} if ready else {id(n): n for n in nodes}
+        for n in woken.values():
             n.inbox.drain_wake()
             while n.service():
                 pass

@@ -47,7 +47,17 @@ def _commands() -> list[ModuleType]:
     return sorted(mods, key=lambda m: (getattr(m, "GROUP", ""), m.NAME))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen(argv: Sequence[str]) -> tuple[str, ...]:
+    """The command words of ``argv`` (``("sitl",)``, ``("eval", "drift")``): the first word that is not a
+    flag, and the next one too if the first names a group."""
+    words = [a for a in argv if not a.startswith("-")]
+    return tuple(words[:2]) if words and words[0] in GROUPS else tuple(words[:1])
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser; given ``argv``, only the command it names gets its arguments (the others keep
+    their one-line help), so a command imports only what its own flags need: an agent process, say, no
+    evaluation's torch."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -61,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     parser.set_defaults(_missing=(parser, "COMMAND"))
     groups: dict[str, argparse._SubParsersAction] = {}
+    chosen = None if argv is None else _chosen(argv)
     for mod in _commands():
         group = getattr(mod, "GROUP", None)
         target = sub
@@ -72,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                 groups[group] = gp.add_subparsers(dest="what", metavar="WHAT", parser_class=_Parser)
             target = groups[group]
         p = target.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
-        mod.add_arguments(p)
+        words = (group, mod.NAME) if group else (mod.NAME,)
+        if chosen is None or chosen == words:
+            mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -80,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``seasar`` on ``argv`` (default ``sys.argv[1:]``) and return the exit code; argparse's own exits
     (``--help``: 0, a bad flag or value: 2, after its one line on stderr) are returned too, not raised."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
         if not hasattr(args, "_run"):

@@ -18,6 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Zenoh endpoint of the run's hub, e.g. tcp/127.0.0.1:7447")  # fmt: skip
     add_policy_arguments(p)
     p.add_argument("--paced", action="store_true", help="follow telemetry time instead of lockstep")
+    p.add_argument("--profile", metavar="OUT.json",
+                   help="write where this process's time went (per part of the period, per message kind) "
+                   "to OUT.json when it stops")  # fmt: skip
 
 
 def parse_vehicle(text: str) -> tuple[str, int, str]:
@@ -61,5 +64,6 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
     check_learned_policies(args)
     return run_agents(
-        sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced
+        sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced,
+        profile_path=args.profile,
     )

@@ -9,6 +9,13 @@ NAME = "sitl"
 HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
 
 
+def agents_layout(text: str) -> str:
+    """``proc``, ``inproc``, ``none`` or a number of processes (>= 1)."""
+    if text in ("proc", "inproc", "none") or (text.isdigit() and int(text) >= 1):
+        return text
+    raise argparse.ArgumentTypeError(f"expected proc, inproc, none or a number of processes >= 1, got {text!r}")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from seasar.cli.args import (
         add_policy_arguments,
@@ -35,8 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--base-port", type=nonneg_int, help="first UAV port; USVs follow after 100 (0: free ports)"
     )
-    p.add_argument("--agents", choices=("proc", "inproc", "none"), default="proc",
-                   help="onboard agents: one process each (proc), all in one process (inproc), or none")  # fmt: skip
+    p.add_argument("--agents", type=agents_layout, default="proc", metavar="LAYOUT",
+                   help="onboard agents: one process each (proc), all in one process (inproc), spread over N "
+                   "processes (a number; UAVs and USVs apart), or none (default: %(default)s)")  # fmt: skip
+    p.add_argument("--profile-agents", metavar="DIR",
+                   help="each agent process writes where its time went to DIR/agents-<i>.json")  # fmt: skip
     add_policy_arguments(p)
     g2 = p.add_mutually_exclusive_group()
     g2.add_argument(
@@ -90,7 +100,8 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         log = args.log or str(Path("logs") / f"{sc.name}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
         check_output_path(log, "--log")
     mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, rerun=args.rerun,
-                           rerun_save=args.rerun_save, keep_existing=True)  # fmt: skip
+                           rerun_save=args.rerun_save, keep_existing=True,
+                           profile_dir=args.profile_agents)  # fmt: skip
     stop = StopFlag()
     stop.install()
     try:
