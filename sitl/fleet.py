@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import select
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -31,6 +32,7 @@ from seasar.sitl.world import CameraFrame, World, WorldEvents
 SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
 StepSink = Callable[["Fleet", WorldEvents], None]
 JOIN_TS = -1  # ts1 of the lockstep join request (see Fleet.wait_for_participants)
+JOIN_PERIOD_S = 0.2  # wall seconds between join requests while the run holds at its start
 SyncSink = Callable[[int, list[str]], None]  # (now_ns, vehicles with a live lockstep agent), per sync period
 
 
@@ -165,6 +167,7 @@ class Fleet:
         """
         deadline = pacer.deadline(timeout_s)
         now = self.world.now_ns
+        next_ask = 0.0
         while self.participants() < n and not stop():
             if pacer.expired(deadline):
                 raise TimeoutError(
@@ -175,11 +178,16 @@ class Fleet:
                     ap.handle(m, addr, now)
             if self.participants() >= n:
                 break
-            for ap in self.vehicles:
-                if ap.link.peers:
-                    ap.link.send(ap._heartbeat())
-                    ap.link.send(ap.link.mav.timesync_encode(0, JOIN_TS))
-            select.select([ap.link.sock for ap in self.vehicles], [], [], 0.2)
+            # Ask on a wall-clock beat, not on every arrival: a client that answers at once would otherwise
+            # spin this loop, and the simulator would take the CPU from the agents still starting.
+            wall = time.monotonic()
+            if wall >= next_ask:
+                next_ask = wall + JOIN_PERIOD_S
+                for ap in self.vehicles:
+                    if ap.link.peers:
+                        ap.link.send(ap._heartbeat())
+                        ap.link.send(ap.link.mav.timesync_encode(0, JOIN_TS))
+            select.select([ap.link.sock for ap in self.vehicles], [], [], max(0.0, next_ask - time.monotonic()))
 
     # The loop ------------------------------------------------------------------------------------------
     def run(

@@ -240,6 +240,7 @@ class Node:
         self.counts: dict[str, int] = {}  # per key, published so far (our Sync carries them)
         self._exprs: list[str] = []
         self._match_cache: dict[str, bool] = {}
+        self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -267,13 +268,35 @@ class Node:
         self.inbox.close()
 
     def publish(self, key: str, msg: Any) -> None:
+        """Put ``msg`` on ``key``; inside a period, once the period has released the simulator (:meth:`flush`)."""
+        self.published += 1
+        if not isinstance(msg, Sync):  # a Sync announces the others; it is not counted itself
+            self.counts[key] = self.counts.get(key, 0) + 1
+        if self._outbox is not None:
+            self._outbox.append((key, msg))
+        else:
+            self._put(key, msg)
+
+    def _put(self, key: str, msg: Any) -> None:
         p = self._pubs.get(key)
         if p is None:
             p = self._pubs[key] = Publisher(self.session, key)
         p.put(msg)
-        self.published += 1
-        if not isinstance(msg, Sync):  # a Sync announces the others; it is not counted itself
-            self.counts[key] = self.counts.get(key, 0) + 1
+
+    def flush(self) -> None:
+        """Put the messages of the last period, in the order they were published.
+
+        A period's messages are for the peers' next period and the recorder; the simulator's next period
+        needs only the MAVLink commands, sent before the answer. So the node answers first and puts them
+        after: encoding and sending them, and the peers' decoding them, overlap the simulator's stepping
+        instead of holding it. What every peer takes at its next period is the same, since it waits for
+        this node's Sync, put last.
+        """
+        out, self._outbox = self._outbox, None
+        if out:
+            with Timer(self.profile, self.kind, "publish"):
+                for key, msg in out:
+                    self._put(key, msg)
 
     def log(self, now_ns: int, text: str, level: LogLevel = LogLevel.INFO) -> None:
         self.events.append(text)
@@ -363,9 +386,11 @@ class Node:
             self.set_streams()
         with Timer(prof, kind, "inputs"):
             inputs = self.inbox.take(t, t)
+        self.flush()  # anything left from before this period (run_nodes flushes after every round)
+        self._outbox = []
         with Timer(prof, kind, "brain"):
             self.brain.period(self, t, inputs)
-        with Timer(prof, kind, "publish"):
+        with Timer(prof, kind, "state"):
             state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
             if state is not None:
                 self.publish(keys.telemetry(self.kind, self.sysid), state)
@@ -382,17 +407,30 @@ class Node:
 
 
 def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.02) -> None:
-    """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket and the inbox."""
+    """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket and the inbox.
+
+    The nodes run their periods first and put their messages (:meth:`Node.flush`) only when none has
+    anything more to do at once: the simulator sends every vehicle's request of a period together, so it is
+    released by the last node's answer, not after every node's messages as well.
+    """
     import select
 
     owner = {n.client.link.sock.fileno(): n for n in nodes} | {n.inbox.wake_r.fileno(): n for n in nodes}
     socks = [n.client.link.sock for n in nodes] + [n.inbox.wake_r for n in nodes]
+    unflushed = False
     while not stop():
-        ready, _, _ = select.select(socks, [], [], timeout_s)
+        ready, _, _ = select.select(socks, [], [], 0.0 if unflushed else timeout_s)
+        if not ready and unflushed:  # nothing else to answer now: put what the periods published
+            for n in nodes:
+                n.flush()
+            unflushed = False
+            continue
         # Only a node with a datagram or a wake-up can have a period due; a quiet spell services every node
         # (a client still announcing itself to its vehicle repeats its heartbeat on wall time).
         woken = {id(n): n for n in (owner[s.fileno()] for s in ready)} if ready else {id(n): n for n in nodes}
         for n in woken.values():
             n.inbox.drain_wake()
             while n.service():
-                pass
+                unflushed = True
+    for n in nodes:
+        n.flush()

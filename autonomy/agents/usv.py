@@ -108,6 +108,7 @@ class USVBrain(Brain):
         self.fused_neg = np.zeros((n, n), np.int32)
         self.ver_pos = np.zeros((n, n), np.int32)
         self.ver_neg = np.zeros((n, n), np.int32)
+        self._ver_changed = True  # the verification counts changed since _verify last looked
         self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
 
     def subscriptions(self) -> list[str]:
@@ -135,6 +136,7 @@ class USVBrain(Brain):
                 elif parts.vehicle_id != node.sysid:  # another USV's verification counts
                     np.maximum(self.ver_pos, msg.n_pos, out=self.ver_pos)
                     np.maximum(self.ver_neg, msg.n_neg, out=self.ver_neg)
+                    self._ver_changed = True
             elif isinstance(msg, CameraDetections):
                 k = len(msg.theta)
                 if k:
@@ -144,6 +146,7 @@ class USVBrain(Brain):
                         self.ver_pos[None], self.ver_neg[None], idx, np.ones((1, k), bool), th
                     )
                     self.ver_pos, self.ver_neg = p[0], n[0]
+                    self._ver_changed = True
             elif isinstance(msg, VehicleState):
                 (self.uav_states if parts.kind == "uav" else self.usv_states)[msg.system_id] = msg
             elif isinstance(msg, ChargingRequest):
@@ -156,6 +159,9 @@ class USVBrain(Brain):
         self.uav_maps.clear()
 
     def _verify(self, node: Node, now_ns: int) -> None:
+        if not self._ver_changed:  # every cell over the threshold was confirmed when the counts last changed
+            return
+        self._ver_changed = False
         us = self.sc.usv_sensor
         p = probability(self.ver_pos, self.ver_neg, us.detect_p, us.false_p)
         hits = np.argwhere(p >= self.confirm_p)
