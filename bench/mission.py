@@ -174,7 +174,9 @@ def main() -> None:
             for line in summary[1:]:
                 print("   " + line.strip())
     if len(rows) > 1:
-        print("\n| case | fleet | agents | simulated | wall | RTF | fleet alone | ratio | ms wall / vehicle-s | peak PSS |")
+        print(
+            "\n| case | fleet | agents | simulated | wall | RTF | fleet alone | ratio | ms wall / vehicle-s | peak PSS |"
+        )
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for name, u, v, layout, sim_s, m, rtf, frtf, vs in rows:
             print(f"| {name} | {u} + {v} | {layout} | {sim_s:g} s | {m.wall_s:.1f} s | {rtf:.1f}x | {frtf:.1f}x | "

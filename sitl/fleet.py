@@ -93,17 +93,23 @@ class Fleet:
         now = w.now_ns
         ready, _, _ = select.select(self._socks, [], [], 0)
         fds = {s.fileno() for s in ready}
-        for ap in self._all:
-            ap.tick(now, ap.link.fileno() in fds)
         sp = opts.sync_period_s
         sync_ns = self.sc.time.agent_period_ns if sp is None else int(round(sp * 1e9))
-        if sync_ns > 0 and now % sync_ns == 0:
-            if self.sync_sinks:
-                live = self.live_agents()
-                for sink in self.sync_sinks:
-                    sink(now, live)
-            if opts.lockstep:
-                self._sync(now, opts, pacer)
+        sync = sync_ns > 0 and now % sync_ns == 0
+        if (
+            sync and self.sync_sinks
+        ):  # the clock closing the period goes out first: it is on every agent's path
+            live = self.live_agents()
+            for sink in self.sync_sinks:
+                sink(now, live)
+        lockstep = sync and opts.lockstep
+        waiting: dict[Autopilot, set] = {}
+        for ap in self._all:
+            ap.tick(now, ap.link.fileno() in fds)
+            if lockstep:  # its request right after its telemetry: its agent starts while the others tick
+                self._ask(ap, now, waiting)
+        if lockstep:
+            self._wait(waiting, now, opts, pacer)
         events = w.step()
         if self.sensor_sinks:
             cam = w.camera_frames(self.sc.camera.trigger_dist_m, self.sc.camera.max_period_s)
@@ -117,17 +123,19 @@ class Fleet:
             sink(self, events)
         return events
 
-    def _sync(self, now_ns: int, opts: LoopOptions, pacer: Pacer) -> None:
-        """Send the TIMESYNC request of this sync tick and wait for every participant's answer."""
+    def _ask(self, ap: Autopilot, now_ns: int, waiting: dict[Autopilot, set]) -> None:
+        """Send ``ap``'s peers the TIMESYNC request of this sync tick; note the lockstep ones in ``waiting``."""
+        if not ap.link.peers:
+            return
+        ap.link.send(ap.link.mav.timesync_encode(0, now_ns))
+        parts = {a for a, p in ap.link.peers.items() if p.extra.get("lockstep")}
+        if parts:
+            waiting[ap] = parts
+
+    def _wait(self, waiting: dict[Autopilot, set], now_ns: int, opts: LoopOptions, pacer: Pacer) -> None:
+        """Wait for every participant in ``waiting`` to answer the request of ``now_ns`` (the time this takes
+        is the fleet's wait on its agents, :attr:`Pacer.held_s`)."""
         since = pacer.deadline(0.0)
-        waiting: dict[Autopilot, set] = {}
-        for ap in self.vehicles:
-            if not ap.link.peers:
-                continue
-            ap.link.send(ap.link.mav.timesync_encode(0, now_ns))
-            parts = {a for a, p in ap.link.peers.items() if p.extra.get("lockstep")}
-            if parts:
-                waiting[ap] = parts
         deadline = pacer.deadline(opts.lockstep_timeout_s)
         while waiting:
             ready, _, _ = select.select([ap.link.sock for ap in waiting], [], [], 0.05)
@@ -187,7 +195,9 @@ class Fleet:
                     if ap.link.peers:
                         ap.link.send(ap._heartbeat())
                         ap.link.send(ap.link.mav.timesync_encode(0, JOIN_TS))
-            select.select([ap.link.sock for ap in self.vehicles], [], [], max(0.0, next_ask - time.monotonic()))
+            select.select(
+                [ap.link.sock for ap in self.vehicles], [], [], max(0.0, next_ask - time.monotonic())
+            )
 
     # The loop ------------------------------------------------------------------------------------------
     def run(

@@ -108,8 +108,9 @@ class Inbox:
         with self.lock:
             self.decode_errors += 1
 
-    def deliver(self, key: str, msg: Any) -> None:
-        """Keep a decoded message (a :class:`Fanout` decodes once for every inbox of its process)."""
+    def deliver(self, key: str, msg: Any, counted: bool = False) -> None:
+        """Keep a decoded message (a :class:`Fanout` decodes once for every inbox of its process);
+        ``counted``: its arrival was already counted (:meth:`arrived`) when it came in undecoded."""
         with self.lock:
             if isinstance(msg, Clock):
                 self.clocks[msg.stamp_ns] = msg
@@ -120,7 +121,17 @@ class Inbox:
             else:
                 self.seq += 1
                 self.pending.append((msg.stamp_ns, key, self.seq, msg))
-                self.received[key] = self.received.get(key, 0) + 1
+                if not counted:
+                    self.received[key] = self.received.get(key, 0) + 1
+            wake = self.want and not counted
+        if wake:
+            self._wake()
+
+    def arrived(self, key: str) -> None:
+        """Count a message that came in and waits undecoded in the :class:`Fanout` (a period that waits
+        for it is ready once it has arrived; the fanout decodes it before the period takes its inputs)."""
+        with self.lock:
+            self.received[key] = self.received.get(key, 0) + 1
             wake = self.want
         if wake:
             self._wake()
@@ -154,6 +165,16 @@ class Fanout:
         self.profile = profile
         self._inboxes: dict[str, list[Inbox]] = {}
         self._subs: list[Any] = []
+        self._lock = threading.Lock()
+        self._raw: deque = deque()  # (targets, key, payload) in arrival order, not decoded yet
+        self.wake_r, self._wake_w = socket.socketpair()  # readable while something waits to be decoded
+        self.wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+
+    @staticmethod
+    def decoded_at_once(key: str) -> bool:
+        """The simulator's clock and the agents' markers: what tells a node that a period is ready."""
+        return key.endswith("/sync") or key == keys.clock()
 
     def subscribe(self, expr: str, inbox: Inbox) -> None:
         targets = self._inboxes.get(expr)
@@ -164,6 +185,39 @@ class Fanout:
         targets.append(inbox)
 
     def _on_sample(self, targets: list[Inbox], key: str, payload: bytes) -> None:
+        """A Zenoh callback (another thread): clocks and markers are decoded at once; every other message
+        is counted and queued as it came, for :meth:`settle` to decode on the nodes' thread when it has no
+        period to run. Decoding here would take the interpreter from a period running on that thread."""
+        if self.decoded_at_once(key):
+            self._decode(targets, key, payload, counted=False)
+            return
+        targets = list(targets)
+        with self._lock:
+            first = not self._raw
+            self._raw.append((targets, key, payload))
+        for ib in targets:
+            ib.arrived(key)
+        if first:
+            try:
+                self._wake_w.send(b"\0")
+            except (BlockingIOError, OSError):
+                pass  # already signalled, or closing
+
+    def settle(self) -> None:
+        """Decode what has come in, in arrival order, and hand it to its inboxes."""
+        try:
+            while self.wake_r.recv(4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
+        while True:
+            with self._lock:
+                if not self._raw:
+                    return
+                targets, key, payload = self._raw.popleft()
+            self._decode(targets, key, payload, counted=True)
+
+    def _decode(self, targets: list[Inbox], key: str, payload: bytes, counted: bool) -> None:
         t0 = time.perf_counter() if self.profile is not None else 0.0
         try:
             msg = decode_key(key, payload)
@@ -176,7 +230,7 @@ class Fanout:
         if len(targets) > 1:
             _freeze_arrays(msg)
         for ib in list(targets):
-            ib.deliver(key, msg)
+            ib.deliver(key, msg, counted)
 
     def close(self) -> None:
         for s in self._subs:
@@ -185,6 +239,8 @@ class Fanout:
             except Exception:  # noqa: BLE001 - the session may already be closed
                 pass
         self._subs.clear()
+        self.wake_r.close()
+        self._wake_w.close()
 
 
 def _freeze_arrays(msg: Any) -> None:
@@ -339,9 +395,14 @@ class Node:
     def _have_all(self, counts: dict[str, int]) -> bool:
         """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
         the inbox lock)."""
+        received, cache = self.inbox.received, self._match_cache
         for key, n in counts.items():
-            if self.inbox.received.get(key, 0) < n and self._subscribed(key):
-                return False
+            if received.get(key, 0) < n:
+                sub = cache.get(key)
+                if sub is None:
+                    sub = self._subscribed(key)
+                if sub:
+                    return False
         return True
 
     def _subscribed(self, key: str) -> bool:
@@ -385,6 +446,8 @@ class Node:
         if not self.streams_set:
             self.set_streams()
         with Timer(prof, kind, "inputs"):
+            if self.fanout is not None:
+                self.fanout.settle()
             inputs = self.inbox.take(t, t)
         self.flush()  # anything left from before this period (run_nodes flushes after every round)
         self._outbox = []
@@ -394,7 +457,9 @@ class Node:
             state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
             if state is not None:
                 self.publish(keys.telemetry(self.kind, self.sysid), state)
-            self.publish(keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts)))
+            self.publish(
+                keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts))
+            )
         self.last_period_ns = t
         with self.inbox.lock:  # forget clocks older than the previous period; sleep until the next request
             self.inbox.want = not self.lockstep
@@ -416,14 +481,26 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
     import select
 
     owner = {n.client.link.sock.fileno(): n for n in nodes} | {n.inbox.wake_r.fileno(): n for n in nodes}
-    socks = [n.client.link.sock for n in nodes] + [n.inbox.wake_r for n in nodes]
-    unflushed = False
+    fanouts = {f.wake_r.fileno(): f for f in {id(n.fanout): n.fanout for n in nodes if n.fanout}.values()}
+    socks = (
+        [n.client.link.sock for n in nodes]
+        + [n.inbox.wake_r for n in nodes]
+        + [f.wake_r for f in fanouts.values()]
+    )
+    unflushed = unsettled = False
     while not stop():
-        ready, _, _ = select.select(socks, [], [], 0.0 if unflushed else timeout_s)
+        ready, _, _ = select.select(socks, [], [], 0.0 if unflushed or unsettled else timeout_s)
+        unsettled |= any(s.fileno() in fanouts for s in ready)
+        ready = [s for s in ready if s.fileno() in owner]
         if not ready and unflushed:  # nothing else to answer now: put what the periods published
             for n in nodes:
                 n.flush()
             unflushed = False
+            continue
+        if not ready and unsettled:  # and then decode what came in meanwhile, off the next period's path
+            for f in fanouts.values():
+                f.settle()
+            unsettled = False
             continue
         # Only a node with a datagram or a wake-up can have a period due; a quiet spell services every node
         # (a client still announcing itself to its vehicle repeats its heartbeat on wall time).

@@ -35,7 +35,7 @@ from seasar.autonomy.charging.base import (
     USVStatus,
 )
 from seasar.autonomy.plan import plan_routes
-from seasar.autonomy.probmap import probability, scatter_observations
+from seasar.autonomy.probmap import probability
 from seasar.bridges.mavlink_client import MavlinkClientError, Waypoint
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import (
@@ -108,7 +108,9 @@ class USVBrain(Brain):
         self.fused_neg = np.zeros((n, n), np.int32)
         self.ver_pos = np.zeros((n, n), np.int32)
         self.ver_neg = np.zeros((n, n), np.int32)
-        self._ver_changed = True  # the verification counts changed since _verify last looked
+        # What changed in the verification counts since _verify last looked: every cell ("all"), the
+        # flat indices of the cells this USV's sensor saw (a list of arrays), or nothing (None).
+        self._ver_changed: str | list[np.ndarray] | None = "all"
         self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
 
     def subscriptions(self) -> list[str]:
@@ -136,17 +138,19 @@ class USVBrain(Brain):
                 elif parts.vehicle_id != node.sysid:  # another USV's verification counts
                     np.maximum(self.ver_pos, msg.n_pos, out=self.ver_pos)
                     np.maximum(self.ver_neg, msg.n_neg, out=self.ver_neg)
-                    self._ver_changed = True
+                    self._ver_changed = "all"
             elif isinstance(msg, CameraDetections):
                 k = len(msg.theta)
-                if k:
-                    idx = np.asarray(msg.cells, np.int64).reshape(1, k, 2)
-                    th = np.asarray(msg.theta, bool).reshape(1, k)
-                    p, n = scatter_observations(
-                        self.ver_pos[None], self.ver_neg[None], idx, np.ones((1, k), bool), th
-                    )
-                    self.ver_pos, self.ver_neg = p[0], n[0]
-                    self._ver_changed = True
+                if k:  # scatter_observations for one grid, on the counts in place
+                    idx = np.asarray(msg.cells, np.int64).reshape(k, 2)
+                    flat = idx[:, 0] * self.ver_pos.shape[1] + idx[:, 1]
+                    th = np.asarray(msg.theta, bool)
+                    np.add.at(self.ver_pos.reshape(-1), flat[th], 1)
+                    np.add.at(self.ver_neg.reshape(-1), flat[~th], 1)
+                    if isinstance(self._ver_changed, list):
+                        self._ver_changed.append(flat)
+                    elif self._ver_changed is None:
+                        self._ver_changed = [flat]
             elif isinstance(msg, VehicleState):
                 (self.uav_states if parts.kind == "uav" else self.usv_states)[msg.system_id] = msg
             elif isinstance(msg, ChargingRequest):
@@ -159,12 +163,25 @@ class USVBrain(Brain):
         self.uav_maps.clear()
 
     def _verify(self, node: Node, now_ns: int) -> None:
-        if not self._ver_changed:  # every cell over the threshold was confirmed when the counts last changed
+        """Confirm every cell whose verification probability reached ``confirm_p``.
+
+        A cell's probability follows from its own counts only, and every cell over the threshold was
+        confirmed when _verify last looked; so only the cells changed since can be new (in row-major
+        order, as over the whole grid).
+        """
+        changed, self._ver_changed = self._ver_changed, None
+        if changed is None:
             return
-        self._ver_changed = False
         us = self.sc.usv_sensor
-        p = probability(self.ver_pos, self.ver_neg, us.detect_p, us.false_p)
-        hits = np.argwhere(p >= self.confirm_p)
+        if changed == "all":
+            p = probability(self.ver_pos, self.ver_neg, us.detect_p, us.false_p)
+            hits = np.argwhere(p >= self.confirm_p)
+        else:
+            flat = np.unique(np.concatenate(changed))
+            p = probability(
+                self.ver_pos.reshape(-1)[flat], self.ver_neg.reshape(-1)[flat], us.detect_p, us.false_p
+            )
+            hits = np.stack(np.divmod(flat[p >= self.confirm_p], self.ver_pos.shape[1]), axis=1)
         cell = self.sc.area.grid.cell_m
         for r, c in hits:
             rc = (int(r), int(c))

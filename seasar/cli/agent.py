@@ -64,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
     check_learned_policies(args)
     return run_agents(
-        sc, specs, args.hub, Policies(args.search, args.planner, args.scheduler), not args.paced,
+        sc,
+        specs,
+        args.hub,
+        Policies(args.search, args.planner, args.scheduler),
+        not args.paced,
         profile_path=args.profile,
     )

@@ -13,7 +13,9 @@ def agents_layout(text: str) -> str:
     """``proc``, ``inproc``, ``none`` or a number of processes (>= 1)."""
     if text in ("proc", "inproc", "none") or (text.isdigit() and int(text) >= 1):
         return text
-    raise argparse.ArgumentTypeError(f"expected proc, inproc, none or a number of processes >= 1, got {text!r}")
+    raise argparse.ArgumentTypeError(
+        f"expected proc, inproc, none or a number of processes >= 1, got {text!r}"
+    )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
