@@ -36,7 +36,7 @@ class MissionOptions:
     search: str = "partitioned"
     planner: str = "greedy"
     scheduler: str = "assign"
-    agents: str = "proc"  # proc | inproc | none | N (processes, UAVs and USVs apart)
+    agents: str = "auto"  # auto | proc | inproc | none | N (processes, UAVs and USVs apart); see agent_groups
     log_path: str | None = None  # None: no log
     rerun: bool = False  # live Rerun view in a spawned viewer (bound to 127.0.0.1)
     rerun_save: str | None = None  # or stream the live view into this .rrd file
@@ -90,12 +90,26 @@ def _spawn_agents(
     return procs
 
 
-def agent_groups(uavs: list[str], usvs: list[str], layout: str) -> list[list[str]]:
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def agent_groups(uavs: list[str], usvs: list[str], layout: str, cpus: int | None = None) -> list[list[str]]:
     """The agents of each process: one per vehicle (``proc``), all in one (``inproc``), or spread over N
     processes (a number), UAVs and USVs in processes of their own kind (a USV agent then never imports the
-    UAVs' torch) in proportion to their counts, each kind in contiguous runs of near-equal size."""
+    UAVs' torch) in proportion to their counts, each kind in contiguous runs of near-equal size.
+
+    ``auto`` is N = the CPUs this process may use (``cpus``, default: counted): in lockstep the simulator
+    waits while the agents run, so more agent processes than CPUs only take turns, and each costs its own
+    interpreter, imports and Zenoh session.
+    """
     if layout == "none":
         return []
+    if layout == "auto":
+        layout = str(max(1, usable_cpus() if cpus is None else cpus))
     if layout == "proc":
         return [[s] for s in uavs + usvs]
     if layout == "inproc":
@@ -214,7 +228,8 @@ def run_mission(
                 loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
         if not quiet:
             print_connections(fleet)
-            print(f"seasar sitl: Zenoh hub {hub}; agents: {opts.agents} ({opts.search} / {opts.planner} / "
+            where = f"{opts.agents}, {len(procs)} process{'es' if len(procs) != 1 else ''}" if procs else opts.agents
+            print(f"seasar sitl: Zenoh hub {hub}; agents: {where} ({opts.search} / {opts.planner} / "
                   f"{opts.scheduler}); log: {opts.log_path or 'off'}", flush=True)  # fmt: skip
         if on_ready is not None:
             on_ready(fleet)

@@ -10,11 +10,11 @@ HELP = "run a SITL fleet of MAVLink 2 UAVs and USVs"
 
 
 def agents_layout(text: str) -> str:
-    """``proc``, ``inproc``, ``none`` or a number of processes (>= 1)."""
-    if text in ("proc", "inproc", "none") or (text.isdigit() and int(text) >= 1):
+    """``auto``, ``proc``, ``inproc``, ``none`` or a number of processes (>= 1)."""
+    if text in ("auto", "proc", "inproc", "none") or (text.isdigit() and int(text) >= 1):
         return text
     raise argparse.ArgumentTypeError(
-        f"expected proc, inproc, none or a number of processes >= 1, got {text!r}"
+        f"expected auto, proc, inproc, none or a number of processes >= 1, got {text!r}"
     )
 
 
@@ -44,9 +44,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--base-port", type=nonneg_int, help="first UAV port; USVs follow after 100 (0: free ports)"
     )
-    p.add_argument("--agents", type=agents_layout, default="proc", metavar="LAYOUT",
-                   help="onboard agents: one process each (proc), all in one process (inproc), spread over N "
-                   "processes (a number; UAVs and USVs apart), or none (default: %(default)s)")  # fmt: skip
+    p.add_argument("--agents", type=agents_layout, default="auto", metavar="LAYOUT",
+                   help="onboard agents: one process per CPU (auto), one process each (proc), all in one "
+                   "process (inproc), spread over N processes (a number; UAVs and USVs apart), or none "
+                   "(default: %(default)s)")  # fmt: skip
     p.add_argument("--profile-agents", metavar="DIR",
                    help="each agent process writes where its time went to DIR/agents-<i>.json")  # fmt: skip
     add_policy_arguments(p)
