@@ -142,6 +142,8 @@ def main() -> None:
     ap.add_argument("--duration-s", type=float, help="simulated seconds (default: the case's)")
     ap.add_argument("--no-fleet-only", action="store_true", help="run the mission only")
     ap.add_argument("--summary", action="store_true", help="print the missions' summaries too")
+    ap.add_argument("--repeat", type=int, default=1, help="mission / fleet-alone pairs per case, alternating "
+                    "which runs first; the median pair is reported (default: 1)")  # fmt: skip
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
     tmp = Path(tempfile.mkdtemp(prefix="seasar-bench-"))
@@ -152,23 +154,38 @@ def main() -> None:
         sim_s = a.duration_s or sim_s
         layout = a.agents or layout
         common = ["--uavs", str(uavs), "--usvs", str(usvs), "--duration-s", f"{sim_s:g}", "--base-port", "0"]
-        mission = run_sitl([*common, "--lockstep", *(["--agents", layout] if layout else []),
-                            "--log", str(tmp / f"{name}.mcap")])  # fmt: skip
-        alone = None
-        if not a.no_fleet_only:
-            alone = run_sitl([*common, "--agents", "none", "--speedup", "0", "--log", str(tmp / f"{name}-fleet.mcap")],
-                             gcs=True)  # fmt: skip
-        rtf = sim_s / mission.wall_s
-        fleet_rtf = sim_s / alone.wall_s if alone else float("nan")
-        vs = sim_s * (uavs + usvs)
+        pairs = []
+        for i in range(a.repeat):
+            # Alternate which goes first, so a machine that slows down or speeds up during the bench
+            # (another tenant, thermal limits) weighs on both alike.
+            order = ("mission", "alone") if i % 2 == 0 else ("alone", "mission")
+            got: dict[str, Run | None] = {"alone": None}
+            for what in order:
+                if what == "mission":
+                    got[what] = run_sitl([*common, "--lockstep", *(["--agents", layout] if layout else []),
+                                          "--log", str(tmp / f"{name}.mcap")])  # fmt: skip
+                elif not a.no_fleet_only:
+                    got[what] = run_sitl([*common, "--agents", "none", "--speedup", "0",
+                                          "--log", str(tmp / f"{name}-fleet.mcap")], gcs=True)  # fmt: skip
+            mission, alone = got["mission"], got["alone"]
+            rtf = sim_s / mission.wall_s
+            fleet_rtf = sim_s / alone.wall_s if alone else float("nan")
+            vs = sim_s * (uavs + usvs)
+            pairs.append((rtf / fleet_rtf, mission, rtf, fleet_rtf))
+            print(f"{name} {uavs}+{usvs}, agents {layout or 'default'}: {sim_s:g} s simulated in {mission.wall_s:.1f} s "
+                  f"({rtf:.1f}x); fleet alone {'-' if alone is None else f'{alone.wall_s:.1f} s ({fleet_rtf:.1f}x)'}; "
+                  f"ratio {rtf / fleet_rtf:.2f}; fleet waited on agents "
+                  f"{'-' if mission.held is None else f'{100 * mission.held:.0f} %'} of the loop; "
+                  f"{1e3 * mission.wall_s / vs:.2f} ms wall per vehicle-second; peak memory "
+                  f"{mission.peak_pss / 2**30:.2f} GiB PSS ({mission.peak_rss / 2**30:.2f} GiB RSS summed)",
+                  flush=True)  # fmt: skip
+        pairs.sort(key=lambda p: p[0])
+        _, mission, rtf, fleet_rtf = pairs[len(pairs) // 2]
+        if len(pairs) > 1:
+            ratios = [p[0] for p in pairs]
+            print(f"{name}: ratio over {len(pairs)} pairs: median {ratios[len(ratios) // 2]:.2f}, "
+                  f"range {ratios[0]:.2f} .. {ratios[-1]:.2f}", flush=True)  # fmt: skip
         rows.append((name, uavs, usvs, layout or "default", sim_s, mission, rtf, fleet_rtf, vs))
-        print(f"{name} {uavs}+{usvs}, agents {layout or 'default'}: {sim_s:g} s simulated in {mission.wall_s:.1f} s "
-              f"({rtf:.1f}x); fleet alone {'-' if alone is None else f'{alone.wall_s:.1f} s ({fleet_rtf:.1f}x)'}; "
-              f"ratio {rtf / fleet_rtf:.2f}; fleet waited on agents "
-              f"{'-' if mission.held is None else f'{100 * mission.held:.0f} %'} of the loop; "
-              f"{1e3 * mission.wall_s / vs:.2f} ms wall per vehicle-second; peak memory "
-              f"{mission.peak_pss / 2**30:.2f} GiB PSS ({mission.peak_rss / 2**30:.2f} GiB RSS summed)",
-              flush=True)  # fmt: skip
         if a.summary:
             summary = mission.out[mission.out.find("mission summary") :].strip().splitlines()
             for line in summary[1:]:

@@ -70,6 +70,10 @@ class Fleet:
         self.step_sinks: list[StepSink] = []
         self.sync_sinks: list[SyncSink] = []
         self._all = self.vehicles
+        # Ticks are independent (each vehicle reads its own link and writes its own commands), so their order
+        # changes nothing but who hears first: in lockstep each vehicle's request follows its tick, and the
+        # USVs' agents (planner, scheduler, verification) take longest over a period, so they start first.
+        self._tick_order = [*self.usvs, *self.uavs]
         self._socks = [ap.link.sock for ap in self._all]
         self.lockstep_dropped = 0
 
@@ -96,15 +100,14 @@ class Fleet:
         sp = opts.sync_period_s
         sync_ns = self.sc.time.agent_period_ns if sp is None else int(round(sp * 1e9))
         sync = sync_ns > 0 and now % sync_ns == 0
-        if (
-            sync and self.sync_sinks
-        ):  # the clock closing the period goes out first: it is on every agent's path
+        # The clock closing the period goes out first: it is on every agent's path.
+        if sync and self.sync_sinks:
             live = self.live_agents()
             for sink in self.sync_sinks:
                 sink(now, live)
         lockstep = sync and opts.lockstep
         waiting: dict[Autopilot, set] = {}
-        for ap in self._all:
+        for ap in self._tick_order:
             ap.tick(now, ap.link.fileno() in fds)
             if lockstep:  # its request right after its telemetry: its agent starts while the others tick
                 self._ask(ap, now, waiting)

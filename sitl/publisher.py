@@ -48,7 +48,7 @@ class SimPublisher:
     def _pub(self, key: str) -> Publisher:
         p = self._pubs.get(key)
         if p is None:
-            p = self._pubs[key] = Publisher(self.session, key)
+            p = self._pubs[key] = Publisher(self.session, key, express=key == keys.clock())
         return p
 
     def put(self, key: str, msg: object) -> None:

@@ -336,7 +336,7 @@ class Node:
     def _put(self, key: str, msg: Any) -> None:
         p = self._pubs.get(key)
         if p is None:
-            p = self._pubs[key] = Publisher(self.session, key)
+            p = self._pubs[key] = Publisher(self.session, key, express=isinstance(msg, Sync))
         p.put(msg)
 
     def flush(self) -> None:

@@ -31,13 +31,16 @@ from seasar.bridges.zenoh import codecs, keys
 class Publisher:
     """A declared publisher for one concrete key; ``put`` encodes with the key's codec (type-checked)."""
 
-    def __init__(self, session: zenoh.Session, key: str) -> None:
+    def __init__(self, session: zenoh.Session, key: str, express: bool = False) -> None:
+        """``express``: each put leaves at once instead of waiting to fill a batch with what follows (for
+        the few messages a lockstep period waits on: the clock, the agents' markers)."""
         self.key = key
         self.codec = codecs.codec_for_key(key)
         self._pub = session.declare_publisher(
             key,
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE,
+            express=express,
         )
 
     def put(self, msg: Any) -> None:

@@ -186,7 +186,7 @@ class FakePublisher:
 
 def test_a_period_publishes_after_its_answer(monkeypatch: pytest.MonkeyPatch):
     put: list = []
-    monkeypatch.setattr(node_mod, "Publisher", lambda session, key: FakePublisher(put, key))
+    monkeypatch.setattr(node_mod, "Publisher", lambda session, key, express=False: FakePublisher(put, key))
     n = node_mod.Node.__new__(node_mod.Node)  # only the publishing half of a node
     n._pubs, n.published, n.counts, n.profile, n.kind, n.session = {}, 0, {}, None, "uav", None
     n._outbox = None
