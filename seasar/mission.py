@@ -228,7 +228,11 @@ def run_mission(
                 loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
         if not quiet:
             print_connections(fleet)
-            where = f"{opts.agents}, {len(procs)} process{'es' if len(procs) != 1 else ''}" if procs else opts.agents
+            where = (
+                f"{opts.agents}, {len(procs)} process{'es' if len(procs) != 1 else ''}"
+                if procs
+                else opts.agents
+            )
             print(f"seasar sitl: Zenoh hub {hub}; agents: {where} ({opts.search} / {opts.planner} / "
                   f"{opts.scheduler}); log: {opts.log_path or 'off'}", flush=True)  # fmt: skip
         if on_ready is not None:

@@ -130,7 +130,9 @@ def test_fanout_decodes_clocks_and_markers_at_once(counted_decodes: list[str]):
     fan.subscribe(keys.all_of_stream("usv", "sync"), ib)
     session.send(keys.clock(), codec_for_key(keys.clock()).encode(Clock(2_000_000_000, ("uav/1",), {})))
     skey = keys.sync("usv", 101)
-    session.send(skey, codec_for_key(skey).encode(Sync(2_000_000_000, "usv/101", 3, {"sar/usv/101/telemetry": 3})))
+    session.send(
+        skey, codec_for_key(skey).encode(Sync(2_000_000_000, "usv/101", 3, {"sar/usv/101/telemetry": 3}))
+    )
     assert counted_decodes == [keys.clock(), skey]  # no settle needed: readiness is judged on them
     assert ib.clocks[2_000_000_000].live == ("uav/1",) and ib.syncs["usv/101"].published == 3
     ib.close()
@@ -225,7 +227,9 @@ def test_join_requests_are_paced_while_a_client_answers_at_once():
         ap = fleet.uavs[0]
         client = MavlinkUdp(250, mav.MAV_COMP_ID_ONBOARD_COMPUTER, bind=("127.0.0.1", 0),
                             remote=("127.0.0.1", ap.link.port))  # fmt: skip
-        client.send(client.mav.heartbeat_encode(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        client.send(
+            client.mav.heartbeat_encode(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        )
         asked = []
         done = threading.Event()
 
