@@ -43,7 +43,7 @@ from sitl_rtf import drain  # noqa: E402 - the bench's GCS client
 
 CASES = {  # name: (uavs, usvs, simulated s, default agent layout or None for seasar sitl's own)
     "paper": (5, 3, 9000.0, None),
-    "large": (50, 10, 1800.0, "inproc"),
+    "large": (50, 10, 1800.0, None),
     "huge": (100, 20, 900.0, "4"),
 }
 

@@ -102,14 +102,16 @@ def agent_groups(uavs: list[str], usvs: list[str], layout: str, cpus: int | None
     processes (a number), UAVs and USVs in processes of their own kind (a USV agent then never imports the
     UAVs' torch) in proportion to their counts, each kind in contiguous runs of near-equal size.
 
-    ``auto`` is N = the CPUs this process may use (``cpus``, default: counted): in lockstep the simulator
-    waits while the agents run, so more agent processes than CPUs only take turns, and each costs its own
-    interpreter, imports and Zenoh session.
+    ``auto`` is N = one less than the CPUs this process may use (``cpus``, default: counted), at least one:
+    in lockstep each vehicle's agent runs while the simulator ticks the vehicles after it, so the simulator
+    keeps a CPU of its own; more agent processes would only take turns with it and each other, and each
+    costs its own interpreter, imports (torch) and Zenoh session. On 2 CPUs the paper mission flies faster
+    with its eight agents in one process than in two (docs/results.md).
     """
     if layout == "none":
         return []
     if layout == "auto":
-        layout = str(max(1, usable_cpus() if cpus is None else cpus))
+        layout = str(max(1, (usable_cpus() if cpus is None else cpus) - 1))
     if layout == "proc":
         return [[s] for s in uavs + usvs]
     if layout == "inproc":

@@ -7,14 +7,15 @@ the parts of :meth:`Node.service <seasar.autonomy.agents.node.Node.service>`:
 - ``check``: whether a period is due (every wake-up, a due one or not);
 - ``wait``: a lockstep period's request is in, the inputs it needs (the simulator's clock, the peers'
   markers) are not: wall time from the request's arrival to the period's start;
-- ``inputs``: taking the period's messages from the inbox, in order;
+- ``inputs``: decoding what is still undecoded and taking the period's messages from the inbox, in order;
 - ``brain``: the brain's period (the policy, the planner, the scheduler included);
-- ``publish``: the node's telemetry and its marker;
-- ``answer``: the reply to the request, which releases the simulator.
+- ``state``: the node's telemetry state and its marker, built (queued, not yet put);
+- ``answer``: the reply to the request, which releases the simulator;
+- ``publish``: putting the period's messages on Zenoh, once the process has nothing more to answer.
 
-The inbox times the decoding of every Zenoh sample, per message kind (``uav/telemetry``, ``sim/clock``),
-on Zenoh's own threads. :meth:`Profile.write` saves it all as JSON with the span of simulated time covered,
-so figures can be given per simulated second.
+Every Zenoh sample's decoding is timed per message kind (``uav/telemetry``, ``sim/clock``): clocks and
+markers on Zenoh's threads as they arrive, the rest on the nodes' thread when it is idle (``Fanout``).
+:meth:`Profile.write` saves it all as JSON with the span of simulated time covered, so figures can be given per simulated second.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-PARTS = ("mavlink", "check", "wait", "inputs", "brain", "publish", "answer")
+PARTS = ("mavlink", "check", "wait", "inputs", "brain", "state", "answer", "publish")
 
 
 @dataclass

@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--base-port", type=nonneg_int, help="first UAV port; USVs follow after 100 (0: free ports)"
     )
     p.add_argument("--agents", type=agents_layout, default="auto", metavar="LAYOUT",
-                   help="onboard agents: one process per CPU (auto), one process each (proc), all in one "
+                   help="onboard agents: one process per CPU but one (auto), one process each (proc), all in one "
                    "process (inproc), spread over N processes (a number; UAVs and USVs apart), or none "
                    "(default: %(default)s)")  # fmt: skip
     p.add_argument("--profile-agents", metavar="DIR",

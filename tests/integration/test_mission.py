@@ -70,18 +70,32 @@ def test_paper_mission_keeps_every_uav_above_reserve(tmp_path: Path):
 
 
 def test_lockstep_missions_with_one_seed_publish_identical_messages(tmp_path: Path):
+    """The same seed gives the same messages on every topic whatever the agents' process layout (one per
+    vehicle, or UAVs and USVs in two processes): how the agents share processes makes no decision."""
+    import json
+
     logs = []
-    for i in range(2):
+    for i, layout in enumerate(("proc", "2")):
         log = tmp_path / f"run{i}.mcap"
+        prof = tmp_path / f"profile{i}"
         r = _seasar("sitl", "--uavs", "2", "--usvs", "1", "--seed", "4", "--lockstep", "--duration-s", "300",
-                    "--log", str(log), "--quiet")  # fmt: skip
+                    "--agents", layout, "--profile-agents", str(prof), "--log", str(log), "--quiet")  # fmt: skip
         assert r.returncode == 0, r.stderr[-3000:]
         logs.append(_by_topic(log))
+        profiles = [json.loads(f.read_text()) for f in sorted(prof.glob("agents-*.json"))]
+        assert len(profiles) == (3 if layout == "proc" else 2)
+        # 300 s at a 2 s period: each agent ran every period, t = 0 .. 298 s or 300 s
+        brains = sum(
+            p["parts"].get(f"{k}.brain", {"calls": 0})["calls"] for p in profiles for k in ("uav", "usv")
+        )
+        assert 3 * 150 <= brains <= 3 * 151, brains
+        received = {k for p in profiles for k in p["inbound"]}
+        assert {"sim/clock", "uav/telemetry", "usv/sync", "sim/camera"} <= received, received
     a, b = logs
     assert sum(map(len, a.values())) > 1000
     assert set(a) == set(b)
     for k in a:
-        assert a[k] == b[k], f"{k} differs between runs"
+        assert a[k] == b[k], f"{k} differs between the layouts"
 
 
 def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp_path: Path):

@@ -49,8 +49,9 @@ def test_more_processes_than_vehicles_gives_one_each():
     assert agent_groups(UAVS[:2], USVS[:1], "9") == [[UAVS[0]], [UAVS[1]], [USVS[0]]]
 
 
-def test_auto_is_one_process_per_cpu():
-    assert agent_groups(UAVS, USVS, "auto", cpus=2) == [UAVS, USVS]
+def test_auto_leaves_the_simulator_a_cpu():
+    assert agent_groups(UAVS, USVS, "auto", cpus=3) == [UAVS, USVS]
+    assert agent_groups(UAVS, USVS, "auto", cpus=2) == [UAVS + USVS]
     assert agent_groups(UAVS, USVS, "auto", cpus=1) == [UAVS + USVS]
     assert len(agent_groups(UAVS, USVS, "auto", cpus=64)) == len(UAVS + USVS)
 
