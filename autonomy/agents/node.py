@@ -127,15 +127,6 @@ class Inbox:
         if wake:
             self._wake()
 
-    def arrived(self, key: str) -> None:
-        """Count a message that came in and waits undecoded in the :class:`Fanout` (a period that waits
-        for it is ready once it has arrived; the fanout decodes it before the period takes its inputs)."""
-        with self.lock:
-            self.received[key] = self.received.get(key, 0) + 1
-            wake = self.want
-        if wake:
-            self._wake()
-
     def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
         """Remove and return, in a deterministic order, the simulator's messages stamped <= ``sim_upto_ns``
         and the agents' messages stamped < ``agent_before_ns``."""
@@ -167,6 +158,10 @@ class Fanout:
         self._subs: list[Any] = []
         self._lock = threading.Lock()
         self._raw: deque = deque()  # (targets, key, payload) in arrival order, not decoded yet
+        # Per subscribed expression, per key: messages arrived (decoded or not), one count for all the
+        # inboxes on that expression. A period waiting for a message is ready once it has arrived: the
+        # fanout decodes it before the period takes its inputs.
+        self.counts: dict[str, dict[str, int]] = {}
         self.wake_r, self._wake_w = socket.socketpair()  # readable while something waits to be decoded
         self.wake_r.setblocking(False)
         self._wake_w.setblocking(False)
@@ -180,11 +175,12 @@ class Fanout:
         targets = self._inboxes.get(expr)
         if targets is None:
             targets = self._inboxes[expr] = []
+            self.counts[expr] = {}
             self._subs.append(self.session.declare_subscriber(
-                expr, lambda s, t=targets: self._on_sample(t, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
+                expr, lambda s, e=expr, t=targets: self._on_sample(t, e, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
         targets.append(inbox)
 
-    def _on_sample(self, targets: list[Inbox], key: str, payload: bytes) -> None:
+    def _on_sample(self, targets: list[Inbox], expr: str, key: str, payload: bytes) -> None:
         """A Zenoh callback (another thread): clocks and markers are decoded at once; every other message
         is counted and queued as it came, for :meth:`settle` to decode on the nodes' thread when it has no
         period to run. Decoding here would take the interpreter from a period running on that thread."""
@@ -195,8 +191,11 @@ class Fanout:
         with self._lock:
             first = not self._raw
             self._raw.append((targets, key, payload))
-        for ib in targets:
-            ib.arrived(key)
+            counts = self.counts[expr]
+            counts[key] = counts.get(key, 0) + 1
+        for ib in targets:  # a node at a period's end waiting for inputs: it may be this one
+            if ib.want:
+                ib._wake()
         if first:
             try:
                 self._wake_w.send(b"\0")
@@ -295,7 +294,9 @@ class Node:
         self.events: list[str] = []
         self.counts: dict[str, int] = {}  # per key, published so far (our Sync carries them)
         self._exprs: list[str] = []
-        self._match_cache: dict[str, bool] = {}
+        self._match_cache: dict[str, tuple[str, ...]] = {}
+        self._ours_cache: dict[int, tuple[dict, list]] = {}  # id(counts) -> (counts, our entries)
+        self._need: tuple[int, set[str]] = (-1, set())  # (period, peers whose markers are still to check)
         self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
 
     # Fabric ----------------------------------------------------------------------------------------------
@@ -379,13 +380,17 @@ class Node:
                     return None
                 if not self._have_all(clock.counts):  # our frames of the period, counted by the simulator
                     return None
-                prev = self.inbox.clocks.get(t - self.period_ns)
-                need = set(prev.live if prev is not None else ()) & set(clock.live)
-                need.discard(self.name)
-                for v in need:
+                if self._need[0] != t:
+                    prev = self.inbox.clocks.get(t - self.period_ns)
+                    need = set(prev.live if prev is not None else ()) & set(clock.live)
+                    need.discard(self.name)
+                    self._need = (t, need)
+                need = self._need[1]
+                for v in sorted(need):  # a peer checked complete for this period stays complete
                     sync = self.inbox.syncs.get(v)
                     if sync is None or sync.stamp_ns < t - self.period_ns or not self._have_all(sync.counts):
                         return None
+                    need.discard(v)
             return t
         if c.vehicle_time_ms < 0:
             return None
@@ -395,23 +400,44 @@ class Node:
     def _have_all(self, counts: dict[str, int]) -> bool:
         """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
         the inbox lock)."""
-        received, cache = self.inbox.received, self._match_cache
-        for key, n in counts.items():
-            if received.get(key, 0) < n:
-                sub = cache.get(key)
-                if sub is None:
-                    sub = self._subscribed(key)
-                if sub:
-                    return False
+        fan, received = self.fanout, self.inbox.received
+        for key, n, exprs in self._ours(counts):
+            if fan is None:
+                got = received.get(key, 0)
+            else:
+                got = 0
+                for e in exprs:
+                    got += fan.counts[e].get(key, 0)
+            if got < n:
+                return False
         return True
 
-    def _subscribed(self, key: str) -> bool:
+    def _ours(self, counts: dict[str, int]) -> list[tuple[str, int, tuple[str, ...]]]:
+        """The entries of a clock's or a marker's ``counts`` on keys we subscribe to, with our expressions
+        each falls under: a fleet's clock counts every vehicle's frames, and a node needs its own (cached
+        per counts object until the period ends: a node checks them at every wake-up)."""
+        hit = self._ours_cache.get(id(counts))
+        if hit is not None and hit[0] is counts:
+            return hit[1]
+        cache = self._match_cache
+        out = []
+        for key, n in counts.items():
+            exprs = cache.get(key)
+            if exprs is None:
+                exprs = self._matching(key)
+            if exprs:
+                out.append((key, n, exprs))
+        self._ours_cache[id(counts)] = (counts, out)
+        return out
+
+    def _matching(self, key: str) -> tuple[str, ...]:
+        """Our subscribed expressions that ``key`` falls under (cached)."""
         hit = self._match_cache.get(key)
         if hit is None:
             import zenoh
 
             k = zenoh.KeyExpr(key)
-            hit = self._match_cache[key] = any(zenoh.KeyExpr(e).intersects(k) for e in self._exprs)
+            hit = self._match_cache[key] = tuple(e for e in self._exprs if zenoh.KeyExpr(e).intersects(k))
         return hit
 
     def set_streams(self) -> None:
@@ -461,6 +487,7 @@ class Node:
                 keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts))
             )
         self.last_period_ns = t
+        self._ours_cache.clear()
         with self.inbox.lock:  # forget clocks older than the previous period; sleep until the next request
             self.inbox.want = not self.lockstep
             for k in [k for k in self.inbox.clocks if k < t - self.period_ns]:

@@ -457,10 +457,14 @@ class UAVBrain(Brain):
         deck with a UAV on it is free only once that UAV has charged (its energy from its telemetry): the
         UAV then hovers nearby for the difference, at hover power."""
         k = self.constants
+        on_deck: dict[int, list[PeerInfo]] = {}
+        for p in self.peers.values():
+            if p.docked_on:
+                on_deck.setdefault(p.docked_on, []).append(p)
         dist, free = [], []
         for sid, u in self.usvs.items():
             dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
-            busy = [p for p in self.peers.values() if p.docked_on == sid]
+            busy = on_deck.get(sid, ())
             free.append(
                 max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0)
             )

@@ -108,8 +108,9 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     assert len(session.subs[expr]) == 1  # one Zenoh subscriber for the process
     key, payload = _probmap_payload(4_000_000_000)
     session.send(key, payload)
-    # Counted on arrival (a period waiting for it becomes ready), decoded only when the thread settles.
-    assert a.received == {key: 1} and b.received == {key: 1}
+    # Counted on arrival, once for both (a period waiting for it becomes ready), decoded only when the
+    # nodes' thread settles.
+    assert fan.counts[expr] == {key: 1}
     assert counted_decodes == [] and not a.pending and not b.pending
     fan.settle()
     assert counted_decodes == [key]
@@ -117,7 +118,7 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     assert ma[1] is mb[1]  # one decoded message, shared
     assert not ma[1].n_pos.flags.writeable  # so no node can change what another one sees
     np.testing.assert_array_equal(ma[1].n_neg, np.arange(12).reshape(3, 4) + 1)
-    assert a.received == {key: 1}  # settling did not count it twice
+    assert fan.counts[expr] == {key: 1} and a.received == {}  # settling did not count it again
     for ib in (a, b):
         ib.close()
     fan.close()
