@@ -5,7 +5,8 @@ from __future__ import annotations
 import signal
 from dataclasses import dataclass
 
-from seasar.autonomy.agents.node import Fanout, Node, run_nodes
+from seasar.autonomy.agents.inbox import Fanout
+from seasar.autonomy.agents.node import Node, run_nodes
 from seasar.autonomy.agents.profile import Profile
 from seasar.sitl.scenario import Scenario
 

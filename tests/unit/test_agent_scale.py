@@ -11,8 +11,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from seasar.autonomy.agents import inbox as inbox_mod
 from seasar.autonomy.agents import node as node_mod
-from seasar.autonomy.agents.node import Fanout, Inbox
+from seasar.autonomy.agents.inbox import Fanout, Inbox
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import CameraDetections, Clock, ProbMap, Sync, codec_for_key
 from seasar.mission import agent_groups
@@ -82,13 +83,13 @@ class FakeSession:
 @pytest.fixture
 def counted_decodes(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     calls: list[str] = []
-    real = node_mod.decode_key
+    real = inbox_mod.decode_key
 
     def decode(key: str, payload: bytes):  # noqa: ANN202
         calls.append(key)
         return real(key, payload)
 
-    monkeypatch.setattr(node_mod, "decode_key", decode)
+    monkeypatch.setattr(inbox_mod, "decode_key", decode)
     return calls
 
 
