@@ -9,6 +9,7 @@ are counted and dropped, never raised.
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ mav = mavlink2  # re-export: message classes and enums (mav.MAV_CMD_NAV_TAKEOFF,
 
 RCVBUF_BYTES = 4 * 1024 * 1024  # bursts overflow the default buffer (measured: NOTES.md)
 MAX_PEERS = 16
+MAX_DATAGRAM_BYTES = 1200  # a batch's datagrams stay under a typical path MTU (1500) less headers
 
 
 @dataclass
@@ -74,6 +76,7 @@ class MavlinkUdp:
         self.peers: dict[tuple[str, int], Peer] = {}
         self._order = 0
         self.stats = LinkStats()
+        self._batch: dict[tuple[str, int], bytearray] | None = None  # frames held per destination
 
     @property
     def port(self) -> int:
@@ -102,9 +105,10 @@ class MavlinkUdp:
                 continue
             # A datagram holds whole frames: parse each on its own, so a truncated or hostile one cannot
             # leave bytes behind that corrupt the next sender's frames.
-            m = decode_frame(data)
-            if m is not None:
-                self._accept(m, addr, out)
+            ms = decode_frames(data)
+            if ms is not None:
+                for m in ms:
+                    self._accept(m, addr, out)
                 continue
             rx = self.rx
             rx.buf = bytearray()
@@ -143,18 +147,49 @@ class MavlinkUdp:
 
     # Send -------------------------------------------------------------------------------------------
     def send(self, msg: object, to: tuple[str, int] | None = None) -> None:
-        """Pack ``msg`` with this system's ids and the next sequence number and send it."""
+        """Pack ``msg`` with this system's ids and the next sequence number and send it (or, inside
+        :meth:`batch`, queue it for its destination's next datagram)."""
         buf = pack(msg, self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [to] if to is not None else ([self.remote] if self.remote is not None else list(self.peers))
         for addr in targets:
-            try:
-                self.sock.sendto(buf, addr)
+            if self._batch is not None:
+                held = self._batch.setdefault(addr, bytearray())
+                if len(held) + len(buf) > MAX_DATAGRAM_BYTES:
+                    self._sendto(bytes(held), addr, 0)
+                    held.clear()
+                held += buf
                 self.stats.tx_msgs += 1
-            except (BlockingIOError, InterruptedError):
-                self.stats.tx_errors += 1  # socket buffer full: drop, as a radio would
-            except OSError:
-                self.stats.tx_errors += 1
+                continue
+            if self._sendto(buf, addr, 1):
+                self.stats.tx_msgs += 1
+
+    def _sendto(self, data: bytes, addr: tuple[str, int], msgs: int) -> bool:
+        try:
+            self.sock.sendto(data, addr)
+            return True
+        except (BlockingIOError, InterruptedError):
+            self.stats.tx_errors += max(msgs, 1)  # socket buffer full: drop, as a radio would
+        except OSError:
+            self.stats.tx_errors += max(msgs, 1)
+        return False
+
+    @contextlib.contextmanager
+    def batch(self):  # noqa: ANN201
+        """Send what is sent inside as few datagrams as fit (``MAX_DATAGRAM_BYTES`` each), frames in order,
+        as an autopilot's UDP link sends what its loop wrote: one datagram per destination per tick rather
+        than one per message. Receivers parse every frame of a datagram (:meth:`recv_all`)."""
+        if self._batch is not None:  # nested: the outer batch sends
+            yield
+            return
+        self._batch = {}
+        try:
+            yield
+        finally:
+            held, self._batch = self._batch, None
+            for addr, data in held.items():
+                if data:
+                    self._sendto(bytes(data), addr, 0)
 
 
 _HEADER = struct.Struct("<BBBBBBBHB")
@@ -254,6 +289,27 @@ def decode_frame(data: bytes) -> object | None:
     m._crc = crc
     m._header = mavlink2.MAVLink_header(msgid, 0, data[3], data[1], data[4], data[5], data[6])
     return m
+
+
+def decode_frames(data: bytes) -> list[object] | None:
+    """The messages of a datagram of whole unsigned MAVLink 2 frames, back to back, each as
+    :func:`decode_frame` builds it; None if any part is not one (the datagram then takes pymavlink's
+    parser)."""
+    n = len(data)
+    if n >= 12 and n == data[1] + 12:
+        m = decode_frame(data)
+        return None if m is None else [m]
+    out, i = [], 0
+    while i < n:
+        if n - i < 12 or data[i] != 253:
+            return None
+        end = i + data[i + 1] + 12
+        m = decode_frame(data[i:end]) if end <= n else None
+        if m is None:
+            return None
+        out.append(m)
+        i = end
+    return out or None
 
 
 def parse_connection(text: str) -> tuple[str, int]:

@@ -108,9 +108,10 @@ class Fleet:
         lockstep = sync and opts.lockstep
         waiting: dict[Autopilot, set] = {}
         for ap in self._tick_order:
-            ap.tick(now, ap.link.fileno() in fds)
-            if lockstep:  # its request right after its telemetry: its agent starts while the others tick
-                self._ask(ap, now, waiting)
+            with ap.link.batch():  # what the tick sends goes out together, its request last
+                ap.tick(now, ap.link.fileno() in fds)
+                if lockstep:  # its request right after its telemetry: its agent starts while the others tick
+                    self._ask(ap, now, waiting)
         if lockstep:
             self._wait(waiting, now, opts, pacer)
         events = w.step()

@@ -114,3 +114,62 @@ def test_link_counts_the_same_with_either_parser():
     finally:
         a.close()
         b.close()
+
+
+def test_a_batch_goes_out_as_few_datagrams_and_parses_back_in_order():
+    """What a vehicle's tick sends in a batch leaves as one datagram per destination (split before
+    MAX_DATAGRAM_BYTES); the receiver takes every frame of it, in order, on the fast path."""
+    import time
+
+    from seasar.bridges.mavlink import MAX_DATAGRAM_BYTES
+
+    a = MavlinkUdp(1)
+    b = MavlinkUdp(2, remote=("127.0.0.1", a.port))
+    try:
+        with b.batch():
+            b.send(b.mav.heartbeat_encode(6, 8, 0, 0, 0))
+            b.send(b.mav.timesync_encode(0, 1))
+            time.sleep(0.02)
+            assert a.recv_all() == []  # nothing leaves before the batch closes
+        for _ in range(100):
+            first = a.recv_all()
+            if first:
+                break
+            time.sleep(0.01)
+        assert [m.get_type() for m, _ in first] == ["HEARTBEAT", "TIMESYNC"] and a.stats.rx_datagrams == 1
+        with b.batch():
+            for i in range(40):  # 80 frames of 16-21 bytes: more than one datagram holds
+                b.send(b.mav.heartbeat_encode(6, 8, 0, 0, i % 8))
+                b.send(b.mav.timesync_encode(0, i + 1))
+        got: list = []
+        for _ in range(100):
+            got += a.recv_all()
+            if len(got) >= 80:
+                break
+            time.sleep(0.01)
+        kinds = [m.get_type() for m, _ in got]
+        assert kinds == ["HEARTBEAT", "TIMESYNC"] * 40
+        assert [m.ts1 for m, _ in got if m.get_type() == "TIMESYNC"] == list(range(1, 41))
+        assert [m.get_seq() for m, _ in got] == list(range(2, 82))
+        total = sum(len(m.get_msgbuf()) for m, _ in got)
+        assert total > MAX_DATAGRAM_BYTES
+        assert 1 + 2 <= a.stats.rx_datagrams <= 1 + total // MAX_DATAGRAM_BYTES + 1
+        assert a.stats.rx_msgs == 82 and a.stats.rx_bad == 0 and b.stats.tx_msgs == 82
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_datagram_of_frames_with_a_bad_one_takes_pymavlink_s_parser():
+    from seasar.bridges.mavlink import decode_frames
+
+    b = MavlinkUdp(2)
+    try:
+        one = pack(b.mav.heartbeat_encode(6, 8, 0, 0, 4), b.mav)
+        two = pack(b.mav.timesync_encode(0, 7), b.mav)
+        assert [m.get_type() for m in decode_frames(one + two)] == ["HEARTBEAT", "TIMESYNC"]
+        assert decode_frames(one + two[:-1] + b"\0") is None  # a bad CRC in the second frame
+        assert decode_frames(one + b"junk") is None
+        assert decode_frames(b"") is None
+    finally:
+        b.close()
