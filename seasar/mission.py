@@ -289,8 +289,10 @@ def run_mission(
     return summ
 
 
-def print_summary(s: Summary, out=sys.stdout) -> None:  # noqa: ANN001
-    """The simulator's account: ground-truth energy figures the log can only estimate from telemetry."""
+def print_summary(s: Summary, out=None) -> None:  # noqa: ANN001
+    """The simulator's account: ground-truth energy figures the log can only estimate from telemetry.
+    ``out`` defaults to ``sys.stdout`` as it is when called (not when this module was imported)."""
+    out = sys.stdout if out is None else out
     print("seasar sitl: the simulator's account (ground truth)", file=out)
     print(f"  {s.duration_s:.0f} s simulated; {s.deck_landings} landings on USV decks; energy delivered "
           f"{s.delivered_wh:.1f} Wh; USV energy (Eq. (8)) {s.usv_energy_wh:.1f} Wh", file=out)  # fmt: skip
@@ -325,7 +327,8 @@ class StopFlag:
         self._old.clear()
 
 
-def print_connections(fleet: Fleet, out=sys.stdout) -> None:  # noqa: ANN001
+def print_connections(fleet: Fleet, out=None) -> None:  # noqa: ANN001
+    out = sys.stdout if out is None else out
     print(f"seasar sitl: {len(fleet.uavs)} UAVs, {len(fleet.usvs)} USVs, seed {fleet.sc.seed}", file=out)
     for ap in fleet.vehicles:
         print(f"  {ap.name:<8} sysid {ap.sysid:<3} {ap.connection_string()}", file=out)

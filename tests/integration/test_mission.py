@@ -103,7 +103,7 @@ def test_killing_an_agent_leaves_the_others_flying_and_its_request_withdrawn(tmp
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "seasar", "sitl", "--base-port", "0", "--uavs", "3", "--usvs", "2", "--seed", "0", "--lockstep",
-         "--duration-s", "900", "--log", str(log)],
+         "--duration-s", "900", "--agents", "proc", "--log", str(log)],  # one process per vehicle: kill one
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, start_new_session=True,
     )  # fmt: skip
     try:
