@@ -19,9 +19,11 @@ set sizes (which counts pages that processes share, such as one library mapped b
 and of proportional set sizes (each shared page split between its sharers: the memory the machine spends).
 
 ``paper``: 5 UAVs + 3 USVs, 9000 s. ``large``: 50 + 10, 1800 s. ``huge``: 100 + 20, 900 s. ``--agents``
-picks the agents' process layout (``seasar sitl --agents``; default: the command's own default for paper,
-one process for large, four for huge). Targets on a 2-core machine: paper mission at least 0.75 of the
-fleet alone, large at least 20x, paper peak memory (PSS) under 2 GiB.
+picks the agents' process layout (``seasar sitl --agents``; default: the command's own, ``auto``, for paper
+and large, four processes for huge). ``--repeat N`` runs N mission / fleet-alone pairs per case, alternating
+which goes first (this machine's speed drifts within minutes), and reports the median pair. Targets on a
+2-core machine: paper mission at least 0.75 of the fleet alone, large at least 20x, paper peak memory (PSS)
+under 2 GiB.
 """
 
 from __future__ import annotations
