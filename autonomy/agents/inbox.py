@@ -17,38 +17,22 @@ from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import Clock, Sync, decode_key
 
 
-@dataclass
-class Inbox:
-    """Messages delivered by Zenoh callbacks (other threads), kept until a period consumes them.
+class Waker:
+    """A socket pair a thread can ``select`` on: :meth:`wake` makes :attr:`wake_r` readable (from any
+    thread), :meth:`drain` empties it."""
 
-    An arrival writes a byte to :attr:`wake_r`'s pair, so a node can ``select`` on its MAVLink socket and
-    its inbox together, while :attr:`want` is set: the node is at a period's end waiting for Zenoh inputs
-    (the simulator's clock, its counted frames, the peers' markers). Otherwise arrivals are only queued;
-    they are taken by their stamps at the period's end, so fewer wake-ups change no input.
-    """
-
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    pending: deque = field(default_factory=deque)  # (stamp_ns, key, seq, msg)
-    clocks: dict[int, Clock] = field(default_factory=dict)
-    syncs: dict[str, Sync] = field(default_factory=dict)  # vehicle -> its latest Sync
-    received: dict[str, int] = field(default_factory=dict)  # key -> messages received on it
-    seq: int = 0
-    decode_errors: int = 0
-    want: bool = True  # wake the node on every arrival (set and cleared under the lock)
-    profile: Profile | None = None  # times the decoding of each sample, per message kind
-
-    def __post_init__(self) -> None:
+    def __init__(self) -> None:
         self.wake_r, self._wake_w = socket.socketpair()
         self.wake_r.setblocking(False)
         self._wake_w.setblocking(False)
 
-    def _wake(self) -> None:
+    def wake(self) -> None:
         try:
             self._wake_w.send(b"\0")
         except (BlockingIOError, OSError):
             pass  # already signalled (buffer full) or closing
 
-    def drain_wake(self) -> None:
+    def drain(self) -> None:
         try:
             while self.wake_r.recv(4096):
                 pass
@@ -59,26 +43,47 @@ class Inbox:
         self.wake_r.close()
         self._wake_w.close()
 
-    def on_sample(self, key: str, payload: bytes) -> None:
-        """A sample of one of this inbox's own subscriptions: decode it and keep it."""
-        t0 = time.perf_counter() if self.profile is not None else 0.0
+
+def undeclare_all(subs: list) -> None:
+    """Undeclare Zenoh subscribers, whose session may already be closed."""
+    for sub in subs:
         try:
-            msg = decode_key(key, payload)
-        except Exception:  # noqa: BLE001 - a malformed payload is dropped and counted, never raised
-            self.undecodable()
-            return
-        if self.profile is not None:
-            self.profile.received(key, len(payload), time.perf_counter() - t0)
-        self.deliver(key, msg)
+            sub.undeclare()
+        except Exception:  # noqa: BLE001 - the session may already be closed
+            pass
+    subs.clear()
+
+
+@dataclass
+class Inbox(Waker):
+    """One node's messages, handed over by its process's :class:`Fanout`, kept until a period takes them.
+
+    An arrival makes :attr:`wake_r` readable, so a node can ``select`` on its MAVLink socket and its inbox
+    together, while :attr:`want` is set: the node is at a period's end waiting for Zenoh inputs (the
+    simulator's clock, its counted frames, the peers' markers). Otherwise arrivals are only queued; they
+    are taken by their stamps at the period's end, so fewer wake-ups change no input.
+    """
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    pending: deque = field(default_factory=deque)  # (stamp_ns, key, seq, msg)
+    clocks: dict[int, Clock] = field(default_factory=dict)
+    syncs: dict[str, Sync] = field(default_factory=dict)  # vehicle -> its latest Sync
+    seq: int = 0
+    decode_errors: int = 0
+    want: bool = True  # wake the node on every arrival (set and cleared under the lock)
+
+    def __post_init__(self) -> None:
+        Waker.__init__(self)
 
     def undecodable(self) -> None:
         with self.lock:
             self.decode_errors += 1
 
-    def deliver(self, key: str, msg: Any, counted: bool = False) -> None:
-        """Keep a decoded message (a :class:`Fanout` decodes once for every inbox of its process);
-        ``counted``: its arrival was already counted (:meth:`arrived`) when it came in undecoded."""
+    def deliver(self, key: str, msg: Any) -> None:
+        """Keep a decoded message. A clock or a marker wakes a waiting node (it may be what the node waits
+        for); any other message woke it when it arrived undecoded (:class:`Fanout` counts it then)."""
         with self.lock:
+            marker = True
             if isinstance(msg, Clock):
                 self.clocks[msg.stamp_ns] = msg
             elif isinstance(msg, Sync):
@@ -86,13 +91,12 @@ class Inbox:
                 if old is None or msg.stamp_ns > old.stamp_ns:
                     self.syncs[msg.vehicle] = msg
             else:
+                marker = False
                 self.seq += 1
                 self.pending.append((msg.stamp_ns, key, self.seq, msg))
-                if not counted:
-                    self.received[key] = self.received.get(key, 0) + 1
-            wake = self.want and not counted
+            wake = marker and self.want
         if wake:
-            self._wake()
+            self.wake()
 
     def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
         """Remove and return, in a deterministic order, the simulator's messages stamped <= ``sim_upto_ns``
@@ -108,7 +112,7 @@ class Inbox:
         return [(k, m) for _, k, _, m in out]
 
 
-class Fanout:
+class Fanout(Waker):
     """The Zenoh subscriptions of the nodes that share a process (and its session): one subscriber per key
     expression, each sample decoded once and handed to every inbox subscribed to that expression, in the
     order they subscribed. Per-node subscribers would have Zenoh call back, and the codec decode, once per
@@ -125,13 +129,11 @@ class Fanout:
         self._subs: list[Any] = []
         self._lock = threading.Lock()
         self._raw: deque = deque()  # (targets, key, payload) in arrival order, not decoded yet
+        Waker.__init__(self)  # readable while something waits to be decoded
         # Per subscribed expression, per key: messages arrived (decoded or not), one count for all the
         # inboxes on that expression. A period waiting for a message is ready once it has arrived: the
         # fanout decodes it before the period takes its inputs.
         self.counts: dict[str, dict[str, int]] = {}
-        self.wake_r, self._wake_w = socket.socketpair()  # readable while something waits to be decoded
-        self.wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
 
     @staticmethod
     def decoded_at_once(key: str) -> bool:
@@ -152,7 +154,7 @@ class Fanout:
         is counted and queued as it came, for :meth:`settle` to decode on the nodes' thread when it has no
         period to run. Decoding here would take the interpreter from a period running on that thread."""
         if self.decoded_at_once(key):
-            self._decode(targets, key, payload, counted=False)
+            self._decode(targets, key, payload)
             return
         targets = list(targets)
         with self._lock:
@@ -162,28 +164,21 @@ class Fanout:
             counts[key] = counts.get(key, 0) + 1
         for ib in targets:  # a node at a period's end waiting for inputs: it may be this one
             if ib.want:
-                ib._wake()
+                ib.wake()
         if first:
-            try:
-                self._wake_w.send(b"\0")
-            except (BlockingIOError, OSError):
-                pass  # already signalled, or closing
+            self.wake()
 
     def settle(self) -> None:
         """Decode what has come in, in arrival order, and hand it to its inboxes."""
-        try:
-            while self.wake_r.recv(4096):
-                pass
-        except (BlockingIOError, OSError):
-            pass
+        self.drain()
         while True:
             with self._lock:
                 if not self._raw:
                     return
                 targets, key, payload = self._raw.popleft()
-            self._decode(targets, key, payload, counted=True)
+            self._decode(targets, key, payload)
 
-    def _decode(self, targets: list[Inbox], key: str, payload: bytes, counted: bool) -> None:
+    def _decode(self, targets: list[Inbox], key: str, payload: bytes) -> None:
         t0 = time.perf_counter() if self.profile is not None else 0.0
         try:
             msg = decode_key(key, payload)
@@ -196,17 +191,11 @@ class Fanout:
         if len(targets) > 1:
             _freeze_arrays(msg)
         for ib in list(targets):
-            ib.deliver(key, msg, counted)
+            ib.deliver(key, msg)
 
     def close(self) -> None:
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:  # noqa: BLE001 - the session may already be closed
-                pass
-        self._subs.clear()
-        self.wake_r.close()
-        self._wake_w.close()
+        undeclare_all(self._subs)
+        Waker.close(self)
 
 
 def _freeze_arrays(msg: Any) -> None:

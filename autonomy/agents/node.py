@@ -79,11 +79,12 @@ class Node:
             mav_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, lockstep=lockstep,
         )  # fmt: skip
         self.session = session
-        self.fanout = fanout
+        # The process's subscriptions; a node alone makes its own (and closes it).
+        self._own_fanout = fanout is None
+        self.fanout = Fanout(session, profile) if fanout is None else fanout
         self.profile = profile
-        self.inbox = Inbox(profile=profile)
+        self.inbox = Inbox()
         self._request_wall: tuple[int, float] | None = None  # (ts1, wall time) of the request seen first
-        self._subs = []
         self._pubs: dict[str, Publisher] = {}
         self.published = 0
         self.last_period_ns = -1
@@ -106,20 +107,13 @@ class Node:
         for expr in self._exprs:
             if expr.startswith(keys.TRUTH_PREFIX):
                 raise ValueError(f"agents never subscribe to ground truth ({expr})")
-            if self.fanout is not None:
-                self.fanout.subscribe(expr, self.inbox)
-            else:
-                self._subs.append(self.session.declare_subscriber(
-                    expr, lambda s: self.inbox.on_sample(str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
+            self.fanout.subscribe(expr, self.inbox)
         self.client.send_heartbeat()
         self.brain.start(self)
 
     def close(self) -> None:
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:  # noqa: BLE001 - the session may already be closed
-                pass
+        if self._own_fanout:
+            self.fanout.close()
         self.client.close()
         self.inbox.close()
 
@@ -199,15 +193,9 @@ class Node:
     def _have_all(self, counts: dict[str, int]) -> bool:
         """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
         the inbox lock)."""
-        fan, received = self.fanout, self.inbox.received
+        counts_of = self.fanout.counts
         for key, n, exprs in self._ours(counts):
-            if fan is None:
-                got = received.get(key, 0)
-            else:
-                got = 0
-                for e in exprs:
-                    got += fan.counts[e].get(key, 0)
-            if got < n:
+            if sum(counts_of[e].get(key, 0) for e in exprs) < n:
                 return False
         return True
 
@@ -271,8 +259,7 @@ class Node:
         if not self.streams_set:
             self.set_streams()
         with Timer(prof, kind, "inputs"):
-            if self.fanout is not None:
-                self.fanout.settle()
+            self.fanout.settle()
             inputs = self.inbox.take(t, t)
         self.flush()  # anything left from before this period (run_nodes flushes after every round)
         self._outbox = []
@@ -307,7 +294,7 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
     import select
 
     owner = {n.client.link.sock.fileno(): n for n in nodes} | {n.inbox.wake_r.fileno(): n for n in nodes}
-    fanouts = {f.wake_r.fileno(): f for f in {id(n.fanout): n.fanout for n in nodes if n.fanout}.values()}
+    fanouts = {f.wake_r.fileno(): f for f in {id(n.fanout): n.fanout for n in nodes}.values()}
     socks = (
         [n.client.link.sock for n in nodes]
         + [n.inbox.wake_r for n in nodes]
@@ -332,7 +319,7 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
         # (a client still announcing itself to its vehicle repeats its heartbeat on wall time).
         woken = {id(n): n for n in (owner[s.fileno()] for s in ready)} if ready else {id(n): n for n in nodes}
         for n in woken.values():
-            n.inbox.drain_wake()
+            n.inbox.drain()
             while n.service():
                 unflushed = True
     for n in nodes:

@@ -119,7 +119,7 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     assert ma[1] is mb[1]  # one decoded message, shared
     assert not ma[1].n_pos.flags.writeable  # so no node can change what another one sees
     np.testing.assert_array_equal(ma[1].n_neg, np.arange(12).reshape(3, 4) + 1)
-    assert fan.counts[expr] == {key: 1} and a.received == {}  # settling did not count it again
+    assert fan.counts[expr] == {key: 1}  # settling did not count it again
     for ib in (a, b):
         ib.close()
     fan.close()
