@@ -76,7 +76,7 @@ class MavlinkUdp:
         self.peers: dict[tuple[str, int], Peer] = {}
         self._order = 0
         self.stats = LinkStats()
-        self._batch: dict[tuple[str, int], bytearray] | None = None  # frames held per destination
+        self._batch: dict[tuple[str, int], list] | None = None  # per destination: [frames, how many]
 
     @property
     def port(self) -> int:
@@ -153,26 +153,25 @@ class MavlinkUdp:
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [to] if to is not None else ([self.remote] if self.remote is not None else list(self.peers))
         for addr in targets:
-            if self._batch is not None:
-                held = self._batch.setdefault(addr, bytearray())
-                if len(held) + len(buf) > MAX_DATAGRAM_BYTES:
-                    self._sendto(bytes(held), addr, 0)
-                    held.clear()
-                held += buf
-                self.stats.tx_msgs += 1
+            if self._batch is None:
+                self._sendto(buf, addr, 1)
                 continue
-            if self._sendto(buf, addr, 1):
-                self.stats.tx_msgs += 1
+            held = self._batch.setdefault(addr, [bytearray(), 0])
+            if len(held[0]) + len(buf) > MAX_DATAGRAM_BYTES:
+                self._sendto(bytes(held[0]), addr, held[1])
+                held[0], held[1] = bytearray(), 0
+            held[0] += buf
+            held[1] += 1
 
-    def _sendto(self, data: bytes, addr: tuple[str, int], msgs: int) -> bool:
+    def _sendto(self, data: bytes, addr: tuple[str, int], msgs: int) -> None:
+        """One datagram of ``msgs`` messages; counted as sent, or as lost if the socket refuses it."""
         try:
             self.sock.sendto(data, addr)
-            return True
+            self.stats.tx_msgs += msgs
         except (BlockingIOError, InterruptedError):
-            self.stats.tx_errors += max(msgs, 1)  # socket buffer full: drop, as a radio would
+            self.stats.tx_errors += msgs  # socket buffer full: drop, as a radio would
         except OSError:
-            self.stats.tx_errors += max(msgs, 1)
-        return False
+            self.stats.tx_errors += msgs
 
     @contextlib.contextmanager
     def batch(self):  # noqa: ANN201
@@ -187,9 +186,9 @@ class MavlinkUdp:
             yield
         finally:
             held, self._batch = self._batch, None
-            for addr, data in held.items():
-                if data:
-                    self._sendto(bytes(data), addr, 0)
+            for addr, (data, msgs) in held.items():
+                if msgs:
+                    self._sendto(bytes(data), addr, msgs)
 
 
 _HEADER = struct.Struct("<BBBBBBBHB")
