@@ -5,13 +5,20 @@ fixed port and answers every peer that has sent it a valid MAVLink message (as A
 does, minus the senders of garbage: they never become peers, so a flood of junk cannot evict a real client
 or draw replies); a client binds an ephemeral port and talks to one remote. Garbage and truncated datagrams
 are counted and dropped, never raised.
+
+With a :class:`Signing` on the link (``link.signing``), every frame it sends is MAVLink 2 signed and every
+frame it receives must carry a good signature and a fresh timestamp; anything else is counted and dropped
+before it is parsed further, so it is never acted on and never makes its sender a peer (:class:`Signing`
+says how, and where pymavlink's own check is not safe to use).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import socket
 import struct
+import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -31,6 +38,110 @@ class LinkStats:
     tx_msgs: int = 0
     tx_errors: int = 0
     peers_dropped: int = 0
+    rx_unsigned: int = 0  # signing on: frames without a signature (other than those allowed unsigned)
+    rx_bad_signature: int = 0  # signing on: frames whose signature is not the key's
+    rx_replayed: int = 0  # signing on: well-signed frames whose timestamp is not newer than the stream's
+
+    @property
+    def rx_rejected(self) -> int:
+        """Frames dropped by the signing check, all reasons."""
+        return self.rx_unsigned + self.rx_bad_signature + self.rx_replayed
+
+
+SIGNING_EPOCH_S = 1420070400  # 2015-01-01 00:00 UTC: MAVLink 2 signing timestamps count 10 us from here
+NEW_STREAM_WINDOW = 6_000_000  # a new stream's timestamp may lag ours by one minute (in 10 us units)
+UNSIGNED_OK = frozenset({109, 166})  # RADIO_STATUS, RADIO: radios inject them unsigned (ArduPilot allows it)
+_SIG_LEN = 13  # link id (1) + timestamp (6) + signature (6)
+
+
+def signing_now() -> int:
+    """The wall clock as a signing timestamp (10 us units since 2015-01-01 UTC)."""
+    return max(0, int((time.time() - SIGNING_EPOCH_S) * 100_000))
+
+
+class Signing:
+    """MAVLink 2 message signing for one end of a link (the MAVLink 2 signing specification).
+
+    Outgoing: :meth:`sign` turns an unsigned MAVLink 2 frame into a signed one (incompatibility flag 0x01,
+    CRC recomputed, then link id, a 48-bit timestamp and the first 6 bytes of SHA-256 over the secret
+    key and the frame). The timestamp is the wall clock in 10 us units, and never repeats: each frame
+    takes ``max(last + 1, now)``. It is transport metadata, outside the simulated world (no log holds it).
+
+    Incoming: :meth:`accept` takes a whole frame and says whether to act on it. The **signature is checked
+    first** and only then the timestamp, against the newest one seen on the frame's stream (link id,
+    system, component): older or equal is a replay; a stream not seen before may lag this end's clock by at
+    most a minute. pymavlink's ``check_signature`` does it the other way round: it stores a frame's
+    timestamp for its stream *before* it checks the signature, so one forged frame with a huge timestamp
+    and a legitimate sender's ids makes every later genuine frame of that sender "old", locking it out
+    until restart. That is why links here never give pymavlink the key (it parses signed frames unchecked)
+    and this class judges them. Unsigned frames are refused but for :data:`UNSIGNED_OK`.
+    """
+
+    def __init__(self, secret: bytes, link_id: int = 0, clock=signing_now) -> None:  # noqa: ANN001
+        if len(secret) != 32:
+            raise ValueError(f"a MAVLink 2 signing key is 32 bytes, not {len(secret)}")
+        if not 0 <= link_id <= 255:
+            raise ValueError(f"a signing link id lies in 0-255, not {link_id}")
+        self._secret = bytes(secret)
+        self.link_id = link_id
+        self._clock = clock
+        self.timestamp = clock()
+        self.streams: dict[tuple[int, int, int], int] = {}
+
+    def __repr__(self) -> str:  # never the key
+        return f"Signing(link_id={self.link_id}, streams={len(self.streams)})"
+
+    def _digest(self, data: bytes) -> bytes:
+        return hashlib.sha256(self._secret + data).digest()[:6]
+
+    def sign(self, frame: bytes) -> bytes:
+        """The signed form of an unsigned MAVLink 2 ``frame`` (a MAVLink 1 frame cannot be signed: as is)."""
+        if frame[0] != 253:
+            return frame
+        body = bytearray(frame[:-2])
+        body[2] |= 0x01
+        msgid = body[7] | (body[8] << 8) | (body[9] << 16)
+        cls = mavlink2.mavlink_map.get(msgid)
+        extra = cls.crc_extra if cls is not None else 0
+        crc = _crc(bytes(body[1:]) + bytes((extra,)))
+        self.timestamp = max(self.timestamp + 1, self._clock())
+        body += _CRC.pack(crc) + struct.pack("<BQ", self.link_id, self.timestamp)[:7]
+        return bytes(body) + self._digest(bytes(body))
+
+    def accept(self, frame: bytes, stats: LinkStats) -> bool:
+        """Whether to act on ``frame`` (a whole MAVLink frame); counts what it refuses in ``stats``."""
+        signed = len(frame) > 12 and frame[0] == 253 and frame[2] & 0x01
+        if not signed:
+            msgid = _msgid(frame)
+            if msgid in UNSIGNED_OK:
+                return True
+            stats.rx_unsigned += 1
+            return False
+        if len(frame) < 12 + _SIG_LEN or self._digest(frame[:-6]) != frame[-6:]:
+            stats.rx_bad_signature += 1
+            return False
+        ts = int.from_bytes(frame[-12:-6], "little")
+        stream = (frame[-13], frame[5], frame[6])
+        last = self.streams.get(stream)
+        if (last is not None and ts <= last) or (last is None and ts + NEW_STREAM_WINDOW < self.timestamp):
+            stats.rx_replayed += 1
+            return False
+        self.streams[stream] = ts
+        self.timestamp = max(self.timestamp, ts)
+        return True
+
+
+def _msgid(frame: bytes) -> int:
+    """The message id of a MAVLink 2 or 1 frame (-1 if it is too short to hold one)."""
+    if frame[:1] == bytes((253,)) and len(frame) >= 10:
+        return frame[7] | (frame[8] << 8) | (frame[9] << 16)
+    return frame[5] if len(frame) >= 6 else -1
+
+
+def _crc(data: bytes) -> int:
+    if mavlink2.mcrf4xx is not None:
+        return mavlink2.mcrf4xx(data, 0xFFFF)
+    return mavlink2.x25crc(data).crc
 
 
 @dataclass
@@ -77,6 +188,7 @@ class MavlinkUdp:
         self._order = 0
         self.stats = LinkStats()
         self._batch: dict[tuple[str, int], list] | None = None  # per destination: [frames, how many]
+        self.signing: Signing | None = None  # set it to sign what goes out and judge what comes in
 
     @property
     def port(self) -> int:
@@ -131,7 +243,10 @@ class MavlinkUdp:
 
     def _accept(self, m: object, addr: tuple[str, int], out: list) -> None:
         """Count a decoded message and queue it; a sender becomes a peer with its first message of a known
-        type (an unknown id carries no CRC extra, so nothing vouches that it is MAVLink at all)."""
+        type (an unknown id carries no CRC extra, so nothing vouches that it is MAVLink at all). With
+        signing on, a frame the signing check refuses is counted there and goes no further."""
+        if self.signing is not None and not self.signing.accept(bytes(m.get_msgbuf()), self.stats):
+            return
         self.stats.rx_msgs += 1
         if self.remote is None and addr not in self.peers and not m.get_type().startswith("UNKNOWN_"):
             self._note_peer(addr)
@@ -150,6 +265,8 @@ class MavlinkUdp:
         """Pack ``msg`` with this system's ids and the next sequence number and send it (or, inside
         :meth:`batch`, queue it for its destination's next datagram)."""
         buf = pack(msg, self.mav)
+        if self.signing is not None:
+            buf = self.signing.sign(buf)
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [to] if to is not None else ([self.remote] if self.remote is not None else list(self.peers))
         for addr in targets:
@@ -260,17 +377,21 @@ def decode_frame(data: bytes) -> object | None:
     link's load. A unit test checks it against pymavlink on every message the simulator sends.
     """
     n = len(data)
-    if n < 12 or data[0] != 253 or data[2] != 0 or n != data[1] + 12 or mavlink2.mcrf4xx is None:
+    if n < 12 or data[0] != 253 or data[2] > 1 or mavlink2.mcrf4xx is None:
+        return None
+    signed = data[2] == 1
+    end = data[1] + 12  # the frame's end before its signature
+    if n != end + (_SIG_LEN if signed else 0):
         return None
     msgid = data[7] | (data[8] << 8) | (data[9] << 16)
     spec = _rx_spec(msgid)
     if spec is None:
         return None
     cls, unpacker, size, items, crc_extra, chars = spec
-    crc = data[-2] | (data[-1] << 8)
-    if mavlink2.mcrf4xx(data[1:-2] + bytes((crc_extra,)), 0xFFFF) != crc:
+    crc = data[end - 2] | (data[end - 1] << 8)
+    if mavlink2.mcrf4xx(data[1 : end - 2] + bytes((crc_extra,)), 0xFFFF) != crc:
         return None
-    payload = data[10:-2]
+    payload = data[10 : end - 2]
     if len(payload) < size:
         payload += bytes(size - len(payload))  # MAVLink 2 trims trailing zeros
     t = unpacker.unpack(payload[:size])
@@ -282,11 +403,11 @@ def decode_frame(data: bytes) -> object | None:
     except Exception:  # noqa: BLE001 - let pymavlink's parser judge it
         return None
     buf = bytearray(data)
-    m._signed = False
+    m._signed = signed  # (a signed frame's signature is judged by the link's Signing, not here)
     m._msgbuf = buf
-    m._payload = buf[6:-2]
+    m._payload = buf[6 : end - 2]
     m._crc = crc
-    m._header = mavlink2.MAVLink_header(msgid, 0, data[3], data[1], data[4], data[5], data[6])
+    m._header = mavlink2.MAVLink_header(msgid, data[2], data[3], data[1], data[4], data[5], data[6])
     return m
 
 
@@ -295,14 +416,14 @@ def decode_frames(data: bytes) -> list[object] | None:
     :func:`decode_frame` builds it; None if any part is not one (the datagram then takes pymavlink's
     parser)."""
     n = len(data)
-    if n >= 12 and n == data[1] + 12:
+    if n >= 12 and n == data[1] + 12 + (_SIG_LEN if data[2] == 1 else 0):
         m = decode_frame(data)
         return None if m is None else [m]
     out, i = [], 0
     while i < n:
         if n - i < 12 or data[i] != 253:
             return None
-        end = i + data[i + 1] + 12
+        end = i + data[i + 1] + 12 + (_SIG_LEN if data[i + 2] == 1 else 0)
         m = decode_frame(data[i:end]) if end <= n else None
         if m is None:
             return None

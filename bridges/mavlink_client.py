@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from seasar.bridges.mavlink import MavlinkUdp, mav, parse_connection
+from seasar.bridges.mavlink import MavlinkUdp, Signing, mav, parse_connection
 
 
 class MavlinkClientError(RuntimeError):
@@ -52,9 +52,16 @@ class VehicleClient:
         compid: int = mav.MAV_COMP_ID_MISSIONPLANNER,
         mav_type: int = mav.MAV_TYPE_GCS,
         lockstep: bool = False,
+        signing_key: bytes | None = None,
     ) -> None:
         self.remote = parse_connection(address)
-        self.link = MavlinkUdp(sysid, compid, bind=("127.0.0.1", 0), remote=self.remote)
+        # A vehicle on this machine is reached from loopback; one on another host from any interface.
+        local = self.remote[0].startswith("127.") or self.remote[0] == "localhost"
+        self.link = MavlinkUdp(
+            sysid, compid, bind=("127.0.0.1" if local else "0.0.0.0", 0), remote=self.remote
+        )
+        if signing_key is not None:  # sign what we send; act only on what the vehicle signed
+            self.link.signing = Signing(signing_key)
         self.mav_type = mav_type
         self.lockstep = lockstep
         self.target_system = 0

@@ -44,6 +44,7 @@ class MissionOptions:
         False  # move an existing log / .rrd aside (bridges.recorder.move_aside), not overwrite
     )
     profile_dir: str | None = None  # each agent process writes its profile here (agents-<i>.json)
+    keys_dir: str | None = None  # a key folder (seasar keys init): MAVLink signing, Zenoh over mTLS + ACL
 
 
 @dataclass
@@ -76,6 +77,8 @@ def _spawn_agents(
     )
     base = [sys.executable, "-m", "seasar", "agent", "--scenario", str(scen), "--hub", hub,
             "--search", opts.search, "--planner", opts.planner, "--scheduler", opts.scheduler]  # fmt: skip
+    if opts.keys_dir:
+        base += ["--keys", opts.keys_dir]
     if not lockstep:
         base.append("--paced")
     uavs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.uavs]
@@ -157,16 +160,16 @@ def run_mission(
     from seasar.bridges.recorder import move_aside
     from seasar.bridges.zenoh import bus, keys
     from seasar.bridges.zenoh.codecs import ProbMap
-    from seasar.bridges.zenoh.config import free_loopback_endpoint, hub_settings, open_session
+    from seasar.bridges.zenoh.config import open_session
     from seasar.sitl.publisher import SimPublisher
 
-    hub = sc.zenoh.listen[0] if sc.zenoh.listen else free_loopback_endpoint()
+    hub, settings, signing_key = fabric_of(sc, opts.keys_dir)
     summ = Summary(sc.uav.e_max_wh, sc.uav.e_th_wh)
     fleet_map = FleetMap()  # the UAV maps on the fabric, fused (what the summary's coverage follows)
     rec = None
     procs: list[subprocess.Popen] = []
     workdir: Path | None = None
-    with open_session(hub_settings(hub, sc.zenoh.connect)) as session, Fleet(sc) as fleet:
+    with open_session(settings) as session, Fleet(sc, signing_key) as fleet:
         SimPublisher(session, fleet)
         if opts.log_path:
             from seasar.bridges.recorder import McapRecorder, RunInfo
@@ -287,6 +290,42 @@ def run_mission(
             if rec is not None:
                 rec.close()
     return summ
+
+
+def fabric_of(sc: Scenario, keys_dir: str | None):  # noqa: ANN201
+    """``(hub endpoint, the fleet's Zenoh settings, MAVLink signing key or None)`` of a mission.
+
+    Open (no keys): the fleet's session is the run's hub, a peer listening on the scenario's first
+    ``[zenoh] listen`` endpoint or a free loopback port, linked to its ``connect`` endpoints. Secured (a key
+    folder): every link is TLS with the deployment's certificates and every vehicle signs its MAVLink;
+    with ``connect`` endpoints (a ``seasar router`` elsewhere) the fleet is a client of the first, which
+    its agents join too; without, the fleet's session is itself the run's router, on the ``listen``
+    endpoint or a free loopback port, enforcing the fleet's access-control policy.
+    """
+    from seasar.autonomy.agents.launch import sysids
+    from seasar.bridges.zenoh.config import (
+        ZenohSettings,
+        fleet_acl,
+        free_loopback_endpoint,
+        hub_settings,
+        role_tls,
+        secured_endpoint,
+    )
+
+    z = sc.zenoh
+    if not keys_dir:
+        hub = z.listen[0] if z.listen else free_loopback_endpoint()
+        return hub, hub_settings(hub, z.connect), None
+    from seasar.bridges.security import Keystore
+
+    key = Keystore(keys_dir).mavlink_key()
+    if z.connect:
+        connect = tuple(secured_endpoint(e) for e in z.connect)
+        return connect[0], ZenohSettings("client", connect, tls=role_tls(keys_dir, "fleet")), key
+    hub = secured_endpoint(z.listen[0] if z.listen else free_loopback_endpoint())
+    uavs, usvs = sysids(sc)
+    acl = fleet_acl([("uav", s) for s in uavs] + [("usv", s) for s in usvs])
+    return hub, ZenohSettings("router", (), (hub,), tls=role_tls(keys_dir, "router"), acl=acl), key
 
 
 def print_summary(s: Summary, out=None) -> None:  # noqa: ANN001

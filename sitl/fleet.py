@@ -50,7 +50,9 @@ class LoopOptions:
 class Fleet:
     """All vehicles of a scenario as MAVLink systems on 127.0.0.1 (or the scenario's bind address)."""
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: Scenario, signing_key: bytes | None = None) -> None:
+        """``signing_key``: the 32-byte MAVLink 2 signing secret; with it every vehicle signs what it sends
+        and acts only on frames signed with it (``bridges.mavlink.Signing``), counting the rest."""
         self.sc = sc
         self.world = World(sc)
         ml = sc.mavlink
@@ -66,6 +68,12 @@ class Fleet:
         except OSError as e:
             self.close()
             raise OSError(f"cannot bind MAVLink port on {ml.bind}: {e.strerror}") from None
+        if signing_key is not None:
+            from seasar.bridges.mavlink import Signing
+
+            for ap in self.vehicles:
+                ap.link.signing = Signing(signing_key)
+        self.signing = signing_key is not None
         self.sensor_sinks: list[SensorSink] = []
         self.step_sinks: list[StepSink] = []
         self.sync_sinks: list[SyncSink] = []

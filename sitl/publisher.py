@@ -15,6 +15,7 @@ from seasar.bridges.zenoh.codecs import (
     CameraDetections,
     Clock,
     Event,
+    LinkStatus,
     LogLevel,
     TruthDetections,
     TruthTarget,
@@ -24,6 +25,7 @@ from seasar.sitl.fleet import Fleet
 from seasar.sitl.world import CameraFrame, WorldEvents
 
 TRUTH_PERIOD_NS = 60_000_000_000
+LINK_PERIOD_NS = 10_000_000_000  # the vehicles' link counts, while signing is on
 
 
 class SimPublisher:
@@ -41,6 +43,7 @@ class SimPublisher:
         self.count = 0
         self.counts: dict[str, int] = {}  # per key, published so far (the Clock carries the per-vehicle ones)
         self._next_truth_ns = 0
+        self._next_link_ns = 0 if fleet.signing else None
         fleet.sensor_sinks.append(self.on_frames)
         fleet.sync_sinks.append(self.on_sync)
         fleet.step_sinks.append(self.on_step)
@@ -79,8 +82,19 @@ class SimPublisher:
             targets = tuple(TruthTarget(i, float(p[0]), float(p[1])) for i, p in enumerate(w.targets_m))
             self.put(keys.truth_targets(), TruthTargets(now_ns, targets))
             self._next_truth_ns = now_ns + TRUTH_PERIOD_NS
+        if self._next_link_ns is not None and now_ns >= self._next_link_ns:
+            self._link_status(now_ns)
+            self._next_link_ns = now_ns + LINK_PERIOD_NS
         per_vehicle = {k: n for k, n in self.counts.items() if k in self._vehicle_keys}
         self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle))
+
+    def _link_status(self, now_ns: int) -> None:
+        """Each vehicle's link counts (not among the Clock's per-vehicle counts: no agent reads them)."""
+        for ap in self.fleet.vehicles:
+            s = ap.link.stats
+            kind, sid = ap.name.split("/")
+            self.put(keys.link(kind, int(sid)), LinkStatus(now_ns, ap.name, s.rx_msgs, s.rx_unsigned,
+                                                           s.rx_bad_signature, s.rx_replayed, s.rx_bad))  # fmt: skip
 
     def on_step(self, fleet: Fleet, events: WorldEvents) -> None:
         w = fleet.world

@@ -37,7 +37,7 @@ def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
 
 def make_node(
     sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool,
-    profile: Profile | None = None, fanout: Fanout | None = None,
+    profile: Profile | None = None, fanout: Fanout | None = None, signing_key: bytes | None = None,
 ) -> Node:  # fmt: skip
     uavs, usvs = sysids(sc)
     if spec.kind == "uav":  # imported here: only UAV agents need torch (the search policies run on it)
@@ -51,18 +51,24 @@ def make_node(
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
     return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep,
-                sc.time.agent_period_ns, profile, fanout)  # fmt: skip
+                sc.time.agent_period_ns, profile, fanout, signing_key)  # fmt: skip
 
 
 def run_agents(
     sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool,
-    profile_path: str | None = None,
+    profile_path: str | None = None, keys_dir: str | None = None,
 ) -> int:  # fmt: skip
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT;
-    with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out."""
+    with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out.
+
+    With ``keys_dir`` (a key folder) each agent signs its MAVLink and has a Zenoh session of its own, a
+    TLS client of the run's router presenting its vehicle's certificate, so the router's policy holds
+    each agent to its own vehicle's keys even when several share a process."""
+    import contextlib
     import os
 
-    from seasar.bridges.zenoh.config import leaf_settings, open_session
+    from seasar.bridges.security import Keystore, vehicle_role
+    from seasar.bridges.zenoh.config import ZenohSettings, leaf_settings, open_session, role_tls
 
     stopped = {"flag": False}
     parent = os.getppid()
@@ -75,16 +81,25 @@ def run_agents(
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
-    with open_session(leaf_settings(hub_endpoint)) as session:
+    key = Keystore(keys_dir).mavlink_key() if keys_dir else None
+    if keys_dir:  # one TLS client session per agent, each with its vehicle's certificate
+        settings = [ZenohSettings("client", (hub_endpoint,), tls=role_tls(keys_dir, vehicle_role(s.kind, s.sysid)))
+                    for s in specs]  # fmt: skip
+    else:
+        settings = [leaf_settings(hub_endpoint)]
+    with contextlib.ExitStack() as stack:
+        sessions = [stack.enter_context(open_session(z)) for z in settings]
         profile = Profile() if profile_path else None
-        fanout = Fanout(session, profile)
-        nodes = [make_node(sc, s, session, policies, lockstep, profile, fanout) for s in specs]
+        fanouts = [Fanout(s, profile) for s in sessions]
+        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile,
+                           fanouts[i % len(fanouts)], key) for i, s in enumerate(specs)]  # fmt: skip
         for n in nodes:
             n.open()
         try:
             run_nodes(nodes, stop)
         finally:
-            fanout.close()
+            for f in fanouts:
+                f.close()
             for n in nodes:
                 n.close()
             if profile is not None:

@@ -65,7 +65,8 @@ class Node:
 
     def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
                  e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS,
-                 profile: Profile | None = None, fanout: Fanout | None = None) -> None:  # fmt: skip
+                 profile: Profile | None = None, fanout: Fanout | None = None,
+                 signing_key: bytes | None = None) -> None:  # fmt: skip
         self.kind = kind
         self.period_ns = int(period_ns)
         self.streams_set = False
@@ -76,7 +77,7 @@ class Node:
         self.e_max_wh = e_max_wh
         self.client = VehicleClient(
             mavlink_address, sysid=sysid if sysid < 250 else 250, compid=mav.MAV_COMP_ID_ONBOARD_COMPUTER,
-            mav_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, lockstep=lockstep,
+            mav_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, lockstep=lockstep, signing_key=signing_key,
         )  # fmt: skip
         self.session = session
         # The process's subscriptions; a node alone makes its own (and closes it).
@@ -101,7 +102,7 @@ class Node:
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
-        exprs = {keys.clock(), keys.all_of_stream("uav", "sync"), keys.all_of_stream("usv", "sync")}
+        exprs = set(keys.lockstep_reads())
         exprs |= set(self.brain.subscriptions())
         self._exprs = sorted(exprs)
         for expr in self._exprs:

@@ -126,13 +126,7 @@ class UAVBrain(Brain):
     # Fabric --------------------------------------------------------------------------------------------
     def subscriptions(self) -> list[str]:
         me = self.uav_sysids[self.uav_index]
-        return [
-            keys.camera(me),
-            keys.all_of_stream("uav", "probmap"),
-            keys.all_of_stream("uav", "telemetry"),
-            keys.all_of_stream("usv", "telemetry"),
-            keys.all_of_stream("usv", "charge_assignment"),
-        ] + ([keys.all_of_stream("uav", "looks")] if self.drift_map is not None else [])
+        return list(keys.agent_reads("uav", me, looks=self.drift_map is not None))
 
     def start(self, node: Node) -> None:
         self._policy = make_policy(self.policy_name, seed=self.sc.seed)

@@ -114,15 +114,7 @@ class USVBrain(Brain):
         self.constants = FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
 
     def subscriptions(self) -> list[str]:
-        return [
-            keys.sensor(self.sysid),
-            keys.all_of_stream("uav", "probmap"),
-            keys.all_of_stream("usv", "probmap"),
-            keys.all_of_stream("uav", "telemetry"),
-            keys.all_of_stream("usv", "telemetry"),
-            keys.all_of_stream("uav", "charge_request"),
-            keys.all_of_stream("usv", "target"),
-        ]
+        return list(keys.agent_reads("usv", self.sysid))
 
     def start(self, node: Node) -> None:
         self._scheduler = make_scheduler(self.scheduler_name, self.constants)

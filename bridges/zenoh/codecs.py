@@ -12,6 +12,7 @@ probmap                :class:`ProbMap`            foxglove.Grid                
 events                 :class:`Event`              foxglove.Log                 protobuf
 charge_request         :class:`ChargingRequest`    seasar.ChargingRequest       jsonschema
 charge_assignment      :class:`ChargingAssignment` seasar.ChargingAssignment    jsonschema
+link                   :class:`LinkStatus`         seasar.LinkStatus            jsonschema
 plan                   :class:`UsvPlan`            seasar.UsvPlan               jsonschema
 target                 :class:`ConfirmedTarget`    seasar.ConfirmedTarget       jsonschema
 truth/targets          :class:`TruthTargets`       seasar.TruthTargets          jsonschema
@@ -574,6 +575,26 @@ class Clock(_JsonMessage):
 
 
 @dataclass(frozen=True)
+class LinkStatus(_JsonMessage):
+    """A vehicle's MAVLink link counts (``sar/sim/<kind>/<id>/link``, while signing is on): ``accepted``
+    frames, and those refused as ``unsigned``, with a ``bad_signature``, ``replayed``, or ``malformed``."""
+
+    SCHEMA: ClassVar[Schema] = json_schema("seasar.LinkStatus", jsonschemas.LINK_STATUS)
+
+    stamp_ns: int
+    vehicle: str
+    accepted: int = 0
+    unsigned: int = 0
+    bad_signature: int = 0
+    replayed: int = 0
+    malformed: int = 0
+
+    @property
+    def refused(self) -> int:
+        return self.unsigned + self.bad_signature + self.replayed
+
+
+@dataclass(frozen=True)
 class Sync(_JsonMessage):
     """An agent's end-of-period marker (``sar/<kind>/<id>/sync``): everything it published for the sync
     period ending at ``stamp_ns`` went out before this; ``counts`` how many messages it has published on
@@ -627,6 +648,7 @@ _BY_STREAM: dict[keys.Stream, type] = {
     keys.Stream.TELEMETRY: VehicleState,
     keys.Stream.CAMERA: CameraDetections,
     keys.Stream.SENSOR: CameraDetections,
+    keys.Stream.LINK: LinkStatus,
     keys.Stream.PROBMAP: ProbMap,
     keys.Stream.EVENTS: Event,
     keys.Stream.CHARGE_REQUEST: ChargingRequest,

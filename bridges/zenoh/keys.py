@@ -47,6 +47,7 @@ class Stream(enum.StrEnum):
     # published under sar/sim/<kind>/<id>/...
     CAMERA = "camera"  # UAV camera: cells in view with theta
     SENSOR = "sensor"  # USV short-range sensor: cells in view with theta
+    LINK = "link"  # a vehicle's MAVLink link: frames accepted and refused (signing on)
     # published under sar/sim/...
     TRUTH_TARGETS = "truth/targets"  # ground truth; no agent subscribes
     TRUTH_DETECTIONS = "truth/detections"  # ground truth: which survivor a camera frame saw (theta = 1)
@@ -66,7 +67,7 @@ VEHICLE_STREAMS = frozenset(
         Stream.LOOKS,
     }
 )
-SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR})
+SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR, Stream.LINK})
 SIM_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS, Stream.CLOCK, Stream.EVENTS})
 TRUTH_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS})
 
@@ -157,6 +158,10 @@ def sensor(usv_id: int) -> str:
     return sim_vehicle_key(Kind.USV, usv_id, Stream.SENSOR)
 
 
+def link(kind: Kind | str, vehicle_id: int) -> str:
+    return sim_vehicle_key(kind, vehicle_id, Stream.LINK)
+
+
 def sync(kind: Kind | str, vehicle_id: int) -> str:
     return vehicle_key(kind, vehicle_id, Stream.SYNC)
 
@@ -195,6 +200,35 @@ def all_of_stream(kind: Kind | str, stream: Stream | str) -> str:
 def all_of_vehicle(kind: Kind | str, vehicle_id: int) -> str:
     """``sar/<kind>/<id>/**``: everything one vehicle's software publishes."""
     return f"{ROOT}/{_kind(kind).value}/{_sysid(vehicle_id)}/**"
+
+
+# What an onboard agent reads: the one list its subscriptions and the router's access-control policy
+# (bridges.zenoh.config.fleet_acl) are both made from, so the policy never lags the code.
+def agent_reads(kind: Kind | str, vehicle_id: int, looks: bool = True) -> tuple[str, ...]:
+    """The expressions a vehicle's agent brain subscribes to (a UAV reads its peers' camera looks only on
+    a drift case: ``looks``); never anything under :data:`TRUTH_PREFIX`."""
+    if _kind(kind) is Kind.UAV:
+        return (
+            camera(vehicle_id),
+            all_of_stream(Kind.UAV, Stream.PROBMAP),
+            all_of_stream(Kind.UAV, Stream.TELEMETRY),
+            all_of_stream(Kind.USV, Stream.TELEMETRY),
+            all_of_stream(Kind.USV, Stream.CHARGE_ASSIGNMENT),
+        ) + ((all_of_stream(Kind.UAV, Stream.LOOKS),) if looks else ())
+    return (
+        sensor(vehicle_id),
+        all_of_stream(Kind.UAV, Stream.PROBMAP),
+        all_of_stream(Kind.USV, Stream.PROBMAP),
+        all_of_stream(Kind.UAV, Stream.TELEMETRY),
+        all_of_stream(Kind.USV, Stream.TELEMETRY),
+        all_of_stream(Kind.UAV, Stream.CHARGE_REQUEST),
+        all_of_stream(Kind.USV, Stream.TARGET),
+    )
+
+
+def lockstep_reads() -> tuple[str, ...]:
+    """What every agent's node reads besides its brain's inputs: the clock and the agents' sync markers."""
+    return (clock(), all_of_stream(Kind.UAV, Stream.SYNC), all_of_stream(Kind.USV, Stream.SYNC))
 
 
 @dataclass(frozen=True)

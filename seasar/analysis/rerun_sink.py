@@ -153,6 +153,11 @@ class RerunSink:
             self.rec.log(key, _text_log(msg))
         elif s is keys.Stream.TRUTH_TARGETS:
             self._truth(key, msg, stamp_ns)
+        elif s is keys.Stream.LINK:  # frames a vehicle refused, by reason: an attack shows as a step
+            for reason in ("unsigned", "bad_signature", "replayed", "malformed"):
+                ser = self._scalars[f"{key}/{reason}"]
+                ser.t_ns.append(stamp_ns)
+                ser.values.append(float(getattr(msg, reason)))
         elif s is keys.Stream.TARGET:
             self._confirmed_target(key, parts, msg, stamp_ns)
         elif s is keys.Stream.PLAN:

@@ -27,6 +27,7 @@ from seasar.sitl.configlib import ConfigError
 GROUPS = {
     "eval": "reproduce the paper's figures and tables (search, planning, charging; search flown in the SITL)",
     "train": "train the learned policies (ACS and MADDPG search, SCS and IDDPG charging)",
+    "keys": "make and list a deployment's keys (MAVLink 2 signing, TLS certificates for Zenoh)",
 }
 """One-line descriptions of the command groups (``seasar GROUP WHAT``)."""
 

@@ -9,13 +9,20 @@ HELP = "run onboard agents for vehicles of a running SITL fleet"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from seasar.cli.args import add_policy_arguments, add_scenario_arguments, zenoh_endpoint
+    from seasar.cli.args import (
+        add_keys_argument,
+        add_policy_arguments,
+        add_scenario_arguments,
+        zenoh_endpoint,
+    )
 
     add_scenario_arguments(p, note="; as given to seasar sitl")
     p.add_argument("--vehicle", action="append", required=True, metavar="KIND/SYSID=ADDRESS",
                    help="a vehicle to run an agent for, e.g. uav/1=udpout:127.0.0.1:14600; repeatable")  # fmt: skip
     p.add_argument("--hub", required=True, type=zenoh_endpoint,
                    help="Zenoh endpoint of the run's hub, e.g. tcp/127.0.0.1:7447")  # fmt: skip
+    add_keys_argument(p, "sign MAVLink with its key and join the router over TLS with each vehicle's "
+                      "certificate (--hub then names the router: tls/HOST:PORT)")  # fmt: skip
     add_policy_arguments(p)
     p.add_argument("--paced", action="store_true", help="follow telemetry time instead of lockstep")
     p.add_argument("--profile", metavar="OUT.json",
@@ -48,7 +55,8 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
 
 def run(args: argparse.Namespace) -> int:
     from seasar.autonomy.agents.launch import AgentSpec, Policies, run_agents, sysids
-    from seasar.cli.args import UsageError, check_learned_policies, scenario_from_args
+    from seasar.bridges.security import vehicle_role
+    from seasar.cli.args import UsageError, check_keys, check_learned_policies, scenario_from_args
 
     sc = scenario_from_args(args)
     specs = [AgentSpec(*parse_vehicle(v)) for v in args.vehicle]
@@ -63,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
             )
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
     check_learned_policies(args)
+    keys_dir = check_keys(args, *(vehicle_role(s.kind, s.sysid) for s in specs))
+    if keys_dir and not args.hub.startswith(("tls/", "quic/")):
+        raise UsageError(f"--hub {args.hub}: with --keys the agents join the router over TLS (tls/HOST:PORT)")
     return run_agents(
         sc,
         specs,
@@ -70,4 +81,5 @@ def run(args: argparse.Namespace) -> int:
         Policies(args.search, args.planner, args.scheduler),
         not args.paced,
         profile_path=args.profile,
+        keys_dir=keys_dir,
     )

@@ -161,7 +161,33 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     base = getattr(args, "base_port", None)
     if base is not None:
         ml = dataclasses.replace(ml, uav_base_port=base, usv_base_port=base + 100 if base else 0)
-    return dataclasses.replace(sc, mavlink=ml)
+    z = sc.zenoh
+    if getattr(args, "zenoh_connect", None):
+        z = dataclasses.replace(z, connect=tuple(args.zenoh_connect))
+    if getattr(args, "zenoh_listen", None):
+        z = dataclasses.replace(z, listen=tuple(args.zenoh_listen))
+    return dataclasses.replace(sc, mavlink=ml, zenoh=z)
+
+
+def add_keys_argument(p: argparse.ArgumentParser, what: str) -> None:
+    """``--keys DIR``: a deployment's key folder (``seasar keys init``); :func:`check_keys` reads it."""
+    p.add_argument("--keys", metavar="DIR", help=f"a key folder from seasar keys init: {what}")
+
+
+def check_keys(args: argparse.Namespace, *roles: str) -> str | None:
+    """The ``--keys`` folder if given, checked to hold the signing key and ``roles``; raises UsageError."""
+    if not getattr(args, "keys", None):
+        return None
+    from seasar.bridges.security import Keystore, KeystoreError
+
+    try:
+        ks = Keystore(args.keys)
+        ks.mavlink_key()
+        for r in roles:
+            ks.role(r)
+    except KeystoreError as e:
+        raise UsageError(f"--keys: {e}") from None
+    return args.keys
 
 
 # The policy flags: one per family, choices and help from the family's registry (importing a registry
@@ -206,9 +232,9 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """``--zenoh-connect`` / ``--zenoh-listen`` (repeatable); :func:`zenoh_settings` reads them."""
     from seasar.bridges.zenoh.config import LOOPBACK_LISTEN
 
-    parser.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+    parser.add_argument("--zenoh-connect", action="append", default=[], type=zenoh_endpoint, metavar="ENDPOINT",
                         help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (a router); repeatable")  # fmt: skip
-    parser.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+    parser.add_argument("--zenoh-listen", action="append", default=[], type=zenoh_endpoint, metavar="ENDPOINT",
                         help=f"Zenoh endpoint to listen on (default {LOOPBACK_LISTEN}); repeatable")  # fmt: skip
 
 

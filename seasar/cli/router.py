@@ -4,6 +4,11 @@ Runs one session in router mode (the built config: multicast scouting off) liste
 endpoints, prints ``seasar router: listening on <endpoint>`` per endpoint (flushed, so a parent process can
 wait for it), and runs until SIGINT or SIGTERM, then closes the session and exits 0. Agents on other
 machines reach it with ``--zenoh-connect tcp/<this host>:7447`` or the scenario's ``[zenoh] connect`` list.
+
+With ``--keys DIR`` (``seasar keys init``) it listens on TLS only (default ``tls/127.0.0.1:7447``),
+authenticates every link against the deployment's CA with the router's certificate, and enforces the
+fleet's access-control policy (``bridges.zenoh.config.fleet_acl``, default deny; the vehicles from
+``--scenario``/``--uavs``/``--usvs``). Without keys it refuses to listen beyond loopback.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ HELP = "Run a Zenoh router (for fleets spread over several machines)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from seasar.bridges.zenoh.config import DEFAULT_ROUTER_ENDPOINT
-    from seasar.cli.args import zenoh_endpoint
+    from seasar.cli.args import add_keys_argument, add_scenario_arguments, zenoh_endpoint
 
     parser.add_argument(
         "--listen",
@@ -35,17 +40,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="another router to connect to; repeatable",
     )
+    add_keys_argument(parser, "listen on TLS with mutual authentication and enforce the fleet's "
+                      "access-control policy")  # fmt: skip
+    add_scenario_arguments(parser, note="; with --keys, the fleet whose policy the router enforces")
 
 
 def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from seasar.bridges.zenoh.config import EndpointError, ZenohSettings, open_session
-    from seasar.cli.args import UsageError
+    from seasar.bridges.zenoh.config import EndpointError, ZenohSettings, fleet_acl, open_session, role_tls
+    from seasar.cli.args import UsageError, check_keys
 
+    keys_dir = check_keys(args, "router")
+    tls = acl = None
+    if keys_dir:
+        from seasar.autonomy.agents.launch import sysids
+        from seasar.cli.args import scenario_from_args
+
+        uavs, usvs = sysids(scenario_from_args(args))
+        tls = role_tls(keys_dir, "router")
+        acl = fleet_acl([("uav", s) for s in uavs] + [("usv", s) for s in usvs])
     try:
-        settings = ZenohSettings("router", tuple(args.connect), tuple(args.listen) or None)
+        settings = ZenohSettings("router", tuple(args.connect), tuple(args.listen) or None, tls=tls, acl=acl)
     except EndpointError as e:
         raise UsageError(str(e)) from None
 

@@ -20,8 +20,10 @@ def agents_layout(text: str) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from seasar.cli.args import (
+        add_keys_argument,
         add_policy_arguments,
         add_scenario_arguments,
+        add_zenoh_arguments,
         nonneg_float,
         nonneg_int,
         positive_float,
@@ -48,6 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="onboard agents: one process per CPU but one (auto), one process each (proc), all in one "
                    "process (inproc), spread over N processes (a number; UAVs and USVs apart), or none "
                    "(default: %(default)s)")  # fmt: skip
+    add_zenoh_arguments(p)  # (they replace the scenario's [zenoh] table)
+    add_keys_argument(p, "every vehicle signs its MAVLink and accepts only signed frames; Zenoh runs over "
+                      "mutually authenticated TLS with a default-deny access-control policy")  # fmt: skip
     p.add_argument("--profile-agents", metavar="DIR",
                    help="each agent process writes where its time went to DIR/agents-<i>.json")  # fmt: skip
     add_policy_arguments(p)
@@ -87,10 +92,11 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     import time
     from pathlib import Path
 
-    from seasar.cli.args import check_learned_policies, check_output_path
+    from seasar.cli.args import check_keys, check_learned_policies, check_output_path
     from seasar.mission import MissionOptions, StopFlag, print_summary, run_mission
 
     check_learned_policies(args)
+    keys_dir = check_keys(args, "fleet" if sc.zenoh.connect else "router")
     if args.rerun_save:
         check_output_path(args.rerun_save, "--rerun-save")
     import tempfile
@@ -104,7 +110,7 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         check_output_path(log, "--log")
     mopts = MissionOptions(args.search, args.planner, args.scheduler, args.agents, log, rerun=args.rerun,
                            rerun_save=args.rerun_save, keep_existing=True,
-                           profile_dir=args.profile_agents)  # fmt: skip
+                           profile_dir=args.profile_agents, keys_dir=keys_dir)  # fmt: skip
     stop = StopFlag()
     stop.install()
     try:

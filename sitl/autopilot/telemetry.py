@@ -155,7 +155,7 @@ class Telemetry:
             int(a * 100),
             pct,
             0,
-            min(s.rx_bad, 65535),
+            min(s.rx_bad + s.rx_rejected, 65535),  # errors_comm: garbage and frames refused unsigned
             0,
             0,
             0,

@@ -57,6 +57,8 @@ def sample(stream: Stream) -> object:
         return codecs.Clock(42, ("uav/1", "usv/101"))
     if stream is Stream.SYNC:
         return codecs.Sync(43, "uav/1", 7)
+    if stream is Stream.LINK:
+        return codecs.LinkStatus(44, "uav/1", 120, 3, 2, 1, 5)
     raise AssertionError(stream)
 
 

@@ -108,8 +108,13 @@ def test_bad_endpoint_on_the_command_line_is_a_usage_error() -> None:
 
     p = argparse.ArgumentParser()
     add_zenoh_arguments(p)
+    # the flag's type refuses it as argparse parses (one line, exit 2) ...
+    with pytest.raises(SystemExit) as e:
+        p.parse_args(["--zenoh-listen", "nonsense"])
+    assert e.value.code == 2
+    # ... and settings built from unchecked values refuse it too
     with pytest.raises(UsageError, match="bad Zenoh endpoint 'nonsense'"):
-        zenoh_settings(p.parse_args(["--zenoh-listen", "nonsense"]))
+        zenoh_settings(argparse.Namespace(zenoh_listen=["nonsense"], zenoh_connect=[]))
 
 
 def test_hub_and_leaf() -> None:

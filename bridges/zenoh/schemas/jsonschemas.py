@@ -164,6 +164,21 @@ CLOCK = _obj(
     },
 )
 
+LINK_STATUS = _obj(
+    "seasar.LinkStatus",
+    "A vehicle's MAVLink link as its autopilot counted it (sar/sim/<kind>/<id>/link), published while signing "
+    "is on: frames acted on, and frames refused because they were unsigned, wrongly signed or replayed, or "
+    "were not MAVLink at all. Counts since the start of the run.",
+    {
+        "stamp_ns": _STAMP,
+        "vehicle": {"type": "string"},
+        **{
+            k: {"type": "integer", "minimum": 0}
+            for k in ("accepted", "unsigned", "bad_signature", "replayed", "malformed")
+        },  # fmt: skip
+    },
+)
+
 SYNC = _obj(
     "seasar.Sync",
     "An onboard agent has published everything of the sync period ending at stamp_ns (sar/<kind>/<id>/sync).",
