@@ -170,7 +170,7 @@ def run_mission(
     procs: list[subprocess.Popen] = []
     workdir: Path | None = None
     with open_session(settings) as session, Fleet(sc, signing_key) as fleet:
-        SimPublisher(session, fleet)
+        sim_pub = SimPublisher(session, fleet)
         if opts.log_path:
             from seasar.bridges.recorder import McapRecorder, RunInfo
 
@@ -276,6 +276,8 @@ def run_mission(
                 print(f"seasar sitl: {how} at t = {w.now_s:.1f} s ({pacer.rtf(w.now_ns):.1f}x real time{held})",
                       flush=True)  # fmt: skip
         finally:
+            if fleet.signing:  # the link counts as the run ends (an attack in its last seconds too)
+                sim_pub.link_status(w.now_ns)
             _stop_all(procs)
             if workdir is not None:
                 shutil.rmtree(workdir, ignore_errors=True)

@@ -83,12 +83,12 @@ class SimPublisher:
             self.put(keys.truth_targets(), TruthTargets(now_ns, targets))
             self._next_truth_ns = now_ns + TRUTH_PERIOD_NS
         if self._next_link_ns is not None and now_ns >= self._next_link_ns:
-            self._link_status(now_ns)
+            self.link_status(now_ns)
             self._next_link_ns = now_ns + LINK_PERIOD_NS
         per_vehicle = {k: n for k, n in self.counts.items() if k in self._vehicle_keys}
         self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle))
 
-    def _link_status(self, now_ns: int) -> None:
+    def link_status(self, now_ns: int) -> None:
         """Each vehicle's link counts (not among the Clock's per-vehicle counts: no agent reads them)."""
         for ap in self.fleet.vehicles:
             s = ap.link.stats
