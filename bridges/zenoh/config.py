@@ -97,11 +97,12 @@ def is_loopback(endpoint: str) -> bool:
 class Tls:
     """A role's TLS files (from ``bridges.security.Keystore.role``): the CA to trust, its certificate, its
     private key. Links are mutually authenticated, and a client checks the router's name or address
-    against the router's certificate."""
+    against the router's certificate. ``cert``/``key`` None: a client with nothing to present (which a
+    secured router refuses; the tests try it)."""
 
     ca: str
-    cert: str
-    key: str
+    cert: str | None
+    key: str | None
 
 
 @dataclass(frozen=True)
@@ -193,11 +194,15 @@ def config_dict(settings: ZenohSettings | None = None) -> dict[str, Any]:
     }
     if s.tls is not None:
         t = s.tls
-        d["transport"] = {"link": {"tls": {
-            "root_ca_certificate": t.ca, "enable_mtls": True, "verify_name_on_connect": True,
-            "listen_private_key": t.key, "listen_certificate": t.cert,
-            "connect_private_key": t.key, "connect_certificate": t.cert,
-        }}}  # fmt: skip
+        tls: dict[str, Any] = {
+            "root_ca_certificate": t.ca,
+            "enable_mtls": True,
+            "verify_name_on_connect": True,
+        }
+        if t.cert is not None and t.key is not None:
+            tls.update(listen_private_key=t.key, listen_certificate=t.cert,
+                       connect_private_key=t.key, connect_certificate=t.cert)  # fmt: skip
+        d["transport"] = {"link": {"tls": tls}}
     if s.acl is not None:
         d["access_control"] = s.acl
     return d

@@ -23,7 +23,14 @@ from seasar.bridges.mavlink_client import MavlinkClientError, VehicleClient, Way
 from seasar.bridges.mcap_io import LogReader
 from seasar.bridges.security import Keystore, KeystoreError, init_keys
 from seasar.bridges.zenoh.codecs import LinkStatus
-from seasar.bridges.zenoh.config import ZenohSettings, fleet_acl, free_loopback_endpoint, open_raw, role_tls
+from seasar.bridges.zenoh.config import (
+    Tls,
+    ZenohSettings,
+    fleet_acl,
+    free_loopback_endpoint,
+    open_raw,
+    role_tls,
+)
 
 FLEET = [("uav", 1), ("uav", 2), ("usv", 101)]
 
@@ -216,18 +223,11 @@ class _Heard:
 
 
 def test_a_client_without_a_certificate_or_from_another_ca_cannot_connect(router, keydir, tmp_path) -> None:
-    import json
-
     import zenoh
 
-    from seasar.bridges.zenoh import config as zc
-
     _, ep = router
-    # trusts the deployment's CA, but has no certificate of its own to present
-    d = zc.config_dict(ZenohSettings("client", (ep,)))
-    d["transport"] = {"link": {"tls": {"root_ca_certificate": str(keydir / "ca.pem"), "enable_mtls": True}}}
-    with pytest.raises(zenoh.ZError):
-        zenoh.open(zenoh.Config.from_json5(json.dumps(d)))
+    with pytest.raises(zenoh.ZError):  # trusts the deployment's CA, but has no certificate to present
+        open_raw(ZenohSettings("client", (ep,), tls=Tls(str(keydir / "ca.pem"), None, None)))
     other = tmp_path / "other"
     init_keys(other, FLEET)
     with pytest.raises(zenoh.ZError):  # a certificate of another deployment: the router does not trust it
