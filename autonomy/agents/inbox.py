@@ -140,12 +140,16 @@ class Fanout(Waker):
         """The simulator's clock and the agents' markers: what tells a node that a period is ready."""
         return key.endswith("/sync") or key == keys.clock()
 
-    def subscribe(self, expr: str, inbox: Inbox) -> None:
+    def subscribe(self, expr: str, inbox: Inbox, session: Any = None) -> None:
+        """Hand ``expr``'s messages to ``inbox`` too. The first inbox on an expression declares its subscriber,
+        on ``session`` (default: the fanout's): with keys each agent has a session of its own, whose
+        certificate the router allows its own reads, and an expression several agents read is still
+        received and decoded once for the process."""
         targets = self._inboxes.get(expr)
         if targets is None:
             targets = self._inboxes[expr] = []
             self.counts[expr] = {}
-            self._subs.append(self.session.declare_subscriber(
+            self._subs.append((session or self.session).declare_subscriber(
                 expr, lambda s, e=expr, t=targets: self._on_sample(t, e, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
         targets.append(inbox)
 

@@ -63,7 +63,8 @@ def run_agents(
 
     With ``keys_dir`` (a key folder) each agent signs its MAVLink and has a Zenoh session of its own, a
     TLS client of the run's router presenting its vehicle's certificate, so the router's policy holds
-    each agent to its own vehicle's keys even when several share a process."""
+    each agent to its own vehicle's keys even when several share a process. They still share one fan-out:
+    an expression several of them read is subscribed once, on the session of the first that reads it."""
     import contextlib
     import os
 
@@ -90,16 +91,15 @@ def run_agents(
     with contextlib.ExitStack() as stack:
         sessions = [stack.enter_context(open_session(z)) for z in settings]
         profile = Profile() if profile_path else None
-        fanouts = [Fanout(s, profile) for s in sessions]
-        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile,
-                           fanouts[i % len(fanouts)], key) for i, s in enumerate(specs)]  # fmt: skip
+        fanout = Fanout(sessions[0], profile)
+        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, key)
+                 for i, s in enumerate(specs)]  # fmt: skip
         for n in nodes:
             n.open()
         try:
             run_nodes(nodes, stop)
         finally:
-            for f in fanouts:
-                f.close()
+            fanout.close()
             for n in nodes:
                 n.close()
             if profile is not None:

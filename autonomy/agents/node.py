@@ -108,7 +108,7 @@ class Node:
         for expr in self._exprs:
             if expr.startswith(keys.TRUTH_PREFIX):
                 raise ValueError(f"agents never subscribe to ground truth ({expr})")
-            self.fanout.subscribe(expr, self.inbox)
+            self.fanout.subscribe(expr, self.inbox, self.session)
         self.client.send_heartbeat()
         self.brain.start(self)
 
