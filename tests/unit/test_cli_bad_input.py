@@ -78,6 +78,13 @@ def empty_log(tmp_path: Path) -> Path:
         (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--search", "nosuch"], "--search: invalid choice"),
         (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--scheduler", "x"], "--scheduler: invalid choice"),
         (["router", "--listen", "tcp/127.0.0.1:99999"], "port must lie in 0-65535"),
+        (["router", "--listen", "tcp/0.0.0.0:7447"], "beyond loopback (tcp/0.0.0.0:7447) needs TLS"),
+        (["router", "--keys", "/nonexistent/keys"], "no key folder at /nonexistent/keys"),
+        (["sitl", "--keys", "/nonexistent/keys"], "no key folder at /nonexistent/keys"),
+        (["sitl", "--zenoh-connect", "nonsense"], "bad Zenoh endpoint 'nonsense'"),
+        (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--keys", "/nonexistent/keys"], "no key folder"),
+        (["keys", "init", "/tmp/x", "--passphrase", "two words"], "printable ASCII without spaces"),
+        (["keys", "show", "/nonexistent/keys"], "no key folder at /nonexistent/keys"),
     ],
 )
 def test_bad_flag_values_are_one_line(capsys, argv: list[str], needle: str):
