@@ -134,6 +134,11 @@ class Fanout(Waker):
         # inboxes on that expression. A period waiting for a message is ready once it has arrived: the
         # fanout decodes it before the period takes its inputs.
         self.counts: dict[str, dict[str, int]] = {}
+        # Vehicles whose agents share this process but not one session (keys: a session per agent). What
+        # they publish is handed to the process's inboxes at once (deliver_local), as one shared session
+        # hands its own puts to its own subscribers, and the router's copies of it are dropped.
+        self.local_prefixes: tuple[str, ...] = ()
+        self._local_exprs: dict[str, list[str]] = {}  # key -> our expressions it falls under
 
     @staticmethod
     def decoded_at_once(key: str) -> bool:
@@ -157,6 +162,22 @@ class Fanout(Waker):
         """A Zenoh callback (another thread): clocks and markers are decoded at once; every other message
         is counted and queued as it came, for :meth:`settle` to decode on the nodes' thread when it has no
         period to run. Decoding here would take the interpreter from a period running on that thread."""
+        if self.local_prefixes and key.startswith(self.local_prefixes):
+            return  # a co-located agent's own message, already delivered (only it may publish there)
+        self._arrived(targets, expr, key, payload)
+
+    def deliver_local(self, key: str, payload: bytes) -> None:
+        """A message a co-located agent just put (on its own session): to every inbox here that reads it."""
+        exprs = self._local_exprs.get(key)
+        if exprs is None:
+            import zenoh
+
+            k = zenoh.KeyExpr(key)
+            exprs = self._local_exprs[key] = [e for e in self._inboxes if zenoh.KeyExpr(e).intersects(k)]
+        for e in exprs:
+            self._arrived(self._inboxes[e], e, key, payload)
+
+    def _arrived(self, targets: list[Inbox], expr: str, key: str, payload: bytes) -> None:
         if self.decoded_at_once(key):
             self._decode(targets, key, payload)
             return

@@ -92,6 +92,8 @@ def run_agents(
         sessions = [stack.enter_context(open_session(z)) for z in settings]
         profile = Profile() if profile_path else None
         fanout = Fanout(sessions[0], profile)
+        if len(sessions) > 1:  # what co-located agents put reaches them here at once, not via the router
+            fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
         nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, key)
                  for i, s in enumerate(specs)]  # fmt: skip
         for n in nodes:

@@ -132,7 +132,12 @@ class Node:
         p = self._pubs.get(key)
         if p is None:
             p = self._pubs[key] = Publisher(self.session, key, express=isinstance(msg, Sync))
-        p.put(msg)
+        if self.fanout.local_prefixes:  # own session, shared fan-out: co-located peers hear it at once
+            payload = p.codec.encode(msg)
+            p.put_bytes(payload)
+            self.fanout.deliver_local(key, payload)
+        else:
+            p.put(msg)
 
     def flush(self) -> None:
         """Put the messages of the last period, in the order they were published.
