@@ -125,6 +125,35 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     fan.close()
 
 
+def test_secured_agents_of_one_process_share_a_fanout_across_their_sessions(counted_decodes: list[str]):
+    """With keys each agent has a session of its own: an expression is subscribed once (on the first
+    reader's session), what a co-located agent puts reaches the process's inboxes at once, and the router's
+    copy of it is dropped, while a remote agent's message still arrives."""
+    s1, s2 = FakeSession(), FakeSession()
+    fan = Fanout(s1)
+    fan.local_prefixes = ("sar/uav/1/", "sar/uav/2/")
+    a, b = Inbox(), Inbox()
+    expr = keys.all_of_stream("uav", "probmap")
+    fan.subscribe(expr, a, s1)
+    fan.subscribe(expr, b, s2)
+    fan.subscribe(keys.camera(2), b, s2)
+    assert len(s1.subs[expr]) == 1 and expr not in s2.subs and keys.camera(2) in s2.subs
+    key, payload = _probmap_payload(4_000_000_000)  # UAV 2's map
+    fan.deliver_local(key, payload)
+    assert fan.counts[expr] == {key: 1}
+    s1.send(key, payload)  # the router's copy of it
+    assert fan.counts[expr] == {key: 1}
+    remote = keys.probmap("uav", 3)
+    s1.send(remote, codec_for_key(remote).encode(ProbMap(4_000_000_000, np.zeros((3, 4), np.int32),
+                                                         np.zeros((3, 4), np.int32), 100.0)))  # fmt: skip
+    assert fan.counts[expr] == {key: 1, remote: 1}
+    fan.settle()
+    assert [k for k, _ in a.take(0, 10**12)] == [key, remote] == [k for k, _ in b.take(0, 10**12)]
+    for ib in (a, b):
+        ib.close()
+    fan.close()
+
+
 def test_fanout_decodes_clocks_and_markers_at_once(counted_decodes: list[str]):
     session = FakeSession()
     fan = Fanout(session)
@@ -194,6 +223,7 @@ def test_a_period_publishes_after_its_answer(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setattr(node_mod, "Publisher", lambda session, key, express=False: FakePublisher(put, key))
     n = node_mod.Node.__new__(node_mod.Node)  # only the publishing half of a node
     n._pubs, n.published, n.counts, n.profile, n.kind, n.session = {}, 0, {}, None, "uav", None
+    n.fanout = SimpleNamespace(local_prefixes=())  # one shared session: nothing delivered locally
     n._outbox = None
     tkey, skey = keys.telemetry("uav", 1), keys.sync("uav", 1)
     n.publish(tkey, "before")  # outside a period: at once
