@@ -14,7 +14,13 @@ HELP = "Record the Zenoh fabric (sar/**) into an MCAP log"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli.args import add_zenoh_arguments, nonneg_float, nonneg_int, positive_float
+    from seasar.cli.args import (
+        add_keys_argument,
+        add_zenoh_arguments,
+        nonneg_float,
+        nonneg_int,
+        positive_float,
+    )
 
     parser.add_argument(
         "output",
@@ -39,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--policy", action="append", default=[], metavar="ROLE=NAME", help="a policy, for the run metadata"
     )
     add_zenoh_arguments(parser)
+    add_keys_argument(parser, "join a secured fleet's router (--zenoh-connect tls/HOST:PORT) as its recorder, "
+                      "over TLS with the recorder certificate")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     import threading
 
     from seasar.bridges.recorder import Compression, RunInfo, record
-    from seasar.cli.args import UsageError, check_output_path, zenoh_settings
+    from seasar.cli.args import UsageError, check_keys, check_output_path, zenoh_settings
 
     if not 16 <= args.chunk_kib <= 4096:
         raise UsageError("--chunk-kib must lie in [16, 4096]")
@@ -57,6 +65,19 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--policy expects ROLE=NAME, got {p!r}")
         policies[role] = name
     settings = zenoh_settings(args)  # endpoints checked here (one line each)
+    keys_dir = check_keys(args, "recorder")
+    if keys_dir:  # a client of the secured fleet's router, with the recorder's certificate (read-only)
+        from seasar.bridges.zenoh.config import EndpointError, ZenohSettings, role_tls, secured_endpoint
+
+        if not settings.connect:
+            raise UsageError(
+                "--keys: the recorder joins the fleet's router: give --zenoh-connect tls/HOST:PORT"
+            )
+        try:
+            connect = tuple(secured_endpoint(e) for e in settings.connect)
+            settings = ZenohSettings("client", connect, tls=role_tls(keys_dir, "recorder"))
+        except EndpointError as e:
+            raise UsageError(str(e)) from None
     check_output_path(args.output, "output")
     stop = threading.Event()
     ready = threading.Event()

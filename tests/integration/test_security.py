@@ -273,3 +273,25 @@ def test_an_agent_publishes_only_under_its_own_vehicle_and_never_reads_the_truth
     finally:
         for s in (rec, uav1, uav2, gcs):
             s.close()
+
+
+def test_a_shore_recorder_joins_the_secured_fleet_with_its_certificate(keydir: Path, tmp_path: Path) -> None:
+    """``seasar record --keys`` records a secured run from outside the fleet's process: the simulator's
+    streams and the agents' (the recorder's certificate reads everything)."""
+    ep = free_loopback_endpoint().replace("tcp/", "tls/")
+    fleet = subprocess.Popen([sys.executable, "-m", "seasar", "sitl", "--uavs", "2", "--usvs", "1", "--speedup", "4",
+                              "--duration-s", "120", "--base-port", "0", "--agents", "inproc", "--keys", str(keydir),
+                              "--zenoh-listen", ep, "--no-log", "--quiet"])  # fmt: skip
+    out = tmp_path / "shore.mcap"
+    try:
+        time.sleep(6)  # the router is up and the agents have joined
+        r = _seasar("record", str(out), "--keys", str(keydir), "--zenoh-connect", ep, "--duration-s", "6")
+        assert r.returncode == 0, r.stderr
+    finally:
+        fleet.terminate()
+        fleet.wait(20)
+    topics = {m.topic for m in LogReader(out).messages()}
+    assert {"sar/sim/clock", "sar/uav/1/telemetry", "sar/usv/101/probmap"} <= topics, topics
+    assert "sar/sim/uav/1/link" in topics and "sar/sim/uav/1/camera" in topics
+    r = _seasar("record", str(tmp_path / "x.mcap"), "--keys", str(keydir), "--duration-s", "1")
+    assert r.returncode == 2 and "give --zenoh-connect" in r.stderr
