@@ -77,3 +77,25 @@ def test_sink_counts_and_skips(tmp_path) -> None:
 def test_what_live_view_decodes(key: str, drawn: bool) -> None:
     """Live view decodes only what the sink draws: camera, sensor, clock and sync frames are skipped."""
     assert rv.is_drawn(key) is drawn
+
+
+def test_link_counts_become_one_series_per_reason(tmp_path) -> None:
+    """A secured run's link counts (``sar/sim/<kind>/<id>/link``) are drawn as a scalar series per reason, so
+    an attack shows as a step in the replay."""
+    import rerun as rr
+
+    from seasar.bridges.zenoh.codecs import LinkStatus
+
+    rec = rr.RecordingStream("seasar-test")
+    rec.save(str(tmp_path / "x.rrd"))
+    sink = rs.RerunSink(rec, flush_every_s=1000.0)
+    key = "sar/sim/uav/1/link"
+    for t, unsigned in ((10, 0), (20, 3), (30, 3)):
+        sink.on_message(key, LinkStatus(t * 10**9, "uav/1", 100 * t, unsigned, 1, 0, 0), t * 10**9)
+    series = sink._scalars
+    assert series[f"{key}/unsigned"].values == [0.0, 3.0, 3.0]
+    assert series[f"{key}/bad_signature"].t_ns == [10**10, 2 * 10**10, 3 * 10**10]
+    assert rv.is_drawn(key)
+    sink.close()
+    rec.flush()
+    rec.disconnect()
