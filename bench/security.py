@@ -43,23 +43,25 @@ def signing_costs(n: int = 20000) -> None:
     key = hashlib.sha256(b"bench").digest()
     tx, rx, st = Signing(key), Signing(key), LinkStats()
 
-    def per_msg(fn) -> float:  # noqa: ANN001
+    def per_msg(fn, items: list) -> float:  # noqa: ANN001
+        """Microseconds per call of ``fn`` over ``items``, round and round, ``n`` calls in all."""
+        seq = [items[i % len(items)] for i in range(n)]
         t0 = time.perf_counter()
-        for i in range(n):
-            fn(msgs[i % len(msgs)])
+        for x in seq:
+            fn(x)
         return 1e6 * (time.perf_counter() - t0) / n
 
     packed = [pack(m, mav) for m in msgs]
     signed = [tx.sign(f) for f in packed]
-    t_pack = per_msg(lambda m: pack(m, mav))
-    t_sign = per_msg(lambda m: tx.sign(packed[msgs.index(m)]))
+    t_pack = per_msg(lambda m: pack(m, mav), msgs)
+    t_sign = per_msg(tx.sign, packed)
     fresh = [Signing(key).sign(packed[i % len(packed)]) for i in range(n)]  # distinct timestamps
     t0 = time.perf_counter()
     for f in fresh:
         rx.accept(f, st)
     t_accept = 1e6 * (time.perf_counter() - t0) / n
-    t_dec = per_msg(lambda m: decode_frames(packed[msgs.index(m)]))
-    t_dec_signed = per_msg(lambda m: decode_frames(signed[msgs.index(m)]))
+    t_dec = per_msg(decode_frames, packed)
+    t_dec_signed = per_msg(decode_frames, signed)
     print("MAVLink 2 signing, per message (us), over 6 telemetry message kinds")
     print(f"  pack {t_pack:.2f}; sign a packed frame {t_sign:.2f}; judge a signed frame {t_accept:.2f}")
     print(f"  parse unsigned {t_dec:.2f}; parse signed {t_dec_signed:.2f}")

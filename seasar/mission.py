@@ -304,7 +304,7 @@ def fabric_of(sc: Scenario, keys_dir: str | None):  # noqa: ANN201
     its agents join too; without, the fleet's session is itself the run's router, on the ``listen``
     endpoint or a free loopback port, enforcing the fleet's access-control policy.
     """
-    from seasar.autonomy.agents.launch import sysids
+    from seasar.autonomy.agents.launch import vehicles
     from seasar.bridges.zenoh.config import (
         ZenohSettings,
         fleet_acl,
@@ -325,8 +325,7 @@ def fabric_of(sc: Scenario, keys_dir: str | None):  # noqa: ANN201
         connect = tuple(secured_endpoint(e) for e in z.connect)
         return connect[0], ZenohSettings("client", connect, tls=role_tls(keys_dir, "fleet")), key
     hub = secured_endpoint(z.listen[0] if z.listen else free_loopback_endpoint())
-    uavs, usvs = sysids(sc)
-    acl = fleet_acl([("uav", s) for s in uavs] + [("usv", s) for s in usvs])
+    acl = fleet_acl(vehicles(sc))
     return hub, ZenohSettings("router", (), (hub,), tls=role_tls(keys_dir, "router"), acl=acl), key
 
 

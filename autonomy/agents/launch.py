@@ -35,6 +35,12 @@ def sysids(sc: Scenario) -> tuple[tuple[int, ...], tuple[int, ...]]:
             tuple(m.usv_base_sysid + j for j in range(sc.fleet.usvs)))  # fmt: skip
 
 
+def vehicles(sc: Scenario) -> list[tuple[str, int]]:
+    """Every vehicle of a scenario as ``(kind, sysid)``, UAVs first (what keys and the router's policy list)."""
+    uavs, usvs = sysids(sc)
+    return [("uav", s) for s in uavs] + [("usv", s) for s in usvs]
+
+
 def make_node(
     sc: Scenario, spec: AgentSpec, session: object, policies: Policies, lockstep: bool,
     profile: Profile | None = None, fanout: Fanout | None = None, signing_key: bytes | None = None,

@@ -24,13 +24,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from seasar.autonomy.agents.launch import sysids
+    from seasar.autonomy.agents.launch import vehicles as fleet_vehicles
     from seasar.bridges.security import KeystoreError, init_keys, vehicle_role
     from seasar.cli.args import UsageError, scenario_from_args
 
     sc = scenario_from_args(args)
-    uavs, usvs = sysids(sc)
-    vehicles = [("uav", s) for s in uavs] + [("usv", s) for s in usvs]
+    vehicles = fleet_vehicles(sc)
     try:
         files = init_keys(args.dir, vehicles, args.host, args.passphrase, args.days, args.force)
     except (KeystoreError, OSError) as e:

@@ -55,12 +55,11 @@ def run(args: argparse.Namespace) -> int:
     keys_dir = check_keys(args, "router")
     tls = acl = None
     if keys_dir:
-        from seasar.autonomy.agents.launch import sysids
+        from seasar.autonomy.agents.launch import vehicles
         from seasar.cli.args import scenario_from_args
 
-        uavs, usvs = sysids(scenario_from_args(args))
         tls = role_tls(keys_dir, "router")
-        acl = fleet_acl([("uav", s) for s in uavs] + [("usv", s) for s in usvs])
+        acl = fleet_acl(vehicles(scenario_from_args(args)))
     try:
         settings = ZenohSettings("router", tuple(args.connect), tuple(args.listen) or None, tls=tls, acl=acl)
     except EndpointError as e:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import stat
 import subprocess
 import sys
@@ -31,6 +30,7 @@ from seasar.bridges.zenoh.config import (
     open_raw,
     role_tls,
 )
+from tests.helpers import MAVPROXY, run_mavproxy
 
 FLEET = [("uav", 1), ("uav", 2), ("usv", 101)]
 
@@ -165,30 +165,14 @@ def test_unsigned_wrong_key_and_replayed_commands_change_nothing_and_are_counted
     assert key not in raw_log and key.hex().encode() not in raw_log  # no secret in the log
 
 
-MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-
-
 @pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is installed by the [dev] extra")
 def test_mavproxy_with_the_passphrase_flies_a_signed_vehicle(sitl, keydir: Path, tmp_path: Path) -> None:
     s = sitl("--uavs", "1", "--usvs", "0", "--seed", "2", "--speedup", "1", "--duration-s", "600",
              "--keys", str(keydir))  # fmt: skip
     phrase = (keydir / "mavlink.passphrase").read_text().strip()
-    proc = subprocess.Popen(
-        [sys.executable, MAVPROXY, f"--master={s.vehicles['uav/1']}", "--nodtr",
-         "--default-modules=mode,arm,signing", f"--state-basedir={tmp_path}"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-    )  # fmt: skip
     script = [(2.0, f"signing key {phrase}"), (4.0, "mode GUIDED"), (2.0, "arm throttle"),
               (2.0, "status HEARTBEAT"), (1.0, "exit")]  # fmt: skip
-    try:
-        for delay, line in script:
-            time.sleep(delay)
-            proc.stdin.write(line + "\n")
-            proc.stdin.flush()
-        out, _ = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    out = run_mavproxy(s.vehicles["uav/1"], "mode,arm,signing", script, tmp_path)
     assert "Detected vehicle 1:1" in out
     assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
     assert "GUIDED>" in out

@@ -3,25 +3,16 @@
 from __future__ import annotations
 
 import re
-import shutil
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
-MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
+from tests.helpers import MAVPROXY, run_mavproxy
 
 
 @pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is installed by the [dev] extra")
 def test_mavproxy_reads_mode_position_and_battery(sitl, tmp_path: Path):
     s = sitl("--uavs", "1", "--usvs", "1", "--seed", "2", "--speedup", "1", "--duration-s", "600")
-    proc = subprocess.Popen(
-        [sys.executable, MAVPROXY, f"--master={s.vehicles['uav/1']}", "--nodtr", "--default-modules=mode,arm,param",
-         f"--state-basedir={tmp_path}"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-    )  # fmt: skip
     script = [
         (4.0, "mode GUIDED"),
         (2.0, "arm throttle"),
@@ -31,15 +22,7 @@ def test_mavproxy_reads_mode_position_and_battery(sitl, tmp_path: Path):
         (0.5, "param show BATT_CAPACITY"),
         (1.0, "exit"),
     ]
-    try:
-        for delay, line in script:
-            time.sleep(delay)
-            proc.stdin.write(line + "\n")
-            proc.stdin.flush()
-        out, _ = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    out = run_mavproxy(s.vehicles["uav/1"], "mode,arm,param", script, tmp_path)
     assert "Detected vehicle 1:1" in out
     assert "GUIDED>" in out  # MAVProxy decoded our ArduCopter mode number
     assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
