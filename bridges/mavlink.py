@@ -19,6 +19,7 @@ import hashlib
 import socket
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -112,7 +113,7 @@ class Signing:
         """Whether to act on ``frame`` (a whole MAVLink frame); counts what it refuses in ``stats``."""
         signed = len(frame) > 12 and frame[0] == 253 and frame[2] & 0x01
         if not signed:
-            msgid = _msgid(frame)
+            msgid = frame_msgid(frame)
             if msgid in UNSIGNED_OK:
                 return True
             stats.rx_unsigned += 1
@@ -131,7 +132,7 @@ class Signing:
         return True
 
 
-def _msgid(frame: bytes) -> int:
+def frame_msgid(frame: bytes) -> int:
     """The message id of a MAVLink 2 or 1 frame (-1 if it is too short to hold one)."""
     if frame[:1] == bytes((253,)) and len(frame) >= 10:
         return frame[7] | (frame[8] << 8) | (frame[9] << 16)
@@ -189,6 +190,9 @@ class MavlinkUdp:
         self.stats = LinkStats()
         self._batch: dict[tuple[str, int], list] | None = None  # per destination: [frames, how many]
         self.signing: Signing | None = None  # set it to sign what goes out and judge what comes in
+        # Called with (frame, destination) before each send; False holds the frame back (a simulated radio
+        # that loses or delays it; the gate's owner sends it later with send_frame).
+        self.tx_gate: Callable[[bytes, tuple[str, int]], bool] | None = None
 
     @property
     def port(self) -> int:
@@ -270,6 +274,8 @@ class MavlinkUdp:
         self.mav.seq = (self.mav.seq + 1) % 256
         targets = [to] if to is not None else ([self.remote] if self.remote is not None else list(self.peers))
         for addr in targets:
+            if self.tx_gate is not None and not self.tx_gate(buf, addr):
+                continue
             if self._batch is None:
                 self._sendto(buf, addr, 1)
                 continue
@@ -279,6 +285,10 @@ class MavlinkUdp:
                 held[0], held[1] = bytearray(), 0
             held[0] += buf
             held[1] += 1
+
+    def send_frame(self, frame: bytes, to: tuple[str, int]) -> None:
+        """Send one frame already packed (and signed) as it is, past the gate."""
+        self._sendto(frame, to, 1)
 
     def _sendto(self, data: bytes, addr: tuple[str, int], msgs: int) -> None:
         """One datagram of ``msgs`` messages; counted as sent, or as lost if the socket refuses it."""

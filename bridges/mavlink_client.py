@@ -26,6 +26,7 @@ class MavlinkClientError(RuntimeError):
 
 
 ANNOUNCE_PERIOD_S = 0.5  # heartbeat cadence [wall s] until the vehicle has answered
+RETRIES = 3  # tries of a request that goes unanswered (command, parameter, mission), sharing its timeout
 
 COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
@@ -184,33 +185,43 @@ class VehicleClient:
             return ""
         return next((k for k, v in self.modes.items() if v == hb.custom_mode), str(hb.custom_mode))
 
+    def _ask(self, send: Callable[[int], None], pred: Callable[[object], bool], types: tuple[str, ...],
+             timeout_s: float, tries: int = RETRIES) -> object:  # fmt: skip
+        """Send (``send(attempt)``) and wait for the answer, sending again when a try's share of
+        ``timeout_s`` passes without one (a lossy radio loses either way), as ground stations do."""
+        per_try = timeout_s / tries
+        for attempt in range(tries):
+            send(attempt)
+            try:
+                return self.wait(pred, per_try, types=types)
+            except MavlinkClientError:
+                if attempt == tries - 1:
+                    raise
+        raise AssertionError("unreachable")
+
     def command(self, cmd: int, *params: float, timeout_s: float = 5.0, check: bool = True) -> int:
-        """COMMAND_LONG with up to 7 params; wait for its COMMAND_ACK and return the result code."""
+        """COMMAND_LONG with up to 7 params; wait for its COMMAND_ACK and return the result code. Without an
+        answer it is sent again, ``confirmation`` counting the retransmissions (the MAVLink command protocol)."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.link.send(self.link.mav.command_long_encode(self.target_system, 1, cmd, 0, *p))
-        ack = self.wait(lambda m: m.command == cmd, timeout_s, types=("COMMAND_ACK",))
+        ack = self._ask(
+            lambda k: self.link.send(self.link.mav.command_long_encode(self.target_system, 1, cmd, k, *p)),
+            lambda m: m.command == cmd, ("COMMAND_ACK",), timeout_s,
+        )  # fmt: skip
         if check and ack.result != mav.MAV_RESULT_ACCEPTED:
             raise MavlinkClientError(f"command {cmd} refused (result {ack.result})", ack.result)
         return ack.result
 
     def command_int(self, cmd: int, frame: int, params: tuple[float, float, float, float], lat_deg: float,
                     lon_deg: float, alt: float, timeout_s: float = 5.0, check: bool = True) -> int:  # fmt: skip
-        """COMMAND_INT (positions as degrees * 1e7); wait for the ACK and return the result code."""
-        self.link.send(
-            self.link.mav.command_int_encode(
-                self.target_system,
-                1,
-                frame,
-                cmd,
-                0,
-                0,
-                *params,
-                int(round(lat_deg * 1e7)),
-                int(round(lon_deg * 1e7)),
-                alt,
-            )  # fmt: skip
+        """COMMAND_INT (positions as degrees * 1e7); wait for the ACK (sending again without one) and return
+        the result code."""
+        msg = self.link.mav.command_int_encode(
+            self.target_system, 1, frame, cmd, 0, 0, *params, int(round(lat_deg * 1e7)),
+            int(round(lon_deg * 1e7)), alt,
+        )  # fmt: skip
+        ack = self._ask(
+            lambda k: self.link.send(msg), lambda m: m.command == cmd, ("COMMAND_ACK",), timeout_s
         )
-        ack = self.wait(lambda m: m.command == cmd, timeout_s, types=("COMMAND_ACK",))
         if check and ack.result != mav.MAV_RESULT_ACCEPTED:
             raise MavlinkClientError(f"command {cmd} refused (result {ack.result})", ack.result)
         return ack.result
@@ -298,74 +309,92 @@ class VehicleClient:
 
     # Parameters ----------------------------------------------------------------------------------------
     def get_param(self, name: str, timeout_s: float = 5.0) -> float:
-        self.link.send(self.link.mav.param_request_read_encode(self.target_system, 1, name.encode(), -1))
-        m = self.wait(lambda m: m.param_id == name, timeout_s, types=("PARAM_VALUE",))
+        req = self.link.mav.param_request_read_encode(self.target_system, 1, name.encode(), -1)
+        m = self._ask(
+            lambda k: self.link.send(req), lambda m: m.param_id == name, ("PARAM_VALUE",), timeout_s
+        )
         return float(m.param_value)
 
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:
-        self.link.send(
-            self.link.mav.param_set_encode(
-                self.target_system, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32
-            )
+        req = self.link.mav.param_set_encode(
+            self.target_system, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32
         )
-        m = self.wait(lambda m: m.param_id == name, timeout_s, types=("PARAM_VALUE",))
+        m = self._ask(
+            lambda k: self.link.send(req), lambda m: m.param_id == name, ("PARAM_VALUE",), timeout_s
+        )
         return float(m.param_value)
 
     def all_params(self, timeout_s: float = 5.0) -> dict[str, float]:
-        self.link.send(self.link.mav.param_request_list_encode(self.target_system, 1))
-        out: dict[str, float] = {}
-        first = self.wait(lambda m: True, timeout_s, types=("PARAM_VALUE",))
-        out[first.param_id] = first.param_value
-        while len(out) < first.param_count:
-            m = self.wait(lambda m: True, timeout_s, types=("PARAM_VALUE",))
-            out[m.param_id] = m.param_value
-        return out
+        """Every parameter: the list, then each one missing from it asked for by index until all are in
+        (what a ground station does over a lossy link)."""
+        enc = self.link.mav
+        first = self._ask(lambda k: self.link.send(enc.param_request_list_encode(self.target_system, 1)),
+                          lambda m: True, ("PARAM_VALUE",), timeout_s)  # fmt: skip
+        count = first.param_count
+        got: dict[int, tuple[str, float]] = {first.param_index: (first.param_id, first.param_value)}
+        deadline = time.monotonic() + timeout_s
+        quiet_s = min(0.5, timeout_s / RETRIES)
+        while len(got) < count:
+            try:
+                m = self.wait(lambda m: True, quiet_s, types=("PARAM_VALUE",))
+                got[m.param_index] = (m.param_id, m.param_value)
+                continue
+            except MavlinkClientError:
+                if time.monotonic() > deadline:
+                    raise MavlinkClientError(f"timed out with {len(got)} of {count} parameters") from None
+            for i in sorted(set(range(count)) - set(got))[:20]:  # the list went quiet: ask for the gaps
+                self.link.send(enc.param_request_read_encode(self.target_system, 1, b"", i))
+        return {name: value for name, value in got.values()}
 
     # Missions ------------------------------------------------------------------------------------------
     def upload_mission(self, waypoints: list[Waypoint], timeout_s: float = 5.0) -> None:
-        """Upload home (item 0, ArduPilot convention) followed by ``waypoints``; raise unless accepted."""
+        """Upload home (item 0, ArduPilot convention) followed by ``waypoints``; raise unless accepted.
+
+        Over a lossy link: a count that draws no request is sent again, and so is the last item when
+        neither the next request nor the final acknowledgement comes (the vehicle re-requests too)."""
         home = self.latest.get("HOME_POSITION")
         items = [Waypoint(home.latitude / 1e7 if home else 0.0, home.longitude / 1e7 if home else 0.0, 0.0)]
         items += waypoints
         enc = self.link.mav
-        self.link.send(enc.mission_count_encode(self.target_system, 1, len(items), 0))
+
+        def item(seq: int) -> object:
+            w = items[seq]
+            return enc.mission_item_int_encode(
+                self.target_system, 1, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, w.command, 0, 1, w.hold_s, 0, 0,
+                math.nan, int(round(w.lat_deg * 1e7)), int(round(w.lon_deg * 1e7)), w.alt_m, 0,
+            )  # fmt: skip
+
+        count = enc.mission_count_encode(self.target_system, 1, len(items), 0)
+        self.link.send(count)
+        last: object = count
         deadline = time.monotonic() + timeout_s * max(1, len(items))
+        per_try = timeout_s / RETRIES
         while True:
-            m = self.wait(lambda m: True, max(0.05, deadline - time.monotonic()),
-                          types=("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"))  # fmt: skip
+            try:
+                m = self.wait(lambda m: True, min(per_try, max(0.05, deadline - time.monotonic())),
+                              types=("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"))  # fmt: skip
+            except MavlinkClientError:
+                if time.monotonic() >= deadline:
+                    raise
+                self.link.send(last)  # the request or our item went missing: say it again
+                continue
             if m.get_type() == "MISSION_ACK":
                 if m.type != mav.MAV_MISSION_ACCEPTED:
                     raise MavlinkClientError(f"mission refused (result {m.type})", m.type)
                 return
-            w = items[m.seq]
-            frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-            self.link.send(
-                enc.mission_item_int_encode(
-                    self.target_system,
-                    1,
-                    m.seq,
-                    frame,
-                    w.command,
-                    0,
-                    1,
-                    w.hold_s,
-                    0,
-                    0,
-                    math.nan,
-                    int(round(w.lat_deg * 1e7)),
-                    int(round(w.lon_deg * 1e7)),
-                    w.alt_m,
-                    0,
-                )  # fmt: skip
-            )
+            if not 0 <= m.seq < len(items):
+                continue
+            last = item(m.seq)
+            self.link.send(last)
 
     def download_mission(self, timeout_s: float = 5.0) -> list[object]:
         enc = self.link.mav
-        self.link.send(enc.mission_request_list_encode(self.target_system, 1, 0))
-        count = self.wait(lambda m: True, timeout_s, types=("MISSION_COUNT",)).count
+        count = self._ask(lambda k: self.link.send(enc.mission_request_list_encode(self.target_system, 1, 0)),
+                          lambda m: True, ("MISSION_COUNT",), timeout_s).count  # fmt: skip
         items = []
         for seq in range(count):
-            self.link.send(enc.mission_request_int_encode(self.target_system, 1, seq, 0))
-            items.append(self.wait(lambda m, s=seq: m.seq == s, timeout_s, types=("MISSION_ITEM_INT",)))
+            req = enc.mission_request_int_encode(self.target_system, 1, seq, 0)
+            items.append(self._ask(lambda k, r=req: self.link.send(r), lambda m, s=seq: m.seq == s,
+                                   ("MISSION_ITEM_INT",), timeout_s))  # fmt: skip
         self.link.send(enc.mission_ack_encode(self.target_system, 1, mav.MAV_MISSION_ACCEPTED, 0))
         return items

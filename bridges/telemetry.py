@@ -65,6 +65,7 @@ def state_from_mavlink(
         landed_state=landed,
         charging=batt is not None and batt.charge_state == mav.MAV_BATTERY_CHARGE_STATE_CHARGING,
         docked_on=int(docked_on),
+        disabled=hb.system_status == mav.MAV_STATE_EMERGENCY,
     )
 
 

@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from seasar.bridges.mavlink import mav
 from seasar.sitl.autopilot.base import Autopilot
@@ -28,6 +29,9 @@ from seasar.sitl.autopilot.copter import Copter
 from seasar.sitl.clock import Pacer
 from seasar.sitl.scenario import Scenario
 from seasar.sitl.world import CameraFrame, World, WorldEvents
+
+if TYPE_CHECKING:
+    from seasar.sitl.injector import FaultInjector
 
 SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
 StepSink = Callable[["Fleet", WorldEvents], None]
@@ -84,6 +88,12 @@ class Fleet:
         self._tick_order = [*self.usvs, *self.uavs]
         self._socks = [ap.link.sock for ap in self._all]
         self.lockstep_dropped = 0
+        # Faults injected on purpose (the scenario's [faults] table, seasar sitl --fault)
+        self.faults: FaultInjector | None = None
+        if sc.faults.inject:
+            from seasar.sitl.injector import FaultInjector
+
+            self.faults = FaultInjector(self, sc.faults.plan(sc.seed, sc.vehicle_names()))
 
     @property
     def vehicles(self) -> list[Autopilot]:
@@ -103,6 +113,8 @@ class Fleet:
     def step(self, opts: LoopOptions, pacer: Pacer) -> WorldEvents:
         w = self.world
         now = w.now_ns
+        if self.faults is not None:
+            self.faults.step(now)
         ready, _, _ = select.select(self._socks, [], [], 0)
         fds = {s.fileno() for s in ready}
         sp = opts.sync_period_s
@@ -155,7 +167,7 @@ class Fleet:
             for ap in list(waiting):
                 if ap.link.fileno() not in socks:
                     continue
-                for m, addr in ap.link.recv_all():
+                for m, addr in ap.incoming(ap.link.recv_all(), now_ns):
                     ap.handle(m, addr, now_ns)
                     if m.get_type() == "TIMESYNC" and m.tc1 != 0 and m.ts1 == now_ns:
                         waiting[ap].discard(addr)
@@ -194,7 +206,7 @@ class Fleet:
                     f"lockstep: {self.participants()} of {n} participants joined in {timeout_s:g} s"
                 )
             for ap in self.vehicles:
-                for m, addr in ap.link.recv_all():
+                for m, addr in ap.incoming(ap.link.recv_all(), now):
                     ap.handle(m, addr, now)
             if self.participants() >= n:
                 break

@@ -15,6 +15,7 @@ from seasar.bridges.zenoh.codecs import (
     CameraDetections,
     Clock,
     Event,
+    Fault,
     LinkStatus,
     LogLevel,
     TruthDetections,
@@ -22,6 +23,7 @@ from seasar.bridges.zenoh.codecs import (
     TruthTargets,
 )
 from seasar.sitl.fleet import Fleet
+from seasar.sitl.injector import FaultNotice
 from seasar.sitl.world import CameraFrame, WorldEvents
 
 TRUTH_PERIOD_NS = 60_000_000_000
@@ -47,6 +49,8 @@ class SimPublisher:
         fleet.sensor_sinks.append(self.on_frames)
         fleet.sync_sinks.append(self.on_sync)
         fleet.step_sinks.append(self.on_step)
+        if fleet.faults is not None:
+            fleet.faults.sinks.append(self.on_fault)
 
     def _pub(self, key: str) -> Publisher:
         p = self._pubs.get(key)
@@ -87,6 +91,14 @@ class SimPublisher:
             self._next_link_ns = now_ns + LINK_PERIOD_NS
         per_vehicle = {k: n for k, n in self.counts.items() if k in self._vehicle_keys}
         self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle))
+
+    def on_fault(self, n: FaultNotice) -> None:
+        w = n.window
+        value = w.value if isinstance(w.value, float) else 0.0
+        self.put(keys.faults(), Fault(n.now_ns, w.vehicle, w.kind, w.spec, n.active, value, n.north_m, n.east_m,
+                                      n.text))  # fmt: skip
+        level = LogLevel.WARNING if n.active else LogLevel.INFO
+        self.put(keys.sim_events(), Event(n.now_ns, n.text, level, "sim.faults"))
 
     def link_status(self, now_ns: int) -> None:
         """Each vehicle's link counts (not among the Clock's per-vehicle counts: no agent reads them)."""

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from seasar.sitl.configlib import check, dumps_toml, load_toml
+from seasar.sitl.faults import FaultsConfig
 from seasar.sitl.models.params import (
     CameraParams,
     ChargerParams,
@@ -146,9 +147,12 @@ class FailsafeConfig:
     battery_action: Literal["land", "rtl", "none"] = "rtl"
     link_loss_timeout_s: float = 15.0
     link_loss_action: Literal["hold", "rtl", "none"] = "hold"
+    # then, this long again without a link: a UAV lands (on a deck below it, else on the water), a USV holds
+    link_loss_long_s: float = 60.0
 
     def __post_init__(self) -> None:
         check(self.link_loss_timeout_s > 0, "link_loss_timeout_s", "must be > 0")
+        check(0 <= self.link_loss_long_s <= 3600, "link_loss_long_s", "must lie in [0, 3600] s (0: never)")
 
 
 @dataclass(frozen=True)
@@ -191,6 +195,8 @@ class Scenario:
     # A SAR case: survivors drifting from a datum (seasar.sitl.sar). Absent: the paper's static targets of
     # the [targets] table; present, it replaces them.
     sar: SARCase | None = None
+    # Faults injected on purpose (seasar.sitl.faults): lossy links, ditched UAVs, stopped USVs, crashed agents.
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     uav: UAVParams = field(default_factory=UAVParams)
     usv: USVParams = field(default_factory=USVParams)
     charger: ChargerParams = field(default_factory=ChargerParams)
@@ -236,7 +242,17 @@ class Scenario:
                 f"positions must lie in the area, [0, {size:g}] m",
             )
 
+        if self.faults.inject:  # every fault names a vehicle of this fleet
+            self.faults.plan(self.seed, self.vehicle_names())
+
     # Derived values ---------------------------------------------------------------------------------
+    def vehicle_names(self) -> list[str]:
+        """``uav/1`` ... ``usv/101`` ...: every vehicle of the fleet, by kind and MAVLink system id."""
+        ml, f = self.mavlink, self.fleet
+        return [f"uav/{ml.uav_base_sysid + i}" for i in range(f.uavs)] + [
+            f"usv/{ml.usv_base_sysid + j}" for j in range(f.usvs)
+        ]
+
     @property
     def n_cells(self) -> int:
         return self.area.grid.n_cells

@@ -181,6 +181,7 @@ class World:
         self.uav_yaw = rng_init.uniform(-math.pi, math.pi, size=m)
         frac = rng_init.uniform(sc.fleet.uav_battery_min_frac, sc.fleet.uav_battery_max_frac, size=m)
         self.uav_energy_wh = frac * sc.uav.e_max_wh
+        self.uav_capacity_wh = np.full(m, sc.uav.e_max_wh)  # what each battery holds full (a fault lowers it)
         self.uav_energy_drawn_wh = np.zeros(m)  # cumulative Eq. (10)
         self.uav_energy_harvested_wh = np.zeros(m)  # cumulative E_har
         self.uav_airborne = np.zeros(m, dtype=bool)
@@ -249,13 +250,14 @@ class World:
         hspeed = np.hypot(self.uav_vel[:, 0], self.uav_vel[:, 1])
         drawn = uav_energy_step_wh(hspeed, self.uav_airborne.astype(float), dt, sc.uav)
         docked = (self.uav_on_deck >= 0) & ~self.uav_airborne
-        self.uav_charging = docked & (self.uav_energy_wh < sc.uav.e_max_wh - 1e-9)
+        cap = self.uav_capacity_wh
+        self.uav_charging = docked & (self.uav_energy_wh < cap - 1e-9)
         harvested = harvested_energy_wh(self.uav_charging.astype(float), dt, sc.charger)
         before = self.uav_energy_wh
-        after = residual_energy_wh(before, harvested, drawn, sc.uav)
-        self.uav_energy_harvested_wh += np.minimum(harvested, np.maximum(sc.uav.e_max_wh - before, 0.0))
+        after = np.minimum(residual_energy_wh(before, harvested, drawn, sc.uav), cap)
+        self.uav_energy_harvested_wh += np.minimum(harvested, np.maximum(cap - before, 0.0))
         self.uav_energy_drawn_wh += drawn
-        for i in np.nonzero(self.uav_charging & (after >= sc.uav.e_max_wh - 1e-9))[0]:
+        for i in np.nonzero(self.uav_charging & (after >= cap - 1e-9))[0]:
             self.events.charge_full.append(int(i))
         self.uav_energy_wh = after
         self.now_ns += self.dt_ns

@@ -56,8 +56,14 @@ def make_node(
 
         brain = USVBrain(sc, spec.sysid, usvs, uavs, policies.planner, policies.scheduler)
     capacity = sc.uav.e_max_wh if spec.kind == "uav" else sc.usv.battery_wh
+    radio = None
+    model = sc.faults.plan(sc.seed).agent_radio() if sc.faults.inject else None
+    if model is not None:  # the harness's radio between the agents (the brain only hears less, later)
+        from seasar.autonomy.agents.radio import Radio
+
+        radio = Radio(model, spec.name)
     return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep,
-                sc.time.agent_period_ns, profile, fanout, signing_key)  # fmt: skip
+                sc.time.agent_period_ns, profile, fanout, signing_key, radio)  # fmt: skip
 
 
 def run_agents(

@@ -30,6 +30,7 @@ from typing import Any
 
 from seasar.autonomy.agents.inbox import Fanout, Inbox
 from seasar.autonomy.agents.profile import Profile, Timer
+from seasar.autonomy.agents.radio import Radio
 from seasar.bridges.mavlink import mav
 from seasar.bridges.mavlink_client import VehicleClient
 from seasar.bridges.telemetry import state_from_mavlink
@@ -66,7 +67,7 @@ class Node:
     def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
                  e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS,
                  profile: Profile | None = None, fanout: Fanout | None = None,
-                 signing_key: bytes | None = None) -> None:  # fmt: skip
+                 signing_key: bytes | None = None, radio: Radio | None = None) -> None:  # fmt: skip
         self.kind = kind
         self.period_ns = int(period_ns)
         self.streams_set = False
@@ -99,6 +100,7 @@ class Node:
         self._ours_cache: dict[int, tuple[dict, list]] = {}  # id(counts) -> (counts, our entries)
         self._need: tuple[int, set[str]] = (-1, set())  # (period, peers whose markers are still to check)
         self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
+        self.radio = radio  # the scenario's link faults on what the brain hears of its peers (radio.py)
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -267,6 +269,9 @@ class Node:
         with Timer(prof, kind, "inputs"):
             self.fanout.settle()
             inputs = self.inbox.take(t, t)
+            if self.radio is not None:
+                lp = self.client.latest.get("LOCAL_POSITION_NED")
+                inputs = self.radio.hear(inputs, t, None if lp is None else (float(lp.x), float(lp.y)))
         self.flush()  # anything left from before this period (run_nodes flushes after every round)
         self._outbox = []
         with Timer(prof, kind, "brain"):
@@ -275,8 +280,9 @@ class Node:
             state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
             if state is not None:
                 self.publish(keys.telemetry(self.kind, self.sysid), state)
+            lost = self.radio.lost if self.radio is not None else 0
             self.publish(
-                keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts))
+                keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts), lost)
             )
         self.last_period_ns = t
         self._ours_cache.clear()

@@ -13,6 +13,7 @@ events                 :class:`Event`              foxglove.Log                 
 charge_request         :class:`ChargingRequest`    seasar.ChargingRequest       jsonschema
 charge_assignment      :class:`ChargingAssignment` seasar.ChargingAssignment    jsonschema
 link                   :class:`LinkStatus`         seasar.LinkStatus            jsonschema
+faults                 :class:`Fault`              seasar.Fault                 jsonschema
 plan                   :class:`UsvPlan`            seasar.UsvPlan               jsonschema
 target                 :class:`ConfirmedTarget`    seasar.ConfirmedTarget       jsonschema
 truth/targets          :class:`TruthTargets`       seasar.TruthTargets          jsonschema
@@ -138,6 +139,7 @@ class VehicleState:
     landed_state: LandedState = LandedState.UNDEFINED
     charging: bool = False
     docked_on: int = 0
+    disabled: bool = False  # a fault put it out of action (a UAV's motors, a USV's engine)
 
     def encode(self) -> bytes:
         m = VehicleStatePb()
@@ -595,6 +597,23 @@ class LinkStatus(_JsonMessage):
 
 
 @dataclass(frozen=True)
+class Fault(_JsonMessage):
+    """A fault injected on purpose strikes (``active``) or ends (``sar/sim/faults``); see ``sitl.faults``."""
+
+    SCHEMA: ClassVar[Schema] = json_schema("seasar.Fault", jsonschemas.FAULT)
+
+    stamp_ns: int
+    vehicle: str
+    kind: str
+    spec: str
+    active: bool
+    value: float = 0.0
+    north_m: float = 0.0
+    east_m: float = 0.0
+    text: str = ""
+
+
+@dataclass(frozen=True)
 class Sync(_JsonMessage):
     """An agent's end-of-period marker (``sar/<kind>/<id>/sync``): everything it published for the sync
     period ending at ``stamp_ns`` went out before this; ``counts`` how many messages it has published on
@@ -606,15 +625,20 @@ class Sync(_JsonMessage):
     vehicle: str
     published: int = 0
     counts: dict[str, int] = field(default_factory=dict)
+    radio_lost: int = 0  # under injected link faults: the peers' messages its radio lost so far
 
     def _to_dict(self) -> dict[str, Any]:
-        d = {"stamp_ns": self.stamp_ns, "vehicle": self.vehicle, "published": self.published}
-        return {**d, "counts": dict(sorted(self.counts.items()))}
+        d = {"stamp_ns": self.stamp_ns, "vehicle": self.vehicle, "published": self.published,
+             "counts": dict(sorted(self.counts.items()))}  # fmt: skip
+        if self.radio_lost:  # only under faults: a fault-free run's markers stay as they were
+            d["radio_lost"] = self.radio_lost
+        return d
 
     @classmethod
     def decode(cls, data: bytes) -> Sync:
         d = _json_load(data, cls)
         d["counts"] = {str(k): int(v) for k, v in d.get("counts", {}).items()}
+        d["radio_lost"] = int(d.get("radio_lost", 0))
         return _from_fields(cls, d)
 
 
@@ -649,6 +673,7 @@ _BY_STREAM: dict[keys.Stream, type] = {
     keys.Stream.CAMERA: CameraDetections,
     keys.Stream.SENSOR: CameraDetections,
     keys.Stream.LINK: LinkStatus,
+    keys.Stream.FAULTS: Fault,
     keys.Stream.PROBMAP: ProbMap,
     keys.Stream.EVENTS: Event,
     keys.Stream.CHARGE_REQUEST: ChargingRequest,

@@ -52,6 +52,7 @@ class Stream(enum.StrEnum):
     TRUTH_TARGETS = "truth/targets"  # ground truth; no agent subscribes
     TRUTH_DETECTIONS = "truth/detections"  # ground truth: which survivor a camera frame saw (theta = 1)
     CLOCK = "clock"  # simulated time
+    FAULTS = "faults"  # a fault injected on purpose strikes or ends (sitl.faults)
 
 
 VEHICLE_STREAMS = frozenset(
@@ -68,7 +69,9 @@ VEHICLE_STREAMS = frozenset(
     }
 )
 SIM_VEHICLE_STREAMS = frozenset({Stream.CAMERA, Stream.SENSOR, Stream.LINK})
-SIM_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS, Stream.CLOCK, Stream.EVENTS})
+SIM_STREAMS = frozenset(
+    {Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS, Stream.CLOCK, Stream.EVENTS, Stream.FAULTS}
+)
 TRUTH_STREAMS = frozenset({Stream.TRUTH_TARGETS, Stream.TRUTH_DETECTIONS})
 
 ALL = f"{ROOT}/**"
@@ -184,6 +187,10 @@ def clock() -> str:
 
 def sim_events() -> str:
     return sim_key(Stream.EVENTS)
+
+
+def faults() -> str:
+    return sim_key(Stream.FAULTS)
 
 
 # Wildcards (Zenoh key expressions: * is one chunk, ** any number).

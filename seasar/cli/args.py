@@ -161,6 +161,13 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     base = getattr(args, "base_port", None)
     if base is not None:
         ml = dataclasses.replace(ml, uav_base_port=base, usv_base_port=base + 100 if base else 0)
+    faults = getattr(args, "fault", None)
+    if faults:  # added to the scenario's own, and checked against its fleet like them
+        from seasar.sitl.faults import FaultsConfig
+
+        f = dataclasses.replace(sc.faults, inject=(*sc.faults.inject, *faults))
+        sc = dataclasses.replace(sc, faults=FaultsConfig(f.inject, f.seed, f.gcs_m))
+        sc = dataclasses.replace(sc)  # validates the faults against the fleet (Scenario.__post_init__)
     z = sc.zenoh
     if getattr(args, "zenoh_connect", None):
         z = dataclasses.replace(z, connect=tuple(args.zenoh_connect))

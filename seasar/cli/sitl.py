@@ -53,6 +53,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(p)  # (they replace the scenario's [zenoh] table)
     add_keys_argument(p, "every vehicle signs its MAVLink and accepts only signed frames; Zenoh runs over "
                       "mutually authenticated TLS with a default-deny access-control policy")  # fmt: skip
+    p.add_argument("--fault", action="append", metavar="SPEC",
+                   help="inject a fault, e.g. link:all:loss=0.2, link:uav3:lte@600-1800, uav2:motor@3600, "
+                   "usv101:engine@3600, uav1:gps@1200-1260, uav1:glitch=80@900-930, uav2:battery=0.5@1800, "
+                   "uav3:agent=30@1200/1200 (repeatable; added to the scenario's [faults] table; see "
+                   "docs/faults.md)")  # fmt: skip
     p.add_argument("--profile-agents", metavar="DIR",
                    help="each agent process writes where its time went to DIR/agents-<i>.json")  # fmt: skip
     add_policy_arguments(p)

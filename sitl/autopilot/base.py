@@ -18,9 +18,10 @@ re-exports the names subclasses import (``ACCEPTED``, ``DENIED``, ``TEMP_REJECTE
 
 from __future__ import annotations
 
+import heapq
 import math
 
-from seasar.bridges.mavlink import MavlinkUdp, mav
+from seasar.bridges.mavlink import MavlinkUdp, frame_msgid, mav
 from seasar.sitl.autopilot.commands import CommandProtocol
 from seasar.sitl.autopilot.enums import (
     ACCEPTED,
@@ -87,8 +88,10 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self.mission: list[MissionItem] = []
         self.mission_seq = 0
         self._upload: dict | None = None
+        self._uploaded: tuple | None = None  # (sender, last seq) of the last upload completed
         self._last_controller_hb_ns = -1
         self.link_lost = False
+        self._link_failsafe = False  # the link-loss failsafe acted and the long timeout is pending
         self.battery_failsafe = False
         self.params: dict[str, Param] = self.default_params()
         self._param_names = list(self.params)
@@ -96,6 +99,16 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self._next_due_ns: dict[str, int] = {}
         self._earliest_due_ns = 0
         self._pending_text: list[tuple[int, str]] = []
+        # Faults (seasar.sitl.faults, applied by seasar.sitl.injector): the ground-station radio's model,
+        # frames it holds back (delay), and the vehicle's own failures.
+        self.radio = None  # a faults.LinkModel, or None: a perfect radio
+        self.gcs_m = (0.0, 0.0)
+        self._radio_rx: list = []  # heap of (release_ns, n, message, sender)
+        self._radio_tx: list = []  # heap of (release_ns, n, frame, destination)
+        self._radio_n = 0
+        self.radio_lost = 0  # frames the radio model dropped, both ways
+        self.gps_ok = True
+        self.gps_offset_ne = (0.0, 0.0)  # a GPS glitch: what the reported position is off by
         self.set_home_here()
         self._apply_rates()
 
@@ -150,18 +163,81 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
 
         ``readable`` false skips the receive syscall (the fleet polls all sockets at once).
         """
-        for m, addr in self.link.recv_all() if readable else ():
+        for m, addr in self.incoming(self.link.recv_all() if readable else [], now_ns):
             try:
                 self.handle(m, addr, now_ns)
             except Exception as e:  # noqa: BLE001 - a malformed-but-parsable message must not stop the vehicle
                 self.link.stats.rx_bad += 1
                 self.text(mav.MAV_SEVERITY_WARNING, f"dropped {m.get_type()}: {e.__class__.__name__}")
         self.failsafes(now_ns)
+        if self._upload is not None:
+            self.mission_timeouts(now_ns)
         self.control(now_ns)
         self.telemetry(now_ns)
+        if self._radio_tx:
+            self.release_radio(now_ns)
 
     def control(self, now_ns: int) -> None:  # subclasses write world commands
         raise NotImplementedError
+
+    # The ground-station radio (faults) --------------------------------------------------------------------
+    def set_radio(self, model: object, gcs_m: tuple[float, float]) -> None:
+        """Put the ground-station links behind ``model`` (a :class:`seasar.sitl.faults.LinkModel`): every
+        frame to or from a peer other than the vehicle's own onboard computer may be lost or held back, in
+        simulated time. TIMESYNC passes untouched: it is the lockstep harness's channel, not the radio's."""
+        self.radio = model
+        self.gcs_m = gcs_m
+        self.link.tx_gate = self._gate_tx
+
+    def _radio_verdict(self, way: str, addr: tuple[str, int], now_ns: int):  # noqa: ANN202
+        n, e = self.position_ne()
+        d = math.hypot(n - self.gcs_m[0], e - self.gcs_m[1])
+        self._radio_n += 1
+        return self.radio.judge(now_ns / 1e9, (self.name, "gcs"), d, self.name, way, addr, self._radio_n)
+
+    def incoming(self, msgs: list, now_ns: int) -> list:
+        """What of ``msgs`` (and of the frames held back before) the vehicle hears at ``now_ns``."""
+        if self.radio is None:
+            return msgs
+        out = []
+        for m, addr in msgs:
+            if m.get_type() == "TIMESYNC" or m.get_srcComponent() == mav.MAV_COMP_ID_ONBOARD_COMPUTER:
+                out.append((m, addr))
+                continue
+            v = self._radio_verdict("rx", addr, now_ns)
+            if v.lost:
+                self.radio_lost += 1
+            elif v.delay_s > 0:
+                heapq.heappush(self._radio_rx, (now_ns + int(v.delay_s * 1e9), self._radio_n, m, addr))
+            else:
+                out.append((m, addr))
+        while self._radio_rx and self._radio_rx[0][0] <= now_ns:
+            _, _, m, addr = heapq.heappop(self._radio_rx)
+            out.append((m, addr))
+        return out
+
+    def _gate_tx(self, frame: bytes, addr: tuple[str, int]) -> bool:
+        """The link's send gate: True sends ``frame`` to ``addr`` now; a lost frame is dropped, a late one
+        held until :meth:`release_radio` sends it."""
+        peer = self.link.peers.get(addr)
+        onboard = peer is not None and peer.compid == mav.MAV_COMP_ID_ONBOARD_COMPUTER
+        if onboard or frame_msgid(frame) == mav.MAVLINK_MSG_ID_TIMESYNC:
+            return True  # the onboard computer's wire, or the lockstep harness: not the radio
+        now = self.world.now_ns
+        v = self._radio_verdict("tx", addr, now)
+        if v.lost:
+            self.radio_lost += 1
+        elif v.delay_s > 0:
+            heapq.heappush(self._radio_tx, (now + int(v.delay_s * 1e9), self._radio_n, bytes(frame), addr))
+        else:
+            return True
+        return False
+
+    def release_radio(self, now_ns: int) -> None:
+        """Send the frames the radio held back that are due by ``now_ns``."""
+        while self._radio_tx and self._radio_tx[0][0] <= now_ns:
+            _, _, frame, addr = heapq.heappop(self._radio_tx)
+            self.link.send_frame(frame, addr)
 
     # Failsafes ---------------------------------------------------------------------------------------------
     def failsafes(self, now_ns: int) -> None:
@@ -175,14 +251,37 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
             and not self.link_lost
         ):
             self.link_lost = True
-            if self.mode == self.MODES["GUIDED"]:
+            self._link_failsafe = self.mode == self.MODES["GUIDED"]
+            if self._link_failsafe:
                 self.text(
                     mav.MAV_SEVERITY_CRITICAL, "Failsafe: link lost, " + ("RTL" if action == 1 else "hold")
                 )
                 self.on_link_loss(action)
+        long_ns = int(self.params["FS_LONG_TIMEOUT"].value * 1e9)
+        if (
+            self.link_lost and self._link_failsafe and long_ns > 0
+            and now_ns - self._last_controller_hb_ns > timeout_ns + long_ns
+        ):  # fmt: skip
+            self._link_failsafe = False  # once: what follows is the vehicle's own (or a ground station's)
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Failsafe: link still lost, landing")
+            self.on_link_lost_long()
 
     def on_link_loss(self, action: int) -> None:
         raise NotImplementedError
+
+    def on_link_lost_long(self) -> None:
+        """The link stayed lost FS_LONG_TIMEOUT after the failsafe acted; subclasses land or hold."""
+
+    def fault(self, kind: str, active: bool, value: float) -> None:
+        """A fault strikes (``active``) or ends (seasar.sitl.injector); subclasses add their own kinds.
+        ``value`` of a glitch is its (north, east) offset as ``complex`` metres."""
+        if kind == "gps":
+            self.gps_ok = not active
+            self.text(mav.MAV_SEVERITY_CRITICAL if active else mav.MAV_SEVERITY_INFO,
+                      "GPS: no fix" if active else "GPS: fix regained")  # fmt: skip
+        elif kind == "glitch":
+            off = complex(value) if active else 0j
+            self.gps_offset_ne = (off.real, off.imag)
 
     # Incoming messages -------------------------------------------------------------------------------------
     def handle(self, m: object, addr: tuple[str, int], now_ns: int) -> None:

@@ -27,6 +27,7 @@ class Boat(Autopilot):
         self.vel_target: tuple[float, float, int] | None = None
         self.hold_point: tuple[float, float] | None = None
         self.speed_m_s = self.params["CRUISE_SPEED"].value
+        self.engine_failed = False
 
     def position_ne(self) -> tuple[float, float]:
         p = self.world.usv_pos[self.index]
@@ -73,6 +74,20 @@ class Boat(Autopilot):
 
     def on_link_loss(self, action: int) -> None:
         self.set_mode(self.MODES["RTL"] if action == 1 else self.MODES["HOLD"])
+
+    def on_link_lost_long(self) -> None:
+        if self.mode != self.MODES["HOLD"]:
+            self.set_mode(self.MODES["HOLD"])
+
+    def disabled(self) -> bool:
+        return self.engine_failed
+
+    def fault(self, kind: str, active: bool, value: float) -> None:
+        if kind == "engine" and active:
+            self.engine_failed = True
+            self.text(mav.MAV_SEVERITY_EMERGENCY, "Engine failure: drifting")
+        else:
+            super().fault(kind, active, value)
 
     def arm(self, arm: bool, force: bool = False) -> int:
         if arm and self.mode == self.MODES["AUTO"] and not force:
@@ -136,7 +151,8 @@ class Boat(Autopilot):
     def control(self, now_ns: int) -> None:
         n, e = self.position_ne()
         M = self.MODES
-        if not self.armed or self.mode == M["MANUAL"]:
+        # no engine, or no fix to hold a position or steer by (Rover's EKF failsafe holds: the boat drifts)
+        if not self.armed or self.mode == M["MANUAL"] or self.engine_failed or not self.gps_ok:
             self._write(Cmd.IDLE, n, e)
             return
         if self.mode in (M["HOLD"], M["LOITER"]):

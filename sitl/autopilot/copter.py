@@ -32,6 +32,8 @@ class Copter(Autopilot):
         self.speed_m_s = self.params["WPNAV_SPEED"].value / 100.0
         self._landed_since_ns: int | None = None
         self._item_started_ns = 0
+        self.motor_failed = False
+        self.battery_critical = False
 
     # State views ------------------------------------------------------------------------------------
     def position_ne(self) -> tuple[float, float]:
@@ -78,6 +80,11 @@ class Copter(Autopilot):
                 "BATT_CAPACITY": Param(round(cap_mah), mav.MAV_PARAM_TYPE_INT32, 0, 1e6),
                 "BATT_LOW_MAH": Param(round(cap_mah * u.e_th_frac), mav.MAV_PARAM_TYPE_INT32, 0, 1e6),
                 "BATT_FS_LOW_ACT": Param(fs, mav.MAV_PARAM_TYPE_INT8, 0, 2),
+                # critical: half the reserve E_th, then land wherever it is (ArduCopter BATT_FS_CRT_ACT 1)
+                "BATT_CRT_MAH": Param(round(cap_mah * u.e_th_frac / 2), mav.MAV_PARAM_TYPE_INT32, 0, 1e6),
+                "BATT_FS_CRT_ACT": Param(1.0, mav.MAV_PARAM_TYPE_INT8, 0, 1),
+                # no GPS fix while flying: land (ArduCopter's EKF failsafe, FS_EKF_ACTION 1), or 0: carry on
+                "FS_EKF_ACTION": Param(1.0, mav.MAV_PARAM_TYPE_INT8, 0, 1),
                 "CAM_TRIGG_DIST": Param(self.sc.camera.trigger_dist_m, lo=0.0, hi=5000.0),
             }
         )
@@ -140,12 +147,46 @@ class Copter(Autopilot):
                 self.set_mode(self.MODES["RTL"])
         elif not low:
             self.battery_failsafe = False
+        crt_wh = self.params["BATT_CRT_MAH"].value / 1000.0 * u.battery_voltage_v
+        critical = self.energy_wh() <= crt_wh
+        if critical and not self.battery_critical and self.armed and self.airborne():
+            self.battery_critical = True
+            if self.params["BATT_FS_CRT_ACT"].value and self.mode != self.MODES["LAND"]:
+                self.text(mav.MAV_SEVERITY_EMERGENCY, "Battery critical: LAND")
+                self.set_mode(self.MODES["LAND"])
+        elif not critical:
+            self.battery_critical = False
+        if (
+            not self.gps_ok and self.params["FS_EKF_ACTION"].value and self.armed and self.airborne()
+            and self.mode != self.MODES["LAND"]
+        ):  # fmt: skip
+            self.text(mav.MAV_SEVERITY_CRITICAL, "GPS lost: LAND")
+            self.set_mode(self.MODES["LAND"])
 
     def on_link_loss(self, action: int) -> None:
         self.set_mode(self.MODES["RTL"] if action == 1 else self.MODES["LOITER"])
 
+    def on_link_lost_long(self) -> None:
+        """The link stayed lost past FS_LONG_TIMEOUT: land, on a deck if one is below, else on the water."""
+        if self.airborne() and self.mode != self.MODES["LAND"]:
+            self.set_mode(self.MODES["LAND"])
+
+    # Faults -----------------------------------------------------------------------------------------
+    def disabled(self) -> bool:
+        return self.motor_failed
+
+    def fault(self, kind: str, active: bool, value: float) -> None:
+        if kind == "motor" and active:
+            self.motor_failed = True
+            self.text(mav.MAV_SEVERITY_EMERGENCY, "Motor failure: ditching")
+        else:
+            super().fault(kind, active, value)
+
     # Arming and modes -------------------------------------------------------------------------------
     def arm(self, arm: bool, force: bool = False) -> int:
+        if arm and self.motor_failed:
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Arm: motor failure")
+            return DENIED
         if arm:
             if self.armed:
                 return ACCEPTED
@@ -258,6 +299,8 @@ class Copter(Autopilot):
     def control(self, now_ns: int) -> None:
         n, e = self.position_ne()
         alt = self.altitude_m()
+        if self.motor_failed and self.armed:  # the motors stopped: it falls to the water
+            self._disarm()
         if not self.armed:
             self._write(Cmd.IDLE, n, e, alt)
             return

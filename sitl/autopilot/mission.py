@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from seasar.bridges.mavlink import mav
 from seasar.sitl.autopilot.enums import ACCEPTED, DENIED
 
+MISSION_RETRY_NS = 1_500_000_000  # ask again for an item not received this long (simulated time)
+MISSION_RETRIES = 40  # then give the upload up (a minute of simulated time)
+
 
 @dataclass
 class MissionItem:
@@ -69,13 +72,20 @@ class MissionProtocol:
                 self.mission_seq = 0
                 send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
                 return
-            self._upload = {"count": m.count, "items": [None] * m.count, "addr": addr, "src": src}
+            self._upload = {"count": m.count, "items": [None] * m.count, "addr": addr, "src": src,
+                            "asked_ns": self.world.now_ns, "tries": 0}  # fmt: skip
             send(enc.mission_request_int_encode(*src, 0, 0), addr)
         elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             up = self._upload
+            done = self._uploaded
+            if up is None and done is not None and done == (addr, m.seq):
+                # our acceptance went missing and the sender repeats its last item: accept it again
+                send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
+                return
             if up is None or addr != up["addr"]:
                 send(enc.mission_ack_encode(*src, mav.MAV_MISSION_OPERATION_CANCELLED, 0), addr)
                 return
+            up["asked_ns"], up["tries"] = self.world.now_ns, 0
             seq = m.seq
             nxt = next((i for i, it in enumerate(up["items"]) if it is None), None)
             if seq != nxt:
@@ -89,6 +99,7 @@ class MissionProtocol:
                 self.mission = up["items"]
                 self.mission_seq = 1 if len(self.mission) > 1 else 0
                 self._upload = None
+                self._uploaded = (addr, seq)
                 send(enc.mission_ack_encode(*src, mav.MAV_MISSION_ACCEPTED, 0), addr)
                 self.text(mav.MAV_SEVERITY_INFO, f"Mission: {len(self.mission)} items")
         elif t == "MISSION_REQUEST_LIST":
@@ -118,6 +129,24 @@ class MissionProtocol:
                 self.mission_seq = max(1, m.seq) if len(self.mission) > 1 else m.seq
                 self.on_mission_item_changed()
                 send(enc.mission_current_encode(self.mission_seq, len(self.mission)), addr)
+
+    def mission_timeouts(self, now_ns: int) -> None:
+        """An upload whose next item has not come for ``MISSION_RETRY_NS`` asks for it again, at most
+        ``MISSION_RETRIES`` times; then it is cancelled (the MAVLink mission protocol's timeouts)."""
+        up = self._upload
+        if up is None or now_ns - up["asked_ns"] < MISSION_RETRY_NS:
+            return
+        enc = self.link.mav
+        if up["tries"] >= MISSION_RETRIES:
+            self._upload = None
+            self.link.send(
+                enc.mission_ack_encode(*up["src"], mav.MAV_MISSION_OPERATION_CANCELLED, 0), up["addr"]
+            )
+            self.text(mav.MAV_SEVERITY_WARNING, "Mission upload timed out")
+            return
+        nxt = next(i for i, it in enumerate(up["items"]) if it is None)
+        up["asked_ns"], up["tries"] = now_ns, up["tries"] + 1
+        self.link.send(enc.mission_request_int_encode(*up["src"], nxt, 0), up["addr"])
 
     def start_mission(self, first: int = 0) -> int:
         if len(self.mission) < 2:

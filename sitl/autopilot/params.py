@@ -40,6 +40,8 @@ class ParamProtocol:
             "SYSID_THISMAV": Param(float(self.sysid), mav.MAV_PARAM_TYPE_INT16, 1, 254),
             "FS_GCS_ENABLE": Param({"none": 0.0, "rtl": 1.0, "hold": 2.0}[fs.link_loss_action], i8, 0, 2),
             "FS_GCS_TIMEOUT": Param(fs.link_loss_timeout_s, lo=0.5, hi=600.0),
+            # after the link-loss action, this much longer without a link: land (UAV) or hold (USV); 0 never
+            "FS_LONG_TIMEOUT": Param(fs.link_loss_long_s, lo=0.0, hi=3600.0),
             "SR0_POSITION": Param(r.position_hz, lo=0.0, hi=50.0),
             "SR0_EXTRA1": Param(r.attitude_hz, lo=0.0, hi=50.0),
             "SR0_EXT_STAT": Param(r.status_hz, lo=0.0, hi=50.0),

@@ -76,7 +76,8 @@ class Telemetry:
                 continue
             due = nd.get(name, 0)
             if now_ns >= due and (name != "MISSION_CURRENT" or self.mission):
-                self._send_named(name, None)
+                if self.gps_ok or name not in POSITION_MSGS:  # no fix, no position estimate to report
+                    self._send_named(name, None)
                 # Phase is fixed in simulated time: sends fall on multiples of the interval (the first
                 # one after a rate change comes at once), so a client that samples every k intervals
                 # always reads the state at its own instants.
@@ -124,8 +125,10 @@ class Telemetry:
         if self.armed:
             base |= SAFETY_ARMED
         status = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
-        if self.battery_failsafe or self.link_lost:
+        if self.battery_failsafe or self.link_lost or not self.gps_ok:
             status = mav.MAV_STATE_CRITICAL
+        if self.disabled():
+            status = mav.MAV_STATE_EMERGENCY
         return self.link.mav.heartbeat_encode(
             self.MAV_TYPE, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
         )
@@ -146,10 +149,13 @@ class Telemetry:
             | mav.MAV_SYS_STATUS_SENSOR_BATTERY
         )
         s = self.link.stats
+        healthy = sensors & ~(0 if self.gps_ok else mav.MAV_SYS_STATUS_SENSOR_GPS)
+        present = sensors | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        healthy |= 0 if self.disabled() else mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         return self.link.mav.sys_status_encode(
-            sensors,
-            sensors,
-            sensors,
+            present,
+            present,
+            healthy,
             100,
             int(v * 1000),
             int(a * 100),
@@ -170,8 +176,18 @@ class Telemetry:
             int(round(wh * 36.0)), pct, 0, self.charge_state(),
         )  # fmt: skip
 
-    def _global_position_int(self) -> object:
+    def reported_ne(self) -> tuple[float, float]:
+        """The position the vehicle reports: its own, off by a GPS glitch's offset while one lasts."""
         n, e = self.position_ne()
+        dn, de = self.gps_offset_ne
+        return n + dn, e + de
+
+    def disabled(self) -> bool:
+        """Whether a fault has put the vehicle out of action (a UAV's motors, a USV's engine)."""
+        return False
+
+    def _global_position_int(self) -> object:
+        n, e = self.reported_ne()
         lat, lon = self.global_from_local(n, e)
         vn, ve = self.velocity_ne()
         alt = self.altitude_m()
@@ -182,19 +198,19 @@ class Telemetry:
         )  # fmt: skip
 
     def _local_position_ned(self) -> object:
-        n, e = self.position_ne()
+        n, e = self.reported_ne()
         vn, ve = self.velocity_ne()
         return self.link.mav.local_position_ned_encode(
             self.time_boot_ms(), n, e, -self.altitude_m(), vn, ve, -self.climb_m_s()
         )
 
     def _gps_raw_int(self) -> object:
-        n, e = self.position_ne()
+        n, e = self.reported_ne()
         lat, lon = self.global_from_local(n, e)
         vn, ve = self.velocity_ne()
         cog = int(math.degrees(math.atan2(ve, vn)) % 360 * 100)
         return self.link.mav.gps_raw_int_encode(
-            self.world.now_ns // 1000, 3, lat, lon, int(self.altitude_m() * 1000), 80, 120,
+            self.world.now_ns // 1000, 3 if self.gps_ok else 0, lat, lon, int(self.altitude_m() * 1000), 80, 120,
             int(math.hypot(vn, ve) * 100), cog, 14,
         )  # fmt: skip
 

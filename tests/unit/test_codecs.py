@@ -56,9 +56,11 @@ def sample(stream: Stream) -> object:
     if stream is Stream.CLOCK:
         return codecs.Clock(42, ("uav/1", "usv/101"))
     if stream is Stream.SYNC:
-        return codecs.Sync(43, "uav/1", 7)
+        return codecs.Sync(43, "uav/1", 7, {"sar/uav/1/telemetry": 7})
     if stream is Stream.LINK:
         return codecs.LinkStatus(44, "uav/1", 120, 3, 2, 1, 5)
+    if stream is Stream.FAULTS:
+        return codecs.Fault(45, "uav/2", "motor", "uav2:motor@3600", True, 0.0, 1200.5, 830.0, "ditching")
     raise AssertionError(stream)
 
 
@@ -143,11 +145,20 @@ def test_json_messages_match_their_schema_fields(stream: Stream) -> None:
     schema = json.loads(codec.schema.data)
     assert schema["title"] == codec.schema.name
     obj = json.loads(codec.encode(sample(stream)))
-    assert list(obj) == list(schema["properties"]) and set(schema["required"]) <= set(obj)
+    # every field the schema names, in its order (an optional one may be left out at its default)
+    assert list(obj) == [k for k in schema["properties"] if k in obj] and set(schema["required"]) <= set(obj)
     assert isinstance(obj["stamp_ns"], int)
     # a field added later is optional in the schema, and a message written before it still decodes
     older = {k: v for k, v in obj.items() if k in schema["required"]}
     assert codec.decode(json.dumps(older).encode()) == sample(stream)  # the optional fields' defaults
+
+
+def test_sync_carries_radio_losses_only_under_faults() -> None:
+    codec = codecs.codec_for_stream(Stream.SYNC)
+    plain = codecs.Sync(43, "uav/1", 7, {"sar/uav/1/telemetry": 7})
+    assert b"radio_lost" not in codec.encode(plain)  # a fault-free run's markers keep their bytes
+    lossy = codecs.Sync(43, "uav/1", 7, {"sar/uav/1/telemetry": 7}, radio_lost=4)
+    assert codec.decode(codec.encode(lossy)).radio_lost == 4
 
 
 def test_charging_request_from_before_on_water_decodes_as_airborne() -> None:

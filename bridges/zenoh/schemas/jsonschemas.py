@@ -179,6 +179,25 @@ LINK_STATUS = _obj(
     },
 )
 
+FAULT = _obj(
+    "seasar.Fault",
+    "A fault injected on purpose (sar/sim/faults): it strikes (active true) or ends (active false) at stamp_ns. "
+    "vehicle is uav/3, usv/101, or all (a link impairment of every vehicle); kind is link, motor, battery, "
+    "gps, glitch, engine or agent; spec the fault as written (seasar sitl --fault); value its number (loss, battery "
+    "fraction, glitch metres, restart delay); north_m/east_m where the vehicle was (0 for all).",
+    {
+        "stamp_ns": _STAMP,
+        "vehicle": {"type": "string"},
+        "kind": {"type": "string"},
+        "spec": {"type": "string"},
+        "active": {"type": "boolean"},
+        "value": {"type": "number"},
+        "north_m": {"type": "number"},
+        "east_m": {"type": "number"},
+        "text": {"type": "string"},
+    },
+)
+
 SYNC = _obj(
     "seasar.Sync",
     "An onboard agent has published everything of the sync period ending at stamp_ns (sar/<kind>/<id>/sync).",
@@ -187,5 +206,7 @@ SYNC = _obj(
         "vehicle": {"type": "string"},
         "published": {"type": "integer", "minimum": 0},
         "counts": {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}},
+        "radio_lost": {"type": "integer", "minimum": 0},
     },
+    optional=("radio_lost",),
 )

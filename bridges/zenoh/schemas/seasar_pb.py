@@ -15,6 +15,7 @@ Equivalent ``.proto`` (file ``seasar/messages.proto``, proto3)::
       uint32 landed_state = 20;     // MAV_LANDED_STATE: 0 undefined, 1 on ground, 2 in air, 3 takeoff, 4 landing
       bool charging = 21;           // on a charging deck and receiving energy
       uint32 docked_on = 22;        // system id of the USV the UAV sits on, 0 = none
+      bool disabled = 23;           // a fault put it out of action (motors, engine): MAV_STATE_EMERGENCY
     }
     message CameraDetections {      // sar/sim/uav/<id>/camera, sar/sim/usv/<id>/sensor
       uint64 stamp_ns = 1;
@@ -55,6 +56,7 @@ _VEHICLE_STATE = [
     ("landed_state", _F.TYPE_UINT32),
     ("charging", _F.TYPE_BOOL),
     ("docked_on", _F.TYPE_UINT32),
+    ("disabled", _F.TYPE_BOOL),
 ]
 
 _CAMERA_DETECTIONS = [
