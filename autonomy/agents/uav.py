@@ -107,6 +107,8 @@ class UAVBrain(Brain):
     drift_map: DriftMap | None = None  # a SAR case: the predictive map (looks over the case's particles)
     _unsent: list[Look] = field(default_factory=list)  # looks taken or heard since the last Looks sent
     _now_s: float = 0.0  # the time of the decision being made
+    stood_down: bool = False  # a fault put our UAV out of action
+    usv_disabled: set[int] = field(default_factory=set)  # USVs a fault put out of action
 
     def __post_init__(self) -> None:
         n = self.grid.n_cells
@@ -200,6 +202,10 @@ class UAVBrain(Brain):
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
                                 msg.landed_state == 1, msg.battery_wh, -msg.down_m, -msg.vd_m_s)  # fmt: skip
                 if parts.kind == "usv":
+                    if msg.disabled:  # out of action: no deck to fly to (its agent hands its queue over)
+                        self.usvs.pop(msg.system_id, None)
+                        self.usv_disabled.add(msg.system_id)
+                        continue
                     self.usvs[msg.system_id] = info
                 elif msg.system_id != me:
                     self.peers[msg.system_id] = info
@@ -248,6 +254,23 @@ class UAVBrain(Brain):
         if pos is None or energy is None:
             return
         c = node.client
+        hb = c.latest.get("HEARTBEAT")
+        if hb is not None and hb.system_status == mav.MAV_STATE_EMERGENCY:  # motors gone: out for good
+            if not self.stood_down:
+                self.stood_down = True
+                node.log(now_ns, "motor failure: out of the mission", LogLevel.WARNING)
+                self._withdraw(node, now_ns, pos, energy)
+            return
+        if (
+            self.assigned_usv is not None
+            and self._usv_lost(self.assigned_usv)
+            and self.phase not in (Phase.CHARGING, Phase.LANDING)
+        ):  # its boat is out of action: ask again (the others take the request over)
+            node.log(now_ns, f"USV {self.assigned_usv} is out of action; asking again", LogLevel.WARNING)
+            self.assigned_usv = None
+            if self.phase is Phase.TRANSIT:
+                self.phase = Phase.SEARCH
+            self.last_request_ns = -(10**18)
         ph = self.phase
         # the height to fly at: the search altitude, or the hop height once picked up from the water
         alt = self.constants.pickup_alt_m if self.picked_up else self.sc.uav.search_alt_m
@@ -392,6 +415,10 @@ class UAVBrain(Brain):
             and math.hypot(p.pos_m[0] - deck_m[0], p.pos_m[1] - deck_m[1]) <= 2 * LAND_CAPTURE_M
             for p in self.peers.values()
         )  # fmt: skip
+
+    def _usv_lost(self, usv: int) -> bool:
+        """Whether USV ``usv``'s telemetry says a fault has put it out of action."""
+        return usv in self.usv_disabled
 
     def _deck_taken(self, usv: int | None) -> bool:
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""

@@ -36,6 +36,7 @@ from seasar.autonomy.charging.base import (
 )
 from seasar.autonomy.plan import plan_routes
 from seasar.autonomy.probmap import probability
+from seasar.bridges.mavlink import mav
 from seasar.bridges.mavlink_client import MavlinkClientError, Waypoint
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import (
@@ -88,6 +89,7 @@ class USVBrain(Brain):
     requests: dict[int, ChargingRequest] = field(default_factory=dict)  # latest per UAV
     confirmed: set[tuple[int, int]] = field(default_factory=set)
     live: tuple[str, ...] = ()
+    stood_down: bool = False  # a fault put our boat out of action
     route_cells: tuple = ()  # the fleet's second-phase candidate cells
     route: tuple = ()  # this USV's own route over them
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
@@ -195,6 +197,9 @@ class USVBrain(Brain):
         hb = c.latest.get("HEARTBEAT")
         if hb is None or c.latest.get("LOCAL_POSITION_NED") is None:
             return
+        if hb.system_status == mav.MAV_STATE_EMERGENCY:  # engine gone: out of the mission, for good
+            self._stand_down(node, now_ns)
+            return
         if not hb.base_mode & 128:
             try:
                 c.arm()
@@ -215,8 +220,28 @@ class USVBrain(Brain):
         self._steer(node, now_ns)
 
     def _live_usvs(self, node: Node) -> list[int]:
+        """The USVs in the mission: live agents, heard from, and not put out of action by a fault (their
+        telemetry says so; every USV sees the same, so they agree on who serves)."""
         live = [s for s in self.usv_sysids if f"usv/{s}" in self.live or s == node.sysid]
-        return [s for s in live if s in self.usv_states or s == node.sysid]
+        return [
+            s for s in live
+            if (s in self.usv_states or s == node.sysid) and not (s in self.usv_states and self.usv_states[s].disabled)
+        ]  # fmt: skip
+
+    def _stand_down(self, node: Node, now_ns: int) -> None:
+        """Our boat is out of action: give back every UAV we were serving (the others take them over)."""
+        if self.stood_down:
+            return
+        self.stood_down = True
+        node.log(
+            now_ns, "engine failure: out of the mission, handing over the charging queue", LogLevel.WARNING
+        )
+        for uid, old in sorted(self.serving.items()):
+            node.publish(keys.charge_assignment(node.sysid), ChargingAssignment(
+                now_ns, old.request_id, uid, node.sysid, old.rendezvous_north_m, old.rendezvous_east_m,
+                old.eta_stamp_ns, cancelled=True))  # fmt: skip
+        self.serving.clear()
+        self._commands, self.preposition = {}, None
 
     def _shared_pos(self, node: Node, sid: int) -> tuple[float, float]:
         """A USV's position as every USV sees it (its telemetry of the last period), for decisions all USVs
@@ -255,7 +280,10 @@ class USVBrain(Brain):
 
     def _schedule(self, node: Node, now_ns: int) -> None:
         now_s = now_ns / 1e9
-        live_uavs = {s for s in self.uav_sysids if f"uav/{s}" in self.live}
+        live_uavs = {
+            s for s in self.uav_sysids
+            if f"uav/{s}" in self.live and not (s in self.uav_states and self.uav_states[s].disabled)
+        }  # fmt: skip
         committed = self.committed = self._committed(node)
         reqs = []
         for uid, r in sorted(self.requests.items()):

@@ -33,6 +33,7 @@ VIEW_STREAMS = frozenset(
         keys.Stream.TRUTH_TARGETS,
         keys.Stream.TRUTH_DETECTIONS,
         keys.Stream.LOOKS,
+        keys.Stream.FAULTS,
     }
 )
 

@@ -50,6 +50,7 @@ from seasar.analysis.logview import (
 from seasar.analysis.results import (
     EPSILON_P,
     ChargingService,
+    FaultRecord,
     LossReport,
     MissionMetrics,
     TargetResult,
@@ -100,6 +101,7 @@ class MetricsAccumulator:
         self.false_confirmations = 0
         self.telemetry: dict[tuple[str, int], _Telemetry] = defaultdict(_Telemetry)
         self.plans: dict[int, codecs.UsvPlan] = {}
+        self.faults: list[FaultRecord] = []
         self.requests: dict[str, ChargingService] = {}
         self.dock_events: dict[int, list[tuple[str, float, int]]] = defaultdict(list)  # uav -> (what, t, usv)
         self.start_ns: int | None = None
@@ -148,6 +150,19 @@ class MetricsAccumulator:
             self.plans[int(msg.usv_id)] = msg
         elif s is keys.Stream.EVENTS and parts.sim:
             self._sim_event(msg, t_s)
+        elif s is keys.Stream.FAULTS:
+            self._fault(msg)
+
+    def _fault(self, m: codecs.Fault) -> None:
+        """A fault strikes (a new record) or ends (the open record of the same spec and vehicle closes)."""
+        t_s = m.stamp_ns / _NS
+        if m.active:
+            self.faults.append(FaultRecord(m.vehicle, m.kind, m.spec, t_s, None, m.north_m, m.east_m, m.text))
+            return
+        for fr in self.faults:
+            if fr.end_s is None and fr.spec == m.spec and fr.vehicle == m.vehicle:
+                fr.end_s = t_s
+                break
 
     def _telemetry(self, parts: keys.KeyParts, m: codecs.VehicleState, t_s: float) -> None:
         assert parts.kind is not None
@@ -386,6 +401,8 @@ class MetricsAccumulator:
             loss=loss,
             epsilon_p=self.epsilon_p,
             sar=None if self.sar is None else self.sar.result(self.end_ns / _NS),
+            faults=sorted(self.faults, key=lambda f: (f.start_s, f.vehicle, f.kind)),
+            radio_lost=sum(getattr(m, "radio_lost", 0) for m in self.last_sync.values()),
         )
 
 

@@ -26,6 +26,7 @@ from seasar.analysis.logview import FleetMap
 from seasar.analysis.rerun_view import (
     CONFIRMED_COLOR,
     COVERAGE,
+    FAULT_COLOR,
     FOUND_COLOR,
     FUSED_MAP,
     LEVELS,
@@ -123,6 +124,7 @@ class RerunSink:
         self._confirmed: dict[int, list[codecs.ConfirmedTarget]] = defaultdict(list)
         self._last_truth: tuple | None = None
         self._found_at: dict[int, tuple[float, float, int, int]] = {}  # survivor -> first detection
+        self._faults: list[codecs.Fault] = []  # the faults that struck so far (a vehicle's, with a place)
         self._requests: dict[int, codecs.ChargingRequest] = {}  # uav -> open request
         self._assignments: dict[int, dict[str, codecs.ChargingAssignment]] = defaultdict(
             dict
@@ -168,6 +170,8 @@ class RerunSink:
             self._assignment(parts, msg, stamp_ns)
         elif s is keys.Stream.TRUTH_DETECTIONS:
             self._found(key, msg, stamp_ns)
+        elif s is keys.Stream.FAULTS:
+            self._fault(key, msg, stamp_ns)
         else:
             self.stats.ignored += 1
         if self.flush_every_ns is not None:
@@ -375,6 +379,23 @@ class RerunSink:
         self.rec.log(key, rr.Points2D(
             [sea_xy(n, e) for _, (n, e, _, _) in got], colors=[FOUND_COLOR], radii=[110.0],
             labels=[f"survivor {i} found by UAV {u} at {s / 1e9:.0f} s" for i, (_, _, s, u) in got], draw_order=46.0))  # fmt: skip
+
+    def _fault(self, key: str, m: codecs.Fault, stamp_ns: int) -> None:
+        """An injected fault: a line in the fault log when it strikes and ends, and a marker on the map where
+        each vehicle's fault struck (cumulative, labelled with the spec and the time)."""
+        import rerun as rr
+
+        self._time(stamp_ns)
+        state = "strikes" if m.active else "ends"
+        self.rec.log(
+            f"{key}/log", rr.TextLog(f"{m.text or m.spec} ({state})", level="WARN" if m.active else "INFO")
+        )
+        if not m.active or m.vehicle == "all":
+            return
+        self._faults.append(m)
+        self.rec.log(key, rr.Points2D(
+            [sea_xy(f.north_m, f.east_m) for f in self._faults], colors=[FAULT_COLOR], radii=[140.0],
+            labels=[f"{f.spec} at {f.stamp_ns / 1e9:.0f} s" for f in self._faults], draw_order=47.0))  # fmt: skip
 
     def _confirmed_target(
         self, key: str, parts: keys.KeyParts, m: codecs.ConfirmedTarget, stamp_ns: int

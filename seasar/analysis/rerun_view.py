@@ -62,6 +62,7 @@ FOUND_COLOR = (0, 255, 64)
 PLAN_COLOR = (255, 165, 0)
 LINK_COLOR = (0, 255, 128)
 REQUEST_COLOR = (255, 0, 255)
+FAULT_COLOR = (255, 110, 0)  # where and when an injected fault struck
 LEVELS = {
     codecs.LogLevel.UNKNOWN: "INFO",
     codecs.LogLevel.DEBUG: "DEBUG",

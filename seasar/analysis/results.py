@@ -6,7 +6,7 @@ Definitions are in :mod:`.metrics`.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -99,6 +99,20 @@ class LossReport:
 
 
 @dataclass
+class FaultRecord:
+    """A fault injected on purpose (``sar/sim/faults``): when it struck and ended, where the vehicle was."""
+
+    vehicle: str
+    kind: str
+    spec: str
+    start_s: float
+    end_s: float | None  # None: it lasted to the end of the log
+    north_m: float
+    east_m: float
+    text: str
+
+
+@dataclass
 class MissionMetrics:
     """The numbers of one run (see the module docstring for the definitions); times in simulated s."""
 
@@ -116,6 +130,8 @@ class MissionMetrics:
     loss: LossReport
     epsilon_p: float = EPSILON_P
     sar: SarMetrics | None = None  # a SAR case: expected POS and the survivors found (seasar.analysis.sar)
+    faults: list[FaultRecord] = field(default_factory=list)  # faults injected on purpose, by start time
+    radio_lost: int = 0  # the peers' messages the agents' radios lost under injected link faults
 
     @property
     def duration_s(self) -> float:
@@ -224,6 +240,14 @@ class MissionMetrics:
             )
         if self.sar is not None:
             lines += self.sar.summary_lines()
+        if self.faults:
+            lines.append(f"faults     {len(self.faults)} injected"
+                         + (f"; the agents' radios lost {self.radio_lost} of their peers' messages"
+                            if self.radio_lost else ""))  # fmt: skip
+            for fr in self.faults:
+                until = "the end" if fr.end_s is None else f"{fr.end_s:.0f} s"
+                lines.append(f"  {fr.start_s:7.0f} s .. {until:<8s} {fr.vehicle:<8s} {fr.kind:<8s} {fr.spec}"
+                             + (f"  at ({fr.north_m:.0f} N, {fr.east_m:.0f} E)" if fr.vehicle != "all" else ""))  # fmt: skip
         waited = sum(s.on_water_s is not None for s in self.services)
         lines.append(
             f"charging   {len(self.served)}/{len(self.services)} requests served, mean response "

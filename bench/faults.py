@@ -1,0 +1,125 @@
+"""The fault matrix: the paper mission under each injected fault, against the same mission fault-free.
+
+    .venv/bin/python bench/faults.py [--cases NAME,...] [--seeds 0,1] [--endurance 1.0,0.75]
+                                     [--duration-s 9000] [--out DIR]
+
+Each (endurance, seed, case) flies ``seasar sitl --lockstep`` on the paper scenario, its UAV battery scaled by
+the endurance factor (``uav.e_max_wh``), with the case's ``--fault`` specs, and reads the figures back from
+its log (``seasar metrics``) and the simulator's own account (time below E_th, ground truth). Printed per
+run and as a markdown table: UAVs that fell below E_th and for how long, charging requests served and the
+mean response, final coverage and its ratio to the fault-free run of the same seed and endurance, the
+peers' messages the agents' radios lost, and wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CASES = {
+    "fault-free": [],
+    "loss-5": ["link:all:loss=0.05"],
+    "loss-20": ["link:all:loss=0.2"],
+    "loss-50": ["link:all:loss=0.5"],
+    "lte": ["link:all:lte"],
+    "uav-lost-1h": ["uav2:motor@3600"],
+    "usv-lost-1h": ["usv101:engine@3600"],
+}
+
+
+@dataclasses.dataclass
+class Row:
+    endurance: float
+    seed: int
+    case: str
+    below_th_uavs: int
+    below_th_s: float
+    served: int
+    requests: int
+    mean_response_s: float | None
+    coverage: float
+    radio_lost: int
+    wall_s: float
+
+
+def fly(scenario: Path, seed: int, faults: list[str], duration_s: float, log: Path) -> tuple[float, float]:
+    cmd = [sys.executable, "-m", "seasar", "sitl", "--scenario", str(scenario), "--seed", str(seed), "--lockstep",
+           "--duration-s", f"{duration_s:g}", "--log", str(log)] + [a for f in faults for a in ("--fault", f)]  # fmt: skip
+    t0 = time.monotonic()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.monotonic() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"bench/faults.py: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-2000:]}")
+    hit = re.search(r"time with a UAV below E_th: (\d+) s", r.stdout)
+    return wall, float(hit.group(1)) if hit else float("nan")
+
+
+def measure(log: Path, e_th_wh: float) -> tuple[int, int, int, float | None, float, int]:
+    from seasar.analysis.metrics import metrics_from_log
+
+    m, acc = metrics_from_log(log)
+    below = sum(
+        1
+        for (kind, _), tr in acc.telemetry.items()
+        if kind == "uav" and tr.battery_wh and min(tr.battery_wh) < e_th_wh
+    )
+    return below, len(m.served), len(m.services), m.mean_response_s, m.final_coverage, m.radio_lost
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated, of: " + ", ".join(CASES))
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument(
+        "--endurance", default="1.0", help="UAV battery factors, comma-separated (1 = the paper's)"
+    )
+    ap.add_argument("--duration-s", type=float, default=9000.0)
+    ap.add_argument("--out", help="keep the logs here (default: a scratch folder, removed)")
+    a = ap.parse_args()
+    from seasar.sitl.scenario import load_scenario, save_scenario
+
+    cases = a.cases.split(",")
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
+    base = load_scenario("paper")
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory(prefix="seasar-faults-") as tmp:
+        out = Path(a.out) if a.out else Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        for k in (float(x) for x in a.endurance.split(",")):
+            sc = dataclasses.replace(base, uav=dataclasses.replace(base.uav, e_max_wh=base.uav.e_max_wh * k))
+            scen = save_scenario(
+                sc, Path(tmp) / f"paper-e{k:g}.toml", f"bench/faults.py: the paper, battery x{k:g}"
+            )
+            for seed in (int(s) for s in a.seeds.split(",")):
+                for case in cases:
+                    log = out / f"e{k:g}-s{seed}-{case}.mcap"
+                    wall, below_s = fly(scen, seed, CASES[case], a.duration_s, log)
+                    below, served, reqs, resp, cov, lost = measure(log, sc.uav.e_th_wh)
+                    row = Row(k, seed, case, below, below_s, served, reqs, resp, cov, lost, wall)
+                    rows.append(row)
+                    print(f"endurance x{k:g} seed {seed} {case:<12s} below E_th: {below} UAVs, {below_s:.0f} s; "
+                          f"served {served}/{reqs}, mean response {resp or float('nan'):.0f} s; coverage "
+                          f"{100 * cov:.1f} %; radio lost {lost}; wall {wall:.0f} s", flush=True)  # fmt: skip
+    free = {(r.endurance, r.seed): r.coverage for r in rows if r.case == "fault-free"}
+    print("\n| battery | seed | case | UAVs below E_th | time below E_th | served | mean response | coverage "
+          "| of fault-free | radio lost | wall |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        ref = free.get((r.endurance, r.seed))
+        ratio = f"{r.coverage / ref:.2f}" if ref else "-"
+        resp = "-" if r.mean_response_s is None else f"{r.mean_response_s:.0f} s"
+        print(f"| x{r.endurance:g} | {r.seed} | {r.case} | {r.below_th_uavs} | {r.below_th_s:.0f} s | "
+              f"{r.served}/{r.requests} | {resp} | {100 * r.coverage:.1f} % | {ratio} | {r.radio_lost} | "
+              f"{r.wall_s:.0f} s |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
