@@ -71,6 +71,7 @@ class VehicleClient:
         self.on_message: Callable[[object], None] | None = None
         self.pending_sync: int | None = None  # ts1 of a TIMESYNC request not answered yet (lockstep)
         self.statustext: list[str] = []
+        self.commanded_mode: str | None = None  # the mode this client last put the vehicle in
         self.heartbeat_period_ms = 1000  # of the vehicle's (simulated) time
         self.vehicle_time_ms = -1
         self._last_hb_ms = -(10**12)
@@ -227,12 +228,15 @@ class VehicleClient:
         return ack.result
 
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
+        """Change mode; once accepted, :attr:`commanded_mode` remembers it (a vehicle found in another mode
+        later was taken by someone else: a ground station or a failsafe)."""
         self.command(
             mav.MAV_CMD_DO_SET_MODE,
             mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
             self.modes[name],
             timeout_s=timeout_s,
         )
+        self.commanded_mode = name
 
     def arm(self, timeout_s: float = 5.0) -> None:
         self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s)
@@ -245,6 +249,7 @@ class VehicleClient:
 
     def land(self, timeout_s: float = 5.0) -> None:
         self.command(mav.MAV_CMD_NAV_LAND, timeout_s=timeout_s)
+        self.commanded_mode = "LAND"  # the vehicle lands in its LAND mode
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, speed_m_s: float = -1.0) -> None:
         """DO_REPOSITION (COMMAND_INT, altitude relative to home)."""

@@ -20,7 +20,7 @@ from seasar.bridges.zenoh.codecs import LandedState, VehicleState
 
 
 def state_from_mavlink(
-    client: VehicleClient, stamp_ns: int, e_max_wh: float, docked_on: int = 0
+    client: VehicleClient, stamp_ns: int, e_max_wh: float, docked_on: int = 0, standby: bool = False
 ) -> VehicleState | None:
     """The vehicle's state from ``client.latest``; None until position and heartbeat have arrived.
 
@@ -66,6 +66,7 @@ def state_from_mavlink(
         charging=batt is not None and batt.charge_state == mav.MAV_BATTERY_CHARGE_STATE_CHARGING,
         docked_on=int(docked_on),
         disabled=hb.system_status == mav.MAV_STATE_EMERGENCY,
+        agent_standby=standby,
     )
 
 

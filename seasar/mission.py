@@ -65,11 +65,15 @@ class Summary:
 
 
 def _spawn_agents(
-    sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool, workdir: Path
-) -> list[subprocess.Popen]:
+    sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool, workdir: Path,
+    alone: frozenset[str] = frozenset(),
+) -> tuple[list[subprocess.Popen], dict[str, list[str]]]:  # fmt: skip
     """Start the agents (``seasar agent``, one process per vehicle or one for all) on the resolved scenario,
     written to ``workdir/scenario.toml``: the agents read the very scenario the fleet flies, overrides and
-    all, and resolve nothing themselves."""
+    all, and resolve nothing themselves.
+
+    The vehicles in ``alone`` (those whose agent a fault crashes) get a process each, whatever the layout;
+    returned with the processes is the command that restarts each of them (``--rejoin``)."""
     from seasar.sitl.scenario import save_scenario
 
     scen = save_scenario(
@@ -81,16 +85,85 @@ def _spawn_agents(
         base += ["--keys", opts.keys_dir]
     if not lockstep:
         base.append("--paced")
-    uavs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.uavs]
-    usvs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.usvs]
-    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    uavs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.uavs if ap.name not in alone]
+    usvs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.usvs if ap.name not in alone]
+    single = [f"{ap.name}={ap.connection_string()}" for ap in fleet.vehicles if ap.name in alone]
     procs = []
-    for i, g in enumerate(agent_groups(uavs, usvs, opts.agents)):
+    for i, g in enumerate(agent_groups(uavs, usvs, opts.agents) + [[s] for s in single]):
         cmd = base + [a for s in g for a in ("--vehicle", s)]
         if opts.profile_dir:
             cmd += ["--profile", str(Path(opts.profile_dir) / f"agents-{i}.json")]
-        procs.append(subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL))
-    return procs
+        procs.append(_start_agent(cmd))
+    restart = {s.split("=", 1)[0]: base + ["--vehicle", s, "--rejoin"] for s in single}
+    return procs, restart
+
+
+def _start_agent(cmd: list[str]) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    return subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+
+
+class AgentCrashes:
+    """Injected agent crashes (``uav3:agent=30@1200``): at the crash the vehicle's agent process is killed
+    (SIGKILL, as a crash) once its last marker is out, and lockstep lets it go; at the restart a new one is
+    started with ``--rejoin`` and simulated time holds until it has joined, so the run is the same at any
+    speed. The vehicle meanwhile flies on its autopilot's failsafes."""
+
+    def __init__(self, fleet: Fleet, procs: list[subprocess.Popen], restart: dict[str, list[str]],
+                 session: Any, lockstep: bool) -> None:  # fmt: skip
+        from seasar.bridges.zenoh import bus, keys
+
+        self.fleet, self.procs, self.restart, self.lockstep = fleet, procs, restart, lockstep
+        self.pid_of = {name: next(p for p in procs if f"{name}=" in " ".join(p.args)) for name in restart}
+        self.marker_ns: dict[str, int] = {}  # vehicle -> the stamp of its latest Sync heard
+        self.crashes = 0
+        import threading
+
+        self._lock = threading.Lock()
+
+        def on_sync(key: str, msg: Any) -> None:
+            with self._lock:
+                self.marker_ns[msg.vehicle] = max(self.marker_ns.get(msg.vehicle, -1), msg.stamp_ns)
+
+        self._subs = [
+            bus.subscribe(session, keys.all_of_stream(kind, "sync"), on_sync) for kind in ("uav", "usv")
+        ]
+        fleet.faults.sinks.append(self.on_fault)
+
+    def on_fault(self, n: Any) -> None:
+        w = n.window
+        if w.kind != "agent":
+            return
+        if n.active:
+            self._crash(w.vehicle, n.now_ns)
+        else:
+            self._restart(w.vehicle)
+
+    def _crash(self, name: str, now_ns: int) -> None:
+        p = self.pid_of[name]
+        period = self.fleet.sc.time.agent_period_ns
+        last = (now_ns - 1) // period * period  # the last period the agent answered
+        deadline = time.monotonic() + 10.0
+        while self.lockstep and p.poll() is None and time.monotonic() < deadline:
+            with self._lock:
+                if self.marker_ns.get(name, -1) >= last:
+                    break
+            time.sleep(0.002)
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)
+        self.crashes += 1
+        self.fleet.drop_agent(name)
+
+    def _restart(self, name: str) -> None:
+        old = self.pid_of[name]
+        new = _start_agent(self.restart[name])
+        self.procs[self.procs.index(old)] = new
+        self.pid_of[name] = new
+        if self.lockstep:  # hold simulated time until it has joined
+            from seasar.sitl.clock import Pacer
+
+            self.fleet.wait_for_participants(self.fleet.participants() + 1, 300.0, Pacer(None), lambda: False)
 
 
 def usable_cpus() -> int:
@@ -228,7 +301,14 @@ def run_mission(
         lockstep = loop.lockstep
         if opts.agents != "none":
             workdir = Path(tempfile.mkdtemp(prefix="seasar-mission-"))
-            procs = _spawn_agents(sc, fleet, hub, opts, lockstep, workdir)
+            crashing = (
+                frozenset(w.vehicle for w in fleet.faults.plan.windows if w.kind == "agent")
+                if fleet.faults
+                else frozenset()
+            )
+            procs, restart = _spawn_agents(sc, fleet, hub, opts, lockstep, workdir, crashing)
+            if restart:
+                AgentCrashes(fleet, procs, restart, session, lockstep)
             if lockstep:
                 loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
         if not quiet:

@@ -88,6 +88,9 @@ class Fleet:
         self._tick_order = [*self.usvs, *self.uavs]
         self._socks = [ap.link.sock for ap in self._all]
         self.lockstep_dropped = 0
+        self.departed: list[
+            str
+        ] = []  # vehicles whose agent left lockstep since the last sync (see drop_agent)
         # Faults injected on purpose (the scenario's [faults] table, seasar sitl --fault)
         self.faults: FaultInjector | None = None
         if sc.faults.inject:
@@ -125,6 +128,8 @@ class Fleet:
             live = self.live_agents()
             for sink in self.sync_sinks:
                 sink(now, live)
+        if sync:
+            self.departed.clear()
         lockstep = sync and opts.lockstep
         waiting: dict[Autopilot, set] = {}
         for ap in self._tick_order:
@@ -182,6 +187,19 @@ class Fleet:
                               file=sys.stderr)  # fmt: skip
                 break
         pacer.held(since)
+
+    def drop_agent(self, name: str) -> None:
+        """Forget the onboard agent of vehicle ``name`` (``uav/3``): its process was stopped, so lockstep no
+        longer waits for it; the next clock names it among the departed."""
+        from seasar.bridges.mavlink import mav
+
+        for ap in self.vehicles:
+            if ap.name != name:
+                continue
+            for addr, p in list(ap.link.peers.items()):
+                if p.extra.get("lockstep") or p.compid == mav.MAV_COMP_ID_ONBOARD_COMPUTER:
+                    del ap.link.peers[addr]
+            self.departed.append(name)
 
     def live_agents(self) -> list[str]:
         """Names (``uav/3``) of the vehicles with at least one lockstep participant on their link."""

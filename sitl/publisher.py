@@ -90,7 +90,7 @@ class SimPublisher:
             self.link_status(now_ns)
             self._next_link_ns = now_ns + LINK_PERIOD_NS
         per_vehicle = {k: n for k, n in self.counts.items() if k in self._vehicle_keys}
-        self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle))
+        self.put(keys.clock(), Clock(now_ns, tuple(live), per_vehicle, tuple(self.fleet.departed)))
 
     def on_fault(self, n: FaultNotice) -> None:
         w = n.window

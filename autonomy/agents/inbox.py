@@ -139,6 +139,11 @@ class Fanout(Waker):
         # hands its own puts to its own subscribers, and the router's copies of it are dropped.
         self.local_prefixes: tuple[str, ...] = ()
         self._local_exprs: dict[str, list[str]] = {}  # key -> our expressions it falls under
+        # An agent restarted in the middle of a mission (rejoin) never hears what was published before it
+        # subscribed: per key, how many messages the first clock or marker naming the key counted that had
+        # not arrived here, so its periods wait only for what it can hear. Empty otherwise.
+        self.rejoin = False
+        self.before: dict[str, int] = {}
 
     @staticmethod
     def decoded_at_once(key: str) -> bool:
@@ -215,8 +220,17 @@ class Fanout(Waker):
             self.profile.received(key, len(payload), time.perf_counter() - t0)
         if len(targets) > 1:
             _freeze_arrays(msg)
+        if self.rejoin and isinstance(msg, Clock | Sync):
+            self._note_before(msg.counts)
         for ib in list(targets):
             ib.deliver(key, msg)
+
+    def _note_before(self, counts: dict[str, int]) -> None:
+        with self._lock:
+            for key, n in counts.items():
+                if key not in self.before:
+                    arrived = max((c.get(key, 0) for c in self.counts.values()), default=0)
+                    self.before[key] = max(0, n - arrived)
 
     def close(self) -> None:
         undeclare_all(self._subs)

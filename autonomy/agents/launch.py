@@ -68,7 +68,7 @@ def make_node(
 
 def run_agents(
     sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool,
-    profile_path: str | None = None, keys_dir: str | None = None,
+    profile_path: str | None = None, keys_dir: str | None = None, rejoin: bool = False,
 ) -> int:  # fmt: skip
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT;
     with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out.
@@ -76,7 +76,11 @@ def run_agents(
     With ``keys_dir`` (a key folder) each agent signs its MAVLink and has a Zenoh session of its own, a
     TLS client of the run's router presenting its vehicle's certificate, so the router's policy holds
     each agent to its own vehicle's keys even when several share a process. They still share one fan-out:
-    an expression several of them read is subscribed once, on the session of the first that reads it."""
+    an expression several of them read is subscribed once, on the session of the first that reads it.
+
+    ``rejoin``: the agents join a mission under way (restarted after a crash), so they wait only for what
+    was published after they subscribed (:attr:`Fanout.before`); their brains start afresh and rebuild
+    from what their peers publish (maps, requests, telemetry)."""
     import contextlib
     import os
 
@@ -104,6 +108,7 @@ def run_agents(
         sessions = [stack.enter_context(open_session(z)) for z in settings]
         profile = Profile() if profile_path else None
         fanout = Fanout(sessions[0], profile)
+        fanout.rejoin = rejoin
         if len(sessions) > 1:  # what co-located agents put reaches them here at once, not via the router
             fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
         nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, key)

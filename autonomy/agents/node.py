@@ -92,6 +92,7 @@ class Node:
         self.last_period_ns = -1
         self.live_prev: tuple[str, ...] = ()
         self.docked_on = 0
+        self.standby = False  # the brain stands back: an operator or a failsafe has the vehicle (override.py)
         self.stopped = False
         self.events: list[str] = []
         self.counts: dict[str, int] = {}  # per key, published so far (our Sync carries them)
@@ -183,7 +184,10 @@ class Node:
                     return None
                 if self._need[0] != t:
                     prev = self.inbox.clocks.get(t - self.period_ns)
-                    need = set(prev.live if prev is not None else ()) & set(clock.live)
+                    # the peers live in both periods, and those that left now with their last marker out
+                    need = set(prev.live if prev is not None else ()) & (
+                        set(clock.live) | set(clock.departed)
+                    )
                     need.discard(self.name)
                     self._need = (t, need)
                 need = self._need[1]
@@ -201,9 +205,9 @@ class Node:
     def _have_all(self, counts: dict[str, int]) -> bool:
         """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
         the inbox lock)."""
-        counts_of = self.fanout.counts
+        counts_of, before = self.fanout.counts, self.fanout.before
         for key, n, exprs in self._ours(counts):
-            if sum(counts_of[e].get(key, 0) for e in exprs) < n:
+            if sum(counts_of[e].get(key, 0) for e in exprs) + before.get(key, 0) < n:
                 return False
         return True
 
@@ -277,7 +281,7 @@ class Node:
         with Timer(prof, kind, "brain"):
             self.brain.period(self, t, inputs)
         with Timer(prof, kind, "state"):
-            state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on)
+            state = state_from_mavlink(self.client, t, self.e_max_wh, self.docked_on, self.standby)
             if state is not None:
                 self.publish(keys.telemetry(self.kind, self.sysid), state)
             lost = self.radio.lost if self.radio is not None else 0

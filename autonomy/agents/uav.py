@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from seasar.autonomy.agents.node import Brain, Node
+from seasar.autonomy.agents.override import Override
 from seasar.autonomy.charging.base import FleetConstants
 from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for
 from seasar.autonomy.probmap import coverage, scatter_observations
@@ -108,6 +109,7 @@ class UAVBrain(Brain):
     _unsent: list[Look] = field(default_factory=list)  # looks taken or heard since the last Looks sent
     _now_s: float = 0.0  # the time of the decision being made
     stood_down: bool = False  # a fault put our UAV out of action
+    override: Override = field(default_factory=lambda: Override(("GUIDED",)))  # who flies it (override.py)
     usv_disabled: set[int] = field(default_factory=set)  # USVs a fault put out of action
 
     def __post_init__(self) -> None:
@@ -275,7 +277,14 @@ class UAVBrain(Brain):
         # the height to fly at: the search altitude, or the hop height once picked up from the water
         alt = self.constants.pickup_alt_m if self.picked_up else self.sc.uav.search_alt_m
         if ph is Phase.PREFLIGHT:
-            if self._charging(node):  # started on a charging deck: charge first
+            if not self._landed(node) and self._rel_alt_m(node) > 2.0:  # restarted over a flying UAV: resume
+                node.log(
+                    now_ns, f"taking over a UAV in flight at {self._rel_alt_m(node):.0f} m ({energy:.1f} Wh)"
+                )
+                if self._try(node, now_ns, lambda: c.set_mode("GUIDED")):
+                    c.goto_local(pos[0], pos[1], alt)
+                    self.phase = Phase.CLIMB
+            elif self._charging(node):  # started on a charging deck: charge first
                 self._on_deck(node, now_ns, pos, energy)
             elif energy <= self.constants.park_wh:  # too low to search: wait on the water for a deck
                 self.phase = Phase.PARKED

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from seasar.autonomy.agents.node import Brain, Node
+from seasar.autonomy.agents.override import BACK, STANDING, TAKEN, Override
 from seasar.autonomy.charging import make_scheduler
 from seasar.autonomy.charging.base import (
     Assignment,
@@ -90,6 +91,7 @@ class USVBrain(Brain):
     confirmed: set[tuple[int, int]] = field(default_factory=set)
     live: tuple[str, ...] = ()
     stood_down: bool = False  # a fault put our boat out of action
+    override: Override = field(default_factory=lambda: Override(("GUIDED", "AUTO", "HOLD")))  # override.py
     route_cells: tuple = ()  # the fleet's second-phase candidate cells
     route: tuple = ()  # this USV's own route over them
     serving: dict[int, ChargingAssignment] = field(default_factory=dict)  # uav -> my assignment
@@ -200,6 +202,20 @@ class USVBrain(Brain):
         if hb.system_status == mav.MAV_STATE_EMERGENCY:  # engine gone: out of the mission, for good
             self._stand_down(node, now_ns)
             return
+        took = self.override.check(c, True)
+        if took == TAKEN:
+            node.standby = True
+            node.log(now_ns, f"{self.override.by} took the USV ({c.mode_name()}): standing back, handing over "
+                     "the charging queue", LogLevel.WARNING)  # fmt: skip
+            self._give_back_queue(node, now_ns)
+            return
+        if took == STANDING:
+            return
+        if took == BACK:
+            node.standby = False
+            node.log(now_ns, f"handed back in {c.mode_name()}: resuming")
+            self.mode = "idle"
+            self.next_schedule_ns = self.next_plan_ns = now_ns
         if not hb.base_mode & 128:
             try:
                 c.arm()
@@ -225,7 +241,8 @@ class USVBrain(Brain):
         live = [s for s in self.usv_sysids if f"usv/{s}" in self.live or s == node.sysid]
         return [
             s for s in live
-            if (s in self.usv_states or s == node.sysid) and not (s in self.usv_states and self.usv_states[s].disabled)
+            if (s in self.usv_states or s == node.sysid)
+            and not (s in self.usv_states and (self.usv_states[s].disabled or self.usv_states[s].agent_standby))
         ]  # fmt: skip
 
     def _stand_down(self, node: Node, now_ns: int) -> None:
@@ -282,7 +299,8 @@ class USVBrain(Brain):
         now_s = now_ns / 1e9
         live_uavs = {
             s for s in self.uav_sysids
-            if f"uav/{s}" in self.live and not (s in self.uav_states and self.uav_states[s].disabled)
+            if f"uav/{s}" in self.live
+            and not (s in self.uav_states and (self.uav_states[s].disabled or self.uav_states[s].agent_standby))
         }  # fmt: skip
         committed = self.committed = self._committed(node)
         reqs = []

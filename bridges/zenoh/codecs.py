@@ -140,6 +140,7 @@ class VehicleState:
     charging: bool = False
     docked_on: int = 0
     disabled: bool = False  # a fault put it out of action (a UAV's motors, a USV's engine)
+    agent_standby: bool = False  # its onboard agent stands back: an operator (or a failsafe) has the vehicle
 
     def encode(self) -> bytes:
         m = VehicleStatePb()
@@ -560,19 +561,22 @@ class Clock(_JsonMessage):
     stamp_ns: int
     live: tuple[str, ...] = ()
     counts: dict[str, int] = field(default_factory=dict)
+    # agents that left lockstep at this period (an injected crash) once their last marker was out: the
+    # others still wait for that marker, so what they take is the same in every run
+    departed: tuple[str, ...] = ()
 
     def _to_dict(self) -> dict[str, Any]:
-        return {
-            "stamp_ns": self.stamp_ns,
-            "live": list(self.live),
-            "counts": dict(sorted(self.counts.items())),
-        }
+        d = {"stamp_ns": self.stamp_ns, "live": list(self.live), "counts": dict(sorted(self.counts.items()))}
+        if self.departed:  # only when an agent left: the clocks of a run without faults keep their bytes
+            d["departed"] = list(self.departed)
+        return d
 
     @classmethod
     def decode(cls, data: bytes) -> Clock:
         d = _json_load(data, cls)
         d["live"] = tuple(str(v) for v in d.get("live", ()))
         d["counts"] = {str(k): int(v) for k, v in d.get("counts", {}).items()}
+        d["departed"] = tuple(str(v) for v in d.get("departed", ()))
         return _from_fields(cls, d)
 
 

@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                       "certificate (--hub then names the router: tls/HOST:PORT)")  # fmt: skip
     add_policy_arguments(p)
     p.add_argument("--paced", action="store_true", help="follow telemetry time instead of lockstep")
+    p.add_argument("--rejoin", action="store_true",
+                   help="join a mission already under way (an agent restarted after a crash): wait only for "
+                   "the messages published since it started listening")  # fmt: skip
     p.add_argument("--profile", metavar="OUT.json",
                    help="write where this process's time went (per part of the period, per message kind) "
                    "to OUT.json when it stops")  # fmt: skip
@@ -82,4 +85,5 @@ def run(args: argparse.Namespace) -> int:
         not args.paced,
         profile_path=args.profile,
         keys_dir=keys_dir,
+        rejoin=args.rejoin,
     )

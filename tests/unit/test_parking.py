@@ -25,6 +25,7 @@ class _Client:
     ) -> None:
         self.calls: list[tuple] = []
         self.mode = "GUIDED"
+        self.commanded_mode: str | None = None
         self.latest: dict = {}
         self.set_state(north, east, energy_wh, alt_m, landed)
 
@@ -39,7 +40,8 @@ class _Client:
             "EXTENDED_SYS_STATE": SimpleNamespace(
                 landed_state=mav.MAV_LANDED_STATE_ON_GROUND if landed else mav.MAV_LANDED_STATE_IN_AIR),
             "GLOBAL_POSITION_INT": SimpleNamespace(relative_alt=int(alt_m * 1000)),
-            "HEARTBEAT": SimpleNamespace(base_mode=0 if landed else mav.MAV_MODE_FLAG_SAFETY_ARMED),
+            "HEARTBEAT": SimpleNamespace(base_mode=0 if landed else mav.MAV_MODE_FLAG_SAFETY_ARMED, custom_mode=4,
+                                         system_status=mav.MAV_STATE_ACTIVE),
         }  # fmt: skip
 
     def mode_name(self) -> str:
@@ -47,6 +49,7 @@ class _Client:
 
     def set_mode(self, mode: str) -> None:
         self.mode = mode
+        self.commanded_mode = mode
         self.calls.append(("mode", mode))
 
     def __getattr__(self, name: str):  # goto_local, land, arm, takeoff, velocity_local, command

@@ -161,7 +161,9 @@ CLOCK = _obj(
         "stamp_ns": _STAMP,
         "live": {"type": "array", "items": {"type": "string"}},
         "counts": {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}},
+        "departed": {"type": "array", "items": {"type": "string"}},
     },
+    optional=("departed",),
 )
 
 LINK_STATUS = _obj(

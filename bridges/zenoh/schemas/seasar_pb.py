@@ -16,6 +16,7 @@ Equivalent ``.proto`` (file ``seasar/messages.proto``, proto3)::
       bool charging = 21;           // on a charging deck and receiving energy
       uint32 docked_on = 22;        // system id of the USV the UAV sits on, 0 = none
       bool disabled = 23;           // a fault put it out of action (motors, engine): MAV_STATE_EMERGENCY
+      bool agent_standby = 24;      // its onboard agent stands back: an operator or a failsafe has it
     }
     message CameraDetections {      // sar/sim/uav/<id>/camera, sar/sim/usv/<id>/sensor
       uint64 stamp_ns = 1;
@@ -57,6 +58,7 @@ _VEHICLE_STATE = [
     ("charging", _F.TYPE_BOOL),
     ("docked_on", _F.TYPE_UINT32),
     ("disabled", _F.TYPE_BOOL),
+    ("agent_standby", _F.TYPE_BOOL),
 ]
 
 _CAMERA_DETECTIONS = [
