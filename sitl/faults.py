@@ -123,7 +123,7 @@ class LinkFault:
             r0, r1 = self.range_m
             if dist_m >= r1:
                 return 1.0
-            if dist_m > r0:
+            if dist_m >= r0:
                 p = max(p, RANGE_LOSS_AT_R0 + (1.0 - RANGE_LOSS_AT_R0) * (dist_m - r0) / (r1 - r0))
         return p
 
