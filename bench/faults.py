@@ -30,6 +30,7 @@ CASES = {
     "lte": ["link:all:lte"],
     "uav-lost-1h": ["uav2:motor@3600"],
     "usv-lost-1h": ["usv101:engine@3600"],
+    "agent-restarts": ["uav3:agent=30@1200/1200"],  # killed every 20 minutes, back 30 s later
 }
 
 

@@ -26,7 +26,7 @@ class MavlinkClientError(RuntimeError):
 
 
 ANNOUNCE_PERIOD_S = 0.5  # heartbeat cadence [wall s] until the vehicle has answered
-RETRIES = 3  # tries of a request that goes unanswered (command, parameter, mission), sharing its timeout
+RETRIES = 5  # tries of a request that goes unanswered (command, parameter, mission), sharing its timeout
 
 COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
@@ -72,6 +72,8 @@ class VehicleClient:
         self.pending_sync: int | None = None  # ts1 of a TIMESYNC request not answered yet (lockstep)
         self.statustext: list[str] = []
         self.commanded_mode: str | None = None  # the mode this client last put the vehicle in
+        self.heartbeats = 0  # the vehicle's heartbeats received
+        self.commanded_at_hb = 0  # ... when commanded_mode was set
         self.heartbeat_period_ms = 1000  # of the vehicle's (simulated) time
         self.vehicle_time_ms = -1
         self._last_hb_ms = -(10**12)
@@ -100,6 +102,7 @@ class VehicleClient:
             if t == "HEARTBEAT" and m.get_srcComponent() == 1:
                 self.target_system = m.get_srcSystem()
                 self.vehicle_type = m.type
+                self.heartbeats += 1
             elif t == "TIMESYNC" and m.tc1 == 0:
                 if self.lockstep and m.ts1 < 0:  # the simulator's join request: answer at once
                     self.link.send(self.link.mav.timesync_encode(time.monotonic_ns() or 1, m.ts1))
@@ -200,10 +203,20 @@ class VehicleClient:
                     raise
         raise AssertionError("unreachable")
 
+    def _forget_acks(self, cmd: int) -> None:
+        """Drop queued acknowledgements of ``cmd``: an answer to an earlier try of an earlier exchange must not
+        be taken for the answer to the next one."""
+        q = self._queue
+        if any(m.get_type() == "COMMAND_ACK" and m.command == cmd for m in q):
+            kept = [m for m in q if not (m.get_type() == "COMMAND_ACK" and m.command == cmd)]
+            q.clear()
+            q.extend(kept)
+
     def command(self, cmd: int, *params: float, timeout_s: float = 5.0, check: bool = True) -> int:
         """COMMAND_LONG with up to 7 params; wait for its COMMAND_ACK and return the result code. Without an
         answer it is sent again, ``confirmation`` counting the retransmissions (the MAVLink command protocol)."""
         p = list(params) + [0.0] * (7 - len(params))
+        self._forget_acks(cmd)
         ack = self._ask(
             lambda k: self.link.send(self.link.mav.command_long_encode(self.target_system, 1, cmd, k, *p)),
             lambda m: m.command == cmd, ("COMMAND_ACK",), timeout_s,
@@ -236,7 +249,7 @@ class VehicleClient:
             self.modes[name],
             timeout_s=timeout_s,
         )
-        self.commanded_mode = name
+        self.commanded_mode, self.commanded_at_hb = name, self.heartbeats
 
     def arm(self, timeout_s: float = 5.0) -> None:
         self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=timeout_s)
@@ -249,7 +262,7 @@ class VehicleClient:
 
     def land(self, timeout_s: float = 5.0) -> None:
         self.command(mav.MAV_CMD_NAV_LAND, timeout_s=timeout_s)
-        self.commanded_mode = "LAND"  # the vehicle lands in its LAND mode
+        self.commanded_mode, self.commanded_at_hb = "LAND", self.heartbeats  # it lands in its LAND mode
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, speed_m_s: float = -1.0) -> None:
         """DO_REPOSITION (COMMAND_INT, altitude relative to home)."""

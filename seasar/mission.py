@@ -116,6 +116,7 @@ class AgentCrashes:
         self.fleet, self.procs, self.restart, self.lockstep = fleet, procs, restart, lockstep
         self.pid_of = {name: next(p for p in procs if f"{name}=" in " ".join(p.args)) for name in restart}
         self.marker_ns: dict[str, int] = {}  # vehicle -> the stamp of its latest Sync heard
+        self.marker: dict[str, Any] = {}  # vehicle -> its latest Sync (what a restarted agent counts on from)
         self.crashes = 0
         import threading
 
@@ -123,7 +124,9 @@ class AgentCrashes:
 
         def on_sync(key: str, msg: Any) -> None:
             with self._lock:
-                self.marker_ns[msg.vehicle] = max(self.marker_ns.get(msg.vehicle, -1), msg.stamp_ns)
+                if msg.stamp_ns > self.marker_ns.get(msg.vehicle, -1):
+                    self.marker_ns[msg.vehicle] = msg.stamp_ns
+                    self.marker[msg.vehicle] = msg
 
         self._subs = [
             bus.subscribe(session, keys.all_of_stream(kind, "sync"), on_sync) for kind in ("uav", "usv")
@@ -156,8 +159,21 @@ class AgentCrashes:
         self.fleet.drop_agent(name)
 
     def _restart(self, name: str) -> None:
+        """Start the agent again, counting on from its last marker: its peers wait for what it announces
+        by how many messages it has put on each key since the mission began, whichever process put them."""
+        import json
+
         old = self.pid_of[name]
-        new = _start_agent(self.restart[name])
+        cmd = list(self.restart[name])
+        with self._lock:
+            last = self.marker.get(name)
+        if last is not None:
+            path = Path(cmd[cmd.index("--scenario") + 1]).with_name(f"resume-{name.replace('/', '-')}.json")
+            path.write_text(
+                json.dumps({"published": last.published, "counts": last.counts}), encoding="utf-8"
+            )
+            cmd += ["--resume", str(path)]
+        new = _start_agent(cmd)
         self.procs[self.procs.index(old)] = new
         self.pid_of[name] = new
         if self.lockstep:  # hold simulated time until it has joined

@@ -69,6 +69,7 @@ def make_node(
 def run_agents(
     sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: Policies, lockstep: bool,
     profile_path: str | None = None, keys_dir: str | None = None, rejoin: bool = False,
+    resume: tuple[int, dict[str, int]] | None = None,
 ) -> int:  # fmt: skip
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT;
     with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out.
@@ -80,7 +81,8 @@ def run_agents(
 
     ``rejoin``: the agents join a mission under way (restarted after a crash), so they wait only for what
     was published after they subscribed (:attr:`Fanout.before`); their brains start afresh and rebuild
-    from what their peers publish (maps, requests, telemetry)."""
+    from what their peers publish (maps, requests, telemetry). ``resume`` is the (published, counts) of the
+    crashed agent's last marker, which the restarted one counts on from."""
     import contextlib
     import os
 
@@ -113,6 +115,8 @@ def run_agents(
             fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
         nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, key)
                  for i, s in enumerate(specs)]  # fmt: skip
+        if resume is not None:  # one restarted agent: it counts on from its predecessor's last marker
+            nodes[0].published, nodes[0].counts = resume[0], dict(resume[1])
         for n in nodes:
             n.open()
         try:

@@ -35,6 +35,8 @@ class Override:
             wanted = client.commanded_mode
             if wanted is None or mode == wanted or mode in ("", str(hb.custom_mode)):
                 return OURS
+            if client.heartbeats < client.commanded_at_hb + 2:  # a heartbeat from before the command, maybe
+                return OURS
             self.taken_in = mode
             self.by = "a failsafe" if hb.system_status >= mav.MAV_STATE_CRITICAL else "an operator"
             return TAKEN

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from seasar.autonomy.agents.node import Brain, Node
-from seasar.autonomy.agents.override import Override
+from seasar.autonomy.agents.override import BACK, STANDING, TAKEN, Override
 from seasar.autonomy.charging.base import FleetConstants
 from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for
 from seasar.autonomy.probmap import coverage, scatter_observations
@@ -263,6 +263,23 @@ class UAVBrain(Brain):
                 node.log(now_ns, "motor failure: out of the mission", LogLevel.WARNING)
                 self._withdraw(node, now_ns, pos, energy)
             return
+        took = self.override.check(c, self._landed(node))
+        if took == TAKEN:
+            node.standby = True
+            node.log(
+                now_ns, f"{self.override.by} took the UAV ({c.mode_name()}): standing back", LogLevel.WARNING
+            )
+            self._withdraw(node, now_ns, pos, energy)
+            self.assigned_usv = None
+            return
+        if took == STANDING:
+            return
+        if took == BACK:
+            node.standby = False
+            airborne = not self._landed(node)
+            node.log(now_ns, f"handed back in {c.mode_name()}: resuming" + (" in flight" if airborne else ""))
+            self.phase = Phase.PREFLIGHT  # from where it is: in flight, on a deck or on the water
+            self.picked_up = False
         if (
             self.assigned_usv is not None
             and self._usv_lost(self.assigned_usv)

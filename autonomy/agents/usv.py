@@ -253,6 +253,10 @@ class USVBrain(Brain):
         node.log(
             now_ns, "engine failure: out of the mission, handing over the charging queue", LogLevel.WARNING
         )
+        self._give_back_queue(node, now_ns)
+
+    def _give_back_queue(self, node: Node, now_ns: int) -> None:
+        """Cancel every assignment we hold, so that the other USVs' schedules take those UAVs over."""
         for uid, old in sorted(self.serving.items()):
             node.publish(keys.charge_assignment(node.sysid), ChargingAssignment(
                 now_ns, old.request_id, uid, node.sysid, old.rendezvous_north_m, old.rendezvous_east_m,

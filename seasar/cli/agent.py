@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rejoin", action="store_true",
                    help="join a mission already under way (an agent restarted after a crash): wait only for "
                    "the messages published since it started listening")  # fmt: skip
+    p.add_argument("--resume", metavar="FILE.json",
+                   help="with --rejoin: the counts of the crashed agent's last marker ({\"published\": N, "
+                   "\"counts\": {key: n}}), so its peers' lockstep counts on from them")  # fmt: skip
     p.add_argument("--profile", metavar="OUT.json",
                    help="write where this process's time went (per part of the period, per message kind) "
                    "to OUT.json when it stops")  # fmt: skip
@@ -86,4 +89,18 @@ def run(args: argparse.Namespace) -> int:
         profile_path=args.profile,
         keys_dir=keys_dir,
         rejoin=args.rejoin,
+        resume=_resume(args.resume) if args.resume else None,
     )
+
+
+def _resume(path: str) -> tuple[int, dict[str, int]]:
+    """``--resume FILE``: (published, counts) of a crashed agent's last marker; UsageError if unreadable."""
+    import json
+
+    from seasar.cli.args import UsageError
+
+    try:
+        d = json.loads(open(path, encoding="utf-8").read())
+        return int(d["published"]), {str(k): int(v) for k, v in d["counts"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise UsageError(f"--resume {path}: not a marker's counts ({e.__class__.__name__})") from None

@@ -160,7 +160,9 @@ class Telemetry:
             int(v * 1000),
             int(a * 100),
             pct,
-            0,
+            min(
+                10_000, 10_000 * self.radio_lost // max(1, self._radio_n)
+            ),  # drop_rate_comm [c%]: the radio's
             min(s.rx_bad + s.rx_rejected, 65535),  # errors_comm: garbage and frames refused unsigned
             0,
             0,

@@ -22,9 +22,22 @@ from seasar.sitl.scenario import load_scenario
 
 def test_specs_parse_to_what_they_say() -> None:
     f = parse_fault("link:uav3:loss=0.2,delay=0.5,jitter=0.1@600-1800")
-    assert (f.who, f.loss, f.delay_s, f.jitter_s, f.start_s, f.end_s) == ("uav/3", 0.2, 0.5, 0.1, 600.0, 1800.0)
+    assert (f.who, f.loss, f.delay_s, f.jitter_s, f.start_s, f.end_s) == (
+        "uav/3",
+        0.2,
+        0.5,
+        0.1,
+        600.0,
+        1800.0,
+    )
     lte = parse_fault("link:all:lte")
-    assert (lte.who, lte.delay_s, lte.outage_s, lte.outage_every_s, lte.end_s) == ("all", 0.2, 5.0, 120.0, math.inf)
+    assert (lte.who, lte.delay_s, lte.outage_s, lte.outage_every_s, lte.end_s) == (
+        "all",
+        0.2,
+        5.0,
+        120.0,
+        math.inf,
+    )
     assert parse_fault("link:all:range=5000/8000").range_m == (5000.0, 8000.0)
     m = parse_fault("uav2:motor@3600")
     assert (m.vehicle, m.kind, m.start_s, m.end_s) == ("uav/2", "motor", 3600.0, math.inf)
@@ -91,14 +104,27 @@ def test_loss_happens_at_its_rate_and_is_fixed_by_the_seed() -> None:
 
 def test_an_impairment_applies_to_its_vehicle_and_its_window_only() -> None:
     m = FaultPlan.build(["link:uav3:loss=1@100-200"], seed=0).agent_radio()
-    assert m.judge(150.0, ("uav/3", "usv/101"), None, "a").lost and m.judge(150.0, ("uav/1", "uav/3"), None, "b").lost
+    assert (
+        m.judge(150.0, ("uav/3", "usv/101"), None, "a").lost
+        and m.judge(150.0, ("uav/1", "uav/3"), None, "b").lost
+    )
     assert not m.judge(150.0, ("uav/1", "uav/2"), None, "c").lost
-    assert not m.judge(99.0, ("uav/3", "uav/1"), None, "d").lost and not m.judge(200.0, ("uav/3", "uav/1"), None, "e").lost
+    assert (
+        not m.judge(99.0, ("uav/3", "uav/1"), None, "d").lost
+        and not m.judge(200.0, ("uav/3", "uav/1"), None, "e").lost
+    )
 
 
 def test_outages_silence_the_link_and_range_loss_grows_with_distance() -> None:
     f = LinkFault("all", outage_s=5.0, outage_every_s=120.0)
-    assert [f.in_outage(t) for t in (0.0, 119.0, 120.0, 124.9, 125.0, 240.5)] == [False, False, True, True, False, True]
+    assert [f.in_outage(t) for t in (0.0, 119.0, 120.0, 124.9, 125.0, 240.5)] == [
+        False,
+        False,
+        True,
+        True,
+        False,
+        True,
+    ]
     m = FaultPlan.build(["link:all:range=5000/8000"], seed=1).agent_radio()
     assert _lost_share(m, 2000, d=3000.0) == 0.0
     near, mid = _lost_share(m, d=5000.0), _lost_share(m, d=6500.0)
@@ -120,7 +146,11 @@ def test_the_agents_radio_drops_peers_messages_and_passes_the_harnesss() -> None
     radio = Radio(FaultPlan.build(["link:all:loss=0.5"], seed=2).agent_radio(), "uav/1")
     peer = [(keys.telemetry("uav", 2), _state(2, i * 2_000_000_000)) for i in range(400)]
     own = [(keys.telemetry("uav", 1), _state(1, 0))]
-    harness = [(keys.clock(), Clock(0)), (keys.sync("uav", 2), Sync(0, "uav/2")), (keys.sim_events(), Event(0, "x"))]
+    harness = [
+        (keys.clock(), Clock(0)),
+        (keys.sync("uav", 2), Sync(0, "uav/2")),
+        (keys.sim_events(), Event(0, "x")),
+    ]
     heard = radio.hear(harness + own + peer, 800_000_000_000, (0.0, 0.0))
     assert heard[: len(harness) + 1] == harness + own  # the simulator, the markers and our own: untouched
     assert 160 < len(heard) - 4 < 240 and radio.lost == 400 - (len(heard) - 4)

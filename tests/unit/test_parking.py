@@ -26,6 +26,7 @@ class _Client:
         self.calls: list[tuple] = []
         self.mode = "GUIDED"
         self.commanded_mode: str | None = None
+        self.heartbeats = self.commanded_at_hb = 0
         self.latest: dict = {}
         self.set_state(north, east, energy_wh, alt_m, landed)
 
