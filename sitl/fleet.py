@@ -20,18 +20,15 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from seasar.bridges.mavlink import mav
 from seasar.sitl.autopilot.base import Autopilot
 from seasar.sitl.autopilot.boat import Boat
 from seasar.sitl.autopilot.copter import Copter
 from seasar.sitl.clock import Pacer
+from seasar.sitl.injector import FaultInjector
 from seasar.sitl.scenario import Scenario
 from seasar.sitl.world import CameraFrame, World, WorldEvents
-
-if TYPE_CHECKING:
-    from seasar.sitl.injector import FaultInjector
 
 SensorSink = Callable[[str, list[CameraFrame], int], None]  # (kind "uav"/"usv", frames, now_ns)
 StepSink = Callable[["Fleet", WorldEvents], None]
@@ -92,11 +89,7 @@ class Fleet:
             str
         ] = []  # vehicles whose agent left lockstep since the last sync (see drop_agent)
         # Faults injected on purpose (the scenario's [faults] table, seasar sitl --fault)
-        self.faults: FaultInjector | None = None
-        if sc.faults.inject:
-            from seasar.sitl.injector import FaultInjector
-
-            self.faults = FaultInjector(self, sc.faults.plan(sc.seed, sc.vehicle_names()))
+        self.faults = FaultInjector(self, sc.faults.plan(sc.seed, sc.vehicle_names()))
 
     @property
     def vehicles(self) -> list[Autopilot]:
@@ -116,8 +109,7 @@ class Fleet:
     def step(self, opts: LoopOptions, pacer: Pacer) -> WorldEvents:
         w = self.world
         now = w.now_ns
-        if self.faults is not None:
-            self.faults.step(now)
+        self.faults.step(now)
         ready, _, _ = select.select(self._socks, [], [], 0)
         fds = {s.fileno() for s in ready}
         sp = opts.sync_period_s

@@ -10,10 +10,11 @@ strikes or ends. A fault is announced once at its start and once at its end, wit
 from __future__ import annotations
 
 import cmath
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from seasar.sitl.faults import FaultPlan, FaultWindow, unit_draws
+from seasar.sitl.faults import FaultPlan, FaultWindow, LinkFault, LinkModel, unit_draws
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class FaultInjector:
         self.sinks: list[FaultSink] = []
         self.notices: list[FaultNotice] = []
         for ap in fleet.vehicles:
+            ap.live_fault = self.live
             model = plan.radio_for(ap.name)
             if model is not None:
                 ap.set_radio(model, plan.gcs_m)
@@ -54,6 +56,44 @@ class FaultInjector:
         for w in [w for w in self._active if w.end_s <= t + 1e-9]:
             self._active.remove(w)
             self._apply(w, False, now_ns)
+
+    def live(self, ap, name: str, value: float) -> None:  # noqa: ANN001 - an Autopilot
+        """A ground station set one of ``ap``'s ``SIM_*`` parameters: strike (or end) that fault now, announced
+        like a planned one (its spec names the parameter)."""
+        now_ns = self.fleet.world.now_ns
+        t = now_ns / 1e9
+        spec = f"{ap.name.replace('/', '')}:param {name}={value:g}"
+        if name == "SIM_GPS_DISABLE":
+            kind, active, v = "gps", value >= 0.5, 0.0
+        elif name == "SIM_ENGINE_FAIL":
+            kind = "motor" if ap.KIND == "uav" else "engine"
+            active, v = value >= 0.5, 0.0
+            if not active and kind == "motor":
+                return  # motors do not come back to a UAV in the water
+        elif name in ("SIM_GPS_GLITCH_N", "SIM_GPS_GLITCH_E"):
+            dn, de = (ap.params[k].value for k in ("SIM_GPS_GLITCH_N", "SIM_GPS_GLITCH_E"))
+            kind, v = "glitch", complex(dn, de)
+            active = bool(dn or de)
+        elif name == "SIM_LINK_LOSS":
+            kind, active, v = "link", value > 0, float(value)
+            others = tuple(f for f in self.plan.links if f.applies(ap.name))
+            live = (LinkFault(ap.name, loss=float(value), start_s=t, spec=spec),) if active else ()
+            ap.set_radio(
+                LinkModel(self.plan.seed, others + live), self.plan.gcs_m
+            ) if others or live else None
+            if not others and not live:
+                ap.radio = None
+                ap.link.tx_gate = None
+        else:
+            return
+        w = FaultWindow(ap.name, kind, t, math.inf, abs(v) if isinstance(v, complex) else v, spec)
+        if kind in ("gps", "glitch", "motor", "engine"):
+            ap.fault(kind, active, v)
+        n, e = ap.position_ne()
+        notice = FaultNotice(now_ns, w, active, n, e, self._describe(w, active))
+        self.notices.append(notice)
+        for sink in self.sinks:
+            sink(notice)
 
     def active(self, vehicle: str | None = None) -> list[FaultWindow]:
         return [w for w in self._active if vehicle is None or w.vehicle == vehicle]

@@ -46,11 +46,21 @@ class ParamProtocol:
             "SR0_EXTRA1": Param(r.attitude_hz, lo=0.0, hi=50.0),
             "SR0_EXT_STAT": Param(r.status_hz, lo=0.0, hi=50.0),
             "WP_RADIUS": Param(2.0, lo=0.1, hi=100.0),
+            # Live fault injection from a ground station (ArduPilot SITL's SIM_* habit; seasar.sitl.injector):
+            # 1 stops the GPS / the motors or engine; a glitch offsets the reported position (north, east m);
+            # the ground-station radio loses this share of frames.
+            "SIM_GPS_DISABLE": Param(0.0, i8, 0, 1),
+            "SIM_ENGINE_FAIL": Param(0.0, i8, 0, 1),
+            "SIM_GPS_GLITCH_N": Param(0.0, lo=-5000.0, hi=5000.0),
+            "SIM_GPS_GLITCH_E": Param(0.0, lo=-5000.0, hi=5000.0),
+            "SIM_LINK_LOSS": Param(0.0, lo=0.0, hi=1.0),
         }
 
     def on_param_set(self, name: str, value: float) -> None:
         if name.startswith("SR0_"):
             self._apply_rates()
+        elif name.startswith("SIM_") and self.live_fault is not None:
+            self.live_fault(self, name, value)
 
     def _send_param(self, idx: int, to: tuple[str, int] | None = None) -> None:
         name = self._param_names[idx]

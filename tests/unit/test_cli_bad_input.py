@@ -85,6 +85,10 @@ def empty_log(tmp_path: Path) -> Path:
         (["agent", "--vehicle", VEHICLE, "--hub", HUB, "--keys", "/nonexistent/keys"], "no key folder"),
         (["keys", "init", "/tmp/x", "--passphrase", "two words"], "printable ASCII without spaces"),
         (["keys", "show", "/nonexistent/keys"], "no key folder at /nonexistent/keys"),
+        (["sitl", "--fault", "uav9:motor@60"], "fault 'uav9:motor@60': the fleet has no uav9"),
+        (["sitl", "--fault", "link:all:loss=2"], "fault 'link:all:loss=2': loss must lie in [0, 1]"),
+        (["sitl", "--fault", "uav1:motor"], "needs a time, e.g. uav1:motor@3600"),
+        (["sitl", "--fault", "usv101:wings@5"], "unknown fault 'wings'"),
     ],
 )
 def test_bad_flag_values_are_one_line(capsys, argv: list[str], needle: str):
@@ -116,6 +120,14 @@ def test_record_bad_zenoh_port_is_one_line(capsys, tmp_path: Path):
 
 
 # ------------------------------------------------------------------------------------ scenario files
+
+
+def test_scenario_with_a_bad_fault_is_one_line(tmp_path: Path) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text('[faults]\ninject = ["link:uav1:outage=200/120"]\n')
+    r = _seasar("sitl", "--scenario", str(f), "--lockstep", "--duration-s", "1", "--no-log")
+    assert r.returncode == 2
+    assert "an outage lasts less than its period" in _one_line(r.stderr)
 
 
 @pytest.mark.parametrize(

@@ -302,3 +302,32 @@ def test_link_loss_with_rtl_returns_within_the_timeout_as_arducopter_does() -> N
         _gcs_heartbeat(f, ap, f.world.now_ns)
         _run(f, 50.6)
         assert ap.mode == ap.MODES["RTL"]
+
+
+def _param_set(ap, name: str, value: float) -> None:  # noqa: ANN001 - as a ground station's PARAM_SET
+    m = ap.link.mav.param_set_encode(ap.sysid, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+    ap.handle(m, ("127.0.0.1", 9), ap.world.now_ns)
+
+
+def test_a_ground_station_strikes_faults_live_with_sim_parameters() -> None:
+    with _fleet() as f:
+        ap = f.uavs[0]
+        _fly(ap)
+        _run(f, 40.0)
+        _param_set(ap, "SIM_GPS_DISABLE", 1)
+        _run(f, 41.0)
+        assert not ap.gps_ok and ap.mode == ap.MODES["LAND"]
+        n = f.faults.notices[-1]
+        assert (n.window.kind, n.active, n.window.spec) == ("gps", True, "uav1:param SIM_GPS_DISABLE=1")
+        _param_set(ap, "SIM_GPS_DISABLE", 0)
+        assert ap.gps_ok and not f.faults.notices[-1].active
+        frame = ap.link.mav.heartbeat_encode(2, 3, 0, 0, 0).pack(ap.link.mav)
+        assert ap.radio is None
+        _param_set(ap, "SIM_LINK_LOSS", 1.0)  # (its own PARAM_VALUE answer is lost already)
+        lost = ap.radio_lost
+        assert not ap._gate_tx(frame, ("127.0.0.1", 9)) and ap.radio_lost == lost + 1  # every GCS frame lost
+        _param_set(ap, "SIM_LINK_LOSS", 0.0)
+        assert ap.radio is None and f.faults.notices[-1].window.kind == "link"
+        _param_set(ap, "SIM_ENGINE_FAIL", 1)
+        _run(f, 43.0)
+        assert ap.disabled() and not ap.airborne()

@@ -99,3 +99,40 @@ def test_link_counts_become_one_series_per_reason(tmp_path) -> None:
     sink.close()
     rec.flush()
     rec.disconnect()
+
+
+def test_the_replay_marks_where_and_when_each_fault_struck(tmp_path) -> None:
+    import rerun as rr
+
+    from seasar.bridges.zenoh import codecs, keys
+
+    rec = rr.RecordingStream("seasar-test")
+    rec.save(str(tmp_path / "faults.rrd"))
+    logged: list[tuple[str, object]] = []
+
+    class Spy:  # the recording, noting what the sink logs where
+        def log(self, path: str, what: object, **kw: object) -> None:
+            logged.append((path, what))
+            rec.log(path, what, **kw)
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(rec, name)
+
+    sink = rs.RerunSink(Spy(), flush_every_s=5.0)
+    key = keys.faults()
+    for msg in (
+        codecs.Fault(10_000_000_000, "all", "link", "link:all:loss=0.2", True, 0.2, 0.0, 0.0, "radio"),
+        codecs.Fault(3_600_000_000_000, "uav/2", "motor", "uav2:motor@3600", True, 0.0, 1200.0, 800.0, "ditch"),
+        codecs.Fault(3_700_000_000_000, "uav/2", "motor", "uav2:motor@3600", False, 0.0, 1210.0, 805.0, "over"),
+    ):
+        sink.on_message(key, msg, msg.stamp_ns)
+    sink.close()
+    rec.flush()
+    rec.disconnect()
+    lines = [w for p, w in logged if p == f"{key}/log"]
+    assert len(lines) == 3  # each strike and end, in the fault log
+    marks = [w for p, w in logged if p == key]
+    assert len(marks) == 1  # one place on the map: the UAV's (a link impairment of every vehicle has none)
+    pts = marks[0].positions.as_arrow_array().to_pylist()
+    assert pts == [list(rv.sea_xy(1200.0, 800.0))]
+    assert "uav2:motor@3600 at 3600 s" in marks[0].labels.as_arrow_array().to_pylist()[0]
