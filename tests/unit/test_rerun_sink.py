@@ -122,8 +122,12 @@ def test_the_replay_marks_where_and_when_each_fault_struck(tmp_path) -> None:
     key = keys.faults()
     for msg in (
         codecs.Fault(10_000_000_000, "all", "link", "link:all:loss=0.2", True, 0.2, 0.0, 0.0, "radio"),
-        codecs.Fault(3_600_000_000_000, "uav/2", "motor", "uav2:motor@3600", True, 0.0, 1200.0, 800.0, "ditch"),
-        codecs.Fault(3_700_000_000_000, "uav/2", "motor", "uav2:motor@3600", False, 0.0, 1210.0, 805.0, "over"),
+        codecs.Fault(
+            3_600_000_000_000, "uav/2", "motor", "uav2:motor@3600", True, 0.0, 1200.0, 800.0, "ditch"
+        ),
+        codecs.Fault(
+            3_700_000_000_000, "uav/2", "motor", "uav2:motor@3600", False, 0.0, 1210.0, 805.0, "over"
+        ),
     ):
         sink.on_message(key, msg, msg.stamp_ns)
     sink.close()
