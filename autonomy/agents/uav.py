@@ -77,6 +77,7 @@ class PeerInfo:
     energy_wh: float = 0.0
     height_m: float = 0.0  # above the water (-down)
     climb_m_s: float = 0.0  # vertical speed, up positive
+    disabled: bool = False  # a fault put it out of action
 
 
 @dataclass
@@ -201,8 +202,8 @@ class UAVBrain(Brain):
                     self._unsent += self.drift_map.add(msg.looks)
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
-                info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on,
-                                msg.landed_state == 1, msg.battery_wh, -msg.down_m, -msg.vd_m_s)  # fmt: skip
+                info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on, msg.landed_state == 1,
+                                msg.battery_wh, -msg.down_m, -msg.vd_m_s, msg.disabled)  # fmt: skip
                 if parts.kind == "usv":
                     if msg.disabled:  # out of action: no deck to fly to (its agent hands its queue over)
                         self.usvs.pop(msg.system_id, None)
@@ -443,8 +444,9 @@ class UAVBrain(Brain):
         )  # fmt: skip
 
     def _usv_lost(self, usv: int) -> bool:
-        """Whether USV ``usv``'s telemetry says a fault has put it out of action."""
-        return usv in self.usv_disabled
+        """Whether USV ``usv`` can charge no one: a fault put it out of action, or a UAV out of action sits on
+        its pad (by their telemetry)."""
+        return usv in self.usv_disabled or any(p.docked_on == usv and p.disabled for p in self.peers.values())
 
     def _deck_taken(self, usv: int | None) -> bool:
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
@@ -475,8 +477,9 @@ class UAVBrain(Brain):
         c.takeoff((self.sc.uav.search_alt_m if alt_m is None else alt_m) - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
+        usable = [s for s in self.usvs if not self._usv_lost(s)] or list(self.usvs)
         return min(
-            self.usvs,
+            usable,
             key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s),
         )
 
@@ -509,7 +512,11 @@ class UAVBrain(Brain):
             if p.docked_on:
                 on_deck.setdefault(p.docked_on, []).append(p)
         dist, free = [], []
-        for sid, u in self.usvs.items():
+        usable = [s for s in self.usvs if not self._usv_lost(s)] or list(
+            self.usvs
+        )  # a blocked pad charges no one
+        for sid in usable:
+            u = self.usvs[sid]
             dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
             busy = on_deck.get(sid, ())
             free.append(

@@ -245,6 +245,12 @@ class USVBrain(Brain):
             and not (s in self.usv_states and (self.usv_states[s].disabled or self.usv_states[s].agent_standby))
         ]  # fmt: skip
 
+    def _chargers(self, node: Node) -> list[int]:
+        """The USVs in the mission whose pad can take a UAV: not one blocked by a UAV out of action on it
+        (its motors failed on the deck; it stays there), which still searches but charges no one."""
+        blocked = {s.docked_on for s in self.uav_states.values() if s.disabled and s.docked_on}
+        return [s for s in self._live_usvs(node) if s not in blocked]
+
     def _stand_down(self, node: Node, now_ns: int) -> None:
         """Our boat is out of action: give back every UAV we were serving (the others take them over)."""
         if self.stood_down:
@@ -315,7 +321,7 @@ class USVBrain(Brain):
             pos = (st.north_m, st.east_m) if st is not None else (r.north_m, r.east_m)
             reqs.append(OpenRequest(uid, pos, r.energy_wh, r.urgency, r.stamp_ns / 1e9, self._on_water(uid)))
         usvs = []
-        for sid in self._live_usvs(node):
+        for sid in self._chargers(node):
             pos = self._shared_pos(node, sid)
             docked = [u for u, s in self.uav_states.items() if s.docked_on == sid or committed.get(u) == sid]
             free_s = 0.0
