@@ -70,6 +70,12 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
             [c.north_m * km for c in acc.confirmations],
             marker="*", c="yellow", edgecolors="k", s=160, label="confirmed by USV", zorder=6,
         )  # fmt: skip
+    struck = [f for f in metrics.faults if f.vehicle != "all"]
+    for i, f in enumerate(struck):  # where each vehicle's fault struck
+        ax_map.plot(f.east_m * km, f.north_m * km, marker="X", color="orangered", mec="k", ms=11, ls="",
+                    zorder=7, label="fault struck" if i == 0 else None)  # fmt: skip
+        ax_map.annotate(f"{f.kind} {f.start_s / 60:.0f} min", (f.east_m * km, f.north_m * km), fontsize=7,
+                        xytext=(5, 5), textcoords="offset points", color="orangered")  # fmt: skip
     ax_map.set_xlabel("east [km]")
     ax_map.set_ylabel("north [km]")
     ax_map.set_title("the fleet's POC at the end, tracks, survivors' drift" if metrics.sar is not None
@@ -100,6 +106,13 @@ def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str 
             color=colour.get(("uav", s.uav_id), "green"),
             alpha=0.15,
         )
+    for f in metrics.faults:  # when each fault struck (and, shaded, how long it lasted)
+        for ax in (ax_cov, ax_bat):
+            ax.axvline(f.start_s * minutes, color="orangered", lw=0.9, ls="--")
+            if f.end_s is not None:
+                ax.axvspan(f.start_s * minutes, f.end_s * minutes, color="orangered", alpha=0.08)
+        ax_bat.annotate(f"{f.vehicle} {f.kind}", (f.start_s * minutes, 102), fontsize=6, color="orangered",
+                        rotation=90, va="top", ha="right")  # fmt: skip
     ax_bat.set_xlabel("simulated time [min]")
     ax_bat.set_ylabel("battery [%]")
     ax_bat.set_ylim(0, 105)
