@@ -78,6 +78,7 @@ class PeerInfo:
     height_m: float = 0.0  # above the water (-down)
     climb_m_s: float = 0.0  # vertical speed, up positive
     disabled: bool = False  # a fault put it out of action
+    standby: bool = False  # its agent stands back: an operator (or a failsafe) has it
 
 
 @dataclass
@@ -203,7 +204,7 @@ class UAVBrain(Brain):
             elif isinstance(msg, VehicleState):
                 parts = keys.parse_key(key)
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on, msg.landed_state == 1,
-                                msg.battery_wh, -msg.down_m, -msg.vd_m_s, msg.disabled)  # fmt: skip
+                                msg.battery_wh, -msg.down_m, -msg.vd_m_s, msg.disabled, msg.agent_standby)  # fmt: skip
                 if parts.kind == "usv":
                     if msg.disabled:  # out of action: no deck to fly to (its agent hands its queue over)
                         self.usvs.pop(msg.system_id, None)
@@ -624,4 +625,9 @@ class UAVBrain(Brain):
             grid=self.grid,
             poc=poc,
             sar=sar,
+            out_of_mission=tuple(
+                i
+                for i, s in enumerate(self.uav_sysids)
+                if s in self.peers and (self.peers[s].disabled or self.peers[s].standby)
+            ),
         )

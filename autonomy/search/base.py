@@ -70,6 +70,10 @@ class SearchObs:
     # A SAR case (drifting survivors, seasar.autonomy.driftmap); None for the paper's static targets.
     poc: torch.Tensor | None = None  # [E, M, H, W] float, each UAV's predicted probability of containment
     sar: SarView | None = None
+    # Fleet indices of the UAVs out of the mission (a fault put them out of action, or an operator has
+    # them), as the agents hear it from their telemetry; a policy that splits the area gives their share
+    # to the others. Empty in the training envs.
+    out_of_mission: tuple[int, ...] = ()
 
 
 @dataclass

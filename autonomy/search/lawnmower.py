@@ -107,9 +107,15 @@ class LawnmowerPolicy(_LaneFollower):
 
 
 class PartitionedLawnmowerPolicy(_LaneFollower):
-    """Area split into ``fleet_size`` horizontal strips; UAV i sweeps strip i from its nearer south corner."""
+    """Area split into ``fleet_size`` horizontal strips; UAV i sweeps strip i from its nearer south corner.
+
+    Strips of UAVs out of the mission (``SearchObs.out_of_mission``) are shared out among the others in
+    order (the k-th out strip to the k-th UAV still in, round robin), so every UAV works them out alike
+    from what it hears. A UAV done with its own strip sweeps its adopted ones, from the first lane its
+    fused map has not yet seen (lanes the lost UAV or a neighbour already swept are skipped)."""
 
     def reset(self, obs: SearchObs) -> None:
+        self.adopted: set[int] = set()
         g = obs.grid
         west, east = self._edges(obs)
         strip_m = g.size_m / obs.fleet_size
@@ -121,3 +127,41 @@ class PartitionedLawnmowerPolicy(_LaneFollower):
         self.dir_e = torch.where(nearer_west, torch.ones_like(lo), -torch.ones_like(lo))
         self.turn_e = torch.where(nearer_west, torch.full_like(lo, west), torch.full_like(lo, east))
         self.phase = torch.full(lo.shape, TRANSIT, dtype=torch.long)
+
+    def act(self, obs: SearchObs) -> torch.Tensor:
+        if obs.out_of_mission and bool((self.phase == DONE).all()) and obs.pos_m.shape[:2] == (1, 1):
+            self._adopt(obs)
+        return super().act(obs)
+
+    def _adopt(self, obs: SearchObs) -> None:
+        """Done with its strip (one UAV, an onboard agent): take the next unswept strip given to it."""
+        me = int(obs.uav_index[0, 0])
+        out = sorted(set(obs.out_of_mission) - {me})
+        active = [i for i in range(obs.fleet_size) if i not in out]
+        mine = [
+            j for k, j in enumerate(out) if active and active[k % len(active)] == me and j not in self.adopted
+        ]
+        g = obs.grid
+        strip_m = g.size_m / obs.fleet_size
+        half_fp = g.footprint_m / 2.0
+        seen = ((obs.n_pos[0, 0] + obs.n_neg[0, 0]) > 0).float()
+        for j in mine:
+            self.adopted.add(j)
+            lo, hi = j * strip_m + half_fp, (j + 1) * strip_m - half_fp
+            lane = lo
+            while lane <= hi + 1e-6:  # the first lane the fused map has not mostly seen
+                r0 = int(max(0.0, (lane - half_fp) / g.cell_m))
+                r1 = int(min(seen.shape[0], round((lane + half_fp) / g.cell_m)))
+                if seen[r0:r1].mean() < 0.9:
+                    break
+                lane += g.footprint_m
+            if lane > hi + 1e-6:
+                continue  # already swept: nothing left of that strip
+            west, east = self._edges(obs)
+            nearer_west = float(obs.pos_m[0, 0, 1]) < g.size_m / 2.0
+            self.lane_n = torch.full_like(self.lane_n, lane)
+            self.last_n = torch.full_like(self.last_n, max(lane, hi))
+            self.dir_e = torch.full_like(self.dir_e, 1.0 if nearer_west else -1.0)
+            self.turn_e = torch.full_like(self.turn_e, west if nearer_west else east)
+            self.phase = torch.full_like(self.phase, TRANSIT)
+            return

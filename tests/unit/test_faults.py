@@ -331,3 +331,51 @@ def test_a_ground_station_strikes_faults_live_with_sim_parameters() -> None:
         _param_set(ap, "SIM_ENGINE_FAIL", 1)
         _run(f, 43.0)
         assert ap.disabled() and not ap.airborne()
+
+
+# The partitioned search shares a lost UAV's strip out -----------------------------------------------------
+
+
+def _strip_obs(index: int, fleet: int, pos: tuple[float, float], out: tuple[int, ...], seen_rows: int = 0):  # noqa: ANN202
+    import torch
+
+    from seasar.autonomy.search import search_grid
+    from seasar.autonomy.search.base import SearchObs
+
+    g = search_grid(load_scenario("paper"))
+    h = g.n_cells
+    n_neg = torch.zeros((1, 1, h, h), dtype=torch.int32)
+    n_neg[0, 0, 50 : 50 + seen_rows, :] = 1  # rows of strip 1 (of 2) already looked at
+    return SearchObs(
+        pos_m=torch.tensor([[pos]]), n_pos=torch.zeros((1, 1, h, h), dtype=torch.int32), n_neg=n_neg,
+        peers_pos_m=torch.zeros((1, 1, 1, 2)), peers_valid=torch.zeros((1, 1, 1), dtype=torch.bool),
+        energy_used_wh=torch.zeros((1, 1)), uav_index=torch.tensor([[index]]), fleet_size=fleet, step=0, grid=g,
+        out_of_mission=out,
+    )  # fmt: skip
+
+
+def test_a_uav_done_with_its_strip_takes_over_the_lost_uavs_from_its_first_unseen_lane() -> None:
+    from seasar.autonomy.search.lawnmower import DONE, PartitionedLawnmowerPolicy
+
+    p = PartitionedLawnmowerPolicy()
+    p.reset(_strip_obs(0, 2, (150.0, 150.0), ()))
+    p.phase[:] = DONE  # strip 0 (south half) swept
+    assert p.act(_strip_obs(0, 2, (4850.0, 9850.0), ()))[0, 0].tolist() == pytest.approx([4850.0, 9850.0])  # holds
+    wp = p.act(_strip_obs(0, 2, (4850.0, 9850.0), (1,), seen_rows=12))[0, 0]
+    # rows 50-61 (5000-6200 m) were seen by the lost UAV: the first lane left is centred at 6350 m
+    assert float(wp[0]) == pytest.approx(6350.0) and float(wp[1]) == pytest.approx(9850.0)
+
+
+def test_the_lost_strips_are_shared_out_in_order_and_only_to_a_uav_done_with_its_own() -> None:
+    from seasar.autonomy.search.lawnmower import DONE, TRANSIT, PartitionedLawnmowerPolicy
+
+    for me, takes in ((0, True), (1, False)):  # of 3: strip 2 is lost; the first still in (UAV 0) takes it
+        p = PartitionedLawnmowerPolicy()
+        p.reset(_strip_obs(me, 3, (100.0, 100.0), ()))
+        p.phase[:] = DONE
+        p.act(_strip_obs(me, 3, (3000.0, 100.0), (2,)))
+        assert (int(p.phase[0, 0]) != DONE) is takes
+    busy = PartitionedLawnmowerPolicy()
+    busy.reset(_strip_obs(0, 3, (100.0, 100.0), ()))
+    busy.act(_strip_obs(0, 3, (100.0, 100.0), (2,)))
+    assert int(busy.phase[0, 0]) == TRANSIT and float(busy.last_n[0, 0]) < 3400.0  # still on its own strip
