@@ -360,7 +360,9 @@ def test_a_uav_done_with_its_strip_takes_over_the_lost_uavs_from_its_first_unsee
     p = PartitionedLawnmowerPolicy()
     p.reset(_strip_obs(0, 2, (150.0, 150.0), ()))
     p.phase[:] = DONE  # strip 0 (south half) swept
-    assert p.act(_strip_obs(0, 2, (4850.0, 9850.0), ()))[0, 0].tolist() == pytest.approx([4850.0, 9850.0])  # holds
+    assert p.act(_strip_obs(0, 2, (4850.0, 9850.0), ()))[0, 0].tolist() == pytest.approx(
+        [4850.0, 9850.0]
+    )  # holds
     wp = p.act(_strip_obs(0, 2, (4850.0, 9850.0), (1,), seen_rows=12))[0, 0]
     # rows 50-61 (5000-6200 m) were seen by the lost UAV: the first lane left is centred at 6350 m
     assert float(wp[0]) == pytest.approx(6350.0) and float(wp[1]) == pytest.approx(9850.0)
