@@ -199,9 +199,14 @@ class USVBrain(Brain):
         hb = c.latest.get("HEARTBEAT")
         if hb is None or c.latest.get("LOCAL_POSITION_NED") is None:
             return
-        if hb.system_status == mav.MAV_STATE_EMERGENCY:  # engine gone: out of the mission, for good
+        if hb.system_status == mav.MAV_STATE_EMERGENCY:  # engine gone: out of the mission while it lasts
             self._stand_down(node, now_ns)
             return
+        if self.stood_down:  # the engine is back (a ground station's SIM_ENGINE_FAIL 0)
+            self.stood_down = False
+            node.log(now_ns, "engine back: rejoining the mission")
+            self.mode = "idle"
+            self.next_schedule_ns = self.next_plan_ns = now_ns
         took = self.override.check(c, True)
         if took == TAKEN:
             node.standby = True

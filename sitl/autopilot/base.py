@@ -74,6 +74,7 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
     MODES: dict[str, int] = {}
     DEFAULT_MODE: str = ""
     KIND: str = ""
+    FAILURE: tuple[str, str] = ("", "")  # the fault that puts the vehicle out of action, and what it says
 
     def __init__(self, world: World, index: int, sysid: int, bind: tuple[str, int]) -> None:
         self.world = world
@@ -108,6 +109,7 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self._radio_n = 0
         self.radio_lost = 0  # frames the radio model dropped, both ways
         self.gps_ok = True
+        self.failed = False  # out of action: FAILURE struck (a UAV's motors, a USV's engine)
         self.live_fault = (
             None  # set by the fleet's injector: a ground station's SIM_* parameter strikes a fault
         )
@@ -275,10 +277,17 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
     def on_link_lost_long(self) -> None:
         """The link stayed lost FS_LONG_TIMEOUT after the failsafe acted; subclasses land or hold."""
 
+    def disabled(self) -> bool:
+        return self.failed
+
     def fault(self, kind: str, active: bool, value: float) -> None:
         """A fault strikes (``active``) or ends (seasar.sitl.injector); subclasses add their own kinds.
         ``value`` of a glitch is its (north, east) offset as ``complex`` metres."""
-        if kind == "gps":
+        if kind == self.FAILURE[0]:
+            self.failed = active
+            self.text(mav.MAV_SEVERITY_EMERGENCY if active else mav.MAV_SEVERITY_INFO,
+                      self.FAILURE[1] if active else f"{kind.capitalize()} restored")  # fmt: skip
+        elif kind == "gps":
             self.gps_ok = not active
             self.text(mav.MAV_SEVERITY_CRITICAL if active else mav.MAV_SEVERITY_INFO,
                       "GPS: no fix" if active else "GPS: fix regained")  # fmt: skip

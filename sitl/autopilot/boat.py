@@ -20,6 +20,7 @@ class Boat(Autopilot):
     MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
     DEFAULT_MODE = "HOLD"
     KIND = "usv"
+    FAILURE = ("engine", "Engine failure: drifting")
 
     def __init__(self, world, index, sysid, bind) -> None:  # noqa: ANN001 - see Autopilot
         super().__init__(world, index, sysid, bind)
@@ -27,7 +28,6 @@ class Boat(Autopilot):
         self.vel_target: tuple[float, float, int] | None = None
         self.hold_point: tuple[float, float] | None = None
         self.speed_m_s = self.params["CRUISE_SPEED"].value
-        self.engine_failed = False
 
     def position_ne(self) -> tuple[float, float]:
         p = self.world.usv_pos[self.index]
@@ -78,16 +78,6 @@ class Boat(Autopilot):
     def on_link_lost_long(self) -> None:
         if self.mode != self.MODES["HOLD"]:
             self.set_mode(self.MODES["HOLD"])
-
-    def disabled(self) -> bool:
-        return self.engine_failed
-
-    def fault(self, kind: str, active: bool, value: float) -> None:
-        if kind == "engine" and active:
-            self.engine_failed = True
-            self.text(mav.MAV_SEVERITY_EMERGENCY, "Engine failure: drifting")
-        else:
-            super().fault(kind, active, value)
 
     def arm(self, arm: bool, force: bool = False) -> int:
         if arm and self.mode == self.MODES["AUTO"] and not force:
@@ -152,7 +142,7 @@ class Boat(Autopilot):
         n, e = self.position_ne()
         M = self.MODES
         # no engine, or no fix to hold a position or steer by (Rover's EKF failsafe holds: the boat drifts)
-        if not self.armed or self.mode == M["MANUAL"] or self.engine_failed or not self.gps_ok:
+        if not self.armed or self.mode == M["MANUAL"] or self.failed or not self.gps_ok:
             self._write(Cmd.IDLE, n, e)
             return
         if self.mode in (M["HOLD"], M["LOITER"]):

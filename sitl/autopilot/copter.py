@@ -21,6 +21,7 @@ class Copter(Autopilot):
     MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
     DEFAULT_MODE = "STABILIZE"
     KIND = "uav"
+    FAILURE = ("motor", "Motor failure: ditching")
 
     def __init__(self, world, index, sysid, bind) -> None:  # noqa: ANN001 - see Autopilot
         super().__init__(world, index, sysid, bind)
@@ -32,7 +33,6 @@ class Copter(Autopilot):
         self.speed_m_s = self.params["WPNAV_SPEED"].value / 100.0
         self._landed_since_ns: int | None = None
         self._item_started_ns = 0
-        self.motor_failed = False
         self.battery_critical = False
 
     # State views ------------------------------------------------------------------------------------
@@ -171,20 +171,9 @@ class Copter(Autopilot):
         if self.airborne() and self.mode != self.MODES["LAND"]:
             self.set_mode(self.MODES["LAND"])
 
-    # Faults -----------------------------------------------------------------------------------------
-    def disabled(self) -> bool:
-        return self.motor_failed
-
-    def fault(self, kind: str, active: bool, value: float) -> None:
-        if kind == "motor" and active:
-            self.motor_failed = True
-            self.text(mav.MAV_SEVERITY_EMERGENCY, "Motor failure: ditching")
-        else:
-            super().fault(kind, active, value)
-
     # Arming and modes -------------------------------------------------------------------------------
     def arm(self, arm: bool, force: bool = False) -> int:
-        if arm and self.motor_failed:
+        if arm and self.failed:
             self.text(mav.MAV_SEVERITY_CRITICAL, "Arm: motor failure")
             return DENIED
         if arm:
@@ -299,7 +288,7 @@ class Copter(Autopilot):
     def control(self, now_ns: int) -> None:
         n, e = self.position_ne()
         alt = self.altitude_m()
-        if self.motor_failed and self.armed:  # the motors stopped: it falls to the water
+        if self.failed and self.armed:  # the motors stopped: it falls to the water
             self._disarm()
         if not self.armed:
             self._write(Cmd.IDLE, n, e, alt)

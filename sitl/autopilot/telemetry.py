@@ -40,7 +40,8 @@ class Telemetry:
     rates), ``MAV_TYPE``, ``MODES``, ``mode``, ``armed``, ``battery_failsafe``, ``link_lost``, ``mission``,
     ``mission_seq``, ``home_ne`` / ``home_alt_m``, ``global_from_local()``, the state views
     ``position_ne()``, ``altitude_m()``, ``velocity_ne()``, ``yaw_rad()``, ``climb_m_s()``,
-    ``attitude_rad()`` and ``throttle_pct()``, and the schedule's state set at construction:
+    ``attitude_rad()`` and ``throttle_pct()``, the fault state ``gps_ok``, ``gps_offset_ne``, ``radio_lost``,
+    ``_radio_n`` and ``disabled()``, and the schedule's state set at construction:
     ``_intervals_ns``, ``_next_due_ns``, ``_earliest_due_ns`` and ``_pending_text`` (filled by ``text()``).
     Subclasses may override :meth:`battery`, :meth:`charge_state` and :meth:`landed_state`, and extend
     :meth:`_make_builders`.
@@ -183,10 +184,6 @@ class Telemetry:
         n, e = self.position_ne()
         dn, de = self.gps_offset_ne
         return n + dn, e + de
-
-    def disabled(self) -> bool:
-        """Whether a fault has put the vehicle out of action (a UAV's motors, a USV's engine)."""
-        return False
 
     def _global_position_int(self) -> object:
         n, e = self.reported_ne()

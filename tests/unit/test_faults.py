@@ -331,6 +331,13 @@ def test_a_ground_station_strikes_faults_live_with_sim_parameters() -> None:
         _param_set(ap, "SIM_ENGINE_FAIL", 1)
         _run(f, 43.0)
         assert ap.disabled() and not ap.airborne()
+        _param_set(ap, "SIM_ENGINE_FAIL", 0)
+        assert ap.disabled()  # motors do not come back to a UAV in the water
+        boat = f.usvs[0]
+        _param_set(boat, "SIM_ENGINE_FAIL", 1)
+        assert boat.disabled()
+        _param_set(boat, "SIM_ENGINE_FAIL", 0)
+        assert not boat.disabled()  # a boat's engine restarts
 
 
 # The partitioned search shares a lost UAV's strip out -----------------------------------------------------
