@@ -1,14 +1,15 @@
 """The fault matrix: the paper mission under each injected fault, against the same mission fault-free.
 
     .venv/bin/python bench/faults.py [--cases NAME,...] [--seeds 0,1] [--endurance 1.0,0.75]
-                                     [--duration-s 9000] [--out DIR]
+                                     [--duration-s 9000] [--scenario paper] [--search NAME] [--out DIR]
 
-Each (endurance, seed, case) flies ``seasar sitl --lockstep`` on the paper scenario, its UAV battery scaled by
-the endurance factor (``uav.e_max_wh``), with the case's ``--fault`` specs, and reads the figures back from
-its log (``seasar metrics``) and the simulator's own account (time below E_th, ground truth). Printed per
-run and as a markdown table: UAVs that fell below E_th and for how long, charging requests served and the
-mean response, final coverage and its ratio to the fault-free run of the same seed and endurance, the
-peers' messages the agents' radios lost, and wall time.
+Each (endurance, seed, case) flies ``seasar sitl --lockstep`` on the scenario (the paper's by default), its
+UAV battery scaled by the endurance factor (``uav.e_max_wh``), with the case's ``--fault`` specs, and reads
+the figures back from its log (``seasar metrics``) and the simulator's own account (time below E_th, ground
+truth). Printed per run and as a markdown table: UAVs that fell below E_th and for how long, charging
+requests served and the mean response, final coverage (on a SAR case: the expected POS at the end) and its
+ratio to the fault-free run of the same seed and endurance, the peers' messages the agents' radios lost,
+and wall time.
 """
 
 from __future__ import annotations
@@ -49,9 +50,12 @@ class Row:
     wall_s: float
 
 
-def fly(scenario: Path, seed: int, faults: list[str], duration_s: float, log: Path) -> tuple[float, float]:
+def fly(
+    scenario: Path, seed: int, faults: list[str], duration_s: float, log: Path, search: str
+) -> tuple[float, float]:
     cmd = [sys.executable, "-m", "seasar", "sitl", "--scenario", str(scenario), "--seed", str(seed), "--lockstep",
-           "--duration-s", f"{duration_s:g}", "--log", str(log)] + [a for f in faults for a in ("--fault", f)]  # fmt: skip
+           "--duration-s", f"{duration_s:g}", "--log", str(log), "--search", search, "--base-port", "0"]  # fmt: skip
+    cmd += [a for f in faults for a in ("--fault", f)]
     t0 = time.monotonic()
     r = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.monotonic() - t0
@@ -70,7 +74,8 @@ def measure(log: Path, e_th_wh: float) -> tuple[int, int, int, float | None, flo
         for (kind, _), tr in acc.telemetry.items()
         if kind == "uav" and tr.battery_wh and min(tr.battery_wh) < e_th_wh
     )
-    return below, len(m.served), len(m.services), m.mean_response_s, m.final_coverage, m.radio_lost
+    found = m.sar.pos[-1][1] if m.sar is not None and m.sar.pos else m.final_coverage  # POS, or coverage
+    return below, len(m.served), len(m.services), m.mean_response_s, found, m.radio_lost
 
 
 def main() -> None:
@@ -81,6 +86,10 @@ def main() -> None:
         "--endurance", default="1.0", help="UAV battery factors, comma-separated (1 = the paper's)"
     )
     ap.add_argument("--duration-s", type=float, default=9000.0)
+    ap.add_argument(
+        "--scenario", default="paper", help="a bundled scenario or a file (a SAR case reports POS)"
+    )
+    ap.add_argument("--search", default="partitioned", help="the UAVs' search policy (default: %(default)s)")
     ap.add_argument("--out", help="keep the logs here (default: a scratch folder, removed)")
     a = ap.parse_args()
     from seasar.sitl.scenario import load_scenario, save_scenario
@@ -89,28 +98,29 @@ def main() -> None:
     unknown = [c for c in cases if c not in CASES]
     if unknown:
         ap.error(f"unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
-    base = load_scenario("paper")
+    base = load_scenario(a.scenario)
     rows: list[Row] = []
+    measure_name = "POS" if base.sar is not None else "coverage"
     with tempfile.TemporaryDirectory(prefix="seasar-faults-") as tmp:
         out = Path(a.out) if a.out else Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
         for k in (float(x) for x in a.endurance.split(",")):
             sc = dataclasses.replace(base, uav=dataclasses.replace(base.uav, e_max_wh=base.uav.e_max_wh * k))
             scen = save_scenario(
-                sc, Path(tmp) / f"paper-e{k:g}.toml", f"bench/faults.py: the paper, battery x{k:g}"
+                sc, Path(tmp) / f"{sc.name}-e{k:g}.toml", f"bench/faults.py: {sc.name}, x{k:g}"
             )
             for seed in (int(s) for s in a.seeds.split(",")):
                 for case in cases:
                     log = out / f"e{k:g}-s{seed}-{case}.mcap"
-                    wall, below_s = fly(scen, seed, CASES[case], a.duration_s, log)
+                    wall, below_s = fly(scen, seed, CASES[case], a.duration_s, log, a.search)
                     below, served, reqs, resp, cov, lost = measure(log, sc.uav.e_th_wh)
                     row = Row(k, seed, case, below, below_s, served, reqs, resp, cov, lost, wall)
                     rows.append(row)
                     print(f"endurance x{k:g} seed {seed} {case:<12s} below E_th: {below} UAVs, {below_s:.0f} s; "
-                          f"served {served}/{reqs}, mean response {resp or float('nan'):.0f} s; coverage "
+                          f"served {served}/{reqs}, mean response {resp or float('nan'):.0f} s; {measure_name} "
                           f"{100 * cov:.1f} %; radio lost {lost}; wall {wall:.0f} s", flush=True)  # fmt: skip
     free = {(r.endurance, r.seed): r.coverage for r in rows if r.case == "fault-free"}
-    print("\n| battery | seed | case | UAVs below E_th | time below E_th | served | mean response | coverage "
+    print(f"\n| battery | seed | case | UAVs below E_th | time below E_th | served | mean response | {measure_name} "
           "| of fault-free | radio lost | wall |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
