@@ -122,6 +122,11 @@ class PartitionedLawnmowerPolicy(_LaneFollower):
         lo = obs.uav_index.float() * strip_m
         half_fp = g.footprint_m / 2.0
         self.lane_n = lo + half_fp
+        one_agent = obs.pos_m.shape[:2] == (1, 1)
+        if one_agent:  # an onboard agent (restarted, say): from the first lane its fused map has not seen
+            top = float(lo[0, 0]) + strip_m - half_fp
+            first = min(self._first_unseen(obs, float(self.lane_n[0, 0]), top), top)
+            self.lane_n = torch.full_like(self.lane_n, first)
         self.last_n = (lo + strip_m - half_fp).clamp_min(self.lane_n)
         nearer_west = obs.pos_m[..., 1] < g.size_m / 2.0
         self.dir_e = torch.where(nearer_west, torch.ones_like(lo), -torch.ones_like(lo))
@@ -132,6 +137,22 @@ class PartitionedLawnmowerPolicy(_LaneFollower):
         if obs.out_of_mission and bool((self.phase == DONE).all()) and obs.pos_m.shape[:2] == (1, 1):
             self._adopt(obs)
         return super().act(obs)
+
+    @staticmethod
+    def _first_unseen(obs: SearchObs, lo: float, hi: float) -> float:
+        """The first lane centre from ``lo`` (north, one footprint apart) whose cells the fused map has not
+        mostly seen; past ``hi`` if every lane up to it has been swept."""
+        g = obs.grid
+        half_fp = g.footprint_m / 2.0
+        seen = ((obs.n_pos[0, 0] + obs.n_neg[0, 0]) > 0).float()
+        lane = lo
+        while lane <= hi + 1e-6:
+            r0 = int(max(0.0, (lane - half_fp) / g.cell_m))
+            r1 = int(min(seen.shape[0], round((lane + half_fp) / g.cell_m)))
+            if r1 <= r0 or seen[r0:r1].mean() < 0.9:
+                break
+            lane += g.footprint_m
+        return lane
 
     def _adopt(self, obs: SearchObs) -> None:
         """Done with its strip (one UAV, an onboard agent): take the next unswept strip given to it."""
@@ -144,17 +165,10 @@ class PartitionedLawnmowerPolicy(_LaneFollower):
         g = obs.grid
         strip_m = g.size_m / obs.fleet_size
         half_fp = g.footprint_m / 2.0
-        seen = ((obs.n_pos[0, 0] + obs.n_neg[0, 0]) > 0).float()
         for j in mine:
             self.adopted.add(j)
             lo, hi = j * strip_m + half_fp, (j + 1) * strip_m - half_fp
-            lane = lo
-            while lane <= hi + 1e-6:  # the first lane the fused map has not mostly seen
-                r0 = int(max(0.0, (lane - half_fp) / g.cell_m))
-                r1 = int(min(seen.shape[0], round((lane + half_fp) / g.cell_m)))
-                if seen[r0:r1].mean() < 0.9:
-                    break
-                lane += g.footprint_m
+            lane = self._first_unseen(obs, lo, hi)
             if lane > hi + 1e-6:
                 continue  # already swept: nothing left of that strip
             west, east = self._edges(obs)

@@ -388,3 +388,13 @@ def test_the_lost_strips_are_shared_out_in_order_and_only_to_a_uav_done_with_its
     busy.reset(_strip_obs(0, 3, (100.0, 100.0), ()))
     busy.act(_strip_obs(0, 3, (100.0, 100.0), (2,)))
     assert int(busy.phase[0, 0]) == TRANSIT and float(busy.last_n[0, 0]) < 3400.0  # still on its own strip
+
+
+def test_a_restarted_partitioned_agent_starts_from_the_first_lane_its_map_has_not_seen() -> None:
+    from seasar.autonomy.search.lawnmower import PartitionedLawnmowerPolicy
+
+    p = PartitionedLawnmowerPolicy()
+    p.reset(_strip_obs(1, 2, (5000.0, 100.0), ()))
+    assert float(p.lane_n[0, 0]) == pytest.approx(5150.0)  # a fresh map: its strip's first lane
+    p.reset(_strip_obs(1, 2, (5000.0, 100.0), (), seen_rows=12))
+    assert float(p.lane_n[0, 0]) == pytest.approx(6350.0)  # its neighbours' map has the lanes up to 6200 m
