@@ -111,6 +111,7 @@ class UAVBrain(Brain):
     _unsent: list[Look] = field(default_factory=list)  # looks taken or heard since the last Looks sent
     _now_s: float = 0.0  # the time of the decision being made
     stood_down: bool = False  # a fault put our UAV out of action
+    _tag: str | None = None  # of request ids: a restarted agent's differ from its predecessor's
     override: Override = field(default_factory=lambda: Override(("GUIDED",)))  # who flies it (override.py)
     usv_disabled: set[int] = field(default_factory=set)  # USVs a fault put out of action
 
@@ -492,7 +493,7 @@ class UAVBrain(Brain):
             return
         if self.request_id is None:
             self.request_seq += 1
-            self.request_id = f"uav{node.sysid}-{self.request_seq}"
+            self.request_id = f"uav{node.sysid}-{self._request_tag(node, now_ns)}{self.request_seq}"
             node.log(now_ns, f"requesting a charge ({energy:.1f} Wh, threshold {threshold:.1f} Wh)")
         parked = self.phase is Phase.PARKED
         if now_ns - self.last_request_ns >= REQUEST_REPEAT_NS or parked != self.request_on_water:
@@ -501,6 +502,14 @@ class UAVBrain(Brain):
                 now_ns, self.request_id, node.sysid, pos[0], pos[1], energy, urgency, on_water=parked))  # fmt: skip
             self.last_request_ns = now_ns
             self.request_on_water = parked
+
+    def _request_tag(self, node: Node, now_ns: int) -> str:
+        """What makes a restarted agent's request ids new (``uav3-r1230-1``): its predecessor's were
+        ``uav3-1``, ``uav3-2``, ... and a USV that served ``uav3-1`` would take the new one for the old."""
+        if self._tag is None:
+            fanout = getattr(node, "fanout", None)
+            self._tag = f"r{now_ns // 1_000_000_000}-" if getattr(fanout, "rejoin", False) else ""
+        return self._tag
 
     def _request_threshold_wh(self, pos: tuple[float, float]) -> float:
         """Residual energy at which to ask for a charge: the request rule of ``FleetConstants`` (E_th +

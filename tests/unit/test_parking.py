@@ -121,6 +121,19 @@ def test_a_uav_waiting_by_a_busy_deck_at_the_reserve_moves_clear_of_the_beacon_t
     assert reqs and reqs[-1].on_water and not reqs[-1].withdrawn  # the USVs learn it waits on the water
 
 
+def test_a_restarted_agents_requests_do_not_reuse_its_predecessors_ids():
+    from types import SimpleNamespace
+
+    ids = []
+    for rejoin in (False, True):
+        b, node = _uav(30.0, (5060.0, 5000.0), deck_taken=False)
+        b.phase, b.request_id = Phase.SEARCH, None
+        node.fanout = SimpleNamespace(rejoin=rejoin)
+        b.period(node, 1230 * 10**9, [])
+        ids.append(next(m.request_id for _, m in node.published if isinstance(m, ChargingRequest)))
+    assert ids == ["uav1-1", "uav1-r1230-1"]
+
+
 def test_above_the_reserve_or_with_a_free_deck_below_it_does_not_park():
     b, node = _uav(45.0, (5060.0, 5000.0), deck_taken=True)
     b.period(node, 10**12, [])
