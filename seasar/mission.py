@@ -317,11 +317,7 @@ def run_mission(
         lockstep = loop.lockstep
         if opts.agents != "none":
             workdir = Path(tempfile.mkdtemp(prefix="seasar-mission-"))
-            crashing = (
-                frozenset(w.vehicle for w in fleet.faults.plan.windows if w.kind == "agent")
-                if fleet.faults
-                else frozenset()
-            )
+            crashing = frozenset(w.vehicle for w in fleet.faults.plan.windows if w.kind == "agent")
             procs, restart = _spawn_agents(sc, fleet, hub, opts, lockstep, workdir, crashing)
             if restart:
                 AgentCrashes(fleet, procs, restart, session, lockstep)

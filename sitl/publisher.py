@@ -49,8 +49,7 @@ class SimPublisher:
         fleet.sensor_sinks.append(self.on_frames)
         fleet.sync_sinks.append(self.on_sync)
         fleet.step_sinks.append(self.on_step)
-        if fleet.faults is not None:
-            fleet.faults.sinks.append(self.on_fault)
+        fleet.faults.sinks.append(self.on_fault)
 
     def _pub(self, key: str) -> Publisher:
         p = self._pubs.get(key)
@@ -94,8 +93,7 @@ class SimPublisher:
 
     def on_fault(self, n: FaultNotice) -> None:
         w = n.window
-        value = w.value if isinstance(w.value, float) else 0.0
-        self.put(keys.faults(), Fault(n.now_ns, w.vehicle, w.kind, w.spec, n.active, value, n.north_m, n.east_m,
+        self.put(keys.faults(), Fault(n.now_ns, w.vehicle, w.kind, w.spec, n.active, float(w.value), n.north_m, n.east_m,
                                       n.text))  # fmt: skip
         level = LogLevel.WARNING if n.active else LogLevel.INFO
         self.put(keys.sim_events(), Event(n.now_ns, n.text, level, "sim.faults"))

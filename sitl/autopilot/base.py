@@ -110,9 +110,7 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self.radio_lost = 0  # frames the radio model dropped, both ways
         self.gps_ok = True
         self.failed = False  # out of action: FAILURE struck (a UAV's motors, a USV's engine)
-        self.live_fault = (
-            None  # set by the fleet's injector: a ground station's SIM_* parameter strikes a fault
-        )
+        self.live_fault = None  # the injector's: a ground station's SIM_* parameter strikes a fault
         self.gps_offset_ne = (0.0, 0.0)  # a GPS glitch: what the reported position is off by
         self.set_home_here()
         self._apply_rates()
