@@ -67,13 +67,14 @@ class Summary:
 def _spawn_agents(
     sc: Scenario, fleet: Fleet, hub: str, opts: MissionOptions, lockstep: bool, workdir: Path,
     alone: frozenset[str] = frozenset(),
-) -> tuple[list[subprocess.Popen], dict[str, list[str]]]:  # fmt: skip
+) -> tuple[list[subprocess.Popen], dict[str, tuple[int, list[str]]]]:  # fmt: skip
     """Start the agents (``seasar agent``, one process per vehicle or one for all) on the resolved scenario,
     written to ``workdir/scenario.toml``: the agents read the very scenario the fleet flies, overrides and
     all, and resolve nothing themselves.
 
     The vehicles in ``alone`` (those whose agent a fault crashes) get a process each, whatever the layout;
-    returned with the processes is the command that restarts each of them (``--rejoin``)."""
+    returned with the processes is, for each of them, its index among the processes and the command that
+    restarts it (``--rejoin``)."""
     from seasar.sitl.scenario import save_scenario
 
     scen = save_scenario(
@@ -94,7 +95,10 @@ def _spawn_agents(
         if opts.profile_dir:
             cmd += ["--profile", str(Path(opts.profile_dir) / f"agents-{i}.json")]
         procs.append(_start_agent(cmd))
-    restart = {s.split("=", 1)[0]: base + ["--vehicle", s, "--rejoin"] for s in single}
+    first = len(procs) - len(single)
+    restart = {
+        s.split("=", 1)[0]: (first + k, base + ["--vehicle", s, "--rejoin"]) for k, s in enumerate(single)
+    }
     return procs, restart
 
 
@@ -109,23 +113,28 @@ class AgentCrashes:
     started with ``--rejoin`` and simulated time holds until it has joined, so the run is the same at any
     speed. The vehicle meanwhile flies on its autopilot's failsafes."""
 
-    def __init__(self, fleet: Fleet, procs: list[subprocess.Popen], restart: dict[str, list[str]],
-                 session: Any, lockstep: bool) -> None:  # fmt: skip
-        from seasar.bridges.zenoh import bus, keys
-
-        self.fleet, self.procs, self.restart, self.lockstep = fleet, procs, restart, lockstep
-        self.pid_of = {name: next(p for p in procs if f"{name}=" in " ".join(p.args)) for name in restart}
-        self.marker_ns: dict[str, int] = {}  # vehicle -> the stamp of its latest Sync heard
-        self.marker: dict[str, Any] = {}  # vehicle -> its latest Sync (what a restarted agent counts on from)
-        self.crashes = 0
+    def __init__(self, fleet: Fleet, procs: list[subprocess.Popen], restart: dict[str, tuple[int, list[str]]],
+                 session: Any, lockstep: bool, workdir: Path) -> None:  # fmt: skip
+        """``restart``: vehicle -> (its agent's index in ``procs``, the command that restarts it); ``procs``
+        is kept up to date with the restarted processes (the mission stops them at the end)."""
         import threading
 
+        from seasar.bridges.zenoh import bus, keys
+
+        self.fleet, self.procs, self.restart, self.lockstep, self.workdir = (
+            fleet,
+            procs,
+            restart,
+            lockstep,
+            workdir,
+        )
+        self.marker: dict[str, Any] = {}  # vehicle -> its latest Sync (what a restarted agent counts on from)
         self._lock = threading.Lock()
 
         def on_sync(key: str, msg: Any) -> None:
             with self._lock:
-                if msg.stamp_ns > self.marker_ns.get(msg.vehicle, -1):
-                    self.marker_ns[msg.vehicle] = msg.stamp_ns
+                old = self.marker.get(msg.vehicle)
+                if old is None or msg.stamp_ns > old.stamp_ns:
                     self.marker[msg.vehicle] = msg
 
         self._subs = [
@@ -143,19 +152,19 @@ class AgentCrashes:
             self._restart(w.vehicle)
 
     def _crash(self, name: str, now_ns: int) -> None:
-        p = self.pid_of[name]
+        p = self.procs[self.restart[name][0]]
         period = self.fleet.sc.time.agent_period_ns
         last = (now_ns - 1) // period * period  # the last period the agent answered
         deadline = time.monotonic() + 10.0
         while self.lockstep and p.poll() is None and time.monotonic() < deadline:
             with self._lock:
-                if self.marker_ns.get(name, -1) >= last:
-                    break
+                m = self.marker.get(name)
+            if m is not None and m.stamp_ns >= last:
+                break
             time.sleep(0.002)
         if p.poll() is None:
             p.kill()
             p.wait(5)
-        self.crashes += 1
         self.fleet.drop_agent(name)
 
     def _restart(self, name: str) -> None:
@@ -163,19 +172,17 @@ class AgentCrashes:
         by how many messages it has put on each key since the mission began, whichever process put them."""
         import json
 
-        old = self.pid_of[name]
-        cmd = list(self.restart[name])
+        index, cmd = self.restart[name]
+        cmd = list(cmd)
         with self._lock:
             last = self.marker.get(name)
         if last is not None:
-            path = Path(cmd[cmd.index("--scenario") + 1]).with_name(f"resume-{name.replace('/', '-')}.json")
+            path = self.workdir / f"resume-{name.replace('/', '-')}.json"
             path.write_text(
                 json.dumps({"published": last.published, "counts": last.counts}), encoding="utf-8"
             )
             cmd += ["--resume", str(path)]
-        new = _start_agent(cmd)
-        self.procs[self.procs.index(old)] = new
-        self.pid_of[name] = new
+        self.procs[index] = _start_agent(cmd)
         if self.lockstep:  # hold simulated time until it has joined
             from seasar.sitl.clock import Pacer
 
@@ -320,7 +327,7 @@ def run_mission(
             crashing = frozenset(w.vehicle for w in fleet.faults.plan.windows if w.kind == "agent")
             procs, restart = _spawn_agents(sc, fleet, hub, opts, lockstep, workdir, crashing)
             if restart:
-                AgentCrashes(fleet, procs, restart, session, lockstep)
+                AgentCrashes(fleet, procs, restart, session, lockstep, workdir)
             if lockstep:
                 loop = dataclasses.replace(loop, lockstep_peers=len(fleet.vehicles))
         if not quiet:

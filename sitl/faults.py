@@ -298,12 +298,6 @@ class FaultPlan:
         windows.sort(key=lambda w: (w.start_s, w.vehicle, w.kind))
         return cls(seed, links, veh, tuple(gcs_m), windows)
 
-    def __bool__(self) -> bool:
-        return bool(self.windows)
-
-    def of(self, vehicle: str, kind: str | None = None) -> list[FaultWindow]:
-        return [w for w in self.windows if w.vehicle == vehicle and (kind is None or w.kind == kind)]
-
     def radio_for(self, vehicle: str) -> LinkModel | None:
         """The radio model of ``vehicle``'s links (None: its links are perfect)."""
         lf = tuple(f for f in self.links if f.applies(vehicle))
@@ -340,19 +334,15 @@ class LinkModel:
 
         Each impairment that applies to either end counts once; the message survives only if it survives
         them all, and their delays add up."""
-        survive, delay = 1.0, 0.0
+        survive, delay, jitter = 1.0, 0.0, 0.0
         for f in self.faults:
-            if not (f.applies(ends[0]) or f.applies(ends[1])) or not f.active(t_s):
-                continue
-            survive *= 1.0 - f.loss_at(t_s, dist_m)
-            if f.delay_s or f.jitter_s:
+            if (f.applies(ends[0]) or f.applies(ends[1])) and f.active(t_s):
+                survive *= 1.0 - f.loss_at(t_s, dist_m)
                 delay += f.delay_s
+                jitter += f.jitter_s
         u_loss, u_jit = unit_draws(self.seed, *ident)
         if u_loss >= survive:
             return Verdict(True)
-        jitter = sum(
-            f.jitter_s for f in self.faults if (f.applies(ends[0]) or f.applies(ends[1])) and f.active(t_s)
-        )
         return Verdict(False, delay + u_jit * jitter)
 
 

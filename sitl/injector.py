@@ -14,6 +14,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from seasar.bridges.mavlink import mav
 from seasar.sitl.faults import FaultPlan, FaultWindow, LinkFault, LinkModel, unit_draws
 
 
@@ -53,7 +54,7 @@ class FaultInjector:
             w = self._todo.pop(0)
             self._active.append(w)
             self._apply(w, True, now_ns)
-        for w in [w for w in self._active if w.end_s <= t + 1e-9]:
+        for w in [w for w in self._active if w.end_s <= t + 1e-9] if self._active else ():
             self._active.remove(w)
             self._apply(w, False, now_ns)
 
@@ -76,46 +77,36 @@ class FaultInjector:
             active = bool(dn or de)
         elif name == "SIM_LINK_LOSS":
             kind, active, v = "link", value > 0, float(value)
-            others = tuple(f for f in self.plan.links if f.applies(ap.name))
-            live = (LinkFault(ap.name, loss=float(value), start_s=t, spec=spec),) if active else ()
-            ap.set_radio(
-                LinkModel(self.plan.seed, others + live), self.plan.gcs_m
-            ) if others or live else None
-            if not others and not live:
-                ap.radio = None
-                ap.link.tx_gate = None
+            faults = tuple(f for f in self.plan.links if f.applies(ap.name))
+            if active:
+                faults += (LinkFault(ap.name, loss=float(value), start_s=t, spec=spec),)
+            ap.set_radio(LinkModel(self.plan.seed, faults) if faults else None, self.plan.gcs_m)
         else:
             return
         w = FaultWindow(ap.name, kind, t, math.inf, abs(v) if isinstance(v, complex) else v, spec)
-        if kind in ("gps", "glitch", "motor", "engine"):
+        if kind != "link":
             ap.fault(kind, active, v)
-        n, e = ap.position_ne()
-        notice = FaultNotice(now_ns, w, active, n, e, self._describe(w, active))
-        self.notices.append(notice)
-        for sink in self.sinks:
-            sink(notice)
-
-    def active(self, vehicle: str | None = None) -> list[FaultWindow]:
-        return [w for w in self._active if vehicle is None or w.vehicle == vehicle]
+        self._announce(w, active, now_ns, ap)
 
     def _apply(self, w: FaultWindow, active: bool, now_ns: int) -> None:
         ap = self.by_name.get(w.vehicle)
-        n = e = 0.0
-        if ap is not None:
-            n, e = ap.position_ne()
-        text = self._describe(w, active)
         if ap is not None:
             if w.kind == "battery" and active:
                 world, i = self.fleet.world, ap.index
                 world.uav_energy_wh[i] *= w.value
                 world.uav_capacity_wh[i] *= w.value
-                ap.text(2, f"Battery fault: {100 * w.value:.0f} % of the pack left")  # MAV_SEVERITY_CRITICAL
+                ap.text(mav.MAV_SEVERITY_CRITICAL, f"Battery fault: {100 * w.value:.0f} % of the pack left")
             elif w.kind == "glitch":
                 u, _ = unit_draws(self.plan.seed, "glitch", w.vehicle, w.start_s)
                 ap.fault("glitch", active, cmath.rect(w.value, 2 * cmath.pi * u))
             elif w.kind != "agent":
                 ap.fault(w.kind, active, w.value)
-        notice = FaultNotice(now_ns, w, active, n, e, text)
+        self._announce(w, active, now_ns, ap)
+
+    def _announce(self, w: FaultWindow, active: bool, now_ns: int, ap) -> None:  # noqa: ANN001
+        """Tell the sinks that ``w`` struck or ended, with where its vehicle (``ap``, None for all) was."""
+        n, e = ap.position_ne() if ap is not None else (0.0, 0.0)
+        notice = FaultNotice(now_ns, w, active, n, e, self._describe(w, active))
         self.notices.append(notice)
         for sink in self.sinks:
             sink(notice)

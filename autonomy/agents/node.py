@@ -207,7 +207,9 @@ class Node:
         the inbox lock)."""
         counts_of, before = self.fanout.counts, self.fanout.before
         for key, n, exprs in self._ours(counts):
-            if sum(counts_of[e].get(key, 0) for e in exprs) + before.get(key, 0) < n:
+            if before:  # a rejoined agent never hears what came before it subscribed
+                n -= before.get(key, 0)
+            if sum(counts_of[e].get(key, 0) for e in exprs) < n:
                 return False
         return True
 

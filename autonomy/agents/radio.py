@@ -26,7 +26,6 @@ class Radio:
         self.model = model
         self.me = me
         self.lost = 0
-        self.delayed = 0
         self._where: dict[str, tuple[float, float]] = {}  # vehicle -> its latest reported position
         self._index: dict[str, int] = {}  # per key, messages judged so far
         self._held: list[tuple[int, int, str, Any]] = []  # (due_ns, order, key, message)
@@ -57,7 +56,6 @@ class Radio:
                 continue
             due = stamp + int(v.delay_s * 1e9)
             if v.delay_s > 0 and due > now_ns:
-                self.delayed += 1
                 self._order += 1
                 heapq.heappush(self._held, (due, self._order, key, msg))
                 continue

@@ -113,7 +113,6 @@ class UAVBrain(Brain):
     stood_down: bool = False  # a fault put our UAV out of action
     _tag: str | None = None  # of request ids: a restarted agent's differ from its predecessor's
     override: Override = field(default_factory=lambda: Override(("GUIDED",)))  # who flies it (override.py)
-    usv_disabled: set[int] = field(default_factory=set)  # USVs a fault put out of action
 
     def __post_init__(self) -> None:
         n = self.grid.n_cells
@@ -207,10 +206,6 @@ class UAVBrain(Brain):
                 info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on, msg.landed_state == 1,
                                 msg.battery_wh, -msg.down_m, -msg.vd_m_s, msg.disabled, msg.agent_standby)  # fmt: skip
                 if parts.kind == "usv":
-                    if msg.disabled:  # out of action: no deck to fly to (its agent hands its queue over)
-                        self.usvs.pop(msg.system_id, None)
-                        self.usv_disabled.add(msg.system_id)
-                        continue
                     self.usvs[msg.system_id] = info
                 elif msg.system_id != me:
                     self.peers[msg.system_id] = info
@@ -448,7 +443,14 @@ class UAVBrain(Brain):
     def _usv_lost(self, usv: int) -> bool:
         """Whether USV ``usv`` can charge no one: a fault put it out of action, or a UAV out of action sits on
         its pad (by their telemetry)."""
-        return usv in self.usv_disabled or any(p.docked_on == usv and p.disabled for p in self.peers.values())
+        u = self.usvs.get(usv)
+        return (u is not None and u.disabled) or any(
+            p.docked_on == usv and p.disabled for p in self.peers.values()
+        )
+
+    def _chargers(self) -> list[int]:
+        """The USVs that can charge us (all of them if none can: better a dead boat than none to head for)."""
+        return [s for s in self.usvs if not self._usv_lost(s)] or list(self.usvs)
 
     def _deck_taken(self, usv: int | None) -> bool:
         """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
@@ -479,9 +481,8 @@ class UAVBrain(Brain):
         c.takeoff((self.sc.uav.search_alt_m if alt_m is None else alt_m) - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
-        usable = [s for s in self.usvs if not self._usv_lost(s)] or list(self.usvs)
         return min(
-            usable,
+            self._chargers(),
             key=lambda s: (math.hypot(self.usvs[s].pos_m[0] - pos[0], self.usvs[s].pos_m[1] - pos[1]), s),
         )
 
@@ -507,8 +508,7 @@ class UAVBrain(Brain):
         """What makes a restarted agent's request ids new (``uav3-r1230-1``): its predecessor's were
         ``uav3-1``, ``uav3-2``, ... and a USV that served ``uav3-1`` would take the new one for the old."""
         if self._tag is None:
-            fanout = getattr(node, "fanout", None)
-            self._tag = f"r{now_ns // 1_000_000_000}-" if getattr(fanout, "rejoin", False) else ""
+            self._tag = f"r{now_ns // 1_000_000_000}-" if node.fanout.rejoin else ""
         return self._tag
 
     def _request_threshold_wh(self, pos: tuple[float, float]) -> float:
@@ -522,10 +522,7 @@ class UAVBrain(Brain):
             if p.docked_on:
                 on_deck.setdefault(p.docked_on, []).append(p)
         dist, free = [], []
-        usable = [s for s in self.usvs if not self._usv_lost(s)] or list(
-            self.usvs
-        )  # a blocked pad charges no one
-        for sid in usable:
+        for sid in self._chargers():  # a boat out of action, or a blocked pad, charges no one
             u = self.usvs[sid]
             dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
             busy = on_deck.get(sid, ())

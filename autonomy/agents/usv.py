@@ -65,6 +65,13 @@ PREPOSITION_LINGER_S = 60.0  # ... and resumes it once the scheduler has not wan
 PREPOSITION_ARRIVED_M = 5.0  # a pre-positioning USV stops this close to the commanded point
 
 
+def _out(states: dict[int, VehicleState], sid: int) -> bool:
+    """Whether vehicle ``sid`` is out of the mission by its telemetry: a fault put it out of action, or its
+    agent stands back (an operator has it)."""
+    st = states.get(sid)
+    return st is not None and (st.disabled or st.agent_standby)
+
+
 @dataclass
 class USVBrain(Brain):
     sc: Scenario
@@ -244,11 +251,7 @@ class USVBrain(Brain):
         """The USVs in the mission: live agents, heard from, and not put out of action by a fault (their
         telemetry says so; every USV sees the same, so they agree on who serves)."""
         live = [s for s in self.usv_sysids if f"usv/{s}" in self.live or s == node.sysid]
-        return [
-            s for s in live
-            if (s in self.usv_states or s == node.sysid)
-            and not (s in self.usv_states and (self.usv_states[s].disabled or self.usv_states[s].agent_standby))
-        ]  # fmt: skip
+        return [s for s in live if (s in self.usv_states or s == node.sysid) and not _out(self.usv_states, s)]
 
     def _chargers(self, node: Node) -> list[int]:
         """The USVs in the mission whose pad can take a UAV: not one blocked by a UAV out of action on it
@@ -312,11 +315,7 @@ class USVBrain(Brain):
 
     def _schedule(self, node: Node, now_ns: int) -> None:
         now_s = now_ns / 1e9
-        live_uavs = {
-            s for s in self.uav_sysids
-            if f"uav/{s}" in self.live
-            and not (s in self.uav_states and (self.uav_states[s].disabled or self.uav_states[s].agent_standby))
-        }  # fmt: skip
+        live_uavs = {s for s in self.uav_sysids if f"uav/{s}" in self.live and not _out(self.uav_states, s)}
         committed = self.committed = self._committed(node)
         reqs = []
         for uid, r in sorted(self.requests.items()):

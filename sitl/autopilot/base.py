@@ -185,12 +185,13 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
 
     # The ground-station radio (faults) --------------------------------------------------------------------
     def set_radio(self, model: object, gcs_m: tuple[float, float]) -> None:
-        """Put the ground-station links behind ``model`` (a :class:`seasar.sitl.faults.LinkModel`): every
-        frame to or from a peer other than the vehicle's own onboard computer may be lost or held back, in
-        simulated time. TIMESYNC passes untouched: it is the lockstep harness's channel, not the radio's."""
+        """Put the ground-station links behind ``model`` (a :class:`seasar.sitl.faults.LinkModel`; None: a
+        perfect radio again): every frame to or from a peer other than the vehicle's own onboard computer
+        may be lost or held back, in simulated time. TIMESYNC passes untouched: it is the lockstep
+        harness's channel, not the radio's."""
         self.radio = model
         self.gcs_m = gcs_m
-        self.link.tx_gate = self._gate_tx
+        self.link.tx_gate = None if model is None else self._gate_tx
 
     def _radio_verdict(self, way: str, addr: tuple[str, int], now_ns: int):  # noqa: ANN202
         n, e = self.position_ne()

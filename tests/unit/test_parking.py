@@ -64,6 +64,7 @@ class _Node:
         self.published: list = []
         self.docked_on = 0
         self.period_ns = 2_000_000_000
+        self.fanout = SimpleNamespace(rejoin=False)
 
     def publish(self, key: str, msg: object) -> None:
         self.published.append((key, msg))
@@ -122,8 +123,6 @@ def test_a_uav_waiting_by_a_busy_deck_at_the_reserve_moves_clear_of_the_beacon_t
 
 
 def test_a_restarted_agents_requests_do_not_reuse_its_predecessors_ids():
-    from types import SimpleNamespace
-
     ids = []
     for rejoin in (False, True):
         b, node = _uav(30.0, (5060.0, 5000.0), deck_taken=False)
