@@ -1,5 +1,6 @@
-"""What a process's nodes hear over Zenoh: each node's :class:`Inbox`, and the :class:`Fanout` that holds the
-process's subscriptions, counts what arrives and decodes each sample once for every node that wants it."""
+"""What a process's nodes hear over Zenoh: the :class:`Fanout` that holds the process's subscriptions, counts
+what arrives and decodes each sample once into a log per expression that every node reading it shares, and
+each node's :class:`Inbox`, its place in those logs."""
 
 from __future__ import annotations
 
@@ -16,28 +17,37 @@ from seasar.autonomy.agents.profile import Profile
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import Clock, Sync, decode_key
 
+TRIM_AT = 512  # entries in an expression's log before what every reader has passed is dropped
+
 
 class Waker:
     """A socket pair a thread can ``select`` on: :meth:`wake` makes :attr:`wake_r` readable (from any
-    thread), :meth:`drain` empties it."""
+    thread), :meth:`drain` empties it. A wake-up already signalled and not yet drained sends nothing more."""
 
     def __init__(self) -> None:
         self.wake_r, self._wake_w = socket.socketpair()
         self.wake_r.setblocking(False)
         self._wake_w.setblocking(False)
+        self._signalled = False
 
     def wake(self) -> None:
+        if self._signalled:
+            return
+        self._signalled = True
         try:
             self._wake_w.send(b"\0")
         except (BlockingIOError, OSError):
             pass  # already signalled (buffer full) or closing
 
     def drain(self) -> None:
+        """Empty the socket, then take the signal down: a wake-up from now on signals again, and one that
+        came before it is seen by whatever the draining thread looks at next."""
         try:
             while self.wake_r.recv(4096):
                 pass
         except (BlockingIOError, OSError):
             pass
+        self._signalled = False
 
     def close(self) -> None:
         self.wake_r.close()
@@ -55,71 +65,47 @@ def undeclare_all(subs: list) -> None:
 
 
 @dataclass
-class Inbox(Waker):
-    """One node's messages, handed over by its process's :class:`Fanout`, kept until a period takes them.
+class Inbox:
+    """One node's messages: where it stands in the logs of the expressions it subscribes to (its
+    :class:`Fanout` keeps them, one copy for the process), and what it passed over as too new for the
+    period that took them. A period takes its inputs by their stamps, so when they arrived changes none."""
 
-    An arrival makes :attr:`wake_r` readable, so a node can ``select`` on its MAVLink socket and its inbox
-    together, while :attr:`want` is set: the node is at a period's end waiting for Zenoh inputs (the
-    simulator's clock, its counted frames, the peers' markers). Otherwise arrivals are only queued; they
-    are taken by their stamps at the period's end, so fewer wake-ups change no input.
-    """
-
-    lock: threading.Lock = field(default_factory=threading.Lock)
-    pending: deque = field(default_factory=deque)  # (stamp_ns, key, seq, msg)
-    clocks: dict[int, Clock] = field(default_factory=dict)
-    syncs: dict[str, Sync] = field(default_factory=dict)  # vehicle -> its latest Sync
-    seq: int = 0
+    fanout: Fanout | None = None  # set by the first subscription
+    cursors: dict[str, int] = field(default_factory=dict)  # expression -> index of its next entry to take
+    held: list = field(default_factory=list)  # entries passed over by the last take, oldest first
     decode_errors: int = 0
-    want: bool = True  # wake the node on every arrival (set and cleared under the lock)
-
-    def __post_init__(self) -> None:
-        Waker.__init__(self)
-
-    def undecodable(self) -> None:
-        with self.lock:
-            self.decode_errors += 1
-
-    def deliver(self, key: str, msg: Any) -> None:
-        """Keep a decoded message. A clock or a marker wakes a waiting node (it may be what the node waits
-        for); any other message woke it when it arrived undecoded (:class:`Fanout` counts it then)."""
-        with self.lock:
-            marker = True
-            if isinstance(msg, Clock):
-                self.clocks[msg.stamp_ns] = msg
-            elif isinstance(msg, Sync):
-                old = self.syncs.get(msg.vehicle)
-                if old is None or msg.stamp_ns > old.stamp_ns:
-                    self.syncs[msg.vehicle] = msg
-            else:
-                marker = False
-                self.seq += 1
-                self.pending.append((msg.stamp_ns, key, self.seq, msg))
-            wake = marker and self.want
-        if wake:
-            self.wake()
 
     def take(self, sim_upto_ns: int, agent_before_ns: int) -> list[tuple[str, Any]]:
         """Remove and return, in a deterministic order, the simulator's messages stamped <= ``sim_upto_ns``
         and the agents' messages stamped < ``agent_before_ns``."""
-        with self.lock:
-            keep, out = deque(), []
-            for item in self.pending:
-                stamp, key = item[0], item[1]
-                lim_ok = stamp <= sim_upto_ns if key.startswith("sar/sim/") else stamp < agent_before_ns
-                (out if lim_ok else keep).append(item)
-            self.pending = keep
+        items = self.held
+        if self.fanout is not None:
+            items = items + self.fanout.entries_since(self.cursors)
+        keep, out = [], []
+        for item in items:  # (stamp_ns, key, seq, msg, from the simulator)
+            ok = item[0] <= sim_upto_ns if item[4] else item[0] < agent_before_ns
+            (out if ok else keep).append(item)
+        self.held = keep
         out.sort(key=lambda it: (it[0], it[1], it[2]))
-        return [(k, m) for _, k, _, m in out]
+        return [(it[1], it[3]) for it in out]
 
 
 class Fanout(Waker):
     """The Zenoh subscriptions of the nodes that share a process (and its session): one subscriber per key
-    expression, each sample decoded once and handed to every inbox subscribed to that expression, in the
-    order they subscribed. Per-node subscribers would have Zenoh call back, and the codec decode, once per
-    node: with a fleet's agents in one process, most of their receiving.
+    expression, each sample decoded once into that expression's log, which every inbox subscribed to it
+    reads. Per-node subscribers would have Zenoh call back, and the codec decode, once per node; per-node
+    copies would cost a lock and an append per message per node: with a fleet's agents in one process, most
+    of their receiving.
 
-    The inboxes share the decoded message, so its arrays are made read-only: a brain that wrote into a
-    peer's map would otherwise change what the other nodes of the process see.
+    The simulator's clocks and the agents' markers (what tells a node that a period is ready) are kept once
+    for the process too, each with what it announces that has not arrived yet (:meth:`complete`): whether a
+    marker's messages are all here is one fact for every node, so the process works it out once.
+
+    The nodes share each decoded message, so its arrays are made read-only: a brain that wrote into a peer's
+    map would otherwise change what the other nodes of the process see.
+
+    :attr:`wake_r` is readable after an arrival: something to decode, or a clock or marker that may make a
+    node's period ready.
     """
 
     def __init__(self, session: Any, profile: Profile | None = None) -> None:
@@ -128,17 +114,25 @@ class Fanout(Waker):
         self._inboxes: dict[str, list[Inbox]] = {}
         self._subs: list[Any] = []
         self._lock = threading.Lock()
-        self._raw: deque = deque()  # (targets, key, payload) in arrival order, not decoded yet
-        Waker.__init__(self)  # readable while something waits to be decoded
-        # Per subscribed expression, per key: messages arrived (decoded or not), one count for all the
-        # inboxes on that expression. A period waiting for a message is ready once it has arrived: the
-        # fanout decodes it before the period takes its inputs.
+        self._raw: deque = deque()  # (expr, key, payload) in arrival order, not decoded yet
+        self._logs: dict[
+            str, list
+        ] = {}  # expr -> decoded entries (stamp_ns, key, seq, msg, from the simulator)
+        self._base: dict[str, int] = {}  # expr -> the index of its log's first entry (older ones dropped)
+        self._seq = 0
+        Waker.__init__(self)
+        # Per subscribed expression, per key: messages arrived (decoded or not). A period waiting for a
+        # message is ready once it has arrived: the fanout decodes it before the period takes its inputs.
         self.counts: dict[str, dict[str, int]] = {}
+        # The clocks by stamp, and each agent's latest marker, each as (message, what it announces on our
+        # expressions that had not arrived when last looked at: {expr: [(key, count)]}).
+        self.clocks: dict[int, tuple[Clock, dict[str, list]]] = {}
+        self.syncs: dict[str, tuple[Sync, dict[str, list]]] = {}
+        self._exprs_of: dict[str, tuple[str, ...]] = {}  # key -> our expressions it falls under
         # Vehicles whose agents share this process but not one session (keys: a session per agent). What
         # they publish is handed to the process's inboxes at once (deliver_local), as one shared session
         # hands its own puts to its own subscribers, and the router's copies of it are dropped.
         self.local_prefixes: tuple[str, ...] = ()
-        self._local_exprs: dict[str, list[str]] = {}  # key -> our expressions it falls under
         # An agent restarted in the middle of a mission (rejoin) never hears what was published before it
         # subscribed: per key, how many messages the first clock or marker naming the key counted that had
         # not arrived here, so its periods wait only for what it can hear. Empty otherwise.
@@ -151,86 +145,147 @@ class Fanout(Waker):
         return key.endswith("/sync") or key == keys.clock()
 
     def subscribe(self, expr: str, inbox: Inbox, session: Any = None) -> None:
-        """Hand ``expr``'s messages to ``inbox`` too. The first inbox on an expression declares its subscriber,
-        on ``session`` (default: the fanout's): with keys each agent has a session of its own, whose
-        certificate the router allows its own reads, and an expression several agents read is still
-        received and decoded once for the process."""
+        """Hand ``expr``'s messages to ``inbox`` too, from now on. The first inbox on an expression declares
+        its subscriber, on ``session`` (default: the fanout's): with keys each agent has a session of its
+        own, whose certificate the router allows its own reads, and an expression several agents read is
+        still received and decoded once for the process."""
+        inbox.fanout = self
         targets = self._inboxes.get(expr)
         if targets is None:
             targets = self._inboxes[expr] = []
             self.counts[expr] = {}
+            self._logs[expr], self._base[expr] = [], 0
+            self._exprs_of.clear()  # a key may fall under the new expression too
             self._subs.append((session or self.session).declare_subscriber(
-                expr, lambda s, e=expr, t=targets: self._on_sample(t, e, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
+                expr, lambda s, e=expr: self._on_sample(e, str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
         targets.append(inbox)
+        inbox.cursors[expr] = self._base[expr] + len(self._logs[expr])
 
-    def _on_sample(self, targets: list[Inbox], expr: str, key: str, payload: bytes) -> None:
+    def _on_sample(self, expr: str, key: str, payload: bytes) -> None:
         """A Zenoh callback (another thread): clocks and markers are decoded at once; every other message
         is counted and queued as it came, for :meth:`settle` to decode on the nodes' thread when it has no
         period to run. Decoding here would take the interpreter from a period running on that thread."""
         if self.local_prefixes and key.startswith(self.local_prefixes):
             return  # a co-located agent's own message, already delivered (only it may publish there)
-        self._arrived(targets, expr, key, payload)
+        self._arrived(expr, key, payload)
 
     def deliver_local(self, key: str, payload: bytes) -> None:
         """A message a co-located agent just put (on its own session): to every inbox here that reads it."""
-        exprs = self._local_exprs.get(key)
-        if exprs is None:
+        for e in self.exprs_of(key):
+            self._arrived(e, key, payload)
+
+    def exprs_of(self, key: str) -> tuple[str, ...]:
+        """Our subscribed expressions that ``key`` falls under (cached)."""
+        hit = self._exprs_of.get(key)
+        if hit is None:
             import zenoh
 
             k = zenoh.KeyExpr(key)
-            exprs = self._local_exprs[key] = [e for e in self._inboxes if zenoh.KeyExpr(e).intersects(k)]
-        for e in exprs:
-            self._arrived(self._inboxes[e], e, key, payload)
+            hit = self._exprs_of[key] = tuple(e for e in self._inboxes if zenoh.KeyExpr(e).intersects(k))
+        return hit
 
-    def _arrived(self, targets: list[Inbox], expr: str, key: str, payload: bytes) -> None:
+    def _arrived(self, expr: str, key: str, payload: bytes) -> None:
         if self.decoded_at_once(key):
-            self._decode(targets, key, payload)
+            self._decode(expr, key, payload)
+            self.wake()
             return
-        targets = list(targets)
         with self._lock:
-            first = not self._raw
-            self._raw.append((targets, key, payload))
+            self._raw.append((expr, key, payload))
             counts = self.counts[expr]
             counts[key] = counts.get(key, 0) + 1
-        for ib in targets:  # a node at a period's end waiting for inputs: it may be this one
-            if ib.want:
-                ib.wake()
-        if first:
-            self.wake()
+        self.wake()  # something to decode, and a node waiting for inputs may be waiting for this one
 
     def settle(self) -> None:
-        """Decode what has come in, in arrival order, and hand it to its inboxes."""
-        self.drain()
+        """Decode what has come in, in arrival order, into the logs; drop what every reader has taken."""
         while True:
             with self._lock:
                 if not self._raw:
-                    return
-                targets, key, payload = self._raw.popleft()
-            self._decode(targets, key, payload)
+                    break
+                expr, key, payload = self._raw.popleft()
+            self._decode(expr, key, payload)
+        for expr, log in self._logs.items():
+            if len(log) >= TRIM_AT:
+                done = min(ib.cursors[expr] for ib in self._inboxes[expr]) - self._base[expr]
+                if done > 0:
+                    del log[:done]
+                    self._base[expr] += done
 
-    def _decode(self, targets: list[Inbox], key: str, payload: bytes) -> None:
+    def entries_since(self, cursors: dict[str, int]) -> list:
+        """The decoded entries of the expressions in ``cursors`` from each one's cursor on; the cursors are
+        moved past them."""
+        out: list = []
+        for expr, at in cursors.items():
+            log, base = self._logs[expr], self._base[expr]
+            if at - base < len(log):
+                out.extend(log[at - base :])
+                cursors[expr] = base + len(log)
+        return out
+
+    def _decode(self, expr: str, key: str, payload: bytes) -> None:
         t0 = time.perf_counter() if self.profile is not None else 0.0
         try:
             msg = decode_key(key, payload)
         except Exception:  # noqa: BLE001 - a malformed payload is dropped and counted, never raised
-            for ib in targets:
-                ib.undecodable()
+            for ib in self._inboxes[expr]:
+                ib.decode_errors += 1
             return
         if self.profile is not None:
             self.profile.received(key, len(payload), time.perf_counter() - t0)
-        if len(targets) > 1:
+        if isinstance(msg, Clock):
+            self._keep_marker(msg)
+            return
+        if isinstance(msg, Sync):
+            self._keep_marker(msg)
+            return
+        if len(self._inboxes[expr]) > 1:
             _freeze_arrays(msg)
-        if self.rejoin and isinstance(msg, Clock | Sync):
-            self._note_before(msg.counts)
-        for ib in list(targets):
-            ib.deliver(key, msg)
+        self._seq += 1
+        self._logs[expr].append((msg.stamp_ns, key, self._seq, msg, key.startswith("sar/sim/")))
+
+    def _keep_marker(self, msg: Clock | Sync) -> None:
+        """Keep a clock, or an agent's marker newer than the one kept, with what it announces on keys we
+        read (its own counts less, for a rejoined agent, what came before it subscribed)."""
+        with self._lock:
+            if self.rejoin:
+                self._note_before(msg.counts)
+            todo: dict[str, list] = {}
+            for key, n in msg.counts.items():
+                for e in self.exprs_of(key):
+                    todo.setdefault(e, []).append((key, n - self.before.get(key, 0)))
+            if isinstance(msg, Clock):
+                self.clocks[msg.stamp_ns] = (msg, todo)
+            else:
+                old = self.syncs.get(msg.vehicle)
+                if old is None or msg.stamp_ns > old[0].stamp_ns:
+                    self.syncs[msg.vehicle] = (msg, todo)
+
+    def clock(self, stamp_ns: int) -> Clock | None:
+        hit = self.clocks.get(stamp_ns)
+        return None if hit is None else hit[0]
+
+    def complete(self, todo: dict[str, list], exprs: frozenset[str]) -> bool:
+        """Whether every message a marker's ``todo`` announces on ``exprs`` (a node's subscriptions) has
+        arrived. What has arrived is struck off ``todo`` for every node of the process (counts only grow)."""
+        for e in exprs:
+            pend = todo.get(e)
+            if pend:
+                got = self.counts[e]
+                pend[:] = [p for p in pend if got.get(p[0], 0) < p[1]]
+                if pend:
+                    return False
+        return True
+
+    def forget_clocks(self, before_ns: int) -> None:
+        with self._lock:
+            for k in [k for k in self.clocks if k < before_ns]:
+                del self.clocks[k]
 
     def _note_before(self, counts: dict[str, int]) -> None:
-        with self._lock:
-            for key, n in counts.items():
-                if key not in self.before:
-                    arrived = max((c.get(key, 0) for c in self.counts.values()), default=0)
-                    self.before[key] = max(0, n - arrived)
+        """(Holding the lock.)"""
+        for key, n in counts.items():
+            if key not in self.before:
+                arrived = max((c.get(key, 0) for c in self.counts.values()), default=0)
+                self.before[key] = max(0, n - arrived)
 
     def close(self) -> None:
         undeclare_all(self._subs)

@@ -96,10 +96,8 @@ class Node:
         self.stopped = False
         self.events: list[str] = []
         self.counts: dict[str, int] = {}  # per key, published so far (our Sync carries them)
-        self._exprs: list[str] = []
-        self._match_cache: dict[str, tuple[str, ...]] = {}
-        self._ours_cache: dict[int, tuple[dict, list]] = {}  # id(counts) -> (counts, our entries)
-        self._need: tuple[int, set[str]] = (-1, set())  # (period, peers whose markers are still to check)
+        self._exprs: frozenset[str] = frozenset()
+        self._need: tuple[int, list[str]] = (-1, [])  # (period, peers whose markers are still to check)
         self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
         self.radio = radio  # the scenario's link faults on what the brain hears of its peers (radio.py)
 
@@ -107,8 +105,8 @@ class Node:
     def open(self) -> None:
         exprs = set(keys.lockstep_reads())
         exprs |= set(self.brain.subscriptions())
-        self._exprs = sorted(exprs)
-        for expr in self._exprs:
+        self._exprs = frozenset(exprs)
+        for expr in sorted(exprs):
             if expr.startswith(keys.TRUTH_PREFIX):
                 raise ValueError(f"agents never subscribe to ground truth ({expr})")
             self.fanout.subscribe(expr, self.inbox, self.session)
@@ -119,7 +117,6 @@ class Node:
         if self._own_fanout:
             self.fanout.close()
         self.client.close()
-        self.inbox.close()
 
     def publish(self, key: str, msg: Any) -> None:
         """Put ``msg`` on ``key``; inside a period, once the period has released the simulator (:meth:`flush`)."""
@@ -172,74 +169,39 @@ class Node:
             if t <= self.last_period_ns:
                 c.answer_sync()  # a repeated request (the simulator holding time at 0): just answer
                 return None
-            with self.inbox.lock:
-                self.inbox.want = True  # until this period runs, every arrival may be the one it waits for
-                clock = self.inbox.clocks.get(t)
-                if clock is None:
-                    return None  # the simulator's clock for t comes over Zenoh: wait for it
-                if self.name not in clock.live:  # joined after this period began: let it pass
-                    c.answer_sync()
+            fan, exprs = self.fanout, self._exprs
+            hit = fan.clocks.get(t)
+            if hit is None:
+                return None  # the simulator's clock for t comes over Zenoh: wait for it
+            clock, todo = hit
+            if self.name not in clock.live:  # joined after this period began: let it pass
+                c.answer_sync()
+                return None
+            if not fan.complete(todo, exprs):  # our frames of the period, counted by the simulator
+                return None
+            if self._need[0] != t:
+                prev = fan.clock(t - self.period_ns)
+                # the peers live in both periods, and those that left now with their last marker out
+                need = set(prev.live if prev is not None else ()) & (set(clock.live) | set(clock.departed))
+                need.discard(self.name)
+                self._need = (t, sorted(need))
+            need = self._need[1]
+            since = t - self.period_ns
+            while need:  # a peer checked complete for this period stays complete
+                hit = fan.syncs.get(need[-1])
+                if hit is None or hit[0].stamp_ns < since or not fan.complete(hit[1], exprs):
                     return None
-                if not self._have_all(clock.counts):  # our frames of the period, counted by the simulator
-                    return None
-                if self._need[0] != t:
-                    prev = self.inbox.clocks.get(t - self.period_ns)
-                    # the peers live in both periods, and those that left now with their last marker out
-                    need = set(prev.live if prev is not None else ()) & (
-                        set(clock.live) | set(clock.departed)
-                    )
-                    need.discard(self.name)
-                    self._need = (t, need)
-                need = self._need[1]
-                for v in sorted(need):  # a peer checked complete for this period stays complete
-                    sync = self.inbox.syncs.get(v)
-                    if sync is None or sync.stamp_ns < t - self.period_ns or not self._have_all(sync.counts):
-                        return None
-                    need.discard(v)
+                need.pop()
             return t
         if c.vehicle_time_ms < 0:
             return None
         t = (c.vehicle_time_ms * 1_000_000 // self.period_ns) * self.period_ns
         return t if t > self.last_period_ns else None
 
-    def _have_all(self, counts: dict[str, int]) -> bool:
-        """Whether every message announced in ``counts`` on a key we subscribe to has arrived (caller holds
-        the inbox lock)."""
-        counts_of, before = self.fanout.counts, self.fanout.before
-        for key, n, exprs in self._ours(counts):
-            if before:  # a rejoined agent never hears what came before it subscribed
-                n -= before.get(key, 0)
-            if sum(counts_of[e].get(key, 0) for e in exprs) < n:
-                return False
-        return True
-
-    def _ours(self, counts: dict[str, int]) -> list[tuple[str, int, tuple[str, ...]]]:
-        """The entries of a clock's or a marker's ``counts`` on keys we subscribe to, with our expressions
-        each falls under: a fleet's clock counts every vehicle's frames, and a node needs its own (cached
-        per counts object until the period ends: a node checks them at every wake-up)."""
-        hit = self._ours_cache.get(id(counts))
-        if hit is not None and hit[0] is counts:
-            return hit[1]
-        cache = self._match_cache
-        out = []
-        for key, n in counts.items():
-            exprs = cache.get(key)
-            if exprs is None:
-                exprs = self._matching(key)
-            if exprs:
-                out.append((key, n, exprs))
-        self._ours_cache[id(counts)] = (counts, out)
-        return out
-
-    def _matching(self, key: str) -> tuple[str, ...]:
-        """Our subscribed expressions that ``key`` falls under (cached)."""
-        hit = self._match_cache.get(key)
-        if hit is None:
-            import zenoh
-
-            k = zenoh.KeyExpr(key)
-            hit = self._match_cache[key] = tuple(e for e in self._exprs if zenoh.KeyExpr(e).intersects(k))
-        return hit
+    def waiting(self) -> bool:
+        """In lockstep: the vehicle has asked for a period that has not run yet (its inputs are awaited)."""
+        t = self.client.pending_sync
+        return self.lockstep and t is not None and t > self.last_period_ns
 
     def set_streams(self) -> None:
         """Ask the vehicle for the telemetry the node reads, once per period, and nothing it does not read."""
@@ -291,11 +253,7 @@ class Node:
                 keys.sync(self.kind, self.sysid), Sync(t, self.name, self.published, dict(self.counts), lost)
             )
         self.last_period_ns = t
-        self._ours_cache.clear()
-        with self.inbox.lock:  # forget clocks older than the previous period; sleep until the next request
-            self.inbox.want = not self.lockstep
-            for k in [k for k in self.inbox.clocks if k < t - self.period_ns]:
-                del self.inbox.clocks[k]
+        self.fanout.forget_clocks(t - 2 * self.period_ns)  # a node of the process may still be at t
         if self.lockstep:
             with Timer(prof, kind, "answer"):
                 self.client.answer_sync()
@@ -303,42 +261,59 @@ class Node:
 
 
 def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.02) -> None:
-    """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket and the inbox.
+    """Service ``nodes`` in one thread until ``stop()``: each waits on its MAVLink socket, and those waiting
+    for a period's Zenoh inputs on their fan-out's wake-up (an arrival that may complete them).
 
     The nodes run their periods first and put their messages (:meth:`Node.flush`) only when none has
     anything more to do at once: the simulator sends every vehicle's request of a period together, so it is
-    released by the last node's answer, not after every node's messages as well.
+    released by the last node's answer, not after every node's messages as well. Decoding what arrived
+    meanwhile comes after that.
     """
-    import select
+    import selectors
 
-    owner = {n.client.link.sock.fileno(): n for n in nodes} | {n.inbox.wake_r.fileno(): n for n in nodes}
-    fanouts = {f.wake_r.fileno(): f for f in {id(n.fanout): n.fanout for n in nodes}.values()}
-    socks = (
-        [n.client.link.sock for n in nodes]
-        + [n.inbox.wake_r for n in nodes]
-        + [f.wake_r for f in fanouts.values()]
-    )
+    sel = selectors.DefaultSelector()  # epoll: registered once, each wait costs what is ready
+    for n in nodes:
+        sel.register(n.client.link.sock, selectors.EVENT_READ, n)
+    fanouts = list({id(n.fanout): n.fanout for n in nodes}.values())
+    for f in fanouts:
+        sel.register(f.wake_r, selectors.EVENT_READ, f)
     unflushed = unsettled = False
-    while not stop():
-        ready, _, _ = select.select(socks, [], [], 0.0 if unflushed or unsettled else timeout_s)
-        unsettled |= any(s.fileno() in fanouts for s in ready)
-        ready = [s for s in ready if s.fileno() in owner]
-        if not ready and unflushed:  # nothing else to answer now: put what the periods published
-            for n in nodes:
-                n.flush()
-            unflushed = False
-            continue
-        if not ready and unsettled:  # and then decode what came in meanwhile, off the next period's path
-            for f in fanouts.values():
-                f.settle()
-            unsettled = False
-            continue
-        # Only a node with a datagram or a wake-up can have a period due; a quiet spell services every node
-        # (a client still announcing itself to its vehicle repeats its heartbeat on wall time).
-        woken = {id(n): n for n in (owner[s.fileno()] for s in ready)} if ready else {id(n): n for n in nodes}
-        for n in woken.values():
-            n.inbox.drain()
-            while n.service():
-                unflushed = True
+    try:
+        while not stop():
+            events = sel.select(0.0 if unflushed or unsettled else timeout_s)
+            woken: dict[int, Node] = {}
+            heard = False
+            for key, _ in events:
+                if isinstance(key.data, Fanout):
+                    key.data.drain()
+                    heard = True
+                else:
+                    woken[id(key.data)] = key.data
+            if heard:  # a clock, a marker or a counted frame: it may complete a waiting node's inputs
+                unsettled = True
+                for n in nodes:
+                    if n.waiting():
+                        woken.setdefault(id(n), n)
+            if not woken:
+                if unflushed:  # nothing else to answer now: put what the periods published
+                    for n in nodes:
+                        n.flush()
+                    unflushed = False
+                    continue
+                if unsettled:  # and then decode what came in meanwhile, off the next period's path
+                    for f in fanouts:
+                        f.settle()
+                    unsettled = False
+                    continue
+                if events:
+                    continue
+                # A quiet spell services every node (a client still announcing itself to its vehicle
+                # repeats its heartbeat on wall time).
+                woken = {id(n): n for n in nodes}
+            for n in woken.values():
+                while n.service():
+                    unflushed = True
+    finally:
+        sel.close()
     for n in nodes:
         n.flush()

@@ -113,6 +113,7 @@ class UAVBrain(Brain):
     stood_down: bool = False  # a fault put our UAV out of action
     _tag: str | None = None  # of request ids: a restarted agent's differ from its predecessor's
     override: Override = field(default_factory=lambda: Override(("GUIDED",)))  # who flies it (override.py)
+    _lost: set[int] | None = None  # the USVs that can charge no one, by the telemetry ingested last
 
     def __post_init__(self) -> None:
         n = self.grid.n_cells
@@ -182,6 +183,7 @@ class UAVBrain(Brain):
     # Inputs --------------------------------------------------------------------------------------------
     def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
         me = node.sysid
+        self._lost = None  # worked out again from the telemetry below, once, when first asked
         for key, msg in inputs:
             if isinstance(msg, CameraDetections):
                 k = len(msg.theta)
@@ -443,10 +445,10 @@ class UAVBrain(Brain):
     def _usv_lost(self, usv: int) -> bool:
         """Whether USV ``usv`` can charge no one: a fault put it out of action, or a UAV out of action sits on
         its pad (by their telemetry)."""
-        u = self.usvs.get(usv)
-        return (u is not None and u.disabled) or any(
-            p.docked_on == usv and p.disabled for p in self.peers.values()
-        )
+        if self._lost is None:
+            self._lost = {s for s, u in self.usvs.items() if u.disabled}
+            self._lost.update(p.docked_on for p in self.peers.values() if p.docked_on and p.disabled)
+        return usv in self._lost
 
     def _chargers(self) -> list[int]:
         """The USVs that can charge us (all of them if none can: better a dead boat than none to head for)."""

@@ -198,8 +198,7 @@ class USVBrain(Brain):
     # The period ------------------------------------------------------------------------------------------
     def period(self, node: Node, now_ns: int, inputs: list[tuple[str, Any]]) -> None:
         self._ingest(node, inputs)
-        with node.inbox.lock:
-            clock = node.inbox.clocks.get(now_ns)
+        clock = node.fanout.clock(now_ns)
         if clock is not None:
             self.live = clock.live
         c = node.client

@@ -15,7 +15,7 @@ from seasar.autonomy.agents import inbox as inbox_mod
 from seasar.autonomy.agents import node as node_mod
 from seasar.autonomy.agents.inbox import Fanout, Inbox
 from seasar.bridges.zenoh import keys
-from seasar.bridges.zenoh.codecs import CameraDetections, Clock, ProbMap, Sync, codec_for_key
+from seasar.bridges.zenoh.codecs import CameraDetections, Clock, ProbMap, Sync, VehicleState, codec_for_key
 from seasar.mission import agent_groups
 
 UAVS = [f"uav/{i}=udpout:127.0.0.1:{14600 + i}" for i in range(1, 6)]
@@ -112,7 +112,7 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     # Counted on arrival, once for both (a period waiting for it becomes ready), decoded only when the
     # nodes' thread settles.
     assert fan.counts[expr] == {key: 1}
-    assert counted_decodes == [] and not a.pending and not b.pending
+    assert counted_decodes == [] and a.take(0, 10**12) == [] == b.take(0, 10**12)
     fan.settle()
     assert counted_decodes == [key]
     (ma,), (mb,) = a.take(0, 10**12), b.take(0, 10**12)
@@ -120,8 +120,6 @@ def test_fanout_subscribes_once_and_decodes_once_for_every_inbox(counted_decodes
     assert not ma[1].n_pos.flags.writeable  # so no node can change what another one sees
     np.testing.assert_array_equal(ma[1].n_neg, np.arange(12).reshape(3, 4) + 1)
     assert fan.counts[expr] == {key: 1}  # settling did not count it again
-    for ib in (a, b):
-        ib.close()
     fan.close()
 
 
@@ -149,8 +147,6 @@ def test_secured_agents_of_one_process_share_a_fanout_across_their_sessions(coun
     assert fan.counts[expr] == {key: 1, remote: 1}
     fan.settle()
     assert [k for k, _ in a.take(0, 10**12)] == [key, remote] == [k for k, _ in b.take(0, 10**12)]
-    for ib in (a, b):
-        ib.close()
     fan.close()
 
 
@@ -166,8 +162,50 @@ def test_fanout_decodes_clocks_and_markers_at_once(counted_decodes: list[str]):
         skey, codec_for_key(skey).encode(Sync(2_000_000_000, "usv/101", 3, {"sar/usv/101/telemetry": 3}))
     )
     assert counted_decodes == [keys.clock(), skey]  # no settle needed: readiness is judged on them
-    assert ib.clocks[2_000_000_000].live == ("uav/1",) and ib.syncs["usv/101"].published == 3
-    ib.close()
+    assert fan.clock(2_000_000_000).live == ("uav/1",) and fan.syncs["usv/101"][0].published == 3
+    fan.close()
+
+
+def test_a_marker_is_complete_for_a_node_once_what_it_reads_has_arrived():
+    """A marker's completeness is worked out once for the process: a node is held only by the messages it
+    announces on that node's own expressions, and is released by the arrival of the last of them."""
+    session = FakeSession()
+    fan = Fanout(session)
+    uav, usv = Inbox(), Inbox()
+    tel, cam2, cam3 = keys.all_of_stream("uav", "telemetry"), keys.camera(2), keys.camera(3)
+    for expr in (keys.clock(), keys.all_of_stream("uav", "sync"), tel, cam2):
+        fan.subscribe(expr, uav)
+    for expr in (keys.clock(), keys.all_of_stream("uav", "sync"), cam3):
+        fan.subscribe(expr, usv)
+    reads_uav, reads_usv = frozenset((tel, cam2)), frozenset((cam3,))
+    tkey = keys.telemetry("uav", 1)
+    skey = keys.sync("uav", 1)
+    session.send(
+        skey, codec_for_key(skey).encode(Sync(2_000_000_000, "uav/1", 2, {tkey: 2, "sar/uav/1/events": 5}))
+    )
+    sync, todo = fan.syncs["uav/1"]
+    assert not fan.complete(todo, reads_uav)  # two telemetry messages announced, none here yet
+    assert fan.complete(todo, reads_usv)  # nothing it reads is announced (events: nobody here reads them)
+    tcodec = codec_for_key(tkey)
+    state = VehicleState(2_000_000_000, 1, 0.0, 0.0, -40.0, 0.0, 0.0, 0.0)
+    session.send(tkey, tcodec.encode(state))
+    assert not fan.complete(todo, reads_uav)
+    session.send(tkey, tcodec.encode(state))
+    assert fan.complete(todo, reads_uav) and not any(todo.values())  # struck off for every node here
+    # The clock counts every vehicle's frames; each node waits only for its own.
+    c2, c3 = keys.camera(2), keys.camera(3)
+    session.send(
+        keys.clock(), codec_for_key(keys.clock()).encode(Clock(2_000_000_000, ("uav/2",), {c2: 1, c3: 1}))
+    )
+    _, ctodo = fan.clocks[2_000_000_000]
+    frame = codec_for_key(c3).encode(
+        CameraDetections(2_000_000_000, np.zeros((0, 2), np.int64), np.zeros(0, bool), cell_m=100.0)
+    )
+    session.send(c3, frame)
+    assert fan.complete(ctodo, reads_usv) and not fan.complete(ctodo, reads_uav)
+    session.send(c2, codec_for_key(c2).encode(CameraDetections(2_000_000_000, np.zeros((0, 2), np.int64),
+                                                               np.zeros(0, bool), cell_m=100.0)))  # fmt: skip
+    assert fan.complete(ctodo, reads_uav)
     fan.close()
 
 
@@ -186,8 +224,6 @@ def test_fanout_keeps_arrival_order_and_counts_garbage(counted_decodes: list[str
     assert a.decode_errors == 1 and b.decode_errors == 1
     got = a.take(0, 10**12)
     assert len(got) == 2 and got[0][1] is not got[1][1]
-    for ib in (a, b):
-        ib.close()
     fan.close()
 
 
@@ -199,11 +235,13 @@ def test_fanout_wakes_the_thread_once_per_burst():
     key, payload = _probmap_payload(2_000_000_000)
     for _ in range(3):
         session.send(key, payload)
-    assert fan.wake_r.recv(16) == b"\0"  # one byte for the three: the queue was empty only before the first
+    assert fan.wake_r.recv(16) == b"\0"  # one byte for the three: signalled once until drained
+    fan.drain()
     fan.settle()
     with pytest.raises(BlockingIOError):
         fan.wake_r.recv(16)
-    ib.close()
+    session.send(key, payload)  # drained: the next arrival signals again
+    assert fan.wake_r.recv(16) == b"\0"
     fan.close()
 
 
