@@ -30,6 +30,7 @@ RETRIES = 5  # tries of a request that goes unanswered (command, parameter, miss
 
 COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
+_MODE_NAMES: dict[int, dict[int, str]] = {}  # id(a mode table) -> its names by number
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,12 @@ class VehicleClient:
         hb = self.latest.get("HEARTBEAT")
         if hb is None:
             return ""
-        return next((k for k, v in self.modes.items() if v == hb.custom_mode), str(hb.custom_mode))
+        names = _MODE_NAMES.get(id(self.modes))
+        if names is None:  # the first name of each number, as the table lists them
+            names = _MODE_NAMES[id(self.modes)] = {}
+            for k, v in self.modes.items():
+                names.setdefault(v, k)
+        return names.get(hb.custom_mode, str(hb.custom_mode))
 
     def _ask(self, send: Callable[[int], None], pred: Callable[[object], bool], types: tuple[str, ...],
              timeout_s: float, tries: int = RETRIES) -> object:  # fmt: skip

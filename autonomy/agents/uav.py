@@ -68,7 +68,7 @@ class Phase(Enum):
     PARKED = "parked"  # on the water, motors off, request open
 
 
-@dataclass
+@dataclass(frozen=True)
 class PeerInfo:
     pos_m: tuple[float, float]
     stamp_ns: int
@@ -79,6 +79,23 @@ class PeerInfo:
     climb_m_s: float = 0.0  # vertical speed, up positive
     disabled: bool = False  # a fault put it out of action
     standby: bool = False  # its agent stands back: an operator (or a failsafe) has it
+
+    @classmethod
+    def of(cls, msg: VehicleState) -> PeerInfo:
+        """What a brain keeps of a peer's telemetry; one for every brain of a process that hears ``msg`` (a
+        fleet's UAV agents in one process share each decoded message, and so this)."""
+        hit = _PEER_INFO.get(id(msg))
+        if hit is not None and hit[0] is msg:
+            return hit[1]
+        if len(_PEER_INFO) >= 4096:
+            _PEER_INFO.clear()
+        info = cls((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on, msg.landed_state == 1, msg.battery_wh,
+                   -msg.down_m, -msg.vd_m_s, msg.disabled, msg.agent_standby)  # fmt: skip
+        _PEER_INFO[id(msg)] = (msg, info)
+        return info
+
+
+_PEER_INFO: dict[int, tuple[VehicleState, PeerInfo]] = {}  # id(message) -> (message, its PeerInfo)
 
 
 @dataclass
@@ -204,10 +221,8 @@ class UAVBrain(Brain):
                 if msg.uav_id != me and self._heard(msg.uav_id, self._pos(node)):  # in range: take, relay
                     self._unsent += self.drift_map.add(msg.looks)
             elif isinstance(msg, VehicleState):
-                parts = keys.parse_key(key)
-                info = PeerInfo((msg.north_m, msg.east_m), msg.stamp_ns, msg.docked_on, msg.landed_state == 1,
-                                msg.battery_wh, -msg.down_m, -msg.vd_m_s, msg.disabled, msg.agent_standby)  # fmt: skip
-                if parts.kind == "usv":
+                info = PeerInfo.of(msg)
+                if keys.parse_key(key).kind == "usv":
                     self.usvs[msg.system_id] = info
                 elif msg.system_id != me:
                     self.peers[msg.system_id] = info
