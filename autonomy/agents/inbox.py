@@ -17,7 +17,7 @@ from seasar.autonomy.agents.profile import Profile
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.codecs import Clock, Sync, decode_key
 
-TRIM_AT = 512  # entries in an expression's log before what every reader has passed is dropped
+TRIM_AT = 64  # entries in an expression's log before what every reader has passed is dropped
 
 
 class Waker:
