@@ -30,7 +30,9 @@ RETRIES = 5  # tries of a request that goes unanswered (command, parameter, miss
 
 COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 ROVER_MODES = {"MANUAL": 0, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11, "GUIDED": 15}
-_MODE_NAMES: dict[int, dict[int, str]] = {}  # id(a mode table) -> its names by number
+# Each table by number, the first name listed for a number winning.
+COPTER_MODE_NAMES = {v: k for k, v in reversed(COPTER_MODES.items())}
+ROVER_MODE_NAMES = {v: k for k, v in reversed(ROVER_MODES.items())}
 
 
 @dataclass(frozen=True)
@@ -188,11 +190,7 @@ class VehicleClient:
         hb = self.latest.get("HEARTBEAT")
         if hb is None:
             return ""
-        names = _MODE_NAMES.get(id(self.modes))
-        if names is None:  # the first name of each number, as the table lists them
-            names = _MODE_NAMES[id(self.modes)] = {}
-            for k, v in self.modes.items():
-                names.setdefault(v, k)
+        names = ROVER_MODE_NAMES if self.vehicle_type == mav.MAV_TYPE_SURFACE_BOAT else COPTER_MODE_NAMES
         return names.get(hb.custom_mode, str(hb.custom_mode))
 
     def _ask(self, send: Callable[[int], None], pred: Callable[[object], bool], types: tuple[str, ...],

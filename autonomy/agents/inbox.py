@@ -115,9 +115,8 @@ class Fanout(Waker):
         self._subs: list[Any] = []
         self._lock = threading.Lock()
         self._raw: deque = deque()  # (expr, key, payload) in arrival order, not decoded yet
-        self._logs: dict[
-            str, list
-        ] = {}  # expr -> decoded entries (stamp_ns, key, seq, msg, from the simulator)
+        # expr -> its decoded entries (stamp_ns, key, seq, msg, from the simulator), oldest first
+        self._logs: dict[str, list] = {}
         self._base: dict[str, int] = {}  # expr -> the index of its log's first entry (older ones dropped)
         self._seq = 0
         Waker.__init__(self)
@@ -231,10 +230,7 @@ class Fanout(Waker):
             return
         if self.profile is not None:
             self.profile.received(key, len(payload), time.perf_counter() - t0)
-        if isinstance(msg, Clock):
-            self._keep_marker(msg)
-            return
-        if isinstance(msg, Sync):
+        if isinstance(msg, Clock | Sync):
             self._keep_marker(msg)
             return
         if len(self._inboxes[expr]) > 1:
@@ -281,7 +277,7 @@ class Fanout(Waker):
                 del self.clocks[k]
 
     def _note_before(self, counts: dict[str, int]) -> None:
-        """(Holding the lock.)"""
+        """Note, per key first named, what came before we subscribed (the caller holds the lock)."""
         for key, n in counts.items():
             if key not in self.before:
                 arrived = max((c.get(key, 0) for c in self.counts.values()), default=0)
