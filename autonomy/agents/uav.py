@@ -153,7 +153,7 @@ class UAVBrain(Brain):
         return list(keys.agent_reads("uav", me, looks=self.drift_map is not None))
 
     def start(self, node: Node) -> None:
-        self._policy = make_policy(self.policy_name, seed=self.sc.seed)
+        self._policy = make_policy(self.policy_name, seed=self.sc.seed, sar=self.sc.sar is not None)
         self._peer_slots = self._trained_peer_slots()
 
     def _trained_peer_slots(self) -> int | None:

@@ -38,7 +38,7 @@ _HERE = "seasar.autonomy.search"
 
 POLICIES = Registry(
     "search policy",
-    options=("seed", "path"),
+    options=("seed", "path", "sar"),
     entries=(
         Entry("lma", f"{_HERE}.lawnmower:LawnmowerPolicy", "the paper's lawnmower, one sweep of the area"),
         Entry("partitioned", f"{_HERE}.lawnmower:PartitionedLawnmowerPolicy",
@@ -51,13 +51,15 @@ POLICIES = Registry(
               "IAMSAR expanding square from the drifting datum, the UAVs' tracks interleaved"),
         Entry("sector_search", f"{_HERE}.iamsar:SectorSearchPolicy",
               "IAMSAR sector search about the drifting datum, the UAVs' legs fanned out"),
-        Entry("acs", f"{_HERE}.learned:load_acs", "ACS, the MAAC actor (autonomy/policies/acs.pt)", learned=True),
+        Entry("acs", f"{_HERE}.learned:load_acs",
+              "ACS, the MAAC actor (autonomy/policies/acs.pt; acs_drift.pt on a SAR case)", learned=True),
         Entry("maddpg", f"{_HERE}.learned:load_maddpg",
-              "the MADDPG actor (autonomy/policies/maddpg_search.pt)", learned=True),
+              "the MADDPG actor (autonomy/policies/maddpg_search.pt; maddpg_drift.pt on a SAR case)", learned=True),
     ),
 )  # fmt: skip
 """The search policies by name. Options: ``seed`` (policies that draw), ``path`` (a learned policy's
-weights file instead of the shipped one)."""
+weights file instead of the shipped one), ``sar`` (a SAR case: a learned policy loads the weights trained on
+drifting survivors)."""
 
 
 def make_policy(name: str, **options: Any) -> SearchPolicy:

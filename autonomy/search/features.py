@@ -186,26 +186,35 @@ def acs_features(obs: SearchObs, unseen_blocks: torch.Tensor | None = None) -> t
     valid = obs.peers_valid[..., None].float()
     peers = torch.cat([rel * valid, valid], -1).reshape(b, -1)  # [B, 3P]
 
-    n_pos = obs.n_pos.reshape(b, h * w)
-    n_neg = obs.n_neg.reshape(b, h * w)
     centre = cell_of(pos, g.cell_m, g.n_cells)  # [B, 2]
     flat, inside = crop_cells(centre, LOCAL_CELLS, h, w)
-    zero = torch.zeros((), dtype=n_pos.dtype, device=n_pos.device)
-    cp = torch.where(inside, n_pos.gather(1, flat), zero)
-    cn = torch.where(inside, n_neg.gather(1, flat), zero)
+
+    def per_uav(maps: torch.Tensor) -> torch.Tensor:
+        """``maps [E, M, H, W]`` at each UAV's crop cells, ``[B, K]``; one map per environment when the UAVs
+        share it (an expanded view, as the batched drift env gives)."""
+        if m > 1 and maps.stride(1) == 0:
+            return maps[:, 0].reshape(e, h * w).gather(1, flat.view(e, -1)).view(b, -1)
+        return maps.reshape(b, h * w).gather(1, flat)
+
+    zero = torch.zeros((), dtype=obs.n_pos.dtype, device=obs.n_pos.device)
+    cp = torch.where(inside, per_uav(obs.n_pos), zero)
+    cn = torch.where(inside, per_uav(obs.n_neg), zero)
     crop_s = (probability(cp, cn, g.detect_p, g.false_p) > 0.5).float() * (cp + cn > 0)
     coarse = []
     if obs.poc is not None:  # a SAR case: the POC, relative to its largest value
-        poc = obs.poc.reshape(b, h * w).float()
-        rel = poc / poc.amax(1, keepdim=True).clamp_min(1e-30)
-        crop_u = torch.where(inside, rel.gather(1, flat), torch.zeros((), dtype=rel.dtype))
+        shared = m > 1 and obs.poc.stride(1) == 0  # pooled once per environment then
+        poc = (obs.poc[:, :1] if shared else obs.poc).float()
+        rel = poc / poc.amax((2, 3), keepdim=True).clamp_min(1e-30)
+        crop_u = torch.where(inside, per_uav(rel.expand(e, m, h, w)), torch.zeros((), dtype=rel.dtype))
         first = COARSE[0][0]
-        blocks = torch.nn.functional.avg_pool2d(poc.reshape(b, 1, h, w), first, stride=first, ceil_mode=True)
+        blocks = torch.nn.functional.avg_pool2d(poc.reshape(-1, 1, h, w), first, stride=first, ceil_mode=True)
         blocks = blocks / blocks.amax((2, 3), keepdim=True).clamp_min(1e-30)
+        if shared:
+            blocks = blocks.repeat_interleave(m, 0)
     else:
         crop_u = (inside & ((cp + cn) == 0)).to(torch.float32)  # unseen, 0 outside
         if unseen_blocks is None:
-            unseen = ((n_pos + n_neg) == 0).to(torch.float32).reshape(b, 1, h, w)
+            unseen = ((obs.n_pos + obs.n_neg) == 0).to(torch.float32).reshape(b, 1, h, w)
             first = COARSE[0][0]
             blocks = torch.nn.functional.avg_pool2d(unseen, first, stride=first, ceil_mode=True)
         else:

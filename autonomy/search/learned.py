@@ -1,7 +1,8 @@
 """Learned search policies (ACS = MAAC actor, MADDPG actor) and the uniform-random reference.
 
 A learned policy is an actor network over ``acs_features`` (Eq. (16)) choosing one of ``grid.n_headings``
-headings; the waypoint is the full step along it. Weights ship in ``autonomy/policies/<name>.pt``: a dict
+headings; the waypoint is the full step along it. Weights ship in ``autonomy/policies/<name>.pt`` (one file
+per policy for the paper's static targets, one for drifting survivors: ``DEFAULT_FILES``): a dict
 with ``"actor"`` (state dict), ``"kind"`` (``"maac"`` or ``"maddpg"``), ``"obs_dim"``, ``"n_actions"``,
 ``"hidden"`` and ``"env"`` (the ``SearchEnvConfig`` fields it was trained with). Loading runs on the CPU
 and acting is one small MLP forward per decision step.
@@ -90,13 +91,24 @@ class ContinuousActorPolicy:
         return waypoints_from_action(obs.pos_m, a, obs.grid.step_m)
 
 
-def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolicy | ContinuousActorPolicy:
-    """Load ``autonomy/policies/{acs,maddpg_search}.pt`` (or ``path``) as a search policy (CPU).
+DEFAULT_FILES = {
+    ("acs", False): "acs.pt",
+    ("maddpg", False): "maddpg_search.pt",
+    ("acs", True): "acs_drift.pt",
+    ("maddpg", True): "maddpg_drift.pt",
+}
+"""The shipped weights by (policy, SAR case): the paper's static search, or drifting survivors."""
+
+
+def load_learned_policy(
+    name: str, path: str | Path | None = None, sar: bool = False
+) -> ActorPolicy | ContinuousActorPolicy:
+    """Load the shipped weights of ``name`` (``DEFAULT_FILES``: trained on the paper's static targets, or
+    with ``sar`` on drifting survivors) or ``path`` as a search policy (CPU).
 
     Raises :class:`FileNotFoundError` for a missing file and a one-line :class:`ValueError` for one that is
     not a search policy of this kind (``acs``: a MAAC actor, ``maddpg``: a MADDPG one)."""
-    default = {"acs": "acs.pt", "maddpg": "maddpg_search.pt"}[name]
-    p = Path(path) if path else POLICY_DIR / default
+    p = Path(path) if path else POLICY_DIR / DEFAULT_FILES[(name, bool(sar))]
     if not p.exists():
         raise FileNotFoundError(f"{p}: no trained {name} policy (train one with `seasar train ...`)")
     kind = {"acs": "maac", "maddpg": "maddpg"}[name]
@@ -125,11 +137,13 @@ def load_learned_policy(name: str, path: str | Path | None = None) -> ActorPolic
     return ActorPolicy(net, greedy=True)
 
 
-def load_acs(path: str | Path | None = None) -> ActorPolicy:
-    """The ACS policy (a MAAC actor) from ``path``, default the shipped ``autonomy/policies/acs.pt``."""
-    return load_learned_policy("acs", path)  # type: ignore[return-value]
+def load_acs(path: str | Path | None = None, sar: bool = False) -> ActorPolicy:
+    """The ACS policy (a MAAC actor) from ``path``, default the shipped ``autonomy/policies/acs.pt``
+    (``acs_drift.pt`` on a SAR case, ``sar``)."""
+    return load_learned_policy("acs", path, sar)  # type: ignore[return-value]
 
 
-def load_maddpg(path: str | Path | None = None) -> ContinuousActorPolicy:
-    """The MADDPG search policy from ``path``, default the shipped ``autonomy/policies/maddpg_search.pt``."""
-    return load_learned_policy("maddpg", path)  # type: ignore[return-value]
+def load_maddpg(path: str | Path | None = None, sar: bool = False) -> ContinuousActorPolicy:
+    """The MADDPG search policy from ``path``, default the shipped ``autonomy/policies/maddpg_search.pt``
+    (``maddpg_drift.pt`` on a SAR case, ``sar``)."""
+    return load_learned_policy("maddpg", path, sar)  # type: ignore[return-value]

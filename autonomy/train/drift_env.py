@@ -16,8 +16,22 @@ so the two agree when the UAVs stay within range of each other, which a search a
 Within a step the particles are taken at the step's end (they move at most ~20 m in a 45 s step).
 
 Per step the env reports, per environment: the expected POS of the looks so far (``1 - mean (1 - d)^n``
-over its particles), the fraction of survivors found, and each survivor's time of detection. The reward of
-each UAV is the fleet's POS gain of the step shared evenly (a placeholder for the learned search's reward).
+over its particles), the fraction of survivors found, and each survivor's time of detection.
+
+Rewards (the learned search's, Eqs. (18)-(21) with the information measured in POS; argued in
+docs/assumptions.md, "ACS on drifting survivors"), per UAV ``i``:
+
+* ``R_search = lambda * G * g_i / sum_j g_j``: the fleet's POS gain ``G`` of the step (in points) split in
+  proportion to ``g_i``, the POS this UAV's looks alone would have added (``mean_p m_p (1 - (1 - d)^n_ip)``
+  over the particles, ``m_p`` each particle's chance of having been missed so far, ``n_ip`` the UAV's
+  looks at its cell this step). The shares sum to the fleet's gain; two UAVs on the same water share it.
+* ``R_cover = -kappa * (share of the UAV's looks on water where no particle is, or outside the area)``:
+  Eq. (19)'s look budget spent on nothing, in the drifting frame.
+* ``R_p = collision_penalty`` when another UAV ends the step closer than ``d_min_m`` (Eq. (20)).
+
+The cases (:class:`CaseMix`, :func:`draw_case`): training draws a fresh case around one of the bundled
+families for each round (object class, wind, current, datum and its error, time since distress);
+``reset(case=...)`` puts it in place.
 
 Seeded: ``reset(seed)`` gives environment ``e`` the run seed ``seed + e`` (its forecast, particles,
 survivors and UAV starts); the sensor noise comes from one ``torch.Generator`` seeded by ``seed``.
@@ -25,6 +39,7 @@ survivors and UAV starts); the sensor noise comes from one ``torch.Generator`` s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -33,9 +48,10 @@ import torch
 
 from seasar.autonomy.driftmap import CloudSpec, ParticleCloud
 from seasar.autonomy.search.base import SarView, SearchObs, search_grid
-from seasar.autonomy.search.features import look_cells, move
+from seasar.autonomy.search.features import acs_features, feature_dim, look_cells, move
 from seasar.sitl.configlib import documented
-from seasar.sitl.sar import Drifters, draw_survivors, drift
+from seasar.sitl.models.leeway import CLASS_NAMES
+from seasar.sitl.sar import Drifters, FieldConfig, ObjectShare, SARCase, draw_survivors, drift
 from seasar.sitl.scenario import load_scenario
 
 _SURVIVOR_SALT = 0x5A7
@@ -49,20 +65,110 @@ class DriftEnvConfig:
     scenario: str = documented("drift-piw", "Scenario name or TOML path with a [sar] case")
     episode_s: float = documented(4 * 3600.0, "Length of an episode [s of simulated time]")
     particles: int = documented(2000, "Particles per environment (the SITL agents use the case's own count)")
+    reward_scale: float = documented(100.0, "lambda: reward per unit of POS gained (100: per POS point)")
+    cover_penalty: float = documented(0.05, "kappa: R_cover for a step whose every look fell on empty water")
+    d_min_m: float = documented(3.0, "Safe distance D_min between UAVs of Eq. (20) [m] (Table 1)")
+    collision_penalty: float = documented(
+        -1.0, "R_p of Eq. (20) when closer than D_min (on the POS-point scale: about two steps of searching)"
+    )
+    drift_step_s: float = documented(
+        0.0,
+        "The particles' and survivors' drift step [s]; 0: the case's own (training may take a longer one)",
+    )
+
+
+@dataclass(frozen=True)
+class CaseMix:
+    """How training cases are drawn about the bundled families (:func:`draw_case`)."""
+
+    families: tuple[str, ...] = documented(
+        ("drift-piw", "drift-raft", "drift-mixed"), "Scenarios whose [sar] cases are the families"
+    )
+    other_class_p: float = documented(0.3, "Chance that every survivor is of one random Leeway class instead")
+    wind_turn_deg: float = documented(180.0, "The wind's direction turned by U(-x, x) degrees")
+    wind_scale: tuple[float, float] = documented((0.5, 1.5), "The wind's speed scaled by U(lo, hi)")
+    current_turn_deg: float = documented(180.0, "The current's mean turned by U(-x, x) degrees")
+    current_scale: tuple[float, float] = documented(
+        (0.5, 1.5), "The current's mean and eddies scaled by U(lo, hi)"
+    )
+    datum_box_m: tuple[float, float] = documented(
+        (1500.0, 8500.0), "The datum drawn uniformly in this range on each axis [m]"
+    )
+    datum_radius_scale: tuple[float, float] = documented(
+        (0.6, 1.6), "The datum's probable error scaled by U(lo, hi)"
+    )
+    distress_age_scale: tuple[float, float] = documented(
+        (0.4, 1.5), "The time since distress scaled by U(lo, hi)"
+    )
+
+
+def _turned(f: FieldConfig, deg: float, scale: float, eddy_seed: int | None = None) -> FieldConfig:
+    a = math.radians(deg)
+    n, e = f.north_m_s, f.east_m_s
+    return dataclasses.replace(
+        f,
+        north_m_s=scale * (n * math.cos(a) - e * math.sin(a)),
+        east_m_s=scale * (n * math.sin(a) + e * math.cos(a)),
+        eddy_speed_m_s=scale * f.eddy_speed_m_s,
+        tide_m_s=scale * f.tide_m_s,
+        eddy_seed=f.eddy_seed if eddy_seed is None else eddy_seed,
+    )
+
+
+def draw_case(mix: CaseMix, rng: np.random.Generator) -> tuple[str, SARCase]:
+    """A training case: a family of ``mix.families`` (its name is returned) with its object classes (or one
+    random class), wind, current (turned and scaled; new eddies), datum (moved), datum error and time since
+    distress (scaled) drawn as ``mix`` says. The survivors, the forecast error and its spread are the
+    family's."""
+    fam = mix.families[int(rng.integers(len(mix.families)))]
+    case = load_scenario(fam).sar
+    if case is None:
+        raise ValueError(f"case family {fam!r} has no [sar] case")
+    objects = case.objects
+    if rng.random() < mix.other_class_p:
+        objects = (ObjectShare(CLASS_NAMES[int(rng.integers(len(CLASS_NAMES)))]),)
+    u = rng.uniform
+    lo, hi = mix.datum_box_m
+    return fam, dataclasses.replace(
+        case,
+        objects=objects,
+        wind=_turned(case.wind, u(-mix.wind_turn_deg, mix.wind_turn_deg), u(*mix.wind_scale)),
+        current=_turned(
+            case.current,
+            u(-mix.current_turn_deg, mix.current_turn_deg),
+            u(*mix.current_scale),
+            int(rng.integers(1 << 30)),
+        ),  # fmt: skip
+        datum_north_m=u(lo, hi),
+        datum_east_m=u(lo, hi),
+        datum_radius_m=case.datum_radius_m * u(*mix.datum_radius_scale),
+        distress_age_s=case.distress_age_s * u(*mix.distress_age_scale),
+    )
 
 
 class DriftSearchEnv:
     """E environments of M UAVs on one SAR case (see the module docstring); CPU tensors."""
 
-    def __init__(self, cfg: DriftEnvConfig = DriftEnvConfig(), n_envs: int = 16, seed: int = 0) -> None:
+    STATE_BLOCKS = 10  # the global state's POC summary: 10 x 10 blocks of 1 km
+
+    def __init__(
+        self,
+        cfg: DriftEnvConfig = DriftEnvConfig(),
+        n_envs: int = 16,
+        seed: int = 0,
+        case: SARCase | None = None,
+    ) -> None:
         self.cfg = cfg
         self.sc = load_scenario(cfg.scenario)
         if self.sc.sar is None:
             raise ValueError(f"scenario {cfg.scenario!r} has no [sar] case")
-        self.case = self.sc.sar
+        self.case = self._with_step(self.sc.sar if case is None else case)
         self.grid = search_grid(self.sc)
         self.E, self.M, self.H = int(n_envs), self.sc.fleet.uavs, self.grid.n_cells
         self.steps = int(math.ceil(cfg.episode_s / self.grid.step_s))
+        self.obs_dim = feature_dim(self.M)
+        self.n_actions = self.grid.n_headings
+        self._headings = self.grid.headings()
         m = self.M
         self._others = torch.tensor(
             [[j for j in range(m) if j != i] for i in range(m)], dtype=torch.long
@@ -71,17 +177,28 @@ class DriftSearchEnv:
         self.seed = seed
         self.reset(seed)
 
+    def _with_step(self, case: SARCase) -> SARCase:
+        step = self.cfg.drift_step_s
+        return dataclasses.replace(case, drift_step_s=step) if step > 0 else case
+
     # ------------------------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None, starts_m: np.ndarray | None = None) -> SearchObs:
+    def reset(
+        self, seed: int | None = None, starts_m: np.ndarray | None = None, case: SARCase | None = None
+    ) -> SearchObs:
         """New episodes (environment ``e`` the run of seed ``seed + e``); ``starts_m [E, M, 2]`` puts the UAVs
-        where a SITL run's started (to fly the same episode), instead of the seed's own starts."""
+        where a SITL run's started (to fly the same episode), instead of the seed's own starts; ``case``
+        replaces the SAR case from now on (a training round's draw)."""
         if seed is not None:
             self.seed = seed
+        if case is not None:
+            self.case = self._with_step(case)
         self.gen.manual_seed(self.seed)
         E, M, H, g, case = self.E, self.M, self.H, self.grid, self.case
         seeds = tuple(self.seed + e for e in range(E))
         horizon = self.steps * g.step_s
-        self.cloud = ParticleCloud(CloudSpec(case, g.size_m, seeds, self.cfg.particles, horizon))
+        spec = CloudSpec(case, g.size_m, seeds, self.cfg.particles, horizon)
+        if getattr(self, "cloud", None) is None or self.cloud.spec != spec:  # the same episodes keep theirs
+            self.cloud = ParticleCloud(spec)
         self.P = self.cfg.particles
         self.n_pos = torch.zeros((E, self.P), dtype=torch.int32)  # per particle, as DriftMap keeps them
         self.n_neg = torch.zeros((E, self.P), dtype=torch.int32)
@@ -89,6 +206,8 @@ class DriftSearchEnv:
         # the posterior weights of the particles no look saw positive (0 for those it did), up to a factor
         self._w_unfound = torch.ones((E, self.P), dtype=torch.float32)
         self._pos_buf = torch.zeros((E, H * H + 1), dtype=torch.int32)  # scratch: a step's looks per cell
+        self._uav_buf = torch.zeros((E * M, H * H + 1), dtype=torch.int32)  # scratch: the same per UAV
+        self._ones = torch.ones((E, self.P), dtype=torch.float32)
         self._poc_buf = torch.zeros((E, H * H + 1), dtype=torch.float32)
         self._log_down = math.log((1.0 - g.detect_p) / (1.0 - g.false_p))
         self.cell_pos = torch.zeros((E, H, H), dtype=torch.int32)  # the fleet's per-cell count maps
@@ -151,6 +270,31 @@ class DriftSearchEnv:
         grid /= self._w_unfound.sum(1, keepdim=True).clamp_min(1e-30)
         return grid[:, :-1].reshape(self.E, self.H, self.H).clone()
 
+    def features(self, obs: SearchObs) -> torch.Tensor:
+        """The learned policies' observation vectors Eq. (16) ``[E, M, obs_dim]`` (the POC read as the map)."""
+        return acs_features(obs)
+
+    @property
+    def state_dim(self) -> int:
+        return 2 * self.M + 1 + self.STATE_BLOCKS**2
+
+    def state(self, obs: SearchObs) -> torch.Tensor:
+        """Global state ``[E, state_dim]`` for centralised critics: every UAV's position / size, step / T and
+        the POC of 10 x 10 blocks of 1 km over its largest block."""
+        E = self.E
+        k = -(-self.H // self.STATE_BLOCKS)
+        poc = obs.poc[:, 0].reshape(E, 1, self.H, self.H)
+        blocks = torch.nn.functional.avg_pool2d(poc, k, stride=k, ceil_mode=True).reshape(E, -1)
+        blocks = blocks / blocks.amax(1, keepdim=True).clamp_min(1e-30)
+        return torch.cat(
+            [
+                self.pos_m.reshape(E, 2 * self.M) / self.grid.size_m,
+                torch.full((E, 1), self.t / self.steps),
+                blocks,
+            ],
+            -1,
+        )
+
     def observe(self, cells: torch.Tensor | None = None) -> SearchObs:
         """The fleet's observation now (``cells``: the particles' cells now, when the caller has them)."""
         E, M, H, g = self.E, self.M, self.H, self.grid
@@ -181,11 +325,16 @@ class DriftSearchEnv:
 
     # ------------------------------------------------------------------------------------------------
     def step(
-        self, waypoints_m: torch.Tensor
+        self, waypoints_m: torch.Tensor | None = None, action: torch.Tensor | None = None
     ) -> tuple[SearchObs, torch.Tensor, bool, dict[str, torch.Tensor]]:
-        """Fly every UAV towards its waypoint ``[E, M, 2]`` for one decision step."""
+        """Fly every UAV towards its waypoint ``[E, M, 2]`` (or the full step along heading ``action [E, M]``,
+        as the learned policies choose) for one decision step."""
         E, M, H, g, case = self.E, self.M, self.H, self.grid, self.case
         b = E * M
+        if waypoints_m is None:
+            if action is None:
+                raise ValueError("step needs waypoints_m or action")
+            waypoints_m = self.pos_m + g.step_m * self._headings[action.long()]
         new_pos, frames, _ = move(self.pos_m.reshape(b, 2), waypoints_m.reshape(b, 2).to(self.pos_m), g)
         self.pos_m = new_pos.reshape(E, M, 2)
         t0, self.t_s = self.t_s, self.t_s + g.step_s
@@ -216,6 +365,7 @@ class DriftSearchEnv:
         add = packed.gather(1, cells).view(-1)
         packed.scatter_(1, where, 0)
         at = add.nonzero()[:, 0]  # the particles a look came to this step (a few in a hundred)
+        shares, empty = self._own_gains(where, valid, cells, at)
         a_pos, a_neg = add[at] & 0xFFFF, add[at] >> 16
         self.n_pos.view(-1)[at] += a_pos
         self.n_neg.view(-1)[at] += a_neg
@@ -229,7 +379,13 @@ class DriftSearchEnv:
         if bool(low.any()):
             self._w_unfound[low] /= mx[low]
         pos_now = (1.0 - self._miss.mean(1)).float()
-        reward = ((pos_now - self.pos_expected) / M)[:, None].expand(E, M).clone()
+        gain = pos_now - self.pos_expected  # [E]
+        cfg = self.cfg
+        reward = cfg.reward_scale * gain[:, None] * shares - cfg.cover_penalty * empty
+        if cfg.collision_penalty:
+            d2 = ((self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]) ** 2).sum(-1)  # [E, M, M]
+            d2 = d2 + torch.eye(M) * 1e18
+            reward = reward + cfg.collision_penalty * (d2.amin(-1) < cfg.d_min_m**2).float()
         self.pos_expected = pos_now
         self.t += 1
         done = self.t >= self.steps
@@ -239,3 +395,31 @@ class DriftSearchEnv:
             "t_s": torch.tensor(self.t_s),
         }
         return self.observe(cells), reward, done, info
+
+    def _own_gains(
+        self, where: torch.Tensor, valid: torch.Tensor, cells: torch.Tensor, at: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each UAV's share of the step's POS gain and the share of its looks on empty water, ``[E, M]`` each
+        (see the module docstring). ``where [E, M*L]``: the step's look cells (``H*H`` where not valid);
+        ``cells [E, P]``: the particles' cells now; ``at``: the flat ids of the particles a look came to.
+        Called before the step's looks are counted on the particles."""
+        E, M, P = self.E, self.M, cells.shape[1]
+        buf = self._uav_buf
+        looks = where.view(E * M, -1)
+        buf.scatter_add_(1, looks, valid.view(E * M, -1).int())
+        e_at = at // P
+        n_ip = buf.view(E, M, -1)[e_at, :, cells.view(-1)[at]]  # [A, M]: each UAV's looks at those particles
+        buf.scatter_(1, looks, 0)
+        hit = 1.0 - torch.pow(1.0 - self.grid.detect_p, n_ip.double())
+        own = torch.zeros((E, M), dtype=torch.float64).index_add_(
+            0, e_at, self._miss.view(-1)[at, None] * hit
+        )
+        total = own.sum(1, keepdim=True)
+        shares = torch.where(total > 0, own / total.clamp_min(1e-300), torch.full_like(own, 1.0 / M)).float()
+        # the particles per cell, for the empty water (the POC buffer is free here)
+        mass = self._poc_buf.zero_().scatter_add_(1, cells, self._ones)
+        mass[:, -1] = 0
+        held = (mass.gather(1, where) > 0) & valid  # [E, M*L]
+        n_valid = valid.view(E, M, -1).sum(-1).clamp_min(1)
+        empty = 1.0 - held.view(E, M, -1).sum(-1) / n_valid
+        return shares, empty.float()

@@ -175,8 +175,14 @@ class MAAC:
         self.critic_opt.step()
         return float(loss.detach())
 
-    def update_actor(self, obs: torch.Tensor) -> tuple[float, float]:
-        """Eq. (26) with the multi-agent baseline, in expectation over a_i; then the temperature step."""
+    def update_actor(
+        self, obs: torch.Tensor, demo_act: torch.Tensor | None = None, bc_weight: float = 0.0
+    ) -> tuple[float, float]:
+        """Eq. (26) with the multi-agent baseline, in expectation over a_i; then the temperature step.
+
+        With ``demo_act [S, M]`` (a demonstrator's headings on ``obs``) and ``bc_weight > 0`` the loss adds
+        ``bc_weight`` times the cross-entropy to them (the discrete counterpart of TD3+BC's term: the policy
+        improves on the demonstrator where the critic's advantages say so and stays near it elsewhere)."""
         logits = self.actor(obs)  # [S, M, A]
         logp = F.log_softmax(logits, -1)
         pi = logp.exp()
@@ -187,6 +193,8 @@ class MAAC:
             adv = q_all - baseline
         alpha = self.alpha
         loss = (pi * (alpha * logp - adv)).sum(-1).mean(0).sum() + 1e-3 * (logits**2).mean()
+        if demo_act is not None and bc_weight > 0:
+            loss = loss - bc_weight * logp.gather(-1, demo_act[..., None]).mean(0).sum()
         self.actor_opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.grad_clip)

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out-dir", default="runs/eval-drift", help="where the PNG files go (default: %(default)s)"
     )
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    parser.add_argument("--train-logs", metavar="NAME=CSV,...",
+                        help="also plot training curves (POS at 2 h on the selection episodes, against wall time) from "
+                        "`seasar train drift` log.csv files into train_pos.png")  # fmt: skip
     parser.add_argument("--sitl", type=nonneg_int, default=0, metavar="N",
                         help="also fly the first policy in the SITL on the first N episodes of each case and set its POS "
                         "from the log beside the env's on the same episode (slow: minutes each; default: 0)")  # fmt: skip
@@ -75,7 +78,10 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--case {c}: the scenario has no [sar] case")
     out = Path(args.out_dir)
     check_output_path(out / "pos.png", "--out-dir")
+    logs = _train_logs(args.train_logs) if args.train_logs else None
     out.mkdir(parents=True, exist_ok=True)
+    if logs:
+        _training_curves(logs, out / "train_pos.png")
     say = (
         (lambda *a: print(*a, file=sys.stderr, flush=True))
         if args.json
@@ -177,4 +183,61 @@ def _plot(case: str, runs: dict, out) -> None:  # noqa: ANN001
     ax.set_title(f"{case}: time to find, every survivor of {k} episodes", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / f"found_{case}.png")
+    plt.close(fig)
+
+
+def _train_logs(spec: str) -> dict[str, list[dict]]:
+    """``NAME=CSV,...`` -> the rows of each trainer's log; a one-line usage error for a missing or foreign file."""
+    import csv
+    from pathlib import Path
+
+    from seasar.cli.args import UsageError
+
+    logs = {}
+    for item in spec.split(","):
+        name, _, file = item.partition("=")
+        if not file or not Path(file).is_file():
+            raise UsageError(f"--train-logs: expected NAME=CSV with an existing file, got {item!r}")
+        with open(file, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if not rows or not {"phase", "eval_pos", "greedy_pos", "pos"} <= set(rows[0]):
+            raise UsageError(f"--train-logs: {file} is not a `seasar train drift` log")
+        logs[name] = rows
+    return logs
+
+
+def _training_curves(logs: dict[str, list[dict]], path) -> None:  # noqa: ANN001
+    """Left: each learner's mean POS at 2 h on the selection episodes at every evaluation (round 0: the warm
+    start), greedy information gain's on the same episodes dashed. Right: the training episodes' POS (the
+    drawn cases, exploring), a running mean over 10 rounds, against episodes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=110)
+    greedy = None
+    for name, rows in logs.items():
+        ev = [(float(r["time_s"]) / 60, 100 * float(r["eval_pos"])) for r in rows if r["eval_pos"]]
+        if ev:
+            ax1.plot(*zip(*ev, strict=True), marker="o", ms=3, label=name)
+        greedy = 100 * float(rows[0]["greedy_pos"])
+        tr = [(int(r["round"]), float(r["pos"])) for r in rows if r["pos"]]
+        if tr:
+            x, y = map(np.asarray, zip(*tr, strict=True))
+            k = min(10, len(y))
+            ax2.plot(x[k - 1 :], 100 * np.convolve(y, np.ones(k) / k, mode="valid"), label=name)
+    if greedy is not None:
+        ax1.axhline(greedy, color="grey", lw=1.0, ls="--", label="greedy_ig (same episodes)")
+    ax1.set_xlabel("wall time [min] (this 2-core CPU, demonstrations included)")
+    ax1.set_ylabel("POS at 2 h [%], selection episodes")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel("round (the demonstrations are the negative ones)")
+    ax2.set_ylabel("training episodes' POS at the end [%]")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
     plt.close(fig)

@@ -21,7 +21,17 @@ from seasar.autonomy.train.drift_env import DriftEnvConfig, DriftSearchEnv
 from seasar.evals.stats import paired_mean_ci
 
 CASES = ("drift-piw", "drift-raft", "drift-mixed")
-POLICIES = ("greedy_ig", "parallel_sweep", "expanding_square", "sector_search", "partitioned")
+POLICIES = (
+    "acs",
+    "greedy_ig",
+    "maddpg",
+    "parallel_sweep",
+    "expanding_square",
+    "sector_search",
+    "partitioned",
+)
+"""The default line-up: the learned search first (the paired rows are it minus each other one), then the
+strongest classical search, the learned baseline, the IAMSAR patterns and the fixed-box lawnmower."""
 REPORT_S = (3600.0, 7200.0, 14400.0)
 
 
@@ -75,7 +85,7 @@ def run_policy(
         DriftEnvConfig(scenario=case, episode_s=episode_s, particles=particles), episodes, seed_base
     )
     obs = env.observe()
-    pol = make_policy(policy, seed=seed_base)
+    pol = make_policy(policy, seed=seed_base, sar=True)
     pol.reset(obs)
     pos, found, times = [np.zeros(episodes)], [np.zeros(episodes)], [0.0]
     with torch.no_grad():
@@ -130,7 +140,7 @@ def sitl_vs_env(case: str, policy: str, seed: int, hours_: float, out_dir: Path)
     env = DriftSearchEnv(DriftEnvConfig(scenario=case, episode_s=hours_ * 3600.0, particles=n), 1, seed)
     obs = env.observe()
     starts = env.start_m[0]
-    pol = make_policy(policy, seed=seed)
+    pol = make_policy(policy, seed=seed, sar=True)
     pol.reset(obs)
     env_pos = {0.0: 0.0}
     with torch.no_grad():

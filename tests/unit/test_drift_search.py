@@ -42,7 +42,10 @@ def test_seeded_and_another_seed_differs(env: DriftSearchEnv) -> None:
     assert np.array_equal(one.start_m[0], DriftSearchEnv(CFG, n_envs=3, seed=5).start_m[0])
 
 
-def test_pos_is_the_particles_missed_chance_and_grows(env: DriftSearchEnv) -> None:
+def test_pos_is_the_particles_missed_chance_and_grows() -> None:
+    import dataclasses
+
+    env = DriftSearchEnv(dataclasses.replace(CFG, cover_penalty=0.0, collision_penalty=0.0), n_envs=3, seed=5)
     obs = env.reset(7)
     pol = make_policy("greedy_ig")
     pol.reset(obs)
@@ -50,7 +53,8 @@ def test_pos_is_the_particles_missed_chance_and_grows(env: DriftSearchEnv) -> No
     for _ in range(8):
         obs, r, _, info = env.step(pol.act(obs))
         assert torch.all(info["pos"] >= prev - 1e-7)
-        assert r.sum(1) == pytest.approx(info["pos"] - prev, abs=1e-6)  # the fleet's POS gain, shared
+        # R_search alone: the fleet's POS gain in points, split among the UAVs
+        assert r.sum(1) == pytest.approx(100.0 * (info["pos"] - prev), abs=1e-4)
         prev = info["pos"]
     n = (env.n_pos + env.n_neg).double()
     assert info["pos"] == pytest.approx((1 - torch.pow(0.1, n).mean(1)).float(), abs=1e-6)  # d = 0.9

@@ -1,0 +1,396 @@
+"""ACS (MAAC) and MADDPG on drifting survivors: what ``seasar train drift`` runs.
+
+The learners are the static search's (:class:`seasar.autonomy.train.maac.MAAC`, the shared attention critic
+and SAC-discrete temperature of Algorithm 1; :class:`seasar.autonomy.train.maddpg.MADDPG` with the global
+state of :meth:`DriftSearchEnv.state`); the env is :class:`seasar.autonomy.train.drift_env.DriftSearchEnv`,
+the SITL's drift and map code, with a fresh case drawn about the bundled families every round
+(:func:`draw_case`). The observation is Eq. (16) with the POC as the map (``acs_features``), the reward the
+POS-gain form of Eqs. (18)-(21) the env pays. Reads top to bottom:
+
+1. **Demonstrations.** ``demo_rounds`` rounds flown by greedy information gain on drawn cases; every
+   transition goes into the replay buffer (with greedy's heading, or unit direction for MADDPG, as the
+   action), and the pairs (observation, action) are kept for the warm start.
+2. **Warm start.** The actor is fitted to the demonstrator (cross-entropy on the nearest heading for MAAC,
+   squared error of the tanh action for MADDPG; the SCS trainer warm-starts its learner the same way).
+3. **Critic warm-up.** ``critic_warmup_rounds`` rounds of the warm-started policy with the critic updated
+   and the actor held, so the first actor steps follow a critic that knows the policy's values.
+4. **Algorithm 1** (MAAC, with a cross-entropy to the warm-started actor's heading weighted ``bc_weight``
+   in the actor loss) or Algorithm 3 (MADDPG, with TD3+BC's actor step toward the warm-started actor's
+   action when ``maddpg.bc_alpha > 0``) on drawn cases, until ``rounds`` or ``max_minutes``.
+
+Every ``eval_every`` rounds (and after the warm start, as round 0) the greedy actor flies fixed episodes of
+each bundled case exactly as ``seasar eval drift`` does (the case's own drift step and particle count), and
+the best mean POS at ``eval_s`` is kept as ``best_actor.pt``; greedy information gain flies the same
+episodes once, and the log carries both, so the gap to the strongest classical search is the curve.
+Evaluation seeds (10000..) are not the reporting seeds of ``seasar eval drift`` (30000..) nor the
+training rounds' (seed * 1000003 + round).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from seasar.autonomy.search import make_policy
+from seasar.autonomy.search.learned import waypoints_from_action
+from seasar.autonomy.train.common import ReplayBuffer, seed_everything
+from seasar.autonomy.train.drift_env import CaseMix, DriftEnvConfig, DriftSearchEnv, draw_case
+from seasar.autonomy.train.maac import MAAC, MAACConfig
+from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
+from seasar.sitl.configlib import check, documented
+
+ALGORITHMS = ("maac", "maddpg")
+
+
+@dataclass(frozen=True)
+class DriftTrainConfig:
+    """Every knob of ``seasar train drift`` (TOML: top-level keys, ``[env]``, ``[mix]``, ``[maac]``, ``[maddpg]``)."""
+
+    algorithm: str = documented("maac", "'maac' (ACS, discrete headings) or 'maddpg' (the learned baseline)")
+    seed: int = documented(0, "Seed of networks, sampling, demonstrations and training cases")
+    env: DriftEnvConfig = documented(
+        DriftEnvConfig(episode_s=7200.0, particles=1000, drift_step_s=120.0),
+        "The training env (2 h episodes; fewer particles and a longer drift step than evaluation, for speed)",
+    )
+    mix: CaseMix = documented(CaseMix(), "How the training cases are drawn about the bundled families")
+    n_envs: int = documented(16, "Parallel environments; one round = one episode of a drawn case in each")
+    rounds: int = documented(1000, "Training rounds after the demonstrations and the critic warm-up")
+    max_minutes: float = documented(40.0, "Wall-clock budget; training stops after the round that passes it")
+    threads: int = documented(1, "torch intra-op threads")
+    demo_rounds: int = documented(
+        24, "Rounds flown by greedy information gain (replay and warm start; 0: none)"
+    )
+    bc_epochs: int = documented(6, "Passes of the warm start over the demonstrations")
+    bc_batch: int = documented(1024, "Mini-batch of the warm start")
+    bc_lr: float = documented(1e-3, "Adam learning rate of the warm start")
+    critic_warmup_rounds: int = documented(12, "Rounds with the critic trained and the actor held")
+    bc_weight: float = documented(
+        1.0,
+        "MAAC: weight of the cross-entropy to the warm-started actor's heading in the actor loss (0: none)",
+    )
+    buffer_size: int = documented(60_000, "Replay capacity in environment steps (each holds all M agents)")
+    steps_per_update: int = documented(32, "Transitions between update bursts")
+    maac: MAACConfig = documented(
+        MAACConfig(actor_lr=1e-4, alpha_init=0.01, target_entropy_frac=0.1),
+        "MAAC's hyper-parameters (autonomy.train.maac; its env, rounds and evaluation keys are not used here)",
+    )
+    maddpg: MADDPGConfig = documented(
+        MADDPGConfig(hidden=(128, 128), batch_size=256, bc_alpha=2.5),
+        "MADDPG's hyper-parameters (autonomy.train.maddpg)",
+    )
+    noise_start: float = documented(0.2, "MADDPG's exploration noise std after the warm start")
+    noise_end: float = documented(0.05, "MADDPG's exploration noise std at the end")
+    eval_every: int = documented(10, "Evaluate and checkpoint every this many rounds")
+    eval_envs: int = documented(8, "Fixed-seed evaluation episodes per bundled case")
+    eval_seed: int = documented(10_000, "First evaluation seed (reporting uses 30000..)")
+    eval_s: float = documented(7200.0, "The evaluation's POS is taken at this time [s]")
+    eval_particles: int = documented(2000, "The evaluation episodes' particles (as seasar eval drift)")
+
+    def __post_init__(self) -> None:
+        check(self.algorithm in ALGORITHMS, "algorithm", f"must be one of {', '.join(ALGORITHMS)}")
+        check(self.n_envs >= 1, "n_envs", "must be >= 1")
+        check(self.eval_envs >= 1, "eval_envs", "must be >= 1")
+        check(self.eval_every >= 1, "eval_every", "must be >= 1")
+
+
+def heading_of(pos_m: torch.Tensor, waypoints_m: torch.Tensor, n_headings: int) -> torch.Tensor:
+    """The discrete heading nearest the direction to each waypoint, ``[..., 2] -> [...]`` long (0 north,
+    clockwise, as :meth:`SearchGrid.headings`)."""
+    d = waypoints_m - pos_m
+    a = torch.atan2(d[..., 1], d[..., 0])  # clockwise from north
+    return torch.round(a / (2 * math.pi / n_headings)).long() % n_headings
+
+
+def unit_direction(pos_m: torch.Tensor, waypoints_m: torch.Tensor) -> torch.Tensor:
+    """The direction to each waypoint as MADDPG's action ``[..., 2]`` (zero for a hover)."""
+    d = waypoints_m - pos_m
+    return d / d.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+
+
+class Evaluator:
+    """Fixed episodes of each bundled case (the case's own drift step, ``eval_particles``): the mean POS at
+    ``eval_s`` of a features -> waypoints function, per case and over all cases."""
+
+    def __init__(self, cfg: DriftTrainConfig) -> None:
+        self.cases = cfg.mix.families
+        self.envs = [
+            DriftSearchEnv(DriftEnvConfig(scenario=c, episode_s=cfg.eval_s, particles=cfg.eval_particles),
+                           cfg.eval_envs, cfg.eval_seed)
+            for c in self.cases
+        ]  # fmt: skip
+        self.seed = cfg.eval_seed
+
+    @torch.no_grad()
+    def __call__(self, waypoints) -> dict[str, float]:  # noqa: ANN001 - (obs, features) -> [E, M, 2]
+        out = {}
+        for case, env in zip(self.cases, self.envs, strict=True):
+            obs = env.reset(self.seed)
+            info = {"pos": torch.zeros(env.E)}
+            for _ in range(env.steps):
+                obs, _, _, info = env.step(waypoints(obs, env))
+            out[case] = float(info["pos"].mean())
+        out["mean"] = float(np.mean([out[c] for c in self.cases]))
+        return out
+
+    def classical(self, name: str) -> dict[str, float]:
+        pols = {}
+
+        def fly(obs, env):  # noqa: ANN001, ANN202
+            if id(env) not in pols or obs.step == 0:
+                pols[id(env)] = make_policy(name, seed=self.seed)
+                pols[id(env)].reset(obs)
+            return pols[id(env)].act(obs)
+
+        return self(fly)
+
+
+class _Learner:
+    """MAAC or MADDPG behind one face: act, warm start, update, export."""
+
+    def __init__(self, cfg: DriftTrainConfig, env: DriftSearchEnv, gen: torch.Generator) -> None:
+        self.cfg, self.env, self.gen = cfg, env, gen
+        self.discrete = cfg.algorithm == "maac"
+        if self.discrete:
+            self.agent = MAAC(env.obs_dim, env.n_actions, cfg.maac, gen)
+            self.batch = cfg.maac.batch_size
+        else:
+            self.agent = MADDPG(env.M, env.obs_dim, 2, cfg.maddpg, state_dim=env.state_dim, generator=gen)
+            self.batch = cfg.maddpg.batch_size
+        self.act_dim = 1 if self.discrete else 2
+        self.stats: dict[str, float] = {}
+
+    def actions(self, x: torch.Tensor, explore: float) -> torch.Tensor:
+        """``[E, M, 1]`` heading (float) or ``[E, M, 2]`` action; sampled / noisy while training."""
+        if self.discrete:
+            return self.agent.act(x, greedy=explore <= 0)[..., None].float()
+        return self.agent.act(x, noise_std=explore)
+
+    def waypoints(self, obs, a: torch.Tensor) -> torch.Tensor:  # noqa: ANN001 - a SearchObs
+        g = self.env.grid
+        if self.discrete:
+            return obs.pos_m + g.step_m * g.headings()[a[..., 0].long()]
+        return waypoints_from_action(obs.pos_m, a, g.step_m)
+
+    def demo_action(self, obs, wp: torch.Tensor) -> torch.Tensor:  # noqa: ANN001
+        if self.discrete:
+            return heading_of(obs.pos_m, wp, self.env.n_actions)[..., None].float()
+        return unit_direction(obs.pos_m, wp)
+
+    def warm_start(self, x: torch.Tensor, a: torch.Tensor) -> float:
+        """Fit the actor to the demonstrations ``x [N, M, o]``, ``a [N, M, act]`` (cross-entropy on the heading,
+        or squared error of MADDPG's tanh action), then copy it into the target actor; returns the last loss."""
+        cfg = self.cfg
+        if self.discrete:
+            actor, target = self.agent.actor, self.agent.actor_t
+            y = a.reshape(-1).long()
+        else:
+            actor, target = self.agent.actors, self.agent.actors_t
+            y = a.reshape(-1, a.shape[-1])
+        net = actor if self.discrete else actor[0]
+        opt = torch.optim.Adam(actor.parameters(), lr=cfg.bc_lr)
+        xf = x.reshape(-1, x.shape[-1])
+        loss = torch.zeros(())
+        for _ in range(cfg.bc_epochs):
+            for idx in torch.randperm(len(xf), generator=self.gen).split(cfg.bc_batch):
+                out = net(xf[idx].float())
+                loss = F.cross_entropy(out, y[idx]) if self.discrete else F.mse_loss(out, y[idx])
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        target.load_state_dict(actor.state_dict())
+        return float(loss.detach())
+
+    def update(self, buf: ReplayBuffer, train_actor: bool, demo: DemoActions | None) -> None:
+        if self.discrete:
+            bt = buf.sample(self.batch, self.gen)
+            c = self.agent.update_critic(bt.obs, bt.act[..., 0].long(), bt.rew, bt.next_obs, bt.done)
+            self.stats["critic_loss"] = c
+            if train_actor:
+                bt = buf.sample(self.batch, self.gen)
+                demo_act = demo(bt.obs).argmax(-1) if (demo is not None and self.cfg.bc_weight > 0) else None
+                self.stats["actor_loss"], self.stats["entropy"] = self.agent.update_actor(
+                    bt.obs, demo_act, self.cfg.bc_weight
+                )
+            self.agent.update_targets()
+            return
+        bt = buf.sample(self.batch, self.gen)
+        demo_act = (
+            demo(bt.obs) if (demo is not None and train_actor and self.cfg.maddpg.bc_alpha > 0) else None
+        )
+        s = self.agent.update(bt, update_actor=train_actor, demo_act=demo_act)
+        self.stats["critic_loss"], self.stats["actor_loss"] = s["critic_loss"], s["actor_loss"]
+
+    def export(self, path: Path) -> None:
+        """The weights file ``seasar.autonomy.search.learned`` loads, marked as trained on SAR cases."""
+        cfg = self.cfg
+        if self.discrete:
+            actor = {k: v.clone() for k, v in self.agent.actor.state_dict().items()}
+            kind, n_actions, hidden = "maac", self.env.n_actions, cfg.maac.hidden
+        else:
+            actor = {k: v.clone() for k, v in self.agent.actors[0].net.state_dict().items()}
+            kind, n_actions, hidden = "maddpg", 2, list(cfg.maddpg.hidden)
+        torch.save({"kind": kind, "task": "drift", "actor": actor, "obs_dim": self.env.obs_dim,
+                    "n_actions": n_actions, "hidden": hidden, "env": dataclasses.asdict(cfg.env),
+                    "mix": dataclasses.asdict(cfg.mix)}, path)  # fmt: skip
+
+
+class DemoActions:
+    """The demonstrator's action on replayed observations, for the actor steps that stay near it (MADDPG's
+    TD3+BC, MAAC's ``bc_weight``): the warm-started actor frozen at the end of the warm start (greedy's own
+    waypoints need the whole map, which a replayed observation does not hold). MAAC takes its arg-max."""
+
+    def __init__(self, actor: torch.nn.Module) -> None:
+        import copy
+
+        self.actor = copy.deepcopy(actor).eval()
+
+    @torch.no_grad()
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor(obs)
+
+
+def train(cfg: DriftTrainConfig, run_dir: Path, progress: bool = True) -> dict:
+    """Demonstrations, warm start, critic warm-up, then Algorithm 1 (or 3) on drawn cases (module
+    docstring). Writes ``run_dir/{log.csv, best_actor.pt, summary.json}`` and returns the summary."""
+    from tqdm import tqdm
+
+    torch.set_num_threads(cfg.threads)
+    gen = seed_everything(cfg.seed)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    env = DriftSearchEnv(cfg.env, cfg.n_envs, cfg.seed)
+    E, M = env.E, env.M
+    learner = _Learner(cfg, env, gen)
+    buf = ReplayBuffer(cfg.buffer_size, M, env.obs_dim, learner.act_dim,
+                       state_dim=0 if learner.discrete else env.state_dim, obs_dtype=torch.float16)  # fmt: skip
+    evaluator = Evaluator(cfg)
+    greedy = evaluator.classical("greedy_ig")
+    fields = ["round", "phase", "case", "env_steps", "time_s", "return", "pos", "critic_loss", "actor_loss",
+              "entropy", "eval_pos", *(f"eval_{c}" for c in evaluator.cases), "greedy_pos"]  # fmt: skip
+    log_f = (run_dir / "log.csv").open("w", newline="")
+    log = csv.DictWriter(log_f, fieldnames=fields)
+    log.writeheader()
+    best = {"eval_pos": -1.0, "round": -1}
+    env_steps, t_update = 0, 0
+
+    def evaluate_and_keep(rnd: int, row: dict) -> None:
+        nonlocal best
+        ev = evaluator(lambda obs, e: learner.waypoints(obs, learner.actions(e.features(obs), 0.0)))
+        row["eval_pos"] = round(ev["mean"], 4)
+        for c in evaluator.cases:
+            row[f"eval_{c}"] = round(ev[c], 4)
+        if ev["mean"] > best["eval_pos"]:
+            best = {"eval_pos": ev["mean"], "round": rnd, "per_case": ev}
+            learner.export(run_dir / "best_actor.pt")
+
+    def episode(rnd: int, phase: str, act) -> dict:  # noqa: ANN001 - obs, x -> (action, waypoints)
+        nonlocal env_steps, t_update
+        k = rnd + cfg.demo_rounds  # the demonstrations are rounds -demo_rounds..-1
+        fam, case = draw_case(cfg.mix, np.random.default_rng(np.random.SeedSequence([cfg.seed, k, 0xCA5E])))
+        obs = env.reset(seed=cfg.seed * 1_000_003 + k, case=case)
+        x = env.features(obs)
+        st = None if learner.discrete else env.state(obs)
+        ret = torch.zeros(E, M)
+        info = {"pos": torch.zeros(E)}
+        for _ in range(env.steps):
+            a, wp = act(obs, x)
+            obs, r, done, info = env.step(wp)
+            x2 = env.features(obs)
+            st2 = None if learner.discrete else env.state(obs)
+            buf.add(x, a, r, x2, torch.full((E,), float(done)), st, st2)
+            ret += r
+            x, st = x2, st2
+            env_steps += E
+            t_update += E
+            if phase != "demo" and t_update >= cfg.steps_per_update and len(buf) >= learner.batch:
+                learner.update(buf, train_actor=phase == "train", demo=demo)
+                t_update = 0
+        return {"round": rnd, "phase": phase, "case": fam, "env_steps": env_steps,
+                "time_s": round(time.time() - t0, 1), "return": round(float(ret.mean()), 3),
+                "pos": round(float(info["pos"].mean()), 4)}  # fmt: skip
+
+    def write(row: dict) -> None:
+        row = {**row, "greedy_pos": round(greedy["mean"], 4)}
+        for k in ("critic_loss", "actor_loss", "entropy"):
+            if k in learner.stats:
+                row[k] = round(learner.stats[k], 4)
+        log.writerow(row)
+        log_f.flush()
+
+    # 1. demonstrations: greedy information gain on drawn cases
+    demo = None
+    demo_x, demo_a = [], []
+    for k in range(cfg.demo_rounds):
+        pol = make_policy("greedy_ig", seed=cfg.seed + k)
+        started = [False]
+
+        def greedy_act(obs, x, pol=pol, started=started):  # noqa: ANN001, ANN202
+            if not started[0]:
+                pol.reset(obs)
+                started[0] = True
+            wp = pol.act(obs)
+            a = learner.demo_action(obs, wp)
+            demo_x.append(x.half())
+            demo_a.append(a)
+            return a, wp
+
+        write(episode(-cfg.demo_rounds + k, "demo", greedy_act))
+    # 2. warm start
+    if demo_x:
+        bc_loss = learner.warm_start(torch.cat(demo_x), torch.cat(demo_a))
+        demo = DemoActions(learner.agent.actor if learner.discrete else learner.agent.actors[0])
+        del demo_x, demo_a
+    else:
+        bc_loss = float("nan")
+    row = {"round": 0, "phase": "warm-start", "env_steps": env_steps, "time_s": round(time.time() - t0, 1)}
+    evaluate_and_keep(0, row)
+    write(row)
+    t_warm = time.time() - t0
+
+    def policy_act(explore: float):  # noqa: ANN202
+        def act(obs, x):  # noqa: ANN001, ANN202
+            a = learner.actions(x, explore)
+            return a, learner.waypoints(obs, a)
+
+        return act
+
+    # 3. critic warm-up, 4. training
+    total = cfg.critic_warmup_rounds + cfg.rounds
+    bar = tqdm(range(1, total + 1), total=total, disable=not progress)
+    rnd = 0
+    for rnd in bar:
+        warm = rnd <= cfg.critic_warmup_rounds
+        frac = (rnd - 1) / max(total - 1, 1)
+        explore = 1.0 if learner.discrete else cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
+        row = episode(rnd, "critic-warmup" if warm else "train", policy_act(explore))
+        last = rnd == total or (time.time() - t0) / 60.0 >= cfg.max_minutes
+        if rnd % cfg.eval_every == 0 or last:
+            evaluate_and_keep(rnd, row)
+        write(row)
+        bar.set_postfix(pos=row["pos"], ev=row.get("eval_pos", ""), best=round(best["eval_pos"], 4))
+        if last:
+            break
+    log_f.close()
+    summary = {
+        "algorithm": cfg.algorithm,
+        "rounds": rnd,
+        "episodes": (cfg.demo_rounds + rnd) * E,
+        "env_steps": env_steps,
+        "train_time_s": round(time.time() - t0, 1),
+        "warm_start_s": round(t_warm, 1),
+        "warm_start_loss": round(bc_loss, 4),
+        "best": best,
+        "greedy_eval": greedy,
+        "config": dataclasses.asdict(cfg),
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
