@@ -8,8 +8,9 @@ Run by hand: ``.venv/bin/python bench/drift.py [--case drift-piw] [--threads 1]`
   map of the fused set at the decision time; ms per decision step per UAV, over a 2 h mission's steps.
   Target (issue 16): under 20 ms.
 * **env**: ``DriftSearchEnv.step`` with random headings for E = 16, 64 and 128 environments of 5 UAVs,
-  2000 particles each, after a warm-up step: UAV-steps per wall second and per CPU second. Target: 50,000
-  UAV-steps per second.
+  2000 particles each, after a warm-up step: UAV-steps per wall second and per CPU second, first with the
+  POS alone (``credit=False``, what evaluation runs), then with the learner's per-UAV rewards (training).
+  Target: 50,000 UAV-steps per second.
 """
 
 from __future__ import annotations
@@ -64,8 +65,8 @@ def bench_map(case: str, hours: float) -> tuple[float, float, int]:
     return 1000 * spent / steps, build_s, cloud.n
 
 
-def bench_env(case: str, n_envs: int, steps: int) -> tuple[float, float]:
-    env = DriftSearchEnv(DriftEnvConfig(scenario=case, particles=2000), n_envs=n_envs, seed=0)
+def bench_env(case: str, n_envs: int, steps: int, credit: bool) -> tuple[float, float]:
+    env = DriftSearchEnv(DriftEnvConfig(scenario=case, particles=2000, credit=credit), n_envs=n_envs, seed=0)
     obs = env.observe()
     pol = make_policy("random", seed=0)
     pol.reset(obs)
@@ -88,11 +89,11 @@ def main() -> None:
     ms, build_s, n = bench_map(args.case, 2.0)
     print(f"map  {args.case}: {n} particles, cloud built in {build_s:.1f} s; "
           f"{ms:.1f} ms per decision step per UAV (25 looks + POC; target < 20 ms)")  # fmt: skip
-    for e in (16, 64, 128):
-        wall, cpu = bench_env(args.case, e, 60)
-        print(
-            f"env  {args.case}: E = {e:>3}  {wall:>9,.0f} UAV-steps/s wall  {cpu:>9,.0f} per CPU s  (target 50,000)"
-        )
+    for credit, what in ((False, "POS only (evaluation)"), (True, "with the learner's per-UAV rewards")):
+        for e in (16, 64, 128):
+            wall, cpu = bench_env(args.case, e, 60, credit)
+            print(f"env  {args.case}: E = {e:>3}  {wall:>9,.0f} UAV-steps/s wall  {cpu:>9,.0f} per CPU s  "
+                  f"(target 50,000), {what}")  # fmt: skip
 
 
 if __name__ == "__main__":

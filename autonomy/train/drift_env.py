@@ -66,6 +66,10 @@ class DriftEnvConfig:
     episode_s: float = documented(4 * 3600.0, "Length of an episode [s of simulated time]")
     particles: int = documented(2000, "Particles per environment (the SITL agents use the case's own count)")
     reward_scale: float = documented(100.0, "lambda: reward per unit of POS gained (100: per POS point)")
+    credit: bool = documented(
+        True,
+        "Per-UAV rewards (shares of the gain, R_cover); false: the gain shared evenly (evaluation, cheaper)",
+    )
     cover_penalty: float = documented(0.05, "kappa: R_cover for a step whose every look fell on empty water")
     d_min_m: float = documented(3.0, "Safe distance D_min between UAVs of Eq. (20) [m] (Table 1)")
     collision_penalty: float = documented(
@@ -207,7 +211,10 @@ class DriftSearchEnv:
         self._w_unfound = torch.ones((E, self.P), dtype=torch.float32)
         self._pos_buf = torch.zeros((E, H * H + 1), dtype=torch.int32)  # scratch: a step's looks per cell
         self._uav_buf = torch.zeros((E * M, H * H + 1), dtype=torch.int32)  # scratch: the same per UAV
-        self._ones = torch.ones((E, self.P), dtype=torch.float32)
+        self._mark_buf = torch.zeros(
+            (E, H * H + 1), dtype=torch.bool
+        )  # scratch: cells holding a looked particle
+        self._far = torch.eye(M) * 1e18  # keeps a UAV from being its own nearest peer
         self._poc_buf = torch.zeros((E, H * H + 1), dtype=torch.float32)
         self._log_down = math.log((1.0 - g.detect_p) / (1.0 - g.false_p))
         self.cell_pos = torch.zeros((E, H, H), dtype=torch.int32)  # the fleet's per-cell count maps
@@ -365,7 +372,10 @@ class DriftSearchEnv:
         add = packed.gather(1, cells).view(-1)
         packed.scatter_(1, where, 0)
         at = add.nonzero()[:, 0]  # the particles a look came to this step (a few in a hundred)
-        shares, empty = self._own_gains(where, valid, cells, at)
+        if self.cfg.credit:
+            shares, empty = self._own_gains(where, valid, cells, at)
+        else:  # only the POS is read: the fleet's gain shared evenly
+            shares, empty = torch.full((E, M), 1.0 / M), torch.zeros((E, M))
         a_pos, a_neg = add[at] & 0xFFFF, add[at] >> 16
         self.n_pos.view(-1)[at] += a_pos
         self.n_neg.view(-1)[at] += a_neg
@@ -384,7 +394,7 @@ class DriftSearchEnv:
         reward = cfg.reward_scale * gain[:, None] * shares - cfg.cover_penalty * empty
         if cfg.collision_penalty:
             d2 = ((self.pos_m[:, :, None, :] - self.pos_m[:, None, :, :]) ** 2).sum(-1)  # [E, M, M]
-            d2 = d2 + torch.eye(M) * 1e18
+            d2 = d2 + self._far
             reward = reward + cfg.collision_penalty * (d2.amin(-1) < cfg.d_min_m**2).float()
         self.pos_expected = pos_now
         self.t += 1
@@ -416,10 +426,12 @@ class DriftSearchEnv:
         )
         total = own.sum(1, keepdim=True)
         shares = torch.where(total > 0, own / total.clamp_min(1e-300), torch.full_like(own, 1.0 / M)).float()
-        # the particles per cell, for the empty water (the POC buffer is free here)
-        mass = self._poc_buf.zero_().scatter_add_(1, cells, self._ones)
-        mass[:, -1] = 0
-        held = (mass.gather(1, where) > 0) & valid  # [E, M*L]
+        # the looks on water holding a particle: the cells of the particles a look came to, marked
+        mark = self._mark_buf.view(-1)
+        at_cell = e_at * (self.H * self.H + 1) + cells.view(-1)[at]
+        mark[at_cell] = True
+        held = self._mark_buf.gather(1, where) & valid  # [E, M*L]
+        mark[at_cell] = False
         n_valid = valid.view(E, M, -1).sum(-1).clamp_min(1)
         empty = 1.0 - held.view(E, M, -1).sum(-1) / n_valid
         return shares, empty.float()

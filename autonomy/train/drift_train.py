@@ -40,13 +40,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from seasar.autonomy.search import make_policy
+from seasar.autonomy.search import make_policy, search_grid
 from seasar.autonomy.search.learned import waypoints_from_action
 from seasar.autonomy.train.common import ReplayBuffer, seed_everything
 from seasar.autonomy.train.drift_env import CaseMix, DriftEnvConfig, DriftSearchEnv, draw_case
 from seasar.autonomy.train.maac import MAAC, MAACConfig
 from seasar.autonomy.train.maddpg import MADDPG, MADDPGConfig
 from seasar.sitl.configlib import check, documented
+from seasar.sitl.scenario import load_scenario
 
 ALGORITHMS = ("maac", "maddpg")
 
@@ -102,6 +103,24 @@ class DriftTrainConfig:
         check(self.eval_every >= 1, "eval_every", "must be >= 1")
 
 
+def check_families(cfg: DriftTrainConfig) -> None:
+    """Every case family is a SAR case flown on the env scenario's area, grid and fleet; else a one-line
+    ``ValueError`` (before any training starts)."""
+    base = load_scenario(cfg.env.scenario)
+    if base.sar is None:
+        raise ValueError(f"env scenario {cfg.env.scenario!r} has no [sar] case")
+    if not cfg.mix.families:
+        raise ValueError("mix.families is empty")
+    for fam in cfg.mix.families:
+        sc = load_scenario(fam)
+        if sc.sar is None:
+            raise ValueError(f"case family {fam!r} has no [sar] case")
+        if search_grid(sc) != search_grid(base) or sc.fleet.uavs != base.fleet.uavs:
+            raise ValueError(
+                f"case family {fam!r}: its area, grid or fleet differ from {cfg.env.scenario!r}'s"
+            )
+
+
 def heading_of(pos_m: torch.Tensor, waypoints_m: torch.Tensor, n_headings: int) -> torch.Tensor:
     """The discrete heading nearest the direction to each waypoint, ``[..., 2] -> [...]`` long (0 north,
     clockwise, as :meth:`SearchGrid.headings`)."""
@@ -123,7 +142,7 @@ class Evaluator:
     def __init__(self, cfg: DriftTrainConfig) -> None:
         self.cases = cfg.mix.families
         self.envs = [
-            DriftSearchEnv(DriftEnvConfig(scenario=c, episode_s=cfg.eval_s, particles=cfg.eval_particles),
+            DriftSearchEnv(DriftEnvConfig(scenario=c, episode_s=cfg.eval_s, particles=cfg.eval_particles, credit=False),
                            cfg.eval_envs, cfg.eval_seed)
             for c in self.cases
         ]  # fmt: skip
@@ -267,6 +286,7 @@ def train(cfg: DriftTrainConfig, run_dir: Path, progress: bool = True) -> dict:
     gen = seed_everything(cfg.seed)
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    check_families(cfg)
     env = DriftSearchEnv(cfg.env, cfg.n_envs, cfg.seed)
     E, M = env.E, env.M
     learner = _Learner(cfg, env, gen)

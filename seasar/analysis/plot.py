@@ -11,6 +11,24 @@ from seasar.analysis.results import MissionMetrics
 from seasar.autonomy.probmap import probability
 
 
+def label_panel(ax, xlabel: str, ylabel: str, legend: bool = True) -> None:  # noqa: ANN001 - an Axes
+    """A line panel's finish: axis labels, a light grid, a small legend."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize=8)
+
+
+def save_figure(fig, path: str | os.PathLike) -> None:  # noqa: ANN001 - a Figure
+    """Lay out, write and close ``fig``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def plot_mission(metrics: MissionMetrics, acc: MetricsAccumulator, out_png: str | os.PathLike) -> None:
     """The mission at a glance (matplotlib, Agg): final fused map with tracks, USV routes and targets;
     coverage over time; battery of every vehicle over time, charging sessions shaded."""

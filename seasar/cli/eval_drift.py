@@ -216,6 +216,8 @@ def _training_curves(logs: dict[str, list[dict]], path) -> None:  # noqa: ANN001
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from seasar.analysis.plot import label_panel, save_figure
+
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=110)
     greedy = None
     for name, rows in logs.items():
@@ -230,14 +232,12 @@ def _training_curves(logs: dict[str, list[dict]], path) -> None:  # noqa: ANN001
             ax2.plot(x[k - 1 :], 100 * np.convolve(y, np.ones(k) / k, mode="valid"), label=name)
     if greedy is not None:
         ax1.axhline(greedy, color="grey", lw=1.0, ls="--", label="greedy_ig (same episodes)")
-    ax1.set_xlabel("wall time [min] (this 2-core CPU, demonstrations included)")
-    ax1.set_ylabel("POS at 2 h [%], selection episodes")
-    ax1.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
-    ax2.set_xlabel("round (the demonstrations are the negative ones)")
-    ax2.set_ylabel("training episodes' POS at the end [%]")
-    ax2.grid(alpha=0.3)
-    ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    label_panel(
+        ax1,
+        "wall time [min] (this 2-core CPU, demonstrations included)",
+        "POS at 2 h [%], selection episodes",
+    )
+    label_panel(
+        ax2, "round (the demonstrations are the negative ones)", "training episodes' POS at the end [%]"
+    )
+    save_figure(fig, path)

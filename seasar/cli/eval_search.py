@@ -200,6 +200,7 @@ def _training_curves(spec: str, path: object) -> None:
 
     import matplotlib.pyplot as plt
 
+    from seasar.analysis.plot import label_panel, save_figure
     from seasar.cli.args import UsageError
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=110)
@@ -215,13 +216,6 @@ def _training_curves(spec: str, path: object) -> None:
             ax1.plot(*zip(*ev, strict=True), marker="o", ms=3, label=label)
         ax2.plot([int(r["env_steps"]) for r in rows], [float(r["return"]) for r in rows], label=label)
     ax1.axhline(98, color="grey", lw=0.8, ls="--")
-    ax1.set_xlabel("wall time [min] (shared 2-core CPU)")
-    ax1.set_ylabel("coverage at the episode's end [%], eval seeds")
-    ax1.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
-    ax2.set_xlabel("environment steps (all parallel envs)")
-    ax2.set_ylabel("mean episode return per UAV")
-    ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    label_panel(ax1, "wall time [min] (shared 2-core CPU)", "coverage at the episode's end [%], eval seeds")
+    label_panel(ax2, "environment steps (all parallel envs)", "mean episode return per UAV", legend=False)
+    save_figure(fig, path)

@@ -46,14 +46,18 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from seasar.autonomy.train.drift_train import DriftTrainConfig, train
-    from seasar.cli.args import check_output_path
+    from seasar.autonomy.train.drift_train import DriftTrainConfig, check_families, train
+    from seasar.cli.args import UsageError, check_output_path
     from seasar.sitl.configlib import load_toml
 
     cfg = load_toml(DriftTrainConfig, args.config) if args.config else DriftTrainConfig()
     over = {k: v for k, v in (("algorithm", args.algo), ("seed", args.seed), ("max_minutes", args.minutes),
                               ("rounds", args.rounds)) if v is not None}  # fmt: skip
     cfg = dataclasses.replace(cfg, **over)
+    try:
+        check_families(cfg)
+    except ValueError as e:  # a family that is not a SAR case of the env's area and fleet
+        raise UsageError(str(e)) from None
     run_dir = Path(args.run_dir or f"runs/drift-{cfg.algorithm}-s{cfg.seed}")
     check_output_path(run_dir / "log.csv", "--run-dir")
     if args.export:

@@ -82,7 +82,9 @@ def run_policy(
 
     t0 = time.perf_counter()
     env = DriftSearchEnv(
-        DriftEnvConfig(scenario=case, episode_s=episode_s, particles=particles), episodes, seed_base
+        DriftEnvConfig(scenario=case, episode_s=episode_s, particles=particles, credit=False),
+        episodes,
+        seed_base,
     )
     obs = env.observe()
     pol = make_policy(policy, seed=seed_base, sar=True)
@@ -137,7 +139,9 @@ def sitl_vs_env(case: str, policy: str, seed: int, hours_: float, out_dir: Path)
 
     # the case's own particle count: the env's planner then has the very particles of the SITL's agents
     n = load_scenario(case).sar.particles
-    env = DriftSearchEnv(DriftEnvConfig(scenario=case, episode_s=hours_ * 3600.0, particles=n), 1, seed)
+    env = DriftSearchEnv(
+        DriftEnvConfig(scenario=case, episode_s=hours_ * 3600.0, particles=n, credit=False), 1, seed
+    )
     obs = env.observe()
     starts = env.start_m[0]
     pol = make_policy(policy, seed=seed, sar=True)

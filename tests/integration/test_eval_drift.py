@@ -39,6 +39,11 @@ def test_eval_drift_json_and_figures(tmp_path: Path) -> None:
         (["--seeds", "1"], "--seeds must be >= 2"),
         (["--policies", "greedy_ig,nope"], "unknown policy 'nope'"),
         (["--case", "paper"], "--case paper: the scenario has no [sar] case"),
+        (
+            ["--train-logs", "acs=/nonexistent/log.csv"],
+            "--train-logs: expected NAME=CSV with an existing file",
+        ),
+        (["--train-logs", "acs=pyproject.toml"], "is not a `seasar train drift` log"),
     ],
 )
 def test_eval_drift_bad_input_is_one_line(args: list[str], message: str) -> None:

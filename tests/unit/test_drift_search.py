@@ -177,4 +177,8 @@ def test_learned_policies_read_the_poc_on_a_sar_case(env: DriftSearchEnv) -> Non
     assert with_poc.shape == without.shape
     assert not torch.equal(with_poc, without)
     assert float(with_poc.min()) >= -1.0 and float(with_poc[..., 4 + 3 * (env.M - 1) :].max()) <= 1.0 + 1e-6
-    make_policy("acs").act(obs)  # the shipped policy flies a SAR case (trained on the static one)
+    make_policy("acs").act(obs)  # the static policy flies a SAR case too
+    # the drift policy reads the POC: it heads elsewhere when the mass is elsewhere
+    pol = make_policy("acs", sar=True)
+    moved = dataclasses.replace(obs, poc=obs.poc.flip(-1).flip(-2))
+    assert not torch.equal(pol.act(obs), pol.act(moved))

@@ -185,3 +185,21 @@ def test_maacs_actor_step_stays_near_the_demonstrator_with_a_bc_weight() -> None
             agent.update_actor(obs, demo, bc_weight=w)
         agree[w] = float((agent.act(obs, greedy=True) == demo).float().mean())
     assert agree[5.0] > 0.9 and agree[0.0] < 0.4  # chance is 1 in 8; the untrained critic pulls nowhere
+
+
+@pytest.mark.parametrize(("scenario", "shipped"), [("paper", "acs.pt"), ("drift-raft", "acs_drift.pt")])
+def test_a_uav_agent_flies_the_weights_trained_for_its_kind_of_case(scenario: str, shipped: str) -> None:
+    import dataclasses as dc
+
+    from seasar.autonomy.agents.uav import UAVBrain
+    from seasar.autonomy.search.base import search_grid
+    from seasar.autonomy.search.learned import POLICY_DIR
+
+    sc = load_scenario(scenario)
+    if sc.sar is not None:  # a short mission: a small cloud to build
+        sc = dc.replace(sc, sar=dc.replace(sc.sar, particles=500), time=dc.replace(sc.time, duration_s=600.0))
+    brain = UAVBrain(sc, search_grid(sc), 0, sc.fleet.uavs, tuple(range(1, sc.fleet.uavs + 1)), "acs")
+    brain.start(None)  # type: ignore[arg-type]  # start reads only the scenario
+    want = torch.load(POLICY_DIR / shipped, weights_only=False)["actor"]
+    got = brain._policy.actor.state_dict()
+    assert all(torch.equal(got[k.removeprefix("net.")], v) for k, v in want.items())
