@@ -25,7 +25,7 @@ docs/assumptions.md, "ACS on drifting survivors"), per UAV ``i``:
   proportion to ``g_i``, the POS this UAV's looks alone would have added (``mean_p m_p (1 - (1 - d)^n_ip)``
   over the particles, ``m_p`` each particle's chance of having been missed so far, ``n_ip`` the UAV's
   looks at its cell this step). The shares sum to the fleet's gain; two UAVs on the same water share it.
-* ``R_cover = -kappa * (share of the UAV's looks on water where no particle is, or outside the area)``:
+* ``R_cover = -kappa * (share of the UAV's looks, inside the area, on cells that hold no particle)``:
   Eq. (19)'s look budget spent on nothing, in the drifting frame.
 * ``R_p = collision_penalty`` when another UAV ends the step closer than ``d_min_m`` (Eq. (20)).
 

@@ -44,13 +44,19 @@ def test_training_cases_are_drawn_about_the_families_within_the_mix() -> None:
         other += case.objects != base.objects
     assert seen == set(mix.families)
     assert 5 <= other <= 35  # about other_class_p = 0.3 of 60 draws take one random class
-    # a turn of 90 degrees clockwise takes a northerly wind to an easterly one
+    # no turn and no scale leave the family's wind; a turn of 90 degrees clockwise takes a northerly wind
+    # to an easterly one, and the scale multiplies its speed
+    from seasar.autonomy.train.drift_env import _turned
+    from seasar.sitl.sar import FieldConfig
+
     fam, case = draw_case(
         dataclasses.replace(mix, wind_turn_deg=0.0, wind_scale=(1.0, 1.0)), np.random.default_rng(1)
     )
     assert (case.wind.north_m_s, case.wind.east_m_s) == pytest.approx(
         (fams[fam].wind.north_m_s, fams[fam].wind.east_m_s)
     )
+    east = _turned(FieldConfig(north_m_s=1.0, eddies=2, eddy_speed_m_s=0.3), 90.0, 2.0)
+    assert (east.north_m_s, east.east_m_s, east.eddy_speed_m_s) == pytest.approx((0.0, 2.0, 0.6), abs=1e-12)
 
 
 def test_rewards_split_the_fleets_pos_gain_by_what_each_uav_added() -> None:
