@@ -165,7 +165,7 @@ class Evaluator:
 
         def fly(obs, env):  # noqa: ANN001, ANN202
             if id(env) not in pols or obs.step == 0:
-                pols[id(env)] = make_policy(name, seed=self.seed)
+                pols[id(env)] = make_policy(name, seed=self.seed, sar=True)
                 pols[id(env)].reset(obs)
             return pols[id(env)].act(obs)
 
