@@ -139,7 +139,11 @@ def test_the_trainer_warm_starts_from_greedy_and_exports_a_drift_policy(tmp_path
     assert [r["phase"] for r in rows] == ["demo", "demo", "warm-start", "critic-warmup", "train", "train"]
     assert all(r["eval_pos"] for r in rows if r["phase"] == "warm-start")
     assert float(s["greedy_eval"]["mean"]) > 0.0
-    assert s["best"]["round"] in (0, 2)  # the rounds evaluated: the warm start, then every second round
+    # evaluated: the warm start (round 0), every second round and the last; the best of those is kept
+    evals = {int(r["round"]): float(r["eval_pos"]) for r in rows if r["eval_pos"]}
+    assert sorted(evals) == [0, 2, 3]
+    assert s["best"]["round"] == max(evals, key=evals.get)
+    assert s["best"]["eval_pos"] == pytest.approx(evals[s["best"]["round"]], abs=1e-4)
     blob = torch.load(tmp_path / "best_actor.pt", weights_only=False)
     assert blob["task"] == "drift" and blob["kind"] == algo
     env = DriftSearchEnv(DriftEnvConfig("drift-raft", episode_s=900.0, particles=200), n_envs=1, seed=1)
