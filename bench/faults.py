@@ -10,6 +10,11 @@ truth). Printed per run and as a markdown table: UAVs that fell below E_th and f
 requests served and the mean response, final coverage (on a SAR case: the expected POS at the end) and its
 ratio to the fault-free run of the same seed and endurance, the peers' messages the agents' radios lost,
 and wall time.
+
+``uav-lost-1h`` loses a UAV in flight at 1 h: the lowest-numbered UAV in the air then in the fault-free
+run of the same seed and endurance (flown first), which the faulted run matches up to that moment.
+``uav2-motor-1h`` stops UAV 2's motors at 1 h whatever it is doing; a UAV on a deck then stays on it, out
+of action, and its pad is lost to the fleet with it.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ CASES = {
     "loss-20": ["link:all:loss=0.2"],
     "loss-50": ["link:all:loss=0.5"],
     "lte": ["link:all:lte"],
-    "uav-lost-1h": ["uav2:motor@3600"],
+    "uav-lost-1h": None,  # the lowest-numbered UAV in the air at 1 h (see in_flight_at)
+    "uav2-motor-1h": ["uav2:motor@3600"],  # UAV 2 whatever it is doing: on a deck, its pad stays blocked
     "usv-lost-1h": ["usv101:engine@3600"],
     "agent-restarts": ["uav3:agent=30@1200/1200"],  # killed every 20 minutes, back 30 s later
 }
@@ -48,6 +54,7 @@ class Row:
     coverage: float
     radio_lost: int
     wall_s: float
+    airborne_h: float = 0.0  # UAV-hours in the air, summed over the fleet: the search effort flown
 
 
 def fly(
@@ -63,6 +70,51 @@ def fly(
         raise SystemExit(f"bench/faults.py: {' '.join(cmd)} exited {r.returncode}:\n{r.stderr[-2000:]}")
     hit = re.search(r"time with a UAV below E_th: (\d+) s", r.stdout)
     return wall, float(hit.group(1)) if hit else float("nan")
+
+
+LOST_AT_S = 3600.0
+
+
+def in_flight_at(log: Path, t_s: float) -> int:
+    """The lowest system id of the UAVs in the air (not on a deck) at ``t_s`` by their last telemetry before
+    it in ``log``. A lockstep run with a fault that strikes at ``t_s`` flies the same as the fault-free run
+    of its seed until then, so this picks a UAV that the fault finds in flight: one that ditches, not one
+    that stays on a pad."""
+    from seasar.bridges.mcap_io import LogReader
+    from seasar.bridges.zenoh.codecs import LandedState, VehicleState
+
+    last: dict[int, VehicleState] = {}
+    for m in LogReader(log).messages():
+        hit = re.fullmatch(r"sar/uav/(\d+)/telemetry", m.topic)
+        if hit and m.log_time_ns <= t_s * 1e9:
+            last[int(hit.group(1))] = VehicleState.decode(bytes(m.data))
+    flying = [
+        i for i, st in sorted(last.items()) if st.landed_state is LandedState.IN_AIR and not st.docked_on
+    ]
+    if not flying:
+        raise SystemExit(f"bench/faults.py: no UAV in the air at {t_s:g} s in {log}")
+    return flying[0]
+
+
+def airborne_uav_h(log: Path) -> float:
+    """UAV-hours in the air (off every deck), summed over the fleet, from the UAVs' telemetry in ``log``:
+    each interval between two reports counts when the first says airborne."""
+    from seasar.bridges.mcap_io import LogReader
+    from seasar.bridges.zenoh.codecs import LandedState, VehicleState
+
+    last: dict[int, tuple[float, bool]] = {}
+    total_s = 0.0
+    for m in LogReader(log).messages():
+        hit = re.fullmatch(r"sar/uav/(\d+)/telemetry", m.topic)
+        if not hit:
+            continue
+        st = VehicleState.decode(bytes(m.data))
+        t, up = m.log_time_ns / 1e9, st.landed_state is LandedState.IN_AIR and not st.docked_on
+        prev = last.get(int(hit.group(1)))
+        if prev is not None and prev[1]:
+            total_s += t - prev[0]
+        last[int(hit.group(1))] = (t, up)
+    return total_s / 3600.0
 
 
 def measure(log: Path, e_th_wh: float) -> tuple[int, int, int, float | None, float, int]:
@@ -98,6 +150,9 @@ def main() -> None:
     unknown = [c for c in cases if c not in CASES]
     if unknown:
         ap.error(f"unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
+    if "uav-lost-1h" in cases and "fault-free" not in cases:
+        cases.insert(0, "fault-free")  # it names the UAV that uav-lost-1h loses
+    cases.sort(key=lambda c: c != "fault-free")
     base = load_scenario(a.scenario)
     rows: list[Row] = []
     measure_name = "POS" if base.sar is not None else "coverage"
@@ -112,11 +167,19 @@ def main() -> None:
             for seed in (int(s) for s in a.seeds.split(",")):
                 for case in cases:
                     log = out / f"e{k:g}-s{seed}-{case}.mcap"
-                    wall, below_s = fly(scen, seed, CASES[case], a.duration_s, log, a.search)
+                    specs = CASES[case]
+                    if specs is None:  # uav-lost-1h
+                        uav = in_flight_at(out / f"e{k:g}-s{seed}-fault-free.mcap", LOST_AT_S)
+                        specs = [f"uav{uav}:motor@{LOST_AT_S:g}"]
+                        print(
+                            f"endurance x{k:g} seed {seed} {case}: {specs[0]} (in the air then)", flush=True
+                        )
+                    wall, below_s = fly(scen, seed, specs, a.duration_s, log, a.search)
                     below, served, reqs, resp, cov, lost = measure(log, sc.uav.e_th_wh)
-                    row = Row(k, seed, case, below, below_s, served, reqs, resp, cov, lost, wall)
+                    row = Row(k, seed, case, below, below_s, served, reqs, resp, cov, lost, wall,
+                              airborne_uav_h(log))  # fmt: skip
                     rows.append(row)
-                    print(f"endurance x{k:g} seed {seed} {case:<12s} below E_th: {below} UAVs, {below_s:.0f} s; "
+                    print(f"endurance x{k:g} seed {seed} {case:<13s} below E_th: {below} UAVs, {below_s:.0f} s; "
                           f"served {served}/{reqs}, mean response {resp or float('nan'):.0f} s; {measure_name} "
                           f"{100 * cov:.1f} %; radio lost {lost}; wall {wall:.0f} s", flush=True)  # fmt: skip
     free = {(r.endurance, r.seed): r.coverage for r in rows if r.case == "fault-free"}
@@ -130,6 +193,16 @@ def main() -> None:
         print(f"| x{r.endurance:g} | {r.seed} | {r.case} | {r.below_th_uavs} | {r.below_th_s:.0f} s | "
               f"{r.served}/{r.requests} | {resp} | {100 * r.coverage:.1f} % | {ratio} | {r.radio_lost} | "
               f"{r.wall_s:.0f} s |")  # fmt: skip
+    # Search effort: a fault that grounds a UAV costs its hours in the air; coverage per UAV-hour says whether
+    # the rest of the fleet searched as well as before (a sweep that does not overlap itself gains nothing).
+    hours = {(r.endurance, r.seed): r.airborne_h for r in rows if r.case == "fault-free"}
+    print(f"\n| battery | seed | case | UAV-hours in the air | of fault-free | {measure_name} per UAV-hour |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        ref = hours.get((r.endurance, r.seed))
+        ratio = f"{r.airborne_h / ref:.2f}" if ref else "-"
+        per_h = f"{100 * r.coverage / r.airborne_h:.2f} %" if r.airborne_h > 0 else "-"
+        print(f"| x{r.endurance:g} | {r.seed} | {r.case} | {r.airborne_h:.2f} | {ratio} | {per_h} |")
 
 
 if __name__ == "__main__":

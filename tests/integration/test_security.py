@@ -242,7 +242,16 @@ def test_an_agent_publishes_only_under_its_own_vehicle_and_never_reads_the_truth
         r.put("sar/sim/clock", b"tick")  # the fleet's own streams, from the router's session
         r.put("sar/sim/truth/targets", b"truth")
         r.put("sar/sim/uav/2/camera", b"not uav-1's camera")
-        time.sleep(1.5)
+        # The controls first (each publisher's legitimate messages, however loaded the machine), then a
+        # grace for anything forged that might still be on its way.
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and not (
+            "sar/uav/2/probmap" in seen.keys
+            and "sar/sim/uav/2/camera" in seen.keys
+            and "sar/uav/2/probmap" in g.keys
+        ):
+            time.sleep(0.05)
+        time.sleep(1.0)
         assert seen.keys.get("sar/uav/2/probmap") == [b"mine"]  # the control: a legitimate message arrives
         assert "sar/uav/1/probmap" not in seen.keys and "sar/usv/101/charge_assignment" not in seen.keys
         assert seen.keys.get("sar/sim/truth/targets") == [b"truth"]  # only the fleet's, not the forgery
@@ -264,16 +273,21 @@ def test_a_shore_recorder_joins_the_secured_fleet_with_its_certificate(keydir: P
     streams and the agents' (the recorder's certificate reads everything)."""
     ep = free_loopback_endpoint().replace("tcp/", "tls/")
     fleet = subprocess.Popen([sys.executable, "-m", "seasar", "sitl", "--uavs", "2", "--usvs", "1", "--speedup", "4",
-                              "--duration-s", "120", "--base-port", "0", "--agents", "inproc", "--keys", str(keydir),
-                              "--zenoh-listen", ep, "--no-log", "--quiet"])  # fmt: skip
+                              "--duration-s", "600", "--base-port", "0", "--agents", "inproc", "--keys", str(keydir),
+                              "--zenoh-listen", ep, "--no-log"],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
     out = tmp_path / "shore.mcap"
     try:
-        time.sleep(6)  # the router is up and the agents have joined
+        # Record once the mission is flying (its first progress line), not after a fixed wait: on a loaded
+        # machine the agents take longer to start than any wait would allow.
+        for line in fleet.stdout:
+            if "coverage" in line:
+                break
         r = _seasar("record", str(out), "--keys", str(keydir), "--zenoh-connect", ep, "--duration-s", "6")
         assert r.returncode == 0, r.stderr
     finally:
         fleet.terminate()
-        fleet.wait(20)
+        fleet.communicate(timeout=20)  # drains what it printed on the way out
     topics = {m.topic for m in LogReader(out).messages()}
     assert {"sar/sim/clock", "sar/uav/1/telemetry", "sar/usv/101/probmap"} <= topics, topics
     assert "sar/sim/uav/1/link" in topics and "sar/sim/uav/1/camera" in topics

@@ -10,7 +10,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -57,11 +56,8 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
             [*cmd, "--no-progress", *extra], capture_output=True, text=True, timeout=120, env=env
         )
 
-    t0 = time.time()
-    proc = train()
-    wall = time.time() - t0
+    proc = train()  # how fast training runs is bench/train_env.py's question, not a test's
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert wall < 60.0
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [int(r["step"]) for r in rows] == [20, 40, 60, 80, 100]
     # the demonstrator-agreement probe's columns are written at every evaluation (what they measure is tested

@@ -29,12 +29,14 @@ def test_wildcards() -> None:
 
 
 def every_key() -> list[str]:
+    """Sorted: the stream sets are frozensets, whose order changes with the interpreter's hash seed, and
+    every pytest-xdist worker must collect the same tests in the same order."""
     out = [keys.sim_key(s) for s in keys.SIM_STREAMS]
     for kind in Kind:
         vid = 7 if kind is Kind.UAV else 101
         out += [keys.vehicle_key(kind, vid, s) for s in keys.VEHICLE_STREAMS]
         out += [keys.sim_vehicle_key(kind, vid, s) for s in keys.SIM_VEHICLE_STREAMS]
-    return out
+    return sorted(out)
 
 
 @pytest.mark.parametrize("key", every_key())
