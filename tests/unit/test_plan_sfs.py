@@ -49,7 +49,13 @@ def test_every_waypoint_visited_exactly_once(method, objective, n, k):
     starts, points = rng.uniform(0, 5000, (k, 2)), rng.uniform(0, 5000, (n, 2))
     plan = plan_routes(starts, points, method, objective, seed=1, sfs_config=FAST)
     check_routes(plan.routes, n, k)
-    assert np.isfinite(plan.length_m) and plan.length_m >= 0
+    # the reported lengths are the open paths the routes fly: start, then each waypoint in order
+    legs = [
+        sum(np.hypot(*(b - a)) for a, b in zip([starts[u], *points[list(r)]], points[list(r)], strict=False))
+        for u, r in enumerate(plan.routes)
+    ]
+    assert plan.route_lengths_m == pytest.approx(legs, rel=1e-9, abs=1e-6)
+    assert plan.length_m == pytest.approx(sum(legs), rel=1e-9, abs=1e-6)
 
 
 def test_same_seed_same_routes():
