@@ -47,3 +47,18 @@ def seasar_process(
         cwd=cwd,
         env=env,
     )
+
+
+def assert_drawn_png(path: Path, min_size_px: tuple[int, int] = (300, 300), min_colours: int = 16) -> None:
+    """``path`` is a PNG image at least ``min_size_px`` (width, height) with at least ``min_colours``
+    distinct colours: a figure with something drawn in it, not a file of the right name, a truncated
+    write or a blank canvas."""
+    import matplotlib.image
+    import numpy as np
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
+    img = matplotlib.image.imread(path)
+    h, w = img.shape[:2]
+    assert w >= min_size_px[0] and h >= min_size_px[1], f"{path}: {w} x {h} px"
+    colours = np.unique(img.reshape(-1, img.shape[-1]) if img.ndim == 3 else img.reshape(-1, 1), axis=0)
+    assert len(colours) >= min_colours, f"{path}: {len(colours)} colours, nothing drawn"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import seasar_process
+from tests.helpers import assert_drawn_png, seasar_process
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -30,7 +30,7 @@ def test_eval_drift_json_and_figures(tmp_path: Path) -> None:
     lo, mean, hi = (case["paired"]["greedy_ig - partitioned"]["pos_1h"][i] for i in (1, 0, 2))
     assert lo <= mean <= hi
     for f in ("pos_drift-raft.png", "found_drift-raft.png"):
-        assert (tmp_path / f).stat().st_size > 10_000
+        assert_drawn_png(tmp_path / f)
 
 
 @pytest.mark.parametrize(

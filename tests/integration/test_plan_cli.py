@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import assert_drawn_png
+
 QUICK = ("--population", "6", "--patience", "4")  # a short SFS run keeps the tests fast
 
 
@@ -147,6 +149,6 @@ def test_eval_planning_writes_both_figures(tmp_path):
         *QUICK,
     )
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "fig4_planning_lengths.png").stat().st_size > 1000
-    assert (tmp_path / "fig5_planning_paths.png").stat().st_size > 1000
+    assert_drawn_png(tmp_path / "fig4_planning_lengths.png")
+    assert_drawn_png(tmp_path / "fig5_planning_paths.png")
     assert "SFS" in r.stdout

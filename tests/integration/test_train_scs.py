@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 import torch
 
+from tests.helpers import assert_drawn_png
+
 TINY = """
 algo = "maddpg"
 seed = 3
@@ -157,9 +159,8 @@ def test_eval_charging_quick_reports_the_demonstrator(tmp_path: Path):
     tallies = re.findall(r"(OA|IDDPG|assignment|demonstrator) (\d+)/(\d+)/(\d+)", paired)
     assert len(tallies) == 12 and all(int(a) + int(b) + int(c) == 3 for _, a, b, c in tallies)
     assert paired.count("| 3 | ") == 3 and "SCS - demonstrator" in paired
-    assert (out / "fig6_usv_energy.png").stat().st_size > 0 and (
-        out / "fig7_charging_energy.png"
-    ).stat().st_size > 0
+    assert_drawn_png(out / "fig6_usv_energy.png")
+    assert_drawn_png(out / "fig7_charging_energy.png")
     import json
 
     rows = json.loads((out / "results.json").read_text())["rows"]
