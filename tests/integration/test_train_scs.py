@@ -58,7 +58,7 @@ def test_train_scs_smoke_return_rises(tmp_path: Path):
             [*cmd, "--no-progress", *extra], capture_output=True, text=True, timeout=120, env=env
         )
 
-    proc = train()  # how fast training runs is bench/train_env.py's question, not a test's
+    proc = train()  # how fast it trains is a question for a bench, not for a test
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = list(csv.DictReader((out / "log.csv").open()))
     assert [int(r["step"]) for r in rows] == [20, 40, 60, 80, 100]
