@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 CASES = {
@@ -75,22 +76,30 @@ def fly(
 LOST_AT_S = 3600.0
 
 
+def uav_reports(log: Path) -> Iterator[tuple[int, float, bool]]:
+    """Each UAV telemetry message of ``log`` in log order: its system id, its time [s], and whether it says
+    the UAV is in the air (airborne and on no deck)."""
+    from seasar.bridges.mcap_io import LogReader
+    from seasar.bridges.zenoh.codecs import LandedState, VehicleState
+
+    for m in LogReader(log).messages():
+        hit = re.fullmatch(r"sar/uav/(\d+)/telemetry", m.topic)
+        if hit:
+            st = VehicleState.decode(bytes(m.data))
+            yield (
+                int(hit.group(1)),
+                m.log_time_ns / 1e9,
+                st.landed_state is LandedState.IN_AIR and not st.docked_on,
+            )
+
+
 def in_flight_at(log: Path, t_s: float) -> int:
     """The lowest system id of the UAVs in the air (not on a deck) at ``t_s`` by their last telemetry before
     it in ``log``. A lockstep run with a fault that strikes at ``t_s`` flies the same as the fault-free run
     of its seed until then, so this picks a UAV that the fault finds in flight: one that ditches, not one
     that stays on a pad."""
-    from seasar.bridges.mcap_io import LogReader
-    from seasar.bridges.zenoh.codecs import LandedState, VehicleState
-
-    last: dict[int, VehicleState] = {}
-    for m in LogReader(log).messages():
-        hit = re.fullmatch(r"sar/uav/(\d+)/telemetry", m.topic)
-        if hit and m.log_time_ns <= t_s * 1e9:
-            last[int(hit.group(1))] = VehicleState.decode(bytes(m.data))
-    flying = [
-        i for i, st in sorted(last.items()) if st.landed_state is LandedState.IN_AIR and not st.docked_on
-    ]
+    last = {uav: up for uav, t, up in uav_reports(log) if t <= t_s}
+    flying = [uav for uav, up in sorted(last.items()) if up]
     if not flying:
         raise SystemExit(f"bench/faults.py: no UAV in the air at {t_s:g} s in {log}")
     return flying[0]
@@ -99,21 +108,13 @@ def in_flight_at(log: Path, t_s: float) -> int:
 def airborne_uav_h(log: Path) -> float:
     """UAV-hours in the air (off every deck), summed over the fleet, from the UAVs' telemetry in ``log``:
     each interval between two reports counts when the first says airborne."""
-    from seasar.bridges.mcap_io import LogReader
-    from seasar.bridges.zenoh.codecs import LandedState, VehicleState
-
     last: dict[int, tuple[float, bool]] = {}
     total_s = 0.0
-    for m in LogReader(log).messages():
-        hit = re.fullmatch(r"sar/uav/(\d+)/telemetry", m.topic)
-        if not hit:
-            continue
-        st = VehicleState.decode(bytes(m.data))
-        t, up = m.log_time_ns / 1e9, st.landed_state is LandedState.IN_AIR and not st.docked_on
-        prev = last.get(int(hit.group(1)))
+    for uav, t, up in uav_reports(log):
+        prev = last.get(uav)
         if prev is not None and prev[1]:
             total_s += t - prev[0]
-        last[int(hit.group(1))] = (t, up)
+        last[uav] = (t, up)
     return total_s / 3600.0
 
 
