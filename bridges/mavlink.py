@@ -305,14 +305,26 @@ class MavlinkUdp:
         """Send what is sent inside as few datagrams as fit (``MAX_DATAGRAM_BYTES`` each), frames in order,
         as an autopilot's UDP link sends what its loop wrote: one datagram per destination per tick rather
         than one per message. Receivers parse every frame of a datagram (:meth:`recv_all`)."""
-        if self._batch is not None:  # nested: the outer batch sends
+        if not self.begin_batch():  # nested: the outer batch sends
             yield
             return
-        self._batch = {}
         try:
             yield
         finally:
-            held, self._batch = self._batch, None
+            self.end_batch()
+
+    def begin_batch(self) -> bool:
+        """:meth:`batch` without the context manager (the simulator's loop opens one per vehicle per
+        step); False if one is already open, which then sends. Pair a True with :meth:`end_batch`."""
+        if self._batch is not None:
+            return False
+        self._batch = {}
+        return True
+
+    def end_batch(self) -> None:
+        """Send what the open batch holds and close it."""
+        held, self._batch = self._batch, None
+        if held:
             for addr, (data, msgs) in held.items():
                 if msgs:
                     self._sendto(bytes(data), addr, msgs)

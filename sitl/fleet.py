@@ -125,10 +125,14 @@ class Fleet:
         lockstep = sync and opts.lockstep
         waiting: dict[Autopilot, set] = {}
         for ap in self._tick_order:
-            with ap.link.batch():  # what the tick sends goes out together, its request last
-                ap.tick(now, ap.link.fileno() in fds)
+            link = ap.link
+            link.begin_batch()  # what the tick sends goes out together, its request last
+            try:
+                ap.tick(now, link.fileno() in fds)
                 if lockstep:  # its request right after its telemetry: its agent starts while the others tick
                     self._ask(ap, now, waiting)
+            finally:
+                link.end_batch()
         if lockstep:
             self._wait(waiting, now, opts, pacer)
         events = w.step()

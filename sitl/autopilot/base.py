@@ -99,6 +99,7 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self._intervals_ns: dict[str, int] = {}
         self._next_due_ns: dict[str, int] = {}
         self._earliest_due_ns = 0
+        self._mission_held = False  # MISSION_CURRENT is due but there is no mission yet
         self._pending_text: list[tuple[int, str]] = []
         # Faults (seasar.sitl.faults, applied by seasar.sitl.injector): the ground-station radio's model,
         # frames it holds back (delay), and the vehicle's own failures.

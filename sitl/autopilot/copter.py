@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from seasar.bridges.mavlink import mav
 from seasar.sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
+from seasar.sitl.models import attitude_of, uav_power_w
 from seasar.sitl.world import Cmd
 
 GUIDED_VELOCITY_TIMEOUT_NS = 3_000_000_000  # ArduCopter stops a velocity target not refreshed for 3 s
@@ -57,12 +56,10 @@ class Copter(Autopilot):
         return bool(self.world.uav_airborne[self.index])
 
     def attitude_rad(self) -> tuple[float, float, float]:
-        from seasar.sitl.models import attitude_from_motion
-
         i = self.index
         w = self.world
-        r, p, y = attitude_from_motion(w.uav_accel[i : i + 1], w.uav_vel[i : i + 1], w.uav_yaw[i : i + 1])
-        return float(r[0]), float(p[0]), float(y[0])
+        a, v = w.uav_accel[i], w.uav_vel[i]
+        return attitude_of((float(a[0]), float(a[1])), (float(v[0]), float(v[1])), float(w.uav_yaw[i]))
 
     def throttle_pct(self) -> int:
         return 50 if self.airborne() else 0
@@ -106,10 +103,8 @@ class Copter(Autopilot):
         volts = CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * soc)
         power = 0.0
         if self.airborne():
-            from seasar.sitl.models import uav_power_w
-
             vn, ve = self.velocity_ne()
-            power = float(uav_power_w(np.asarray([math.hypot(vn, ve)]), u)[0])
+            power = float(uav_power_w(math.hypot(vn, ve), u))  # Eq. (9) on one float: as on an array
         drawn = float(self.world.uav_energy_drawn_wh[self.index])
         mah = drawn / u.battery_voltage_v * 1000.0
         return volts, power / volts, mah, int(round(100.0 * soc)), drawn

@@ -42,7 +42,8 @@ class Telemetry:
     ``position_ne()``, ``altitude_m()``, ``velocity_ne()``, ``yaw_rad()``, ``climb_m_s()``,
     ``attitude_rad()`` and ``throttle_pct()``, the fault state ``gps_ok``, ``gps_offset_ne``, ``radio_lost``,
     ``_radio_n`` and ``disabled()``, and the schedule's state set at construction:
-    ``_intervals_ns``, ``_next_due_ns``, ``_earliest_due_ns`` and ``_pending_text`` (filled by ``text()``).
+    ``_intervals_ns``, ``_next_due_ns``, ``_earliest_due_ns``, ``_mission_held`` and ``_pending_text`` (filled
+    by ``text()``).
     Subclasses may override :meth:`battery`, :meth:`charge_state` and :meth:`landed_state`, and extend
     :meth:`_make_builders`.
     """
@@ -65,26 +66,37 @@ class Telemetry:
 
     # Telemetry --------------------------------------------------------------------------------------------
     def telemetry(self, now_ns: int) -> None:
-        for sev, txt in self._pending_text:
-            self.link.send(self.link.mav.statustext_encode(sev, txt[:50].encode()))
-        self._pending_text.clear()
-        if not self.link.peers or now_ns < self._earliest_due_ns:
+        if self._pending_text:
+            for sev, txt in self._pending_text:
+                self.link.send(self.link.mav.statustext_encode(sev, txt[:50].encode()))
+            self._pending_text.clear()
+        if not self.link.peers or (
+            now_ns < self._earliest_due_ns and not (self.mission and self._mission_held)
+        ):
             return
         earliest = 1 << 62
+        held = False
         nd = self._next_due_ns
         for name, interval in self._intervals_ns.items():
             if interval <= 0:
                 continue
             due = nd.get(name, 0)
-            if now_ns >= due and (name != "MISSION_CURRENT" or self.mission):
+            if now_ns >= due:
+                if name == "MISSION_CURRENT" and not self.mission:
+                    # Nothing to report until a mission arrives, and then at once: this stream does not
+                    # hold the schedule back (every tick would walk it), the flag brings the tick here.
+                    held = True
+                    continue
                 if self.gps_ok or name not in POSITION_MSGS:  # no fix, no position estimate to report
                     self._send_named(name, None)
                 # Phase is fixed in simulated time: sends fall on multiples of the interval (the first
                 # one after a rate change comes at once), so a client that samples every k intervals
                 # always reads the state at its own instants.
                 due = nd[name] = (now_ns // interval + 1) * interval
-            earliest = min(earliest, due)
+            if due < earliest:
+                earliest = due
         self._earliest_due_ns = earliest
+        self._mission_held = held
 
     def _builders(self) -> dict:
         b = self.__dict__.get("_builder_table")

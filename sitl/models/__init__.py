@@ -17,6 +17,7 @@ from seasar.sitl.models.energy import (
 )
 from seasar.sitl.models.kinematics import (
     attitude_from_motion,
+    attitude_of,
     deck_landing_step,
     limit_speed,
     step_point_mass,
@@ -47,6 +48,7 @@ __all__ = [
     "USVParams",
     "USVSensorParams",
     "attitude_from_motion",
+    "attitude_of",
     "cell_of",
     "charging_urgency",
     "deck_landing_step",
