@@ -135,9 +135,14 @@ class VehicleClient:
         ts = self.pending_sync if ts1 is None else ts1
         if ts is None or not respond_even_if_not_lockstep:
             return
-        if self._hb_due:  # in lockstep, heartbeats go out inside the sync window too
-            self.send_heartbeat()
-        self.link.send(self.link.mav.timesync_encode(time.monotonic_ns(), ts))
+        opened = self.link.begin_batch()  # a heartbeat due and the answer: one datagram
+        try:
+            if self._hb_due:  # in lockstep, heartbeats go out inside the sync window too
+                self.send_heartbeat()
+            self.link.send(self.link.mav.timesync_encode(time.monotonic_ns(), ts))
+        finally:
+            if opened:
+                self.link.end_batch()
         self.pending_sync = None
 
     def wait(

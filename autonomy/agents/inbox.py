@@ -261,14 +261,19 @@ class Fanout(Waker):
 
     def complete(self, todo: dict[str, list], exprs: frozenset[str]) -> bool:
         """Whether every message a marker's ``todo`` announces on ``exprs`` (a node's subscriptions) has
-        arrived. What has arrived is struck off ``todo`` for every node of the process (counts only grow)."""
+        arrived. What has arrived is struck off ``todo`` for every node of the process (counts only grow),
+        and an expression with nothing left leaves it: a marker whose ``todo`` is empty is complete for every
+        node, which the first look says (each node of a fleet looks at every peer's marker each period)."""
+        if not todo:
+            return True
         for e in exprs:
             pend = todo.get(e)
-            if pend:
+            if pend is not None:
                 got = self.counts[e]
                 pend[:] = [p for p in pend if got.get(p[0], 0) < p[1]]
                 if pend:
                     return False
+                del todo[e]
         return True
 
     def forget_clocks(self, before_ns: int) -> None:

@@ -619,15 +619,18 @@ class UAVBrain(Brain):
 
             others = sorted(others, key=lambda sid: (d2(sid), sid))[:slots]
         p = max(1, len(others) if slots is None else slots)
-        peers_pos = torch.zeros((1, 1, p, 2))
-        peers_valid = torch.zeros((1, 1, p), dtype=torch.bool)
+        at = [(0.0, 0.0)] * p  # filled as lists, made tensors once (a tensor write per peer costs more)
+        near = [False] * p
+        r2 = self.grid.r_cm_m**2
         for j, sid in enumerate(others):
             info = self.peers.get(sid)
             if info is None:
                 continue
             d2 = (info.pos_m[0] - pos[0]) ** 2 + (info.pos_m[1] - pos[1]) ** 2
-            peers_pos[0, 0, j] = torch.tensor(info.pos_m)
-            peers_valid[0, 0, j] = d2 <= self.grid.r_cm_m**2
+            at[j] = info.pos_m
+            near[j] = d2 <= r2
+        peers_pos = torch.tensor(at, dtype=torch.float32).reshape(1, 1, p, 2)
+        peers_valid = torch.tensor(near, dtype=torch.bool).reshape(1, 1, p)
         poc, sar = None, None
         if self.drift_map is not None:
             t_s = self._now_s

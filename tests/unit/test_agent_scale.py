@@ -191,7 +191,7 @@ def test_a_marker_is_complete_for_a_node_once_what_it_reads_has_arrived():
     session.send(tkey, tcodec.encode(state))
     assert not fan.complete(todo, reads_uav)
     session.send(tkey, tcodec.encode(state))
-    assert fan.complete(todo, reads_uav) and not any(todo.values())  # struck off for every node here
+    assert fan.complete(todo, reads_uav) and todo == {}  # struck off, for every node here: complete at a look
     # The clock counts every vehicle's frames; each node waits only for its own.
     c2, c3 = keys.camera(2), keys.camera(3)
     session.send(
