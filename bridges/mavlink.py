@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import operator
 import socket
 import struct
 import time
@@ -329,6 +330,12 @@ class MavlinkUdp:
                 if msgs:
                     self._sendto(bytes(data), addr, msgs)
 
+    def flush_batch(self) -> None:
+        """Send what an open batch holds so far and keep it open (before waiting for an answer to it)."""
+        if self._batch:
+            self.end_batch()
+            self._batch = {}
+
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -384,6 +391,8 @@ def _rx_spec(msgid: int) -> tuple | None:
             starts = [sum(cls.lengths[:o]) for o in range(len(cls.lengths))]
             items = tuple((starts[o], cls.lengths[o]) for o in cls.orders)
             chars = any(t == "char" for t in cls.fieldtypes)
+            if len(items) > 1 and all(k == 1 for _, k in items):  # scalars only: one C call orders them
+                items = operator.itemgetter(*(i for i, _ in items))
             spec = (cls, cls.unpacker, cls.unpacker.size, items, cls.crc_extra, chars)
         _RX[msgid] = spec
     return spec
@@ -416,8 +425,11 @@ def decode_frame(data: bytes) -> object | None:
     payload = data[10 : end - 2]
     if len(payload) < size:
         payload += bytes(size - len(payload))  # MAVLink 2 trims trailing zeros
-    t = unpacker.unpack(payload[:size])
-    vals = [t[i] if k == 1 else list(t[i : i + k]) for i, k in items]
+    t = unpacker.unpack(payload[:size] if len(payload) > size else payload)
+    if type(items) is tuple:
+        vals = [t[i] if k == 1 else list(t[i : i + k]) for i, k in items]
+    else:
+        vals = items(t)
     if chars:
         vals = [v.rstrip(b"\0") if isinstance(v, bytes) else v for v in vals]
     try:
@@ -429,7 +441,9 @@ def decode_frame(data: bytes) -> object | None:
     m._msgbuf = buf
     m._payload = buf[6 : end - 2]
     m._crc = crc
-    m._header = mavlink2.MAVLink_header(msgid, data[2], data[3], data[1], data[4], data[5], data[6])
+    h = m._header  # the message made its own: fill it in (as MAVLink_header(...) would) rather than a new one
+    h.mlen, h.seq, h.srcSystem, h.srcComponent = data[1], data[4], data[5], data[6]
+    h.incompat_flags, h.compat_flags = data[2], data[3]
     return m
 
 

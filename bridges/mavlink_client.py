@@ -97,6 +97,7 @@ class VehicleClient:
     def poll(self, timeout_s: float = 0.0) -> list[object]:
         """Receive what is waiting (waiting up to ``timeout_s`` for the first datagram)."""
         if timeout_s > 0:
+            self.link.flush_batch()  # whatever waits for an answer must have sent its question
             select.select([self.link.sock], [], [], timeout_s)
         msgs = [m for m, _ in self.link.recv_all()]
         for m in msgs:

@@ -242,6 +242,18 @@ class Node:
                 inputs = self.radio.hear(inputs, t, None if lp is None else (float(lp.x), float(lp.y)))
         self.flush()  # anything left from before this period (run_nodes flushes after every round)
         self._outbox = []
+        # The period's commands, a heartbeat due and the answer leave as one datagram (a command that waits
+        # for its acknowledgement sends what is held first: VehicleClient.poll).
+        opened = self.client.link.begin_batch()
+        try:
+            self._period(t, inputs)
+        finally:
+            if opened:
+                self.client.link.end_batch()
+        return True
+
+    def _period(self, t: int, inputs: list) -> None:
+        prof, kind = self.profile, self.kind
         with Timer(prof, kind, "brain"):
             self.brain.period(self, t, inputs)
         with Timer(prof, kind, "state"):
@@ -257,7 +269,6 @@ class Node:
         if self.lockstep:
             with Timer(prof, kind, "answer"):
                 self.client.answer_sync()
-        return True
 
 
 def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.02) -> None:

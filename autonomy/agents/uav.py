@@ -546,7 +546,7 @@ class UAVBrain(Brain):
             free.append(
                 max(((k.charge_to_wh - p.energy_wh) / k.p_recv_w * 3600.0 for p in busy), default=0.0)
             )
-        return float(k.request_threshold_wh(np.asarray(dist), np.asarray(free)))
+        return k.request_threshold_one_wh(dist, free)
 
     def _on_deck(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         self.phase = Phase.CHARGING

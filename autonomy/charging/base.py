@@ -8,6 +8,7 @@ from the autopilot's climb and descent rates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -130,6 +131,17 @@ class FleetConstants:
             wait_s = np.maximum(np.asarray(deck_free_s, dtype=float) - fly_s, 0.0)
             need_wh = (need_wh + self.p_hover_w * wait_s / 3600.0).min(-1)
         return self.e_th_wh + need_wh + self.e_land_wh + self.request_margin_wh
+
+    def request_threshold_one_wh(self, dist_to_charger_m: list[float], deck_free_s: list[float]) -> float:
+        """:meth:`request_threshold_wh` of one UAV over its chargers, on Python floats: the same operations
+        in the same order, so the same value to the last bit (an agent asks every period, for a handful of
+        chargers, where setting up arrays costs more than the arithmetic)."""
+        best = math.inf
+        for d, free in zip(dist_to_charger_m, deck_free_s, strict=True):
+            fly_s = d / self.uav_speed_m_s
+            need = self.p_cruise_w * fly_s / 3600.0 + self.p_hover_w * max(free - fly_s, 0.0) / 3600.0
+            best = min(best, need)
+        return self.e_th_wh + best + self.e_land_wh + self.request_margin_wh
 
     def session_s(self, e_start_wh: np.ndarray) -> np.ndarray:
         """Expected deck time [s] of a UAV that lands with ``e_start_wh``: landing + charge to the target."""

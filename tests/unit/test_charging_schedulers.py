@@ -26,6 +26,26 @@ def test_constants_come_from_the_models():
     assert C.uav_speed_m_s == pytest.approx(40 / 3.6)
 
 
+def test_one_uav_request_threshold_is_the_array_rule_to_the_bit():
+    c = FleetConstants.from_params()
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 12))
+        dist = rng.uniform(0.0, 14_000.0, n)
+        free = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.0, 3000.0, n))
+        assert c.request_threshold_one_wh(dist.tolist(), free.tolist()) == float(
+            c.request_threshold_wh(dist, free)
+        )
+    # by hand: a free deck 1.2 km off, and a busy one at the UAV's side free in 600 s
+    one = c.request_threshold_one_wh([1200.0], [0.0])
+    assert one == pytest.approx(
+        c.e_th_wh + c.p_cruise_w * 1200.0 / c.uav_speed_m_s / 3600.0 + c.e_land_wh + 12.0
+    )
+    busy = c.request_threshold_one_wh([0.0], [600.0])
+    assert busy == pytest.approx(c.e_th_wh + c.p_hover_w * 600.0 / 3600.0 + c.e_land_wh + 12.0)
+    assert c.request_threshold_one_wh([1200.0, 0.0], [0.0, 600.0]) == min(one, busy)
+
+
 def test_start_estimate_free_deck_closes_from_both_sides():
     t, e = start_estimate(
         np.array([[0.0, 1610.0]]), np.array([60.0]), np.array([[0.0, 0.0]]), np.array([0.0]), C

@@ -160,6 +160,54 @@ def test_a_batch_goes_out_as_few_datagrams_and_parses_back_in_order():
         b.close()
 
 
+def _recv_soon(link: MavlinkUdp, tries: int = 100) -> list[str]:
+    import time
+
+    for _ in range(tries):
+        got = link.recv_all()
+        if got:
+            return [m.get_type() for m, _ in got]
+        time.sleep(0.01)
+    return []
+
+
+def test_a_batch_flushed_part_way_sends_what_it_held_and_stays_open():
+    a = MavlinkUdp(1)
+    b = MavlinkUdp(2, remote=("127.0.0.1", a.port))
+    try:
+        assert b.begin_batch() and not b.begin_batch()  # a second opener does not own it
+        b.send(b.mav.heartbeat_encode(6, 8, 0, 0, 0))
+        b.flush_batch()
+        assert _recv_soon(a) == ["HEARTBEAT"]
+        b.send(b.mav.timesync_encode(0, 1))
+        assert _recv_soon(a, tries=5) == []  # still batching
+        b.end_batch()
+        assert _recv_soon(a) == ["TIMESYNC"] and a.stats.rx_datagrams == 2
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_client_waiting_for_an_answer_first_sends_what_its_batch_holds():
+    """A node batches its period's commands; one that waits for an acknowledgement (set_mode) must not
+    wait on a question still held back."""
+    from seasar.bridges.mavlink_client import VehicleClient
+
+    vehicle = MavlinkUdp(1)
+    c = VehicleClient(f"udpout:127.0.0.1:{vehicle.port}", sysid=250, compid=191)
+    try:
+        c.link.begin_batch()
+        c.goto_local(10.0, 20.0, 30.0)
+        c.poll(0)  # a look at the socket without waiting holds on
+        assert _recv_soon(vehicle, tries=5) == []
+        c.poll(0.01)  # a wait sends first
+        assert _recv_soon(vehicle)[:1] == ["SET_POSITION_TARGET_LOCAL_NED"]  # (then its announcing heartbeat)
+        c.link.end_batch()
+    finally:
+        c.close()
+        vehicle.close()
+
+
 def test_a_datagram_of_frames_with_a_bad_one_takes_pymavlink_s_parser():
     from seasar.bridges.mavlink import decode_frames
 
