@@ -8,8 +8,11 @@ these functions stay pure.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
+
+import numpy as np
 
 from seasar.sitl.models._xp import namespace
 
@@ -30,8 +33,9 @@ def cell_of(pos_m: Array, cell_m: float, n_cells: int) -> Array:
     """Integer (row, col) = (north, east) cell index of positions ``[B, 2]`` (clamped into the grid)."""
     xp = namespace(pos_m)
     idx = xp.floor(pos_m / cell_m)
-    idx = xp.clip(idx, 0, n_cells - 1) if xp.__name__ == "numpy" else xp.clamp(idx, 0, n_cells - 1)
-    return idx.astype(int) if xp.__name__ == "numpy" else idx.long()
+    if xp is np:  # (np.clip's wrapper costs more than the clamping, on the few rows the simulator has)
+        return np.minimum(np.maximum(idx, 0), n_cells - 1).astype(int)
+    return xp.clamp(idx, 0, n_cells - 1).long()
 
 
 def footprint_cells(pos_m: Array, cell_m: float, n_cells: int, half: int) -> tuple[Array, Array]:
@@ -42,6 +46,10 @@ def footprint_cells(pos_m: Array, cell_m: float, n_cells: int, half: int) -> tup
     """
     xp = namespace(pos_m)
     centre = cell_of(pos_m, cell_m, n_cells)  # [B, 2]
+    if xp is np:  # the simulator's case: one frame at a time, the offsets kept per block size
+        raw = centre[:, None, :] + _offsets(half)[None, :, :]  # [B, K, 2]
+        valid = ((raw >= 0) & (raw < n_cells)).all(-1)
+        return np.minimum(np.maximum(raw, 0), n_cells - 1), valid
     r = xp.arange(-half, half + 1)
     if xp.__name__ != "numpy":
         r = r.to(pos_m.device)
@@ -51,6 +59,16 @@ def footprint_cells(pos_m: Array, cell_m: float, n_cells: int, half: int) -> tup
     valid = ((raw >= 0) & (raw < n_cells)).all(-1)
     idx = raw.clip(0, n_cells - 1) if xp.__name__ == "numpy" else raw.clamp(0, n_cells - 1)
     return idx, valid
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(half: int) -> np.ndarray:
+    """(row, col) offsets of a block of half-width ``half``, row-major ``[K, 2]`` (read-only: shared)."""
+    r = np.arange(-half, half + 1)
+    dr, dc = np.meshgrid(r, r, indexing="ij")
+    offs = np.stack([dr.reshape(-1), dc.reshape(-1)], -1)
+    offs.setflags(write=False)
+    return offs
 
 
 def observe(present: Array, u: Array, detect_p: float, false_p: float) -> Array:
