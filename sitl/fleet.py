@@ -83,7 +83,13 @@ class Fleet:
         # changes nothing but who hears first: in lockstep each vehicle's request follows its tick, and the
         # USVs' agents (planner, scheduler, verification) take longest over a period, so they start first.
         self._tick_order = [*self.usvs, *self.uavs]
-        self._socks = [ap.link.sock for ap in self._all]
+        # Readiness of every vehicle's socket, registered once (select over 60 sockets rebuilt its sets
+        # at every step and every wake-up of a lockstep wait).
+        self._poller = select.epoll() if hasattr(select, "epoll") else None
+        self._by_fd = {ap.link.fileno(): ap for ap in self._all}
+        if self._poller is not None:
+            for fd in self._by_fd:
+                self._poller.register(fd, select.EPOLLIN)
         self.lockstep_dropped = 0
         self.departed: list[
             str
@@ -96,8 +102,17 @@ class Fleet:
         return [*self.uavs, *self.usvs]
 
     def close(self) -> None:
+        if getattr(self, "_poller", None) is not None:
+            self._poller.close()
         for ap in [*self.uavs, *self.usvs]:
             ap.link.close()
+
+    def _readable(self, among: list[Autopilot] | None = None, timeout_s: float = 0.0) -> set[int]:
+        """File numbers of the vehicles' sockets with something to read (all vehicles, or ``among``)."""
+        if among is None and self._poller is not None:
+            return {fd for fd, _ in self._poller.poll(timeout_s)}
+        socks = [ap.link.sock for ap in (self._all if among is None else among)]
+        return {s.fileno() for s in select.select(socks, [], [], timeout_s)[0]}
 
     def __enter__(self) -> Fleet:
         return self
@@ -110,8 +125,7 @@ class Fleet:
         w = self.world
         now = w.now_ns
         self.faults.step(now)
-        ready, _, _ = select.select(self._socks, [], [], 0)
-        fds = {s.fileno() for s in ready}
+        fds = self._readable()
         sp = opts.sync_period_s
         sync_ns = self.sc.time.agent_period_ns if sp is None else int(round(sp * 1e9))
         sync = sync_ns > 0 and now % sync_ns == 0
@@ -162,26 +176,42 @@ class Fleet:
         is the fleet's wait on its agents, :attr:`Pacer.held_s`)."""
         since = pacer.deadline(0.0)
         deadline = pacer.deadline(opts.lockstep_timeout_s)
-        while waiting:
-            ready, _, _ = select.select([ap.link.sock for ap in waiting], [], [], 0.05)
-            socks = {s.fileno() for s in ready}
-            for ap in list(waiting):
-                if ap.link.fileno() not in socks:
-                    continue
-                for m, addr in ap.incoming(ap.link.recv_all(), now_ns):
-                    ap.handle(m, addr, now_ns)
-                    if m.get_type() == "TIMESYNC" and m.tc1 != 0 and m.ts1 == now_ns:
-                        waiting[ap].discard(addr)
-                if not waiting[ap]:
-                    del waiting[ap]
-            if waiting and pacer.expired(deadline):
-                for ap, addrs in waiting.items():
-                    for a in addrs:
-                        ap.link.peers[a].extra["lockstep"] = False
-                        self.lockstep_dropped += 1
-                        print(f"seasar sitl: lockstep peer {a[0]}:{a[1]} of {ap.name} silent, dropped",
-                              file=sys.stderr)  # fmt: skip
-                break
+        # An epoll set of the vehicles still waiting, each dropped as its last participant answers: a
+        # wake-up costs what is ready, not a pass over the fleet.
+        ep = select.epoll() if hasattr(select, "epoll") else None
+        if ep is not None:
+            for ap in waiting:
+                ep.register(ap.link.fileno(), select.EPOLLIN)
+        try:
+            while waiting:
+                if ep is not None:
+                    ready = [self._by_fd[fd] for fd, _ in ep.poll(0.05)]
+                else:
+                    fds = self._readable(list(waiting), 0.05)
+                    ready = [ap for ap in waiting if ap.link.fileno() in fds]
+                for ap in ready:
+                    addrs = waiting.get(ap)
+                    if addrs is None:
+                        continue
+                    for m, addr in ap.incoming(ap.link.recv_all(), now_ns):
+                        ap.handle(m, addr, now_ns)
+                        if m.get_type() == "TIMESYNC" and m.tc1 != 0 and m.ts1 == now_ns:
+                            addrs.discard(addr)
+                    if not addrs:
+                        del waiting[ap]
+                        if ep is not None:
+                            ep.unregister(ap.link.fileno())
+                if waiting and pacer.expired(deadline):
+                    for ap, addrs in waiting.items():
+                        for a in addrs:
+                            ap.link.peers[a].extra["lockstep"] = False
+                            self.lockstep_dropped += 1
+                            print(f"seasar sitl: lockstep peer {a[0]}:{a[1]} of {ap.name} silent, dropped",
+                                  file=sys.stderr)  # fmt: skip
+                    break
+        finally:
+            if ep is not None:
+                ep.close()
         pacer.held(since)
 
     def drop_agent(self, name: str) -> None:
