@@ -4,6 +4,7 @@ each node's :class:`Inbox`, its place in those logs."""
 
 from __future__ import annotations
 
+import operator
 import socket
 import threading
 import time
@@ -86,8 +87,11 @@ class Inbox:
             ok = item[0] <= sim_upto_ns if item[4] else item[0] < agent_before_ns
             (out if ok else keep).append(item)
         self.held = keep
-        out.sort(key=lambda it: (it[0], it[1], it[2]))
+        out.sort(key=_ORDER)
         return [(it[1], it[3]) for it in out]
+
+
+_ORDER = operator.itemgetter(0, 1, 2)  # an entry's (stamp_ns, key, seq): the order a period takes them in
 
 
 class Fanout(Waker):
