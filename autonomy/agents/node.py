@@ -100,6 +100,7 @@ class Node:
         self._need: tuple[int, list[str]] = (-1, [])  # (period, peers whose markers are still to check)
         self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
         self.radio = radio  # the scenario's link faults on what the brain hears of its peers (radio.py)
+        self._holding = False  # a period's MAVLink batch is open, to go out at release()
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -243,14 +244,19 @@ class Node:
         self.flush()  # anything left from before this period (run_nodes flushes after every round)
         self._outbox = []
         # The period's commands, a heartbeat due and the answer leave as one datagram (a command that waits
-        # for its acknowledgement sends what is held first: VehicleClient.poll).
-        opened = self.client.link.begin_batch()
-        try:
-            self._period(t, inputs)
-        finally:
-            if opened:
-                self.client.link.end_batch()
+        # for its acknowledgement sends what is held first: VehicleClient.poll), when the round of periods
+        # this one ran in is over (release): the simulator, which needs every answer, then wakes once for
+        # the round rather than once per node.
+        if self.client.link.begin_batch():
+            self._holding = True
+        self._period(t, inputs)
         return True
+
+    def release(self) -> None:
+        """Send what the last period held back: its commands and its answer (see :meth:`service`)."""
+        if self._holding:
+            self._holding = False
+            self.client.link.end_batch()
 
     def _period(self, t: int, inputs: list) -> None:
         prof, kind = self.profile, self.kind
@@ -278,7 +284,9 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
     The nodes run their periods first and put their messages (:meth:`Node.flush`) only when none has
     anything more to do at once: the simulator sends every vehicle's request of a period together, so it is
     released by the last node's answer, not after every node's messages as well. Decoding what arrived
-    meanwhile comes after that.
+    meanwhile comes after that. The answers of the nodes that ran in one round go out together at its end
+    (:meth:`Node.release`): each answer would otherwise wake the simulator to read it, and on two CPUs
+    that wake-up takes the CPU from the nodes still to run.
     """
     import selectors
 
@@ -321,10 +329,15 @@ def run_nodes(nodes: list[Node], stop: Callable[[], bool], timeout_s: float = 0.
                 # A quiet spell services every node (a client still announcing itself to its vehicle
                 # repeats its heartbeat on wall time).
                 woken = {id(n): n for n in nodes}
-            for n in woken.values():
-                while n.service():
-                    unflushed = True
+            try:
+                for n in woken.values():
+                    while n.service():
+                        unflushed = True
+            finally:
+                for n in woken.values():  # the round's answers (and commands) together
+                    n.release()
     finally:
         sel.close()
     for n in nodes:
+        n.release()
         n.flush()
