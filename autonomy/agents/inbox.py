@@ -132,9 +132,9 @@ class Fanout(Waker):
         self.clocks: dict[int, tuple[Clock, dict[str, list]]] = {}
         self.syncs: dict[str, tuple[Sync, dict[str, list]]] = {}
         self._exprs_of: dict[str, tuple[str, ...]] = {}  # key -> our expressions it falls under
-        # Vehicles whose agents share this process but not one session (keys: a session per agent). What
-        # they publish is handed to the process's inboxes at once (deliver_local), as one shared session
-        # hands its own puts to its own subscribers, and the router's copies of it are dropped.
+        # Vehicles whose agents share this process. What they publish is handed to the process's inboxes
+        # at once (deliver_local) and goes to remote subscribers only; with a session per agent (keys) the
+        # router's copies of it are dropped.
         self.local_prefixes: tuple[str, ...] = ()
         # An agent restarted in the middle of a mission (rejoin) never hears what was published before it
         # subscribed: per key, how many messages the first clock or marker naming the key counted that had

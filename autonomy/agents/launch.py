@@ -111,8 +111,10 @@ def run_agents(
         profile = Profile() if profile_path else None
         fanout = Fanout(sessions[0], profile)
         fanout.rejoin = rejoin
-        if len(sessions) > 1:  # what co-located agents put reaches them here at once, not via the router
-            fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
+        # What co-located agents put reaches them here at once, on the thread that put it: not through the
+        # router (a session per agent) nor through Zenoh's local delivery on a shared session, whose
+        # callback thread would take the interpreter from the agents for every message.
+        fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
         nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, key)
                  for i, s in enumerate(specs)]  # fmt: skip
         if resume is not None:  # one restarted agent: it counts on from its predecessor's last marker

@@ -131,9 +131,11 @@ class Node:
 
     def _put(self, key: str, msg: Any) -> None:
         p = self._pubs.get(key)
+        local = bool(self.fanout.local_prefixes)
         if p is None:
-            p = self._pubs[key] = Publisher(self.session, key, express=isinstance(msg, Sync))
-        if self.fanout.local_prefixes:  # own session, shared fan-out: co-located peers hear it at once
+            p = Publisher(self.session, key, express=isinstance(msg, Sync), remote_only=local)
+            self._pubs[key] = p
+        if local:  # a fan-out shared by co-located agents: they hear it at once, from here
             payload = p.codec.encode(msg)
             p.put_bytes(payload)
             self.fanout.deliver_local(key, payload)

@@ -31,9 +31,12 @@ from seasar.bridges.zenoh import codecs, keys
 class Publisher:
     """A declared publisher for one concrete key; ``put`` encodes with the key's codec (type-checked)."""
 
-    def __init__(self, session: zenoh.Session, key: str, express: bool = False) -> None:
+    def __init__(
+        self, session: zenoh.Session, key: str, express: bool = False, remote_only: bool = False
+    ) -> None:
         """``express``: each put leaves at once instead of waiting to fill a batch with what follows (for
-        the few messages a lockstep period waits on: the clock, the agents' markers)."""
+        the few messages a lockstep period waits on: the clock, the agents' markers). ``remote_only``: the
+        session's own subscribers are not sent the puts (the caller hands them over itself)."""
         self.key = key
         self.codec = codecs.codec_for_key(key)
         self._pub = session.declare_publisher(
@@ -41,6 +44,7 @@ class Publisher:
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE,
             express=express,
+            allowed_destination=zenoh.Locality.REMOTE if remote_only else None,
         )
 
     def put(self, msg: Any) -> None:

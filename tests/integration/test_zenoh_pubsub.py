@@ -75,6 +75,35 @@ def test_leaf_to_leaf_through_a_hub() -> None:
     assert np.array_equal(got[-1][1].n_pos, n_pos + 20)
 
 
+def test_a_remote_only_publisher_skips_its_own_sessions_subscribers() -> None:
+    """Co-located agents hand each other their messages themselves (Fanout.deliver_local): their session's
+    own subscribers must not get a second copy, while a subscriber on another session still gets all."""
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    own, remote = Inbox(), Inbox()
+    with (
+        open_session(ZenohSettings(listen=(hub,))) as h,
+        open_session(ZenohSettings(connect=(hub,))) as a,
+    ):
+        expr = keys.all_of_stream("uav", "probmap")
+        bus.subscribe(a, expr, own)
+        bus.subscribe(h, expr, remote)
+        plain = bus.Publisher(a, keys.probmap("uav", 2))
+        pub = bus.Publisher(a, keys.probmap("uav", 3), remote_only=True)
+
+        def make(i: int) -> codecs.ProbMap:
+            return codecs.ProbMap(i, np.zeros((3, 4), int), np.zeros((3, 4), int), 100.0)
+
+        publish_until_seen(pub, make, remote)
+        remote.items.clear()
+        for i in range(1, 11):
+            pub.put(make(i))
+        plain.put(make(99))  # the session's own subscriber does hear an ordinary publisher
+        got = remote.wait(11)
+        mine = own.wait(1)
+    assert [m.stamp_ns for _, m in got] == [*range(1, 11), 99]
+    assert [(k, m.stamp_ns) for k, m in mine] == [("sar/uav/2/probmap", 99)]
+
+
 def test_raw_subscription_to_everything() -> None:
     hub = f"tcp/127.0.0.1:{free_port()}"
     inbox = Inbox()

@@ -258,10 +258,10 @@ class FakePublisher:
 
 def test_a_period_publishes_after_its_answer(monkeypatch: pytest.MonkeyPatch):
     put: list = []
-    monkeypatch.setattr(node_mod, "Publisher", lambda session, key, express=False: FakePublisher(put, key))
+    monkeypatch.setattr(node_mod, "Publisher", lambda session, key, **kw: FakePublisher(put, key))
     n = node_mod.Node.__new__(node_mod.Node)  # only the publishing half of a node
     n._pubs, n.published, n.counts, n.profile, n.kind, n.session = {}, 0, {}, None, "uav", None
-    n.fanout = SimpleNamespace(local_prefixes=())  # one shared session: nothing delivered locally
+    n.fanout = SimpleNamespace(local_prefixes=())  # no co-located agents to hand messages to
     n._outbox = None
     tkey, skey = keys.telemetry("uav", 1), keys.sync("uav", 1)
     n.publish(tkey, "before")  # outside a period: at once
