@@ -133,7 +133,9 @@ class Node:
         p = self._pubs.get(key)
         local = bool(self.fanout.local_prefixes)
         if p is None:
-            p = Publisher(self.session, key, express=isinstance(msg, Sync), remote_only=local)
+            # Not express, the markers neither: a marker is read at the peers' next period, after the
+            # simulator has stepped the whole period, and an express put costs its own network write.
+            p = Publisher(self.session, key, remote_only=local)
             self._pubs[key] = p
         if local:  # a fan-out shared by co-located agents: they hear it at once, from here
             payload = p.codec.encode(msg)

@@ -96,6 +96,7 @@ class PeerInfo:
 
 
 _PEER_INFO: dict[int, tuple[VehicleState, PeerInfo]] = {}  # id(message) -> (message, its PeerInfo)
+_USV_PREFIX = f"{keys.ROOT}/usv/"  # the keys of the USVs' streams
 
 
 @dataclass
@@ -201,8 +202,14 @@ class UAVBrain(Brain):
     def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
         me = node.sysid
         self._lost = None  # worked out again from the telemetry below, once, when first asked
+        peers, usvs = self.peers, self.usvs
         for key, msg in inputs:
-            if isinstance(msg, CameraDetections):
+            if type(msg) is VehicleState:  # most of what a period takes: every peer's telemetry
+                if key.startswith(_USV_PREFIX):
+                    usvs[msg.system_id] = PeerInfo.of(msg)
+                elif msg.system_id != me:
+                    peers[msg.system_id] = PeerInfo.of(msg)
+            elif isinstance(msg, CameraDetections):
                 k = len(msg.theta)
                 if k == 0:
                     continue
@@ -220,12 +227,6 @@ class UAVBrain(Brain):
             elif isinstance(msg, Looks):
                 if msg.uav_id != me and self._heard(msg.uav_id, self._pos(node)):  # in range: take, relay
                     self._unsent += self.drift_map.add(msg.looks)
-            elif isinstance(msg, VehicleState):
-                info = PeerInfo.of(msg)
-                if keys.parse_key(key).kind == "usv":
-                    self.usvs[msg.system_id] = info
-                elif msg.system_id != me:
-                    self.peers[msg.system_id] = info
             elif isinstance(msg, ProbMap):
                 sid = keys.parse_key(key).vehicle_id
                 if sid != me:

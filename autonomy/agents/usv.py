@@ -133,9 +133,12 @@ class USVBrain(Brain):
 
     # Inputs ----------------------------------------------------------------------------------------------
     def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
+        uav_states, usv_states = self.uav_states, self.usv_states
         for key, msg in inputs:
             parts = keys.parse_key(key)
-            if isinstance(msg, ProbMap):
+            if type(msg) is VehicleState:  # most of what a period takes: every vehicle's telemetry
+                (uav_states if parts.kind == "uav" else usv_states)[msg.system_id] = msg
+            elif isinstance(msg, ProbMap):
                 if parts.kind == "uav":
                     self.uav_maps[parts.vehicle_id] = (np.asarray(msg.n_pos), np.asarray(msg.n_neg))
                 elif parts.vehicle_id != node.sysid:  # another USV's verification counts
@@ -154,8 +157,6 @@ class USVBrain(Brain):
                         self._ver_changed.append(flat)
                     elif self._ver_changed is None:
                         self._ver_changed = [flat]
-            elif isinstance(msg, VehicleState):
-                (self.uav_states if parts.kind == "uav" else self.usv_states)[msg.system_id] = msg
             elif isinstance(msg, ChargingRequest):
                 self.requests[msg.uav_id] = msg
             elif isinstance(msg, ConfirmedTarget):

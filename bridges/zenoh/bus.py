@@ -35,7 +35,7 @@ class Publisher:
         self, session: zenoh.Session, key: str, express: bool = False, remote_only: bool = False
     ) -> None:
         """``express``: each put leaves at once instead of waiting to fill a batch with what follows (for
-        the few messages a lockstep period waits on: the clock, the agents' markers). ``remote_only``: the
+        the message a lockstep period waits on at once: the simulator's clock). ``remote_only``: the
         session's own subscribers are not sent the puts (the caller hands them over itself)."""
         self.key = key
         self.codec = codecs.codec_for_key(key)

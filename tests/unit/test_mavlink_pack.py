@@ -58,8 +58,12 @@ def test_trailing_zero_payload_bytes_are_trimmed_like_mavlink2():
 
 
 def _same(a: object, b: object) -> bool:
+    def attrs(m: object) -> dict:
+        return {k: v for k, v in vars(m).items() if k != "_header"}
+
     return (
-        a.get_type() == b.get_type()
+        attrs(a) == attrs(b)  # every attribute, so code reading a private one sees the same
+        and a.get_type() == b.get_type()
         and a.to_dict() == b.to_dict()
         and bytes(a.get_msgbuf()) == bytes(b.get_msgbuf())
         and vars(a.get_header()) == vars(b.get_header())
