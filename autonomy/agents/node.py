@@ -192,11 +192,13 @@ class Node:
                 self._need = (t, sorted(need))
             need = self._need[1]
             since = t - self.period_ns
+            syncs, pop = fan.syncs, need.pop
             while need:  # a peer checked complete for this period stays complete
-                hit = fan.syncs.get(need[-1])
-                if hit is None or hit[0].stamp_ns < since or not fan.complete(hit[1], exprs):
+                hit = syncs.get(need[-1])
+                # (an empty todo is complete: the first node to look at the marker struck off its arrivals)
+                if hit is None or hit[0].stamp_ns < since or (hit[1] and not fan.complete(hit[1], exprs)):
                     return None
-                need.pop()
+                pop()
             return t
         if c.vehicle_time_ms < 0:
             return None
