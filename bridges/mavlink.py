@@ -323,7 +323,7 @@ class MavlinkUdp:
         return True
 
     def end_batch(self) -> None:
-        """Send what the open batch holds and close it."""
+        """Send what the open batch holds and close it (nothing, if none is open)."""
         held, self._batch = self._batch, None
         if held:
             for addr, (data, msgs) in held.items():

@@ -25,6 +25,7 @@ import numpy as np
 
 from seasar.sitl.configlib import ConfigError
 from seasar.sitl.models import (
+    attitude_from_motion,
     charging_urgency,
     deck_landing_step,
     footprint_cells,
@@ -179,6 +180,9 @@ class World:
         self.uav_vz = np.zeros(m)
         self.uav_accel = np.zeros((m, 2))
         self.uav_yaw = rng_init.uniform(-math.pi, math.pi, size=m)
+        self._attitude: tuple | None = (
+            None  # (the motion arrays it was worked out from, [(roll, pitch, yaw)])
+        )
         frac = rng_init.uniform(sc.fleet.uav_battery_min_frac, sc.fleet.uav_battery_max_frac, size=m)
         self.uav_energy_wh = frac * sc.uav.e_max_wh
         self.uav_capacity_wh = np.full(m, sc.uav.e_max_wh)  # what each battery holds full (a fault lowers it)
@@ -386,6 +390,21 @@ class World:
         d = np.where(free, d, np.inf)
         u = int(np.argmin(d))
         return u if d[u] <= DECK_CAPTURE_RADIUS_M else -1
+
+    def uav_attitude(self, i: int) -> tuple[float, float, float]:
+        """Roll, pitch, yaw [rad] of UAV ``i`` (:func:`attitude_from_motion`), worked out for the whole fleet
+        once per state: :meth:`step` puts new motion arrays in place, and each vehicle's ATTITUDE reads its row."""
+        hit = self._attitude
+        if (
+            hit is None
+            or hit[0] is not self.uav_accel
+            or hit[1] is not self.uav_vel
+            or hit[2] is not self.uav_yaw
+        ):
+            r, p, y = attitude_from_motion(self.uav_accel, self.uav_vel, self.uav_yaw)
+            rows = list(zip(r.tolist(), p.tolist(), y.tolist(), strict=True))
+            hit = self._attitude = (self.uav_accel, self.uav_vel, self.uav_yaw, rows)
+        return hit[3][i]
 
     # Sensors -----------------------------------------------------------------------------------------
     def camera_frames(self, trigger_dist_m: float, max_period_s: float) -> list[CameraFrame]:

@@ -100,7 +100,6 @@ class Node:
         self._need: tuple[int, list[str]] = (-1, [])  # (period, peers whose markers are still to check)
         self._outbox: list[tuple[str, Any]] | None = None  # a period's messages, put once it has answered
         self.radio = radio  # the scenario's link faults on what the brain hears of its peers (radio.py)
-        self._holding = False  # a period's MAVLink batch is open, to go out at release()
 
     # Fabric ----------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -253,16 +252,14 @@ class Node:
         # for its acknowledgement sends what is held first: VehicleClient.poll), when the round of periods
         # this one ran in is over (release): the simulator, which needs every answer, then wakes once for
         # the round rather than once per node.
-        if self.client.link.begin_batch():
-            self._holding = True
+        self.client.link.begin_batch()
         self._period(t, inputs)
         return True
 
     def release(self) -> None:
-        """Send what the last period held back: its commands and its answer (see :meth:`service`)."""
-        if self._holding:
-            self._holding = False
-            self.client.link.end_batch()
+        """Send what the last period held back: its commands and its answer (see :meth:`service`; nothing
+        if no period ran since the last release)."""
+        self.client.link.end_batch()
 
     def _period(self, t: int, inputs: list) -> None:
         prof, kind = self.profile, self.kind

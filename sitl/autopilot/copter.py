@@ -6,7 +6,7 @@ import math
 
 from seasar.bridges.mavlink import mav
 from seasar.sitl.autopilot.base import ACCEPTED, DENIED, TEMP_REJECTED, UNSUPPORTED, Autopilot, Param
-from seasar.sitl.models import attitude_of, uav_power_w
+from seasar.sitl.models import uav_power_w
 from seasar.sitl.world import Cmd
 
 GUIDED_VELOCITY_TIMEOUT_NS = 3_000_000_000  # ArduCopter stops a velocity target not refreshed for 3 s
@@ -56,10 +56,7 @@ class Copter(Autopilot):
         return bool(self.world.uav_airborne[self.index])
 
     def attitude_rad(self) -> tuple[float, float, float]:
-        i = self.index
-        w = self.world
-        a, v = w.uav_accel[i], w.uav_vel[i]
-        return attitude_of((float(a[0]), float(a[1])), (float(v[0]), float(v[1])), float(w.uav_yaw[i]))
+        return self.world.uav_attitude(self.index)
 
     def throttle_pct(self) -> int:
         return 50 if self.airborne() else 0

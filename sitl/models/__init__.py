@@ -17,7 +17,6 @@ from seasar.sitl.models.energy import (
 )
 from seasar.sitl.models.kinematics import (
     attitude_from_motion,
-    attitude_of,
     deck_landing_step,
     limit_speed,
     step_point_mass,
@@ -48,7 +47,6 @@ __all__ = [
     "USVParams",
     "USVSensorParams",
     "attitude_from_motion",
-    "attitude_of",
     "cell_of",
     "charging_urgency",
     "deck_landing_step",

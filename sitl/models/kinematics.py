@@ -6,7 +6,6 @@ are metres above sea level (positive up) ``[B]``. Pure functions, numpy or torch
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -140,18 +139,6 @@ def attitude_from_motion(
     pitch = -xp.arctan(a_fwd / G_M_S2)
     roll = xp.arctan(a_right / G_M_S2)
     return roll, pitch, yaw
-
-
-def attitude_of(accel_ne: tuple[float, float], vel_ne: tuple[float, float], prev_yaw_rad: float
-                ) -> tuple[float, float, float]:  # fmt: skip
-    """:func:`attitude_from_motion` of one vehicle, on Python floats (an autopilot's ATTITUDE message asks
-    for one at a time; the array version pays more in setting up arrays than in its arithmetic)."""
-    vn, ve = vel_ne
-    yaw = math.atan2(ve, vn) if math.hypot(vn, ve) > 0.5 else prev_yaw_rad
-    c, s = math.cos(yaw), math.sin(yaw)
-    a_fwd = accel_ne[0] * c + accel_ne[1] * s
-    a_right = -accel_ne[0] * s + accel_ne[1] * c
-    return math.atan(a_right / G_M_S2), -math.atan(a_fwd / G_M_S2), yaw
 
 
 def track_velocity(vel_m_s: Array, vel_cmd_m_s: Array, max_accel_m_s2: float, dt_s: float) -> Array:

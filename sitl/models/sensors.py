@@ -46,18 +46,13 @@ def footprint_cells(pos_m: Array, cell_m: float, n_cells: int, half: int) -> tup
     """
     xp = namespace(pos_m)
     centre = cell_of(pos_m, cell_m, n_cells)  # [B, 2]
-    if xp is np:  # the simulator's case: one frame at a time, the offsets kept per block size
-        raw = centre[:, None, :] + _offsets(half)[None, :, :]  # [B, K, 2]
-        valid = ((raw >= 0) & (raw < n_cells)).all(-1)
-        return np.minimum(np.maximum(raw, 0), n_cells - 1), valid
-    r = xp.arange(-half, half + 1)
-    if xp.__name__ != "numpy":
-        r = r.to(pos_m.device)
-    dr, dc = xp.meshgrid(r, r, indexing="ij")
-    offs = xp.stack([dr.reshape(-1), dc.reshape(-1)], -1)  # [K, 2]
+    offs = _offsets(half)  # [K, 2], kept per block size: the simulator asks for one frame at a time
+    if xp is not np:
+        offs = xp.tensor(offs, device=pos_m.device)
     raw = centre[:, None, :] + offs[None, :, :]  # [B, K, 2]
     valid = ((raw >= 0) & (raw < n_cells)).all(-1)
-    idx = raw.clip(0, n_cells - 1) if xp.__name__ == "numpy" else raw.clamp(0, n_cells - 1)
+    # (np.clip's wrapper costs more than the clamping, on the few rows the simulator has)
+    idx = np.minimum(np.maximum(raw, 0), n_cells - 1) if xp is np else raw.clamp(0, n_cells - 1)
     return idx, valid
 
 

@@ -11,7 +11,7 @@ import pytest
 from seasar.bridges.mavlink import Peer, decode_frames, mav
 from seasar.sitl.autopilot.mission import MissionItem
 from seasar.sitl.fleet import Fleet
-from seasar.sitl.models import attitude_from_motion, attitude_of
+from seasar.sitl.models import attitude_from_motion
 from seasar.sitl.scenario import load_scenario
 
 
@@ -56,26 +56,41 @@ def test_mission_current_waits_for_a_mission_then_goes_at_once(copter_and_ear):
     assert {"HEARTBEAT", "MISSION_CURRENT", "ATTITUDE"} <= set(_heard(ear))
 
 
-def test_one_vehicle_attitude_is_the_array_model():
+def test_one_vehicle_attitude_is_its_row_of_the_array_model(copter_and_ear):
+    ap, _ = copter_and_ear
+    w = ap.world
     rng = np.random.default_rng(7)
-    accel = rng.normal(0.0, 3.0, (64, 2))
-    vel = rng.normal(0.0, 6.0, (64, 2))
-    vel[::4] *= 0.01  # some below the 0.5 m/s at which yaw holds
-    yaw = rng.uniform(-math.pi, math.pi, 64)
-    r, p, y = attitude_from_motion(accel, vel, yaw)
-    for i in range(64):
-        got = attitude_of(tuple(accel[i]), tuple(vel[i]), float(yaw[i]))
-        np.testing.assert_allclose(got, (r[i], p[i], y[i]), rtol=0, atol=1e-12)
+    for _ in range(3):  # new motion arrays, as each world step puts in place: worked out again
+        w.uav_accel = rng.normal(0.0, 3.0, (1, 2))
+        w.uav_vel = rng.normal(0.0, 6.0, (1, 2)) * rng.choice([0.01, 1.0])  # below 0.5 m/s yaw holds
+        w.uav_yaw = rng.uniform(-math.pi, math.pi, 1)
+        r, p, y = attitude_from_motion(w.uav_accel, w.uav_vel, w.uav_yaw)
+        assert ap.attitude_rad() == (float(r[0]), float(p[0]), float(y[0]))
+
+
+def test_a_fleets_attitudes_are_each_uavs_own_row():
+    with Fleet(load_scenario("paper").with_fleet(5, 0)) as fleet:
+        w = fleet.world
+        rng = np.random.default_rng(3)
+        w.uav_accel, w.uav_vel = rng.normal(0.0, 3.0, (5, 2)), rng.normal(0.0, 6.0, (5, 2))
+        for i, ap in enumerate(fleet.uavs):
+            r, p, y = attitude_from_motion(w.uav_accel[i : i + 1], w.uav_vel[i : i + 1], w.uav_yaw[i : i + 1])
+            assert ap.attitude_rad() == (float(r[0]), float(p[0]), float(y[0]))
+
+
+def _attitude(accel: tuple, vel: tuple, yaw: float) -> tuple[float, float, float]:
+    r, p, y = attitude_from_motion(np.asarray([accel]), np.asarray([vel]), np.asarray([yaw]))
+    return float(r[0]), float(p[0]), float(y[0])
 
 
 def test_one_vehicle_attitude_by_hand():
     # flying east and speeding up at g along its heading: nose down 45 degrees, wings level
-    roll, pitch, yaw = attitude_of((0.0, 9.80665), (0.0, 10.0), 0.0)
+    roll, pitch, yaw = _attitude((0.0, 9.80665), (0.0, 10.0), 0.0)
     assert (
         yaw == pytest.approx(math.pi / 2)
         and pitch == pytest.approx(-math.pi / 4)
         and roll == pytest.approx(0)
     )
     # hovering (no speed) facing west: yaw holds; pushed north, to its right, it rolls right
-    roll, pitch, yaw = attitude_of((9.80665, 0.0), (0.0, 0.0), -math.pi / 2)
+    roll, pitch, yaw = _attitude((9.80665, 0.0), (0.0, 0.0), -math.pi / 2)
     assert yaw == -math.pi / 2 and roll == pytest.approx(math.pi / 4) and pitch == pytest.approx(0, abs=1e-12)
