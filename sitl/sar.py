@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -490,48 +491,115 @@ def draw_survivors(case: SARCase, rng: np.random.Generator) -> Drifters:
 
 
 PLACEMENT_PARTICLES = 4000  # the sample whose centroid places a case's area (its error: sigma / 63)
+PLACEMENT_COVER = 0.95  # the share of the predicted cloud, along each axis at each time, a laid area holds
+PLACEMENT_EVERY_S = 900.0  # how often over the search period the predicted cloud is looked at
+PLACEMENT_MAX_CELLS = 250  # cells along a laid area's side before its cells grow (see lay_area_over_search)
+PLACEMENT_MIN_SIDE_M = 2000.0  # the smallest side a laid area takes
 _PLACEMENT_SALT = 0xA4EA
+
+
+def predicted_clouds(
+    case: SARCase, size_m: float, seed: int, times_s: Sequence[float], n: int = PLACEMENT_PARTICLES
+) -> list[np.ndarray]:
+    """``[n, 2]`` (north, east) positions in the case's frame of the cloud the planners predict at each of
+    ``times_s`` (simulated s, ascending): ``n`` particles drawn about the datum and drifted under the run's
+    forecast (:func:`forecast_forcing`, seeded by the run's ``seed``) from the distress."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _PLACEMENT_SALT]))
+    forcing = forecast_forcing(case, size_m, seed)
+    wind, current = forcing.wind_reader, forcing.current_reader
+    pos = draw_datum(case, rng, n)
+    d = Drifters(pos, draw_objects(rng.choice(len(CLASS_NAMES), size=n, p=case.class_weights), rng))
+    t, out = -case.since_distress_s, []
+    for t_s in times_s:
+        t = drift(d, wind, current, t, t_s, case.drift_step_s, rng, case.jibe_per_hour)
+        out.append(d.pos_m.copy())
+    return out
 
 
 def cloud_centroid(
     case: SARCase, size_m: float, seed: int, t_s: float = 0.0, n: int = PLACEMENT_PARTICLES
 ) -> np.ndarray:
     """``[2]`` (north, east) centroid in the case's frame of the cloud the planners predict at ``t_s``
-    (simulated s): ``n`` particles drawn about the datum and drifted under the run's forecast
-    (:func:`forecast_forcing`, seeded by the run's ``seed``) from the distress."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed, _PLACEMENT_SALT]))
-    forcing = forecast_forcing(case, size_m, seed)
-    wind, current = forcing.wind_reader, forcing.current_reader
-    pos = draw_datum(case, rng, n)
-    d = Drifters(pos, draw_objects(rng.choice(len(CLASS_NAMES), size=n, p=case.class_weights), rng))
-    drift(d, wind, current, -case.since_distress_s, t_s, case.drift_step_s, rng, case.jibe_per_hour)
-    return d.pos_m.mean(0)
+    (:func:`predicted_clouds`)."""
+    return predicted_clouds(case, size_m, seed, [t_s], n)[0].mean(0)
+
+
+def _square_about(lat: float, lon: float, size_m: float) -> tuple[float, float]:
+    """(lat, lon) of the south-west corner of the square of side ``size_m`` centred on (lat, lon) in its own
+    tangent-plane frame (a second step takes out the plane's curvature, a few metres at 5 km)."""
+    half = 0.5 * size_m
+    corner = geodetic_from_ned(-half, -half, lat, lon, "enu")
+    frame = LocalFrame(float(corner[0]), float(corner[1]), "enu")
+    n, e = frame.ned(lat, lon)
+    lat, lon = frame.geodetic(n - half, e - half)
+    return (float(lat), float(lon))
+
+
+def _datum_frame(case: SARCase, size_m: float) -> LocalFrame:
+    """The frame of the square of side ``size_m`` centred on the datum (the datum line's middle fix)."""
+    point = case.datum if case.datum is not None else case.datum_line[len(case.datum_line) // 2]
+    return LocalFrame(*_square_about(point.lat_deg, point.lon_deg, size_m), "enu")
 
 
 def area_over_cloud(case: SARCase, size_m: float, seed: int, t_s: float = 0.0) -> tuple[float, float]:
     """(lat_deg, lon_deg) of the south-west corner of the square area of side ``size_m`` whose centre is the
-    centroid of the predicted cloud at ``t_s`` (:func:`cloud_centroid`): where a scenario without an
-    ``[area]`` origin lays a case on the earth (at the search start), and what a search area that follows
-    the cloud may call again for a later ``t_s``.
-
-    The cloud is first drifted in a frame with the datum at the area's centre (synthetic eddies are laid
-    over that area); the corner is then set so the centroid lies at the centre of the new frame (a second
-    step takes out the tangent plane's curvature, a few metres at 5 km)."""
-    if case.datum is not None:
-        lat, lon = case.datum.lat_deg, case.datum.lon_deg
-    else:
-        mid = case.datum_line[len(case.datum_line) // 2]
-        lat, lon = mid.lat_deg, mid.lon_deg
-    half = 0.5 * size_m
-    corner = geodetic_from_ned(-half, -half, lat, lon, "enu")
-    frame = LocalFrame(float(corner[0]), float(corner[1]), "enu")
+    centroid of the predicted cloud at ``t_s`` (:func:`cloud_centroid`). The cloud is drifted in a frame
+    with the datum at the area's centre (synthetic eddies are laid over that area)."""
+    frame = _datum_frame(case, size_m)
     c = cloud_centroid(case.in_frame(frame), size_m, seed, t_s)
-    lat, lon = frame.geodetic(float(c[0]), float(c[1]))
-    corner = geodetic_from_ned(-half, -half, lat, lon, "enu")
-    frame = LocalFrame(float(corner[0]), float(corner[1]), "enu")
-    n, e = frame.ned(lat, lon)  # the centroid in the new frame: a few metres off the centre, taken out
-    lat, lon = frame.geodetic(n - half, e - half)
-    return (float(lat), float(lon))
+    return _square_about(*frame.geodetic(float(c[0]), float(c[1])), size_m)
+
+
+@dataclass(frozen=True)
+class LaidArea:
+    """A square search area laid over a case's predicted cloud for the whole search period
+    (:func:`lay_area_over_search`)."""
+
+    origin_lat_deg: float  # the south-west corner
+    origin_lon_deg: float
+    size_m: float
+    cell_m: float
+    cloud_extent_m: tuple[float, float]  # (north, east) extent of the cloud over the period at its cover
+
+
+def search_times(duration_s: float, every_s: float = PLACEMENT_EVERY_S) -> list[float]:
+    """The times (simulated s) at which a laid area looks at the predicted cloud: the search start, every
+    ``every_s``, and the end."""
+    k = max(1, math.ceil(duration_s / every_s))
+    return [duration_s * i / k for i in range(k + 1)]
+
+
+def lay_area_over_search(
+    case: SARCase,
+    seed: int,
+    duration_s: float,
+    size_m: float | None = None,
+    cell_m: float | None = None,
+    cover: float = PLACEMENT_COVER,
+) -> LaidArea:
+    """The square area over the cloud the planners predict for the whole search period, ``[0,
+    duration_s]``: at each of :func:`search_times` the central ``cover`` of the cloud along north and east
+    (its quantiles), the box that holds all of them, and the square about that box's centre. Its side is
+    ``size_m`` where given, else the box's larger side (at least :data:`PLACEMENT_MIN_SIDE_M`) rounded up to
+    whole cells; its cells are ``cell_m`` where given, else 100 m, or the smallest multiple of 50 m that
+    keeps a side within :data:`PLACEMENT_MAX_CELLS` cells. The cloud is drifted in a frame with the datum at
+    the centre of a square of the given side (10 km if none: synthetic eddies are laid over that area)."""
+    check(0.0 < cover < 1.0, "area.cover", "must lie in (0, 1)")
+    frame = _datum_frame(case, size_m or 10_000.0)
+    clouds = predicted_clouds(case.in_frame(frame), size_m or 10_000.0, seed, search_times(duration_s))
+    q = 0.5 * (1.0 - cover)
+    lo = np.min([np.quantile(c, q, axis=0) for c in clouds], axis=0)
+    hi = np.max([np.quantile(c, 1.0 - q, axis=0) for c in clouds], axis=0)
+    need = max(float(np.max(hi - lo)), PLACEMENT_MIN_SIDE_M)
+    if cell_m is None:
+        cell_m = 100.0
+        if need > PLACEMENT_MAX_CELLS * cell_m:
+            cell_m = 50.0 * math.ceil(need / (50.0 * PLACEMENT_MAX_CELLS))
+    side = size_m if size_m is not None else cell_m * math.ceil(need / cell_m - 1e-9)
+    mid = 0.5 * (lo + hi)
+    lat, lon = _square_about(*frame.geodetic(float(mid[0]), float(mid[1])), side)
+    extent = (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    return LaidArea(lat, lon, float(side), float(cell_m), extent)
 
 
 def drift(

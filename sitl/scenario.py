@@ -33,7 +33,7 @@ from seasar.sitl.models.params import (
     USVParams,
     USVSensorParams,
 )
-from seasar.sitl.sar import SARCase, area_over_cloud
+from seasar.sitl.sar import PLACEMENT_COVER, SARCase, lay_area_over_search
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,25 @@ class AreaConfig:
     origin_lat_deg: float = documented(
         35.90,
         "Latitude of the area's south-west corner, the origin of the local NED frame (WGS 84); a SAR case "
-        "on the earth without it has its area laid over the predicted cloud (sitl.sar.area_over_cloud)",
+        "on the earth without it has its area laid over the cloud predicted for the search period "
+        "(sitl.sar.lay_area_over_search)",
     )
     origin_lon_deg: float = documented(120.70, "Longitude of the area's south-west corner (WGS 84)")
-    grid: GridParams = documented(GridParams(), "The square area's side and its search grid's cells")
+    grid: GridParams = documented(
+        GridParams(),
+        "The square area's side and its search grid's cells; for a case on the earth laid over its cloud, "
+        "either left out is sized to the cloud (sitl.sar.lay_area_over_search)",
+    )
+    cover: float = documented(
+        PLACEMENT_COVER,
+        "A case on the earth laid over its cloud: the share of the predicted cloud, along each axis at "
+        "every quarter hour of the search, that the area holds",
+    )
 
     def __post_init__(self) -> None:
         check(-89.0 < self.origin_lat_deg < 89.0, "origin_lat_deg", "must lie in (-89, 89)")
         check(-180.0 <= self.origin_lon_deg <= 180.0, "origin_lon_deg", "must lie in [-180, 180]")
+        check(0.0 < self.cover < 1.0, "cover", "must lie in (0, 1)")
 
 
 @dataclass(frozen=True)
@@ -490,11 +501,12 @@ def load_scenario(name_or_path: str = "paper") -> Scenario:
 
 
 def lay_area(data: dict[str, Any]) -> dict[str, Any]:
-    """A parsed scenario file with its ``[area]`` origin filled in when its ``[sar]`` case is on the earth
-    (``datum`` or ``datum_line``) and the file leaves the origin out: the south-west corner of the square
-    of the file's grid size (default 10 km) centred on the cloud's centroid at the search start, predicted
-    with the run's seed (:func:`seasar.sitl.sar.area_over_cloud`). The area is laid once, from the file: a
-    ``--seed`` override flies the same area. Anything else is returned as it is."""
+    """A parsed scenario file with its ``[area]`` origin (and, where the file leaves them out, its grid's
+    side and cells) filled in when its ``[sar]`` case is on the earth (``datum`` or ``datum_line``) and the
+    file gives no origin: the square over the cloud the planners predict for the whole search period (the
+    file's ``[time] duration_s``), :func:`seasar.sitl.sar.lay_area_over_search` with the run's seed and
+    ``[area] cover``. The area is laid once, from the file: a ``--seed`` or ``--duration-s`` override flies
+    the same area. Anything else is returned as it is."""
     sar = data.get("sar")
     if not isinstance(sar, dict) or ("datum" not in sar and "datum_line" not in sar):
         return data
@@ -508,13 +520,23 @@ def lay_area(data: dict[str, Any]) -> dict[str, Any]:
         other = "origin_lon_deg" if given[0] == "origin_lat_deg" else "origin_lat_deg"
         raise ConfigError(f"area.{other}: give both origin keys, or neither to lay the area over the cloud")
     case = from_dict(SARCase, sar, prefix="sar")
-    grid = from_dict(GridParams, area.get("grid", {}), prefix="area.grid")
+    checked = from_dict(AreaConfig, area, prefix="area")  # names a bad key before the cloud is drifted
+    times = from_dict(TimeConfig, data.get("time", {}), prefix="time")
     seed = data.get("seed", Scenario.__dataclass_fields__["seed"].default)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         return data  # the loader names the error
-    lat, lon = area_over_cloud(case, grid.size_m, seed)
-    placed = {"name": "over the predicted cloud at the search start", **area}
-    placed.update(origin_lat_deg=lat, origin_lon_deg=lon)
+    grid = area.get("grid", {})
+    laid = lay_area_over_search(
+        case,
+        seed,
+        times.duration_s,
+        size_m=checked.grid.size_m if "size_m" in grid else None,
+        cell_m=checked.grid.cell_m if "cell_m" in grid else None,
+        cover=checked.cover,
+    )
+    placed = {"name": f"over the predicted cloud of the {times.duration_s / 3600.0:g} h search", **area}
+    placed.update(origin_lat_deg=laid.origin_lat_deg, origin_lon_deg=laid.origin_lon_deg)
+    placed["grid"] = {**grid, "size_m": laid.size_m, "cell_m": laid.cell_m}
     return {**data, "area": placed}
 
 

@@ -67,9 +67,13 @@ def test_a_case_on_the_earth_logs_in_its_utc(tmp_path: Path) -> None:
     out = r.stdout
     assert "utc        2024-06-01T04:00:00Z .. 2024-06-01T04:01:" in out, out
     assert re.search(r"datum      35°57\.072'N 120°50\.538'E, probable error 1\.0 NM \(1\.9 km\)", out), out
+    side = sc.area.grid.size_m  # laid over the cloud of the default search period
+    assert side % 100.0 == 0.0 and sc.area.name.startswith("over the predicted cloud of the 1 h search")
     assert re.search(
-        r"area       5\.4 NM \(10\.0 km\) square centred at \d\d°\d\d\.\d{3}'N \d{3}°\d\d\.\d{3}'E", out
-    )
+        rf"area       {side / 1852:.1f} NM \({side / 1000:.1f} km\) square centred at "
+        r"\d\d°\d\d\.\d{3}'N \d{3}°\d\d\.\d{3}'E",
+        out,
+    ), out
     targets = re.findall(
         r"target \d +at \d\d°\d\d\.\d{3}'N \d{3}°\d\d\.\d{3}'E, \d+\.\d NM \(\d+\.\d km\) from", out
     )

@@ -16,7 +16,7 @@ import pytest
 
 from seasar.sitl.configlib import ConfigError, dumps_toml, from_dict
 from seasar.sitl.geo import KN_M_S, NM_M, LocalFrame, geodesic_m
-from seasar.sitl.sar import area_over_cloud, cloud_centroid, draw_datum
+from seasar.sitl.sar import PLACEMENT_MAX_CELLS, draw_datum, predicted_clouds, search_times
 from seasar.sitl.scenario import Scenario, load_scenario, save_scenario
 
 CASE = """\
@@ -77,24 +77,65 @@ def test_a_case_on_the_earth_loads(tmp_path: Path) -> None:
     assert from_dict(Scenario, tomllib.loads(dumps_toml(sc))) == sc  # what a log's reader rebuilds
 
 
-def test_the_area_is_laid_over_the_predicted_cloud(tmp_path: Path) -> None:
-    sc = load_scenario(str(_write(tmp_path, CASE)))
+def _held(sc: Scenario, cloud: np.ndarray) -> np.ndarray:
+    """``[2]`` share of ``cloud``'s particles (the run's frame) inside the area, along north and east."""
     size = sc.area.grid.size_m
-    c = cloud_centroid(sc.sar, size, sc.seed)  # the same prediction, in the run's frame
-    assert np.abs(c - size / 2).max() < 1.0  # centred to the metre
-    # the cloud drifted about 4 h x (0.3 kn + leeway) north-east of the datum: the area moved with it
-    assert 2000.0 < np.hypot(*(c - np.asarray(sc.sar.datum_m))) < 8000.0
-    # a placement function the area that follows the cloud calls again, for a later time
-    later = area_over_cloud(sc.sar, size, sc.seed, t_s=3600.0)
-    assert later[0] > sc.area.origin_lat_deg  # an hour further north
-    # an area the file gives is kept; its grid size is the square's side otherwise
+    return ((cloud >= 0.0) & (cloud <= size)).mean(0)
+
+
+def test_the_area_is_laid_over_the_cloud_of_the_whole_search(tmp_path: Path) -> None:
+    long = CASE + "[time]\nduration_s = 21600.0\n"
+    sc = load_scenario(str(_write(tmp_path, long)))
+    size, cell = sc.area.grid.size_m, sc.area.grid.cell_m
+    times = search_times(sc.time.duration_s)
+    assert times[0] == 0.0 and times[-1] == 21600.0 and len(times) == 25  # every quarter hour
+    clouds = predicted_clouds(sc.sar, size, sc.seed, times)  # the same prediction, in the run's frame
+    # at every time of the search the area holds the central 95 % of the cloud along each axis (a square
+    # laid over the cloud at the search start loses its tail: the cloud moves ~1 km/h north-east)
+    for t, cloud in zip(times, clouds, strict=True):
+        assert (_held(sc, cloud) >= 0.95 - 0.01).all(), t
+    start, end = clouds[0].mean(0), clouds[-1].mean(0)
+    assert np.hypot(*(end - start)) > 3000.0  # the cloud moves over the six hours...
+    mid = 0.5 * (start + end)
+    assert np.abs(mid - size / 2).max() < 0.15 * size  # ...and the area is laid about its path
+    # no side given: the side is the cloud's extent, in whole 100 m cells; more than the 1 NM probable
+    # error's 95 % spread (2 x 1.96 sigma, sigma = 1852 m / 1.1774) and the drift together
+    assert cell == 100.0 and size % cell == 0.0
+    assert 2 * 1.96 * 1852.0 / 1.1774 + 3000.0 < size < 40_000.0
+    assert sc.area.name.startswith("over the predicted cloud of the 6 h search")
+    # an area the file gives is kept
     given = CASE + "[area]\norigin_lat_deg = 35.90\norigin_lon_deg = 120.80\n"
     sc2 = load_scenario(str(_write(tmp_path, given, "given.toml")))
     assert (sc2.area.origin_lat_deg, sc2.area.origin_lon_deg) == (35.90, 120.80)
-    big = CASE + "[area]\ngrid = { size_m = 20000.0, cell_m = 200.0 }\n"
-    sc3 = load_scenario(str(_write(tmp_path, big, "big.toml")))
-    c3 = cloud_centroid(sc3.sar, 20000.0, sc3.seed)
-    assert np.abs(c3 - 10000.0).max() < 1.0
+    assert sc2.area.grid.size_m == 10_000.0
+    # a side the file gives is kept and centred on the cloud's path; given cells are kept
+    fixed = long + "[area]\ngrid = { size_m = 20000.0, cell_m = 200.0 }\n"
+    sc3 = load_scenario(str(_write(tmp_path, fixed, "fixed.toml")))
+    assert (sc3.area.grid.size_m, sc3.area.grid.cell_m) == (20000.0, 200.0)
+    c3 = predicted_clouds(sc3.sar, 20000.0, sc3.seed, [0.0, 21600.0])
+    assert np.abs(0.5 * (c3[0].mean(0) + c3[1].mean(0)) - 10_000.0).max() < 0.15 * 20_000.0
+    cells = long + "[area]\ngrid = { cell_m = 250.0 }\n"
+    sc4 = load_scenario(str(_write(tmp_path, cells, "cells.toml")))
+    assert sc4.area.grid.cell_m == 250.0 and sc4.area.grid.size_m % 250.0 == 0.0
+    assert abs(sc4.area.grid.size_m - size) <= 250.0
+    # a smaller share of the cloud gives a smaller area
+    tight = long + "[area]\ncover = 0.5\n"
+    assert load_scenario(str(_write(tmp_path, tight, "tight.toml"))).area.grid.size_m < 0.8 * size
+
+
+def test_a_wide_cloud_gets_coarser_cells_not_a_huge_grid(tmp_path: Path) -> None:
+    wide = _edit("probable_error_nm", "6.0") + "[time]\nduration_s = 43200.0\n"
+    sc = load_scenario(str(_write(tmp_path, wide)))
+    grid = sc.area.grid
+    assert grid.n_cells <= PLACEMENT_MAX_CELLS and grid.cell_m > 100.0 and grid.cell_m % 50.0 == 0.0
+    # the cells are the smallest multiple of 50 m that fits: 50 m finer would need more than the cap
+    assert grid.size_m / (grid.cell_m - 50.0) > PLACEMENT_MAX_CELLS
+    assert grid.size_m > 4 * 6.0 * 1852.0 / 1.1774  # the 6 NM error's spread alone is ~38 km
+
+
+def test_a_bad_cover_is_one_line(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"area.cover: must lie in \(0, 1\)"):
+        load_scenario(str(_write(tmp_path, CASE + "[area]\ncover = 1.5\n")))
 
 
 def test_a_datum_line_spreads_the_distress_along_the_track(tmp_path: Path) -> None:
