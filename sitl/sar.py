@@ -490,7 +490,10 @@ def draw_survivors(case: SARCase, rng: np.random.Generator) -> Drifters:
     return Drifters(pos, draw_objects(cls, rng))
 
 
-PLACEMENT_PARTICLES = 4000  # the sample whose centroid places a case's area (its error: sigma / 63)
+PLACEMENT_PARTICLES = (
+    2000  # the sample that places a case's area (centroid error sigma / 45, a 2.5 % quantile's 0.12 sigma)
+)
+PLACEMENT_STEP_S = 300.0  # the placement's drift step (the case's own, 60 s, where shorter than this)
 PLACEMENT_COVER = 0.95  # the share of the predicted cloud, along each axis at each time, a laid area holds
 PLACEMENT_EVERY_S = 900.0  # how often over the search period the predicted cloud is looked at
 PLACEMENT_MAX_CELLS = 250  # cells along a laid area's side before its cells grow (see lay_area_over_search)
@@ -503,15 +506,16 @@ def predicted_clouds(
 ) -> list[np.ndarray]:
     """``[n, 2]`` (north, east) positions in the case's frame of the cloud the planners predict at each of
     ``times_s`` (simulated s, ascending): ``n`` particles drawn about the datum and drifted under the run's
-    forecast (:func:`forecast_forcing`, seeded by the run's ``seed``) from the distress."""
+    forecast (:func:`forecast_forcing`, seeded by the run's ``seed``) from the distress, in steps of
+    :data:`PLACEMENT_STEP_S` (an estimate of where the cloud goes, not the planners' own prediction)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, _PLACEMENT_SALT]))
     forcing = forecast_forcing(case, size_m, seed)
     wind, current = forcing.wind_reader, forcing.current_reader
     pos = draw_datum(case, rng, n)
     d = Drifters(pos, draw_objects(rng.choice(len(CLASS_NAMES), size=n, p=case.class_weights), rng))
-    t, out = -case.since_distress_s, []
+    t, out, step = -case.since_distress_s, [], max(case.drift_step_s, PLACEMENT_STEP_S)
     for t_s in times_s:
-        t = drift(d, wind, current, t, t_s, case.drift_step_s, rng, case.jibe_per_hour)
+        t = drift(d, wind, current, t, t_s, step, rng, case.jibe_per_hour)
         out.append(d.pos_m.copy())
     return out
 

@@ -57,6 +57,7 @@ class AreaConfig:
         PLACEMENT_COVER,
         "A case on the earth laid over its cloud: the share of the predicted cloud, along each axis at "
         "every quarter hour of the search, that the area holds",
+        "fraction",
     )
 
     def __post_init__(self) -> None:

@@ -41,7 +41,14 @@ def _keys(table: dict[str, Any], prefix: str = "") -> set[str]:
 
 
 def _described() -> dict[str, Any]:
-    return {k.key: k for t in describe(Scenario) for k in t.keys}
+    """Every described key, and each key a file may give the same number by in another unit (``also``:
+    ``probable_error_nm`` for ``datum_radius_m``), under its field's description."""
+    keys = {k.key: k for t in describe(Scenario) for k in t.keys}
+    for full, f, _ in _walk(Scenario, None):
+        parent = full.rpartition(".")[0]
+        for other in f.metadata.get("also", ()):
+            keys[f"{parent}.{other}" if parent else other] = keys[full]
+    return keys
 
 
 def test_the_bundled_scenarios_are_found() -> None:
