@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from seasar.analysis.metrics import MetricsAccumulator
+from seasar.analysis.plot_geo import draw_poc_density, geodetic_axes
 from seasar.analysis.results import MissionMetrics
 from seasar.autonomy.probmap import probability
 
@@ -99,14 +100,18 @@ def _map_panel(fig, ax, metrics: MissionMetrics, acc: MetricsAccumulator, colour
     ax.set_xlabel("east [km]")
     ax.set_ylabel("north [km]")
     sar = metrics.sar is not None
+    geo = metrics.geo
+    at = "the end" if geo is None or geo.epoch_utc_ns is None else geo.utc(metrics.end_s)
     ax.set_title(
-        "the fleet's POC at the end, tracks, survivors' drift"
+        f"the fleet's POC at {at}, tracks, survivors' drift"
         if sar
         else "final fused map, tracks, routes, targets"
     )
+    ax.set_aspect("equal")
+    if geo is not None:  # a case on the earth: latitude and longitude, a scale in NM
+        geodetic_axes(ax, geo.frame)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), fontsize=7, framealpha=0.8, ncol=5)
-    ax.set_aspect("equal")
 
 
 def _tracks(ax, acc: MetricsAccumulator, colour: dict) -> None:  # noqa: ANN001
@@ -242,33 +247,31 @@ def _count_background(fig, ax, acc: MetricsAccumulator) -> None:  # noqa: ANN001
 
 
 def _sar_background(fig, ax, metrics: MissionMetrics, acc: MetricsAccumulator) -> None:  # noqa: ANN001
-    """The fleet's POC of an undetected survivor at the end (every look of every UAV), and the drifted
+    """The fleet's POC of an undetected survivor at the end (every look of every UAV) as a smoothed density
+    with its 50 % and 90 % regions (:func:`seasar.analysis.plot_geo.draw_poc_density`), and the drifted
     datum's track (the particle cloud's centroid) from the search start."""
     km = 1e-3
     m = acc.sar.map
     sc = acc.sar.sc
-    size = sc.area.grid.size_m
     poc = m.poc(metrics.end_s)
-    img = ax.imshow(
-        poc / max(float(poc.max()), 1e-12),
-        origin="lower",
-        extent=(0, size * km, 0, size * km),
-        cmap="magma",
-        vmin=0.0,
-        vmax=1.0,
-        interpolation="nearest",
-    )
-    fig.colorbar(
-        img,
-        ax=ax,
-        fraction=0.046,
-        pad=0.02,
-        label=f"POC of an undetected survivor / its max ({float(poc.sum()):.1%} left in the area)",
-    )
+    n, cell = sc.n_cells, sc.area.grid.cell_m
+    rc = np.floor(m.cloud.at(metrics.end_s) / cell).astype(np.int64)  # [n, 2]: the particles' cells, as poc
+    inside = ((rc >= 0) & (rc < n)).all(axis=1)
+    prior = np.bincount(rc[inside, 0] * n + rc[inside, 1], minlength=n * n).reshape(n, n) / len(rc)
+    extent = (0.0, n * cell * km, 0.0, n * cell * km)
+    draw_poc_density(fig, ax, poc, prior, extent, int(inside.sum()), cell)
     ts = np.linspace(0.0, metrics.end_s, 40)
     track = np.array([m.cloud.datum(t)[0][0] for t in ts])
+    from matplotlib import patheffects
+
     ax.plot(
-        track[:, 1] * km, track[:, 0] * km, ls="--", color="w", lw=1.2, label="datum (the cloud's centroid)"
+        track[:, 1] * km,
+        track[:, 0] * km,
+        ls=":",
+        color="w",
+        lw=1.6,
+        path_effects=[patheffects.withStroke(linewidth=2.8, foreground="k", alpha=0.6)],
+        label="datum (the cloud's centroid)",
     )
     case = sc.sar
     ax.plot(
