@@ -2,9 +2,10 @@
 
 * **The POC as a density**: the per-cell probability of containment (:meth:`DriftMap.poc`, particles binned
   into cells) is a Monte Carlo histogram, a few particles a cell, so drawn cell by cell it is speckle. It is
-  drawn smoothed by a Gaussian kernel (:func:`smooth_poc`; the bandwidth by Scott's rule,
-  :func:`scott_sigma_cells`), with the contours of its 50 % and 90 % highest-probability regions
-  (:func:`hpd_levels`: the smallest sets of cells that hold that share of the POC left in the area).
+  drawn as the cloud smoothed by a Gaussian kernel (the bandwidth by Scott's rule, :func:`scott_sigma_cells`)
+  times what the looks left of it at one cell's scale (:func:`smooth_poc`), so the searched ground stays
+  sharp, with the contours of its 50 % and 90 % highest-probability regions (:func:`hpd_levels`: the
+  smallest sets of cells that hold that share of the POC left in the area).
 * **Latitude and longitude** (a case on the earth, ``Scenario.geodesy == "enu"``): the map stays in the
   run's local frame (east, north), so tracks and the map are drawn as they are; its ticks sit where the
   parallels and meridians of round values in degrees and decimal minutes cross the panel's left and bottom
