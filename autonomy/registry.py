@@ -40,17 +40,29 @@ class Entry:
 
 
 class Registry:
-    """The entries of one family, in the order the CLI lists them, and the family's default: the name a
-    mission flies when none is asked for (``PolicyChoice``'s field, the flag's default)."""
+    """The entries of one family, in the order the CLI lists them, and the family's defaults: the name a
+    mission flies when none is asked for (``PolicyChoice``'s field), and the one a SAR case flies (the best
+    measured on drifting survivors; the command line's choice by the scenario: ``seasar.cli.args``)."""
 
     def __init__(
-        self, family: str, options: Iterable[str], entries: Iterable[Entry], default: str | None = None
+        self,
+        family: str,
+        options: Iterable[str],
+        entries: Iterable[Entry],
+        default: str | None = None,
+        sar_default: str | None = None,
     ) -> None:
-        """``default``: one of the entries' names (None: the first entry's); raises ``UnknownName`` if not."""
+        """``default``: one of the entries' names (None: the first entry's); ``sar_default``: the one a SAR
+        case flies when none is asked for (None: ``default``); raises ``UnknownName`` if not an entry."""
         self.family = family
         self.options = frozenset(options)
         self._entries = {e.name: e for e in entries}
         self.default = self.entry(default).name if default is not None else next(iter(self._entries), "")
+        self.sar_default = self.entry(sar_default).name if sar_default is not None else self.default
+
+    def default_for(self, sar: bool) -> str:
+        """The name a mission flies when none is asked for: on a SAR case (drifting survivors) or not."""
+        return self.sar_default if sar else self.default
 
     def __contains__(self, name: object) -> bool:
         return name in self._entries

@@ -40,6 +40,7 @@ POLICIES = Registry(
     "search policy",
     options=("seed", "path", "sar"),
     default="partitioned",  # what --search flies when not given
+    sar_default="greedy_ig",  # ... on a SAR case: the best measured there (docs/results/drift.md)
     entries=(
         Entry("lma", f"{_HERE}.lawnmower:LawnmowerPolicy", "the paper's lawnmower, one sweep of the area"),
         Entry("partitioned", f"{_HERE}.lawnmower:PartitionedLawnmowerPolicy",

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
                 else f"it has no {s.kind.upper()}s"
             )
             raise UsageError(f"--vehicle {s.name}: not in the scenario ({has})")
-    policies = policy_choice(args)
+    policies = policy_choice(args, sar=sc.sar is not None)
     keys_dir = check_keys(args, *(vehicle_role(s.kind, s.sysid) for s in specs))
     if keys_dir and not args.hub.startswith(("tls/", "quic/")):
         raise UsageError(f"--hub {args.hub}: with --keys the agents join the router over TLS (tls/HOST:PORT)")

@@ -206,19 +206,27 @@ def add_policy_arguments(p: argparse.ArgumentParser) -> None:
     from seasar.autonomy.choice import PolicyChoice
 
     for name, reg, what in PolicyChoice.families():
-        text = f"{what}: {', '.join(reg.names)} (default: {reg.default})"
-        p.add_argument(f"--{name}", choices=reg.names, default=reg.default, metavar="NAME", help=text)
+        default = (
+            reg.default
+            if reg.sar_default == reg.default
+            else f"{reg.default}; {reg.sar_default} on a SAR case"
+        )
+        text = f"{what}: {', '.join(reg.names)} (default: {default})"
+        p.add_argument(f"--{name}", choices=reg.names, default=None, metavar="NAME", help=text)
 
 
-def policy_choice(args: argparse.Namespace) -> PolicyChoice:
-    """The :class:`~seasar.autonomy.choice.PolicyChoice` of :func:`add_policy_arguments`' flags.
+def policy_choice(args: argparse.Namespace, sar: bool = False) -> PolicyChoice:
+    """The :class:`~seasar.autonomy.choice.PolicyChoice` of :func:`add_policy_arguments`' flags; a flag not
+    given takes its family's default for the scenario's kind (``sar``: a SAR case, :meth:`Registry.default_for`).
 
     Each learned policy among them is loaded once, here, so a weights file that is missing or not such a
     policy is one line from the command (not a traceback in every agent process, and a fleet left waiting
     for them). Raises :class:`UsageError`."""
     from seasar.autonomy.choice import PolicyChoice
 
-    policies = PolicyChoice(**{name: getattr(args, name) for name, _, _ in PolicyChoice.families()})
+    policies = PolicyChoice(
+        **{name: getattr(args, name) or reg.default_for(sar) for name, reg, _ in PolicyChoice.families()}
+    )
     for name, reg, _what in PolicyChoice.families():
         chosen = getattr(policies, name)
         if reg.entry(chosen).learned:

@@ -115,7 +115,7 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
     from seasar.cli.args import check_keys, check_output_path, policy_choice
     from seasar.mission import MissionOptions, StopFlag, print_summary, run_mission
 
-    policies = policy_choice(args)
+    policies = policy_choice(args, sar=sc.sar is not None)
     from seasar.autonomy.agents.launch import vehicles
     from seasar.bridges.security import vehicle_role
 

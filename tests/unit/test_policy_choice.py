@@ -45,6 +45,36 @@ def test_the_flags_give_the_choice(command: list[str]) -> None:
     assert policy_choice(parser.parse_args(command)) == PolicyChoice()
     chosen = PolicyChoice("lma", "kmeans", "auction")
     assert policy_choice(parser.parse_args([*command, *chosen.argv()])) == chosen
+    # a SAR case flies greedy information gain unless told otherwise; a flag given is kept on either
+    assert policy_choice(parser.parse_args(command), sar=True) == PolicyChoice(
+        "greedy_ig", "greedy", "assign"
+    )
+    assert policy_choice(parser.parse_args([*command, *chosen.argv()]), sar=True) == chosen
+    assert policy_choice(parser.parse_args([*command, "--planner", "sfs"]), sar=True).search == "greedy_ig"
+
+
+def test_a_sar_case_flies_its_default_search_and_says_so(tmp_path) -> None:  # noqa: ANN001
+    """``seasar sitl`` on a SAR case without --search flies greedy_ig (its first lines name it); the paper
+    scenario the partitioned lawnmower."""
+    from tests.helpers import seasar_process
+
+    for scenario, search in (("drift-piw", "greedy_ig"), ("paper", "partitioned")):
+        flags = ["--scenario", scenario, "--uavs", "1", "--usvs", "1", "--duration-s", "2", "--lockstep"]
+        r = seasar_process(
+            "sitl", *flags, "--agents", "inproc", "--base-port", "0", "--no-log", timeout_s=120
+        )
+        assert r.returncode == 0, r.stderr
+        assert f"({search} / greedy / assign)" in r.stdout, r.stdout
+
+
+def test_a_registry_sar_default_is_one_of_its_names() -> None:
+    entries = (Entry("a", "x:a", "a"), Entry("b", "x:b", "b"))
+    none_given = Registry("widget", (), entries, default="b")
+    assert none_given.default_for(sar=True) == "b"  # no SAR default: the default
+    reg = Registry("widget", (), entries, default="a", sar_default="b")
+    assert (reg.default_for(sar=False), reg.default_for(sar=True)) == ("a", "b")
+    with pytest.raises(UnknownName, match=r"unknown widget 'c'"):
+        Registry("widget", (), entries, sar_default="c")
 
 
 def test_the_agents_command_line_and_the_log_carry_the_same_choice() -> None:
