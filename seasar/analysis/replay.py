@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from seasar.analysis.logview import LogSettings, decoded, settings_from_metadata, time_ordered, view_topics
-from seasar.analysis.rerun_view import is_drawn
+from seasar.analysis.rerun_view import is_drawn, sar_title
 from seasar.bridges.mcap_io import LogReader, LogReport
 from seasar.bridges.rerun_io import (
     ViewerError,
@@ -89,10 +89,14 @@ def replay(
     save: str | os.PathLike | None = None,
     connect_url: str | None = None,
     keep_existing: bool = False,
+    poc_period_s: float = 60.0,
 ) -> ReplayResult:
     """Replay a run log into an .rrd file (``save``) or a running viewer (``connect_url``); with
     ``keep_existing`` an .rrd already at ``save`` is moved aside (:func:`bridges.recorder.move_aside`) once
-    the log has opened, instead of being overwritten.
+    the log has opened, instead of being overwritten. A SAR case's log (its scenario in the metadata) also
+    gets the case's layer (:class:`seasar.analysis.rerun_sink.SarLayer`: the POC every ``poc_period_s`` of
+    simulated time, the POS curve, the survivors' drift); ``extra`` then holds ``poc_frames`` and ``sar``
+    (the case's :class:`seasar.analysis.sar.SarMetrics` as the replay computed them).
 
     Raises :class:`bridges.mcap_io.LogError` for a file that is not MCAP (one line, exit code 2 in the CLI).
     """
@@ -103,7 +107,9 @@ def replay(
     settings = settings_from_metadata(reader.metadata())
     topics = view_topics(reader)
     uavs, usvs = fleet_ids(topics)
-    bp = make_blueprint(uavs, usvs, settings.size_m)
+    sc = settings.scenario_obj
+    sar = sc if sc is not None and sc.sar is not None else None  # a SAR case: its layer (derived/sar)
+    bp = make_blueprint(uavs, usvs, settings.size_m, sar_title(sar) if sar is not None else None)
     run = reader.metadata().get("seasar.run", {})
     if save is not None and keep_existing:
         from seasar.bridges.recorder import move_aside
@@ -115,11 +121,13 @@ def replay(
         blueprint=bp,
         recording_id=f"{Path(path).stem}-{run.get('seed', '')}",
     )
-    sink = sink_for(rec, settings, epoch_utc_ns=reader.epoch_utc_ns)
+    sink = sink_for(rec, settings, epoch_utc_ns=reader.epoch_utc_ns, scenario=sar, poc_period_s=poc_period_s)
     undecodable: dict[str, int] = {}
     n = 0
     last_ns = 0
     wanted = [t for t in topics if keys.stream_of(t) is not keys.Stream.SYNC]
+    if sar is not None:  # the clock moves the POC and the POS curve on as it moves metrics' (to the same end)
+        wanted = sorted({*wanted, keys.clock()} & set(reader.topics()))
     for key, msg, t_ns in decoded(time_ordered(reader, wanted), undecodable):
         sink.on_message(key, msg, t_ns)
         n += 1
@@ -129,7 +137,10 @@ def replay(
     sink.close()
     close_recording(rec)
     out = str(save) if save is not None else str(connect_url)
-    return ReplayResult(str(path), out, n, sum(undecodable.values()), rep, time.perf_counter() - t0)
+    result = ReplayResult(str(path), out, n, sum(undecodable.values()), rep, time.perf_counter() - t0)
+    if sink.sar is not None:
+        result.extra.update(poc_frames=sink.sar.frames, sar=sink.sar.metrics)
+    return result
 
 
 def screenshot(

@@ -25,19 +25,33 @@ import numpy as np
 from seasar.analysis.logview import FleetMap
 from seasar.analysis.rerun_view import (
     CONFIRMED_COLOR,
+    CORNER_COLOR,
+    CORNERS,
     COVERAGE,
     FAULT_COLOR,
+    FOUND,
     FOUND_COLOR,
     FUSED_MAP,
     LEVELS,
     LINK_COLOR,
     PLAN_COLOR,
+    POC,
+    POC_SMOOTH_CELLS,
+    POS,
+    POS_COLOR,
     REPORT,
     REQUEST_COLOR,
+    SURVIVOR_TRACK_COLOR,
+    SURVIVOR_TRACKS,
     TIMELINE,
     TRUTH_COLOR,
     USV_COLOR,
     UTC_TIMELINE,
+    area_corners,
+    magma_lut,
+    png_indexed,
+    poc_levels,
+    poc_palette,
     probability_rgb,
     sea_xy,
     uav_color,
@@ -102,6 +116,8 @@ class RerunSink:
         image_batch: int = 128,
         blueprint: Any = None,
         epoch_utc_ns: int | None = None,
+        scenario: Any = None,
+        poc_period_s: float = 60.0,
     ) -> None:
         self.rec = recording
         self.epoch_utc_ns = epoch_utc_ns  # a SAR case on the earth: a UTC timeline beside sim_time
@@ -136,6 +152,11 @@ class RerunSink:
         self._now_ns = 0
         if blueprint is not None:
             recording.send_blueprint(blueprint)
+        self.sar: SarLayer | None = (
+            None  # a SAR case's layer (its scenario given): POC, POS, survivors' drift
+        )
+        if scenario is not None and getattr(scenario, "sar", None) is not None:
+            self.sar = SarLayer(self, scenario, poc_period_s)
 
     # -- entry point --------------------------------------------------------------------------------
 
@@ -149,6 +170,8 @@ class RerunSink:
         self.stats.messages += 1
         self._now_ns = stamp_ns
         s = parts.stream
+        if self.sar is not None:
+            self.sar.on_message(s, msg, stamp_ns)  # the looks and the clock are its alone
         if s is keys.Stream.TELEMETRY:
             self._telemetry(key, parts, msg, stamp_ns)
         elif s is keys.Stream.PROBMAP:
@@ -175,7 +198,7 @@ class RerunSink:
             self._found(key, msg, stamp_ns)
         elif s is keys.Stream.FAULTS:
             self._fault(key, msg, stamp_ns)
-        else:
+        elif self.sar is None or s not in (keys.Stream.LOOKS, keys.Stream.CLOCK):
             self.stats.ignored += 1
         if self.flush_every_ns is not None:
             if self._next_flush_ns is None:
@@ -197,6 +220,8 @@ class RerunSink:
 
         for path in list(self._images):
             self._flush_images(path)
+        if self.sar is not None:
+            self.sar.flush()
         series = [
             (self._scalars, lambda v: rr.Scalars.columns(scalars=np.asarray(v, dtype=np.float64))),
             (self._points, lambda v: rr.Points2D.columns(positions=np.asarray(v, dtype=np.float32))),
@@ -218,6 +243,8 @@ class RerunSink:
         for v in self._vehicles.values():
             self._log_track(v, self._now_ns)
         self._emit_fused()
+        if self.sar is not None:
+            self.sar.close(self._now_ns)
         self.flush()
 
     # -- streams ------------------------------------------------------------------------------------
@@ -544,6 +571,159 @@ class RerunSink:
             mine = v.vid == usv if v.kind == "usv" else any(int(a.uav_id) == v.vid for a in active.values())
             if active and mine:
                 self._log_links(usv, stamp_ns)
+
+
+class SarLayer:
+    """A SAR case's layer of a :class:`RerunSink` (``derived/sar``): what ``seasar metrics`` says of the case,
+    drawn over time. Fed every message the sink takes, in time order (the log's ``sar/sim/clock`` among
+    them, as metrics reads it), it keeps a :class:`seasar.analysis.sar.SarAccumulator` (the drift map of
+    the fleet's looks, ``sar/uav/<id>/looks``, and the survivors' first detections) and draws:
+
+    * ``derived/sar/poc``: the POC of a survivor not yet found at each multiple of ``poc_period_s`` of
+      simulated time, from the looks before it (:func:`~seasar.analysis.rerun_view.poc_levels` as a palette PNG, smoothed
+      by :data:`~seasar.analysis.rerun_view.POC_SMOOTH_CELLS`), at
+      the first message at or past it; a frame equal to the one before is not sent, a last one is at the
+      end. A 12 h case at 60 s is 720 frames, whatever the rate of the log;
+    * ``derived/sar/pos``: the accumulator's POS curve point for point (``seasar metrics``' curve: every
+      ``POS_EVERY_S`` and at the end), and ``derived/sar/found`` the fraction of the survivors found by
+      each of those times (columnar);
+    * ``derived/sar/survivor_tracks``: each survivor's true position (``sar/sim/truth/targets``) every
+      ``track_step_s``, re-drawn every ``track_period_s`` and at the end;
+    * ``derived/sar/corners``: the area's corners in degrees and decimal minutes (static).
+    """
+
+    def __init__(self, sink: RerunSink, sc: Any, poc_period_s: float) -> None:
+        import rerun as rr
+
+        from seasar.analysis.sar import SarAccumulator
+
+        self.sink = sink
+        self.acc = SarAccumulator(sc)
+        self.survivors = int(sc.sar.survivors)
+        self.poc_period_ns = max(int(poc_period_s * 1e9), 1)
+        self.frames = 0  # POC frames sent
+        self.metrics: Any = None  # the case's SarMetrics, once closed
+        self._next_poc_ns = 0
+        self._last_png: bytes | None = None
+        self._last_poc_ns = -1
+        self._poc = _Series()  # frames not sent yet (PNG bytes)
+        self._palette = poc_palette(magma_lut())
+        self._pos_taken = 0  # the accumulator's POS points buffered so far
+        self._tracks: dict[int, list[tuple[float, float]]] = defaultdict(list)
+        self._track_ns: dict[int, int] = {}
+        self._next_tracks_ns = 0
+        rec, g = sink.rec, sc.area.grid
+        side = g.n_cells * g.cell_m  # the POC grid's row 0 is the south edge: the image's last row
+        rec.log(
+            POC, rr.Transform3D(translation=[0.0, -side, 0.0], scale=[g.cell_m, g.cell_m, 1.0]), static=True
+        )
+        rec.log(
+            POC,
+            rr.EncodedImage.from_fields(
+                media_type="image/png", draw_order=-5.0, magnification_filter="Linear"
+            ),
+            static=True,
+        )
+        rec.log(POS, rr.SeriesLines(colors=[POS_COLOR], names=["expected POS"], widths=[2.0]), static=True)
+        rec.log(FOUND, rr.SeriesLines(colors=[FOUND_COLOR], names=["survivors found"]), static=True)
+        corners = area_corners(sc)
+        rec.log(
+            CORNERS,
+            rr.Points2D(
+                [sea_xy(n, e) for n, e, _ in corners],
+                colors=[CORNER_COLOR],
+                radii=[40.0],
+                labels=[label for _, _, label in corners],
+                show_labels=True,
+                draw_order=50.0,
+            ),
+            static=True,
+        )
+
+    def on_message(self, stream: keys.Stream, msg: Any, stamp_ns: int) -> None:
+        if stamp_ns >= self._next_poc_ns:  # before this message: the frame holds the looks before its time
+            k = stamp_ns // self.poc_period_ns
+            self._frame(k * self.poc_period_ns)
+            self._next_poc_ns = (k + 1) * self.poc_period_ns
+        self.acc.on_message(msg, stamp_ns / 1e9)
+        self._take_pos()
+        if stream is keys.Stream.TRUTH_TARGETS:
+            self._truth(msg, stamp_ns)
+
+    def close(self, end_ns: int) -> None:
+        """The last POC frame, the curve's points to the end (``SarAccumulator.result``), the last tracks."""
+        if end_ns > self._last_poc_ns:
+            self._frame(end_ns)
+        self.metrics = self.acc.result(end_ns / 1e9)
+        self._take_pos()
+        self._log_tracks(end_ns)
+
+    def flush(self) -> None:
+        import rerun as rr
+
+        if not self._poc.t_ns:
+            return
+        self.sink.rec.send_columns(
+            POC,
+            indexes=self.sink._time_columns(self._poc.t_ns),
+            columns=rr.EncodedImage.columns(blob=self._poc.values),
+        )
+        self._poc.t_ns.clear()
+        self._poc.values.clear()
+
+    def _frame(self, t_ns: int) -> None:
+        png = png_indexed(poc_levels(self.acc.map.poc(t_ns / 1e9), POC_SMOOTH_CELLS), self._palette)
+        if png == self._last_png:
+            return
+        self._last_png, self._last_poc_ns = png, t_ns
+        self._poc.t_ns.append(t_ns)
+        self._poc.values.append(png)
+        self.frames += 1
+        if len(self._poc.t_ns) >= self.sink.image_batch:
+            self.flush()
+
+    def _take_pos(self) -> None:
+        """Buffer the POS points the accumulator added, with the fraction found by each point's time."""
+        new = self.acc.pos[self._pos_taken :]
+        if not new:
+            return
+        self._pos_taken += len(new)
+        pos, found = self.sink._scalars[POS], self.sink._scalars[FOUND]
+        found_s = list(self.acc.detected_s.values())
+        for t_s, x in new:
+            t_ns = int(round(t_s * 1e9))
+            pos.t_ns.append(t_ns)
+            pos.values.append(x)
+            found.t_ns.append(t_ns)
+            found.values.append(sum(1 for d in found_s if d <= t_s) / max(self.survivors, 1))
+
+    def _truth(self, m: codecs.TruthTargets, stamp_ns: int) -> None:
+        step = self.sink.track_step_ns
+        for t in m.targets:
+            if stamp_ns - self._track_ns.get(t.id, -(10**18)) >= step:
+                self._tracks[t.id].append(sea_xy(t.north_m, t.east_m))
+                self._track_ns[t.id] = stamp_ns
+        if stamp_ns >= self._next_tracks_ns:
+            self._log_tracks(stamp_ns)
+            self._next_tracks_ns = stamp_ns + self.sink.track_period_ns
+
+    def _log_tracks(self, stamp_ns: int) -> None:
+        import rerun as rr
+
+        got = [(i, tr) for i, tr in sorted(self._tracks.items()) if len(tr) >= 2]
+        if not got:
+            return
+        self.sink._time(stamp_ns)
+        self.sink.rec.log(
+            SURVIVOR_TRACKS,
+            rr.LineStrips2D(
+                [tr for _, tr in got],
+                colors=[SURVIVOR_TRACK_COLOR],
+                radii=[14.0],
+                labels=[f"survivor {i} (truth)" for i, _ in got],
+                draw_order=33.0,
+            ),
+        )
 
 
 def _text_log(m: codecs.Event) -> Any:

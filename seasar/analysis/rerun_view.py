@@ -17,6 +17,14 @@ What is drawn where:
 ``sar/sim/truth/targets``                  ground-truth targets (Points2D)
 ``sar/usv/<id>/target``                    targets that USV confirmed (Points2D, cumulative)
 ``sar/sim/truth/detections``               a SAR case's survivors where first found (Points2D, cumulative)
+``derived/sar/poc``                         a SAR case's POC of a survivor not yet found (the drift map of the
+                                           fleet's looks, :meth:`~seasar.autonomy.driftmap.DriftMap.poc`), each
+                                           frame over its own largest cell through magma, PNG-encoded, faint
+                                           to clear where it is near 0 (every ``poc_period_s``)
+``derived/sar/pos``                        a SAR case's expected POS (:mod:`seasar.analysis.sar`'s curve)
+``derived/sar/found``                      the fraction of its survivors found (ground truth), at the same times
+``derived/sar/survivor_tracks``            the survivors' true drift so far (LineStrips2D)
+``derived/sar/corners``                    the area's corners labelled in latitude and longitude (static)
 ``sar/uav/<id>/charge_request``            an open request at the UAV (Points2D with its urgency)
 ``sar/usv/<id>/charge_assignment``         links UAV -> USV of its open assignments (LineStrips2D)
 ``sar/**/events``, ``sar/sim/events``      TextLog
@@ -42,6 +50,12 @@ COVERAGE = "derived/coverage"
 REPORT = "derived/log_report"
 TIMELINE = "sim_time"
 UTC_TIMELINE = "utc"  # a SAR case on the earth's real times (its log's UTC epoch plus sim_time)
+SAR = "derived/sar"  # a SAR case's layer: the POC, the POS curve, the survivors' drift, the area's corners
+POC = f"{SAR}/poc"
+POS = f"{SAR}/pos"
+FOUND = f"{SAR}/found"
+SURVIVOR_TRACKS = f"{SAR}/survivor_tracks"
+CORNERS = f"{SAR}/corners"
 
 UNSEEN_RGB = (45, 45, 45)
 UAV_COLORS = [  # tab10
@@ -64,6 +78,12 @@ PLAN_COLOR = (255, 165, 0)
 LINK_COLOR = (0, 255, 128)
 REQUEST_COLOR = (255, 0, 255)
 FAULT_COLOR = (255, 110, 0)  # where and when an injected fault struck
+SURVIVOR_TRACK_COLOR = (0, 230, 255)  # a survivor's true drift (cyan, as the mission plot draws it)
+POS_COLOR = (255, 200, 60)
+CORNER_COLOR = (200, 200, 200)
+POC_SMOOTH_CELLS = (
+    1.0  # the replay's POC drawn smoothed by a Gaussian of one cell (20 000 particles, 10^4 cells)
+)
 LEVELS = {
     codecs.LogLevel.UNKNOWN: "INFO",
     codecs.LogLevel.DEBUG: "DEBUG",
@@ -93,6 +113,72 @@ def probability_rgb(
     return np.take(lut, idx[::-1], axis=0)
 
 
+def magma_lut() -> np.ndarray:
+    """``[256, 3]`` uint8: matplotlib's magma (perceptually uniform, dark to bright), the POC's colour map
+    (as in the mission plot)."""
+    import matplotlib
+
+    return (matplotlib.colormaps["magma"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round().astype(np.uint8)
+
+
+def poc_levels(poc: np.ndarray, smooth_cells: float = 0.0) -> np.ndarray:
+    """A POC grid ``[H, W]`` (row 0 the south edge) -> ``[H, W]`` uint8 levels, north row first: each cell's
+    POC over the frame's largest (so the cloud reads at any spread), times 255, rounded; level 0 (below
+    half a level) is drawn clear. An all-zero grid (the whole cloud outside the area) is all 0.
+    ``smooth_cells`` > 0 first smooths the grid with a Gaussian of that many cells (scipy, edges reflected):
+    a density of a few particles per cell reads as a cloud, not as speckle."""
+    if smooth_cells > 0.0:
+        from scipy.ndimage import gaussian_filter
+
+        poc = gaussian_filter(poc.astype(np.float64), smooth_cells, mode="reflect")
+    top = float(poc.max()) if poc.size else 0.0
+    v = poc / top if top > 0.0 else np.zeros(poc.shape)
+    return (np.clip(v[::-1], 0.0, 1.0) * 255.0).round().astype(np.uint8)
+
+
+def poc_palette(lut: np.ndarray) -> np.ndarray:
+    """``[256, 4]`` uint8, the colour of each POC level (:func:`poc_levels`): ``lut`` (:func:`magma_lut`),
+    opaque as the square root of the level's fraction (the tail stays visible, the sea under it shows
+    through), level 0 clear."""
+    frac = np.arange(256) / 255.0
+    alpha = np.where(frac > 0.0, 60.0 + 195.0 * np.sqrt(frac), 0.0)
+    return np.column_stack([lut, alpha.round()]).astype(np.uint8)
+
+
+def png_indexed(levels: np.ndarray, palette: np.ndarray) -> bytes:
+    """``[H, W]`` uint8 levels and their ``[256, 4]`` RGBA palette as one palette PNG (Pillow, which
+    matplotlib depends on): one byte a cell before compression, a few kB for a smooth frame of 100 x 100."""
+    import io
+
+    from PIL import Image
+
+    img = Image.fromarray(levels, mode="L").convert("P")
+    img.putpalette(palette.reshape(-1).tobytes(), rawmode="RGBA")
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", compress_level=6)
+    return buf.getvalue()
+
+
+def area_corners(sc: Any) -> list[tuple[float, float, str]]:
+    """A scenario's area corners as ``(north_m, east_m, label)``, SW, SE, NE, NW, each labelled in
+    degrees and decimal minutes (:func:`seasar.sitl.geo.dm_text` of the run's frame)."""
+    from seasar.sitl.geo import dm_text
+
+    g = sc.area.grid
+    s = g.size_m
+    out = []
+    for name, (n, e) in zip(("SW", "SE", "NE", "NW"), ((0.0, 0.0), (0.0, s), (s, s), (s, 0.0)), strict=True):
+        lat, lon = sc.frame.geodetic(n, e)
+        out.append((n, e, f"{name} {dm_text(float(lat), float(lon), 1)}"))
+    return out
+
+
+def sar_title(sc: Any) -> str:
+    """The SAR sea view's name: the area's south-west and north-east corners in latitude and longitude."""
+    c = area_corners(sc)
+    return f"sea area, {c[0][2]} .. {c[2][2]}"
+
+
 def uav_color(uav_id: int) -> tuple[int, int, int]:
     return UAV_COLORS[(uav_id - 1) % len(UAV_COLORS)]
 
@@ -102,19 +188,26 @@ def sea_xy(north_m: float, east_m: float) -> tuple[float, float]:
     return (float(east_m), -float(north_m))
 
 
-def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float = 10_000.0) -> Any:
+def make_blueprint(
+    uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float = 10_000.0, sar_name: str | None = None
+) -> Any:
     """The layout: the sea area (fused map, vehicles, tracks, routes, targets, links) on the left; the
-    coverage curve, batteries and events on the right; every UAV's (and USV's) own map in tabs below."""
-    import rerun as rr
+    coverage curve, batteries and events on the right; every UAV's (and USV's) own map in tabs below.
+
+    ``sar_name`` (a SAR case: :func:`sar_title`) names the sea view, which then also holds the case's layer
+    (``derived/sar``: the POC over the fused map, the survivors' drift, the area's corners), and puts the
+    POS curve with the fraction found at the top of the right column; None keeps the paper's layout."""
     import rerun.blueprint as rrb
 
     uavs, usvs = sorted(uav_ids), sorted(usv_ids)
     own_maps = [f"- /{keys.probmap('uav', u)}" for u in uavs] + [f"- /{keys.probmap('usv', s)}" for s in usvs]
+    sar_layer = [f"+ /{SAR}/**", f"- /{POS}", f"- /{FOUND}"] if sar_name is not None else []
     sea = rrb.Spatial2DView(
-        name="sea area",
+        name=sar_name or "sea area",
         origin="/",
         contents=[
             f"+ /{FUSED_MAP}",
+            *sar_layer,
             "+ /sar/**",
             "- /sar/**/battery_pct",
             "- /sar/**/battery_wh",
@@ -126,14 +219,23 @@ def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float
     map_views = [
         rrb.Spatial2DView(name=f"UAV {u} map", origin=f"/{keys.probmap('uav', u)}") for u in uavs
     ] + [rrb.Spatial2DView(name=f"USV {s} sensor map", origin=f"/{keys.probmap('usv', s)}") for s in usvs]
+    top = rrb.Horizontal(sea, _panels(uavs, usvs, sar_name is not None), column_shares=[1.4, 1.0])
+    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[4, 1.2]) if map_views else top
+    return rrb.Blueprint(body, collapse_panels=True)
+
+
+def _panels(uavs: list[int], usvs: list[int], sar: bool) -> Any:
+    """The right column: (a SAR case's POS curve,) coverage, UAV batteries, USV energy, events."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
     enc = rr.encodings
     whole = rrb.TimeAxis(
         view_range=enc.TimeRange(start=enc.TimeRangeBoundary.infinite(), end=enc.TimeRangeBoundary.infinite())
     )
-    right = rrb.Vertical(
-        rrb.TimeSeriesView(
-            name="coverage", origin=f"/{COVERAGE}", axis_x=whole, axis_y=rrb.ScalarAxis(range=(0.0, 1.0))
-        ),
+    unit = rrb.ScalarAxis(range=(0.0, 1.0))
+    panels = [
+        rrb.TimeSeriesView(name="coverage", origin=f"/{COVERAGE}", axis_x=whole, axis_y=unit),
         rrb.TimeSeriesView(
             name="UAV battery [%]",
             origin="/sar/uav",
@@ -154,11 +256,18 @@ def make_blueprint(uav_ids: Iterable[int], usv_ids: Iterable[int], size_m: float
             + [f"+ /{keys.events('uav', u)}" for u in uavs]
             + [f"+ /{keys.events('usv', s)}" for s in usvs],
         ),
-        row_shares=[1, 1.2, 1, 1.4],
-    )
-    top = rrb.Horizontal(sea, right, column_shares=[1.4, 1.0])
-    body = rrb.Vertical(top, rrb.Tabs(*map_views), row_shares=[4, 1.2]) if map_views else top
-    return rrb.Blueprint(body, collapse_panels=True)
+    ]
+    shares = [1, 1.2, 1, 1.4]
+    if sar:
+        pos = rrb.TimeSeriesView(
+            name="expected POS and survivors found",
+            origin=f"/{SAR}",
+            contents=[f"+ /{POS}", f"+ /{FOUND}"],
+            axis_x=whole,
+            axis_y=unit,
+        )
+        panels, shares = [pos, *panels], [1.3, 0.8, 1, 0.8, 1.2]
+    return rrb.Vertical(*panels, row_shares=shares)
 
 
 def is_drawn(key: str) -> bool:

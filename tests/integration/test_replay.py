@@ -148,3 +148,120 @@ def test_live_view_over_zenoh(tmp_path: Path) -> None:
     assert_verified(rrd)
     stats = entity_paths(rrd)
     assert all(e in stats for e in ENTITIES), stats
+
+
+# The mini mission's whole entity list (a paper-style log): the SAR layer adds nothing to it.
+PAPER_ENTITIES = {
+    "/__properties",
+    "/derived/coverage",
+    "/derived/fused_probmap",
+    "/derived/log_report",
+    "/sar/sim/events",
+    "/sar/sim/truth/targets",
+    "/sar/uav/1/charge_request",
+    "/sar/uav/1/events",
+    "/sar/uav/1/probmap",
+    "/sar/uav/1/telemetry/battery_pct",
+    "/sar/uav/1/telemetry/battery_wh",
+    "/sar/uav/1/telemetry/position",
+    "/sar/uav/1/telemetry/track",
+    "/sar/uav/2/probmap",
+    "/sar/uav/2/telemetry/battery_pct",
+    "/sar/uav/2/telemetry/battery_wh",
+    "/sar/uav/2/telemetry/position",
+    "/sar/uav/2/telemetry/track",
+    "/sar/usv/101/charge_assignment",
+    "/sar/usv/101/plan",
+    "/sar/usv/101/probmap",
+    "/sar/usv/101/target",
+    "/sar/usv/101/telemetry/battery_pct",
+    "/sar/usv/101/telemetry/battery_wh",
+    "/sar/usv/101/telemetry/position",
+    "/sar/usv/101/telemetry/track",
+}
+
+
+def rrd_rows(rrd: Path) -> dict[str, list[dict]]:
+    """Every entity's rows in an .rrd, read back with Rerun's own chunk reader (static rows without a
+    ``sim_time``)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list[dict]] = {}
+    for chunk in RrdReader(rrd).stream():
+        out.setdefault(chunk.entity_path, []).extend(chunk.to_record_batch().to_pylist())
+    return out
+
+
+def test_the_paper_recording_keeps_its_entity_list(mini_log: Path, tmp_path: Path) -> None:
+    from seasar.analysis.replay import replay
+
+    rrd = tmp_path / "paper.rrd"
+    result = replay(mini_log, save=rrd)
+    assert set(rrd_rows(rrd)) == PAPER_ENTITIES
+    assert "poc_frames" not in result.extra
+
+
+@pytest.fixture(scope="module")
+def sar_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from tests.helpers import seasar_process
+
+    log = tmp_path_factory.mktemp("sar") / "drift.mcap"
+    flags = "--lockstep --duration-s 300 --uavs 2 --usvs 1 --seed 3 --agents inproc --search greedy_ig"
+    r = seasar_process(
+        "sitl",
+        "--scenario",
+        "drift-piw",
+        *flags.split(),
+        "--base-port",
+        "0",
+        "--quiet",
+        "--log",
+        str(log),
+        timeout_s=240,
+    )
+    assert r.returncode == 0, r.stderr
+    return log
+
+
+@pytest.mark.timeout(300)
+def test_a_sar_replay_shows_the_poc_over_time_and_the_pos_curve(
+    sar_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The POC changes from frame to frame; the POS series is the curve ``seasar metrics --json`` prints
+    (its 4 decimals), and the fraction found follows its detections; the survivors' drift and the area's
+    corners are there; the recording verifies."""
+    import json
+
+    rrd = tmp_path / "drift.rrd"
+    assert main(["replay", str(sar_log), "--save", str(rrd)]) == 0
+    capsys.readouterr()
+    assert main(["metrics", str(sar_log), "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert_verified(rrd)
+    rows = rrd_rows(rrd)
+    for e in ("/derived/sar/poc", "/derived/sar/pos", "/derived/sar/found", "/derived/sar/survivor_tracks"):
+        assert e in rows, sorted(rows)
+    poc = [
+        (r["sim_time"], bytes(r["EncodedImage:blob"][0])) for r in rows["/derived/sar/poc"] if "sim_time" in r
+    ]
+    end_s = metrics["sar"]["pos_curve"][-1][0]  # the log's last stamp (the clock's last tick, 298 s)
+    assert [t.total_seconds() for t, _ in poc] == [0.0, 60.0, 120.0, 180.0, 240.0, end_s] and end_s > 240.0
+    assert len({b for _, b in poc}) == len(poc)  # each frame differs from every other
+    pos = [
+        (r["sim_time"].total_seconds(), r["Scalars:scalars"][0])
+        for r in rows["/derived/sar/pos"]
+        if "sim_time" in r
+    ]
+    curve = metrics["sar"]["pos_curve"]
+    assert len(pos) == len(curve) >= 6
+    for (t, x), (t_m, x_m) in zip(pos, curve, strict=True):
+        assert t == pytest.approx(t_m, abs=1e-9) and x == pytest.approx(x_m, abs=5e-5)
+    assert curve[-1][1] > 0.0  # the fleet's looks count
+    found = [r["Scalars:scalars"][0] for r in rows["/derived/sar/found"] if "sim_time" in r]
+    n = metrics["sar"]["survivors"]
+    detected = list(metrics["sar"]["detected_s"].values())
+    assert found == [sum(1 for d in detected if d <= t) / n for t, _ in pos]
+    corners = next(r for r in rows["/derived/sar/corners"] if "Points2D:labels" in r)["Points2D:labels"]
+    assert (
+        corners[0] == "SW 35°54.0'N 120°42.0'E" and len(corners) == 4
+    )  # drift-piw's origin, 35.90 N 120.70 E

@@ -140,3 +140,107 @@ def test_the_replay_marks_where_and_when_each_fault_struck(tmp_path) -> None:
     pts = marks[0].positions.as_arrow_array().to_pylist()
     assert pts == [list(rv.sea_xy(1200.0, 800.0))]
     assert "uav2:motor@3600 at 3600 s" in marks[0].labels.as_arrow_array().to_pylist()[0]
+
+
+def test_poc_levels_north_up_over_the_frames_largest() -> None:
+    poc = np.array([[0.2, 0.0], [0.05, 0.1], [0.0, 0.001]])  # row 0: the south edge
+    lv = rv.poc_levels(poc)
+    assert lv.dtype == np.uint8 and lv.shape == (3, 2)
+    # north row first; each cell over the largest (0.2) times 255, rounded; 0.001 / 0.2 * 255 = 1.275 -> 1
+    assert lv.tolist() == [[0, 1], [64, 128], [255, 0]]
+    assert rv.poc_levels(np.zeros((2, 2))).tolist() == [[0, 0], [0, 0]]  # nothing in the area: all clear
+    blob = np.zeros((9, 9))
+    blob[4, 4] = 1.0  # smoothed by a Gaussian of one cell: the peak stays the largest, its ring follows
+    sm = rv.poc_levels(blob, smooth_cells=1.0)
+    assert sm[4, 4] == 255 and sm[4, 3] == sm[3, 4] == round(255 * np.exp(-0.5)) and sm[0, 0] == 0
+
+
+def test_poc_palette_and_png_round_trip() -> None:
+    import io
+
+    from PIL import Image
+
+    pal = rv.poc_palette(rv.magma_lut())
+    assert pal.shape == (256, 4) and pal.dtype == np.uint8
+    assert pal[0, 3] == 0 and pal[255, 3] == 255 and pal[64, 3] == round(60 + 195 * np.sqrt(64 / 255))
+    import matplotlib
+
+    assert tuple(pal[255, :3]) == tuple(round(255 * c) for c in matplotlib.colormaps["magma"](1.0)[:3])
+    levels = np.array([[0, 1, 2], [128, 200, 255]], dtype=np.uint8)
+    png = rv.png_indexed(levels, pal)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    back = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"))
+    assert (back == pal[levels]).all()  # every cell its level's colour and opacity
+
+
+def test_sar_blueprint_keeps_the_paper_layout_apart() -> None:
+    import rerun.blueprint as rrb
+
+    from seasar.sitl.scenario import load_scenario
+
+    title = rv.sar_title(load_scenario("drift-piw"))
+    # drift-piw's area: SW corner 35.90 N 120.70 E, 10 km a side (flat frame): NE about 5.4' N and 6.6' E on
+    assert title.startswith("sea area, SW 35°54.0'N 120°42.0'E .. NE 35°59.4'N 120°48.6'E"), title
+    assert isinstance(rv.make_blueprint([1, 2], [101], sar_name=title), rrb.Blueprint)
+
+
+def _sar_scenario():  # noqa: ANN202
+    import dataclasses
+
+    from seasar.sitl.scenario import load_scenario
+
+    sc = load_scenario("drift-piw")
+    return dataclasses.replace(sc, sar=dataclasses.replace(sc.sar, particles=2000))
+
+
+def test_sar_layer_poc_frames_drop_where_a_look_said_theta_1(tmp_path) -> None:
+    """A positive look over a block about the cloud's centroid at 30 s: the POC frame at 60 s (the looks before
+    it) is darker there than the frame at 0 s; the POS curve is 0 before the look and positive after; the
+    paper sink (no scenario) still ignores looks and the clock."""
+    import io
+
+    import rerun as rr
+    from PIL import Image
+
+    from seasar.bridges.zenoh import codecs, keys
+
+    sc = _sar_scenario()
+    rec = rr.RecordingStream("seasar-test")
+    rec.save(str(tmp_path / "sar.rrd"))
+    sink = rs.RerunSink(rec, scenario=sc, poc_period_s=60.0)
+    assert sink.sar is not None
+    frames: dict[int, bytes] = {}
+    layer = sink.sar
+    layer.flush = lambda: frames.update(zip(layer._poc.t_ns, layer._poc.values, strict=True))  # type: ignore[method-assign]
+    peak = tuple(int(x) for x in layer.acc.map.cloud.at(30.0).mean(axis=0) // sc.area.grid.cell_m)  # centroid
+    cells = [(int(peak[0]) + dr, int(peak[1]) + dc) for dr in range(-3, 4) for dc in range(-3, 4)]
+    look = codecs.Look(1, 30 * 10**9, tuple(cells), (True,) * len(cells))
+    for t in range(0, 121):
+        if t == 30:
+            sink.on_message(keys.looks(1), codecs.Looks(30 * 10**9, 1, (look,)), 30 * 10**9)
+        sink.on_message(keys.clock(), codecs.Clock(t * 10**9), t * 10**9)
+    sink.close()
+    rec.flush()
+    rec.disconnect()
+    assert sorted(frames) == [0, 60 * 10**9, 120 * 10**9]
+
+    def at(t_s: int) -> np.ndarray:
+        return np.asarray(Image.open(io.BytesIO(frames[t_s * 10**9])))  # palette levels, north row first
+
+    r, c = sc.n_cells - 1 - int(peak[0]), int(peak[1])  # the peak's image row (north first) and column
+
+    def block(img: np.ndarray) -> float:  # the inner 5 x 5 of the looked-at block
+        return float(img[r - 2 : r + 3, c - 2 : c + 3].astype(float).mean())
+
+    assert block(at(0)) > 100 and block(at(60)) < 0.2 * block(at(0))
+    # POS after the look: d times the share of the particles in the block at 30 s (each seen once), counted
+    # here from the particles' positions
+    rc = np.floor(sink.sar.acc.map.cloud.at(30.0) / sc.area.grid.cell_m).astype(int)
+    inside = (np.abs(rc - np.asarray(peak)) <= 3).all(axis=1)
+    expect = sc.camera.detect_p * inside.mean()
+    curve = sink.sar.metrics.pos
+    assert [t for t, _ in curve] == [0.0, 60.0, 120.0, 120.0] and curve[0][1] == 0.0
+    assert curve[1][1] == pytest.approx(expect, rel=1e-9) and curve[-1][1] == curve[1][1] and expect > 0.01
+    paper = rs.RerunSink(rr.RecordingStream("seasar-test-paper"))
+    paper.on_message(keys.clock(), codecs.Clock(0), 0)
+    assert paper.sar is None and paper.stats.ignored == 1
