@@ -33,6 +33,20 @@ seconds, ``stamp_ns / 1e9``):
   least one message (the simulator's ``sar/sim/clock`` ticks once a period), against the intended duration:
   a log cut short by a crash, a write error or a damaged chunk covers less of it. A log in which no message
   of the run is left is an error (:class:`LogError`).
+* **Endurance** (:class:`EnduranceMetrics`): each UAV telemetry sample puts the UAV in one
+  :class:`Activity` until its next sample (a missing sample extends the one before; the last sample ends
+  the UAV's time), so a UAV's activities sum to the time from its first sample to its last. In order:
+  *out of action* while its telemetry says ``disabled``; *charging* while it says ``charging`` (the
+  battery's CHARGING state: on a deck, energy flowing); on the surface (MAVLink landed state ON_GROUND; a
+  log without one: below :data:`SURFACE_BELOW_M`) *waiting on a deck* where ``docked_on`` names a USV or the
+  simulator's last docking event for it is a touchdown on one, else *waiting on the water*; airborne,
+  *transit* while bound for a deck (from a USV's assignment of its request until it reaches a deck, the
+  request is withdrawn or that USV cancels), else *searching* when at search altitude (at least
+  :data:`SEARCH_ALT_FRAC` of it, where the simulator's camera takes frames) over the predicted cloud's
+  region (:mod:`seasar.analysis.sar`; without a SAR case, over the search area), else *transit*. POS at 1,
+  2, 4 and 8 h is the SAR curve read there (:meth:`SarMetrics.pos_at`), None past the run's length (its
+  intended duration when the log covers it, else the last stamp); survivors found within their survival
+  time are :attr:`SarMetrics.found_alive`.
 """
 
 from __future__ import annotations
@@ -58,13 +72,17 @@ from seasar.analysis.logview import (
     view_topics,
 )
 from seasar.analysis.results import (
+    ENDURANCE_AT_S,
     EPSILON_P,
+    Activity,
     ChargingService,
+    EnduranceMetrics,
     FaultRecord,
     GeoView,
     LossReport,
     MissionMetrics,
     TargetResult,
+    UavTime,
     UsvEnergy,
 )
 from seasar.autonomy.agents.inbox import run_context
@@ -72,8 +90,11 @@ from seasar.autonomy.probmap import probability
 from seasar.bridges.mcap_io import LogError, LogMessage, LogReader, LogReport
 from seasar.bridges.zenoh import codecs, keys
 from seasar.bridges.zenoh.checks import Checker
+from seasar.bridges.zenoh.codecs import LandedState
+from seasar.sitl.models.params import UAVParams
 
 if TYPE_CHECKING:  # pragma: no cover
+    from seasar.analysis.sar import SarMetrics
     from seasar.sitl.scenario import Scenario
 
 CONFIRM_CELLS = 1  # a confirmation within this many cells (Chebyshev) of a truth target matches it
@@ -83,6 +104,11 @@ CLOCK_MARGIN_S = 60.0
 _TOUCHDOWN = re.compile(r"UAV (\d+) touched down on USV (\d+)")
 _LIFTOFF = re.compile(r"UAV (\d+) lifted off USV (\d+)")
 _NS = 1e9
+# A UAV counts as at search altitude from this share of it up: where the simulator's camera takes frames
+# (sitl.world.World.camera_frames).
+SEARCH_ALT_FRAC = 0.9
+SURFACE_BELOW_M = 3.0  # a log without a landed state: a UAV this low sits on the sea or a deck (1 m high)
+_AIRBORNE = (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
 
 
 @dataclass
@@ -93,6 +119,7 @@ class _Telemetry:
     battery_wh: list[float] = field(default_factory=list)
     battery_pct: list[float] = field(default_factory=list)
     docked_on: list[int] = field(default_factory=list)  # USV sysid while on a deck and charging, else 0
+    activity: list[Activity] = field(default_factory=list)  # a UAV's, from this sample to its next
 
 
 class MetricsAccumulator:
@@ -143,6 +170,9 @@ class MetricsAccumulator:
         self.per_vehicle_stamps: dict[tuple[str, int], list[int]] = defaultdict(list)
         self.per_key_stamps: dict[str, list[int]] = defaultdict(list)  # agents' keys
         self.last_sync: dict[tuple[str, int], codecs.Sync] = {}
+        self.search_alt_m = (sc.uav if sc is not None else UAVParams()).search_alt_m
+        self._bound: dict[int, tuple[str, int]] = {}  # uav -> (request, USV) while bound for a deck
+        self._reached: set[str] = set()  # requests whose UAV reached a deck or withdrew them
 
     # -- input --------------------------------------------------------------------------------------
 
@@ -212,6 +242,32 @@ class MetricsAccumulator:
         tr.battery_pct.append(m.battery_pct)
         docked = int(m.docked_on) if m.docked_on else (-1 if m.charging else 0)
         tr.docked_on.append(docked)
+        if parts.kind is keys.Kind.UAV:
+            tr.activity.append(self._activity(int(parts.vehicle_id or 0), m, t_s))
+
+    def _activity(self, uav_id: int, m: codecs.VehicleState, t_s: float) -> Activity:
+        """What the UAV does from this sample on (the module docstring's order)."""
+        height_m, ls = -m.down_m, m.landed_state
+        surface = ls is LandedState.ON_GROUND or (ls not in _AIRBORNE and height_m < SURFACE_BELOW_M)
+        events = self.dock_events.get(uav_id)
+        touched = surface and bool(events and events[-1][0] == "down")  # the simulator's last word: a deck
+        on_deck = bool(m.docked_on) or m.charging or touched
+        if on_deck and uav_id in self._bound:  # it reached a deck: no longer bound for one
+            self._reached.add(self._bound.pop(uav_id)[0])
+        if m.disabled:
+            return Activity.DISABLED
+        if m.charging:
+            return Activity.CHARGING
+        if surface:
+            return Activity.WAITING_DECK if on_deck else Activity.WAITING_WATER
+        if uav_id in self._bound or height_m < SEARCH_ALT_FRAC * self.search_alt_m:
+            return Activity.TRANSIT
+        if self.sar is not None:
+            over = self.sar.over_cloud(t_s, m.north_m, m.east_m)
+        else:
+            size = self.settings.size_m
+            over = 0.0 <= m.north_m < size and 0.0 <= m.east_m < size
+        return Activity.SEARCHING if over else Activity.TRANSIT
 
     def _probmap(self, key: str, m: codecs.ProbMap, t_s: float) -> None:
         # A log is read after the run: only the run's end bounds a stamp (now_ns None).
@@ -286,10 +342,20 @@ class MetricsAccumulator:
             s = self.requests[m.request_id] = ChargingService(m.request_id, int(m.uav_id), t_s)
         if m.withdrawn and s.withdrawn_s is None:
             s.withdrawn_s = t_s
+        if m.withdrawn:
+            self._reached.add(m.request_id)
+            if self._bound.get(int(m.uav_id), ("",))[0] == m.request_id:
+                del self._bound[int(m.uav_id)]
         if m.on_water and s.on_water_s is None:
             s.on_water_s = t_s
 
     def _assignment(self, m: codecs.ChargingAssignment, t_s: float) -> None:
+        uav, usv = int(m.uav_id), int(m.usv_id)
+        if m.cancelled:
+            if self._bound.get(uav) == (m.request_id, usv):
+                del self._bound[uav]
+        elif m.request_id not in self._reached:
+            self._bound[uav] = (m.request_id, usv)
         s = self.requests.get(m.request_id)
         if s is not None and not m.cancelled and s.assigned_s is None:
             s.assigned_s, s.assigned_usv = t_s, int(m.usv_id)
@@ -414,6 +480,7 @@ class MetricsAccumulator:
             if kind == "usv" and tr.battery_wh
         ]
         sync_missing = self._sync_missing()
+        sar = None if self.sar is None else self.sar.result(self.end_ns / _NS)
         gaps_by_topic = gaps_by_topic or {}
         loss = LossReport(
             complete=report.complete if report else True,
@@ -440,14 +507,36 @@ class MetricsAccumulator:
             lowest_uav_battery=lo,
             loss=loss,
             epsilon_p=self.epsilon_p,
-            sar=None if self.sar is None else self.sar.result(self.end_ns / _NS),
+            sar=sar,
             faults=sorted(self.faults, key=lambda f: (f.start_s, f.vehicle, f.kind)),
             radio_lost=sum(getattr(m, "radio_lost", 0) for m in self.last_sync.values()),
             intended_s=self.duration_s,
             covered_s=self.covered_s,
             outside_clock=dict(sorted(self.outside_clock.items())),
             refused_maps=self.fleet_map.refused,
+            endurance=self._endurance(sar),
         )
+
+    def _endurance(self, sar: SarMetrics | None) -> EnduranceMetrics | None:
+        """UAV-hours by activity (each sample's activity until the next sample), POS at 1-8 h within the
+        run's length, the survivors found in time; None without UAV telemetry."""
+        uavs = []
+        for (kind, vid), tr in sorted(self.telemetry.items()):
+            if kind != "uav" or not tr.t_s:
+                continue
+            u = UavTime(vid)
+            for a, t0, t1 in zip(tr.activity, tr.t_s, tr.t_s[1:], strict=False):
+                u.seconds[a] += t1 - t0
+            uavs.append(u)
+        if not uavs:
+            return None
+        if sar is None:
+            return EnduranceMetrics(uavs, "the area")
+        length_s = self.end_ns / _NS
+        if self.duration_s is not None and self.covered_s >= self.duration_s - self.period_ns / _NS:
+            length_s = max(length_s, self.duration_s)  # a log that covers the run: its intended length
+        pos = {t: (sar.pos_at(t) if t <= length_s + 1e-6 else None) for t in ENDURANCE_AT_S}
+        return EnduranceMetrics(uavs, "the cloud", pos, sar.survivors, sar.found_alive)
 
     @property
     def covered_s(self) -> float:

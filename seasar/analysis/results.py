@@ -1,11 +1,12 @@
 """What :mod:`.metrics` measures in a run log, as plain dataclasses: targets, charging services, USV
-energy, losses, and the whole mission (:class:`MissionMetrics`, with its JSON form and its report lines).
-Definitions are in :mod:`.metrics`.
+energy, losses, the fleet's endurance (:class:`EnduranceMetrics`), and the whole mission
+(:class:`MissionMetrics`, with its JSON form and its report lines). Definitions are in :mod:`.metrics`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +19,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from seasar.analysis.sar import SarMetrics
 
 EPSILON_P = 0.95  # P at which a cell counts as a found target (autonomy.train.search_env, Eq. (18))
+ENDURANCE_AT_S = (3600.0, 7200.0, 14400.0, 28800.0)  # the endurance block's POS times (1, 2, 4, 8 h)
 
 
 @dataclass(frozen=True)
@@ -173,6 +175,135 @@ class FaultRecord:
     text: str
 
 
+class Activity(enum.StrEnum):
+    """What a UAV does between two of its telemetry samples (definitions in :mod:`.metrics`)."""
+
+    SEARCHING = "searching"  # airborne at search altitude over the predicted cloud (the area, without a case)
+    TRANSIT = "transit"  # airborne otherwise: to or from a deck, climbing, hovering by a taken deck
+    CHARGING = "charging"  # on a deck, receiving energy
+    WAITING_DECK = "waiting on a deck"  # on a deck, not charging (full, or the charger off)
+    WAITING_WATER = "waiting on the water"  # landed on the sea: for a free pad, or before the first take-off
+    DISABLED = "out of action"  # a fault put it out of action (its telemetry says ``disabled``)
+
+
+_WAITING = (Activity.WAITING_DECK, Activity.WAITING_WATER)
+
+
+@dataclass
+class UavTime:
+    """One UAV's simulated seconds in each :class:`Activity`, from its first telemetry sample to its last
+    (each UAV's time counted once: the activities sum to :attr:`total_s`)."""
+
+    uav_id: int
+    seconds: dict[Activity, float] = field(default_factory=lambda: dict.fromkeys(Activity, 0.0))
+
+    @property
+    def total_s(self) -> float:
+        return float(sum(self.seconds.values()))
+
+    def hours(self, *activities: Activity) -> float:
+        """UAV-hours in ``activities`` (all of them: none given)."""
+        return sum(self.seconds[a] for a in activities or tuple(Activity)) / 3600.0
+
+    def to_dict(self) -> dict[str, float]:
+        return _hours_dict(self.hours)
+
+
+def _hours_dict(hours: Any) -> dict[str, float]:
+    """The JSON form of a ``hours(*activities)`` function: UAV-hours by state."""
+    return {
+        "searching": hours(Activity.SEARCHING),
+        "transit": hours(Activity.TRANSIT),
+        "charging": hours(Activity.CHARGING),
+        "waiting": hours(*_WAITING),
+        "waiting_on_water": hours(Activity.WAITING_WATER),
+        "out_of_action": hours(Activity.DISABLED),
+        "total": hours(),
+    }
+
+
+@dataclass
+class EnduranceMetrics:
+    """What a long search spends its UAV-hours on, its POS at 1, 2, 4 and 8 h and the survivors found in
+    time (definitions in :mod:`.metrics`)."""
+
+    uavs: list[UavTime]  # by UAV id
+    over: str  # where "searching" counts: "the cloud" (a SAR case) or "the area" (the paper's scenario)
+    pos: dict[float, float | None] = field(
+        default_factory=dict
+    )  # ENDURANCE_AT_S -> POS (None: run too short)
+    survivors: int | None = None  # a SAR case's survivors (None: no case)
+    found_within_survival: int | None = None  # SarMetrics.found_alive, the one definition
+
+    def hours(self, *activities: Activity) -> float:
+        """Fleet UAV-hours in ``activities`` (all of them: none given)."""
+        return sum(u.hours(*activities) for u in self.uavs)
+
+    @property
+    def searching_h(self) -> float:
+        return self.hours(Activity.SEARCHING)
+
+    @property
+    def transit_h(self) -> float:
+        return self.hours(Activity.TRANSIT)
+
+    @property
+    def charging_h(self) -> float:
+        return self.hours(Activity.CHARGING)
+
+    @property
+    def waiting_h(self) -> float:
+        return self.hours(*_WAITING)
+
+    def pos_at(self, t_s: float) -> float | None:
+        """The expected POS at a report time of :data:`ENDURANCE_AT_S` (None: the run is shorter, or no
+        case)."""
+        return self.pos.get(t_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "over": self.over,
+            "uav_hours": _hours_dict(self.hours),
+            "per_uav": {str(u.uav_id): u.to_dict() for u in self.uavs},
+            "pos": {f"{t / 3600:g}h": self.pos.get(t) for t in ENDURANCE_AT_S},
+            "survivors": self.survivors,
+            "found_within_survival": self.found_within_survival,
+        }
+
+    def summary_lines(self) -> list[str]:
+        """The endurance block: fleet UAV-hours by state, a line per UAV, and a SAR case's POS and
+        survivors found in time."""
+        total = self.hours()
+
+        def states(hours: Any, over: str = "") -> str:
+            whole = hours()
+
+            def share(h: float) -> str:
+                return f"{h:.2f} h ({100 * h / whole:.0f} %)" if whole > 0 else f"{h:.2f} h"
+
+            water, out = hours(Activity.WAITING_WATER), hours(Activity.DISABLED)
+            return (
+                f"{share(hours(Activity.SEARCHING))} searching{over}, {share(hours(Activity.TRANSIT))} in "
+                f"transit, {share(hours(Activity.CHARGING))} charging, {share(hours(*_WAITING))} waiting"
+                + (f" ({water:.2f} h on the water)" if water >= 0.005 else "")
+                + (f", {share(out)} out of action" if out > 0 else "")
+            )
+
+        n = len(self.uavs)
+        lines = [
+            f"endurance  {total:.2f} UAV-hours of {n} UAV{'s' if n != 1 else ''}: "
+            + states(self.hours, f" over {self.over}")
+        ]
+        lines += [f"  UAV {u.uav_id:<4d} {states(u.hours)}" for u in self.uavs]
+        if self.survivors is not None:
+            lines.append(
+                "  POS      "
+                + ", ".join(f"{_percent(self.pos.get(t))} at {t / 3600:g} h" for t in ENDURANCE_AT_S)
+                + f"; {self.found_within_survival}/{self.survivors} survivors found within the survival time"
+            )
+        return lines
+
+
 @dataclass
 class MissionMetrics:
     """The numbers of one run (see the module docstring for the definitions); times in simulated s."""
@@ -199,6 +330,7 @@ class MissionMetrics:
     # UAV maps not fused because the run could not have produced them (bridges.zenoh.checks): key -> cause -> n
     refused_maps: dict[str, dict[str, int]] = field(default_factory=dict)
     geo: GeoView | None = None  # a SAR case on the earth: positions in lat/lon, times in UTC (None: local)
+    endurance: EnduranceMetrics | None = None  # UAV-hours by state, POS at 1-8 h (None: no UAV telemetry)
 
     @property
     def duration_s(self) -> float:
@@ -289,11 +421,13 @@ class MissionMetrics:
             "loss": {**dataclasses.asdict(self.loss), "messages_lost": self.loss.messages_lost},
             "sar": None if self.sar is None else self.sar.to_dict(),
             "geo": None if self.geo is None else self.geo.to_dict(),
+            "endurance": None if self.endurance is None else self.endurance.to_dict(),
         }
 
     def summary_lines(self) -> list[str]:
         """Human-readable report, one figure a line: the run, its coverage and targets (and a SAR case's
-        figures), the faults, the charging, the energy, and what the log lacks or the metrics left out."""
+        figures), the faults, the charging, the energy, the endurance, and what the log lacks or the metrics
+        left out."""
         covers, frac = "", self.covered_fraction
         if frac is not None:
             covers = f"; log covers {self.covered_s:.0f} of {self.intended_s:.0f} s ({100 * frac:.0f} %)"
@@ -316,7 +450,8 @@ class MissionMetrics:
         lines += self._target_lines()
         if self.sar is not None:
             lines += self.sar.summary_lines()
-        return lines + self._fault_lines() + self._charging_lines() + self._integrity_lines()
+        endurance = [] if self.endurance is None else self.endurance.summary_lines()
+        return lines + self._fault_lines() + self._charging_lines() + endurance + self._integrity_lines()
 
     def _target_lines(self) -> list[str]:
         """A line per target: where it was (last, on a case on the earth: and how far from the datum), when
@@ -412,6 +547,11 @@ class MissionMetrics:
                 + each
             )
         return lines
+
+
+def _percent(v: float | None) -> str:
+    """A fraction as ``12.3 %``, or ``-`` for None."""
+    return "-" if v is None else f"{100 * v:.1f} %"
 
 
 def _or_dash(v: float | None, fmt: str) -> str:

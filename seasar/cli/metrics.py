@@ -1,7 +1,9 @@
 """``seasar metrics RUN.mcap [--json] [--plot OUT.png]``: the mission's figures from its log alone.
 
 Coverage over time, targets detected and confirmed with the time to each, charging requests with response
-time (Fig. 8) and energy per service (Fig. 7), USV energy (Fig. 6), lowest UAV battery, messages lost, how
+time (Fig. 8) and energy per service (Fig. 7), USV energy (Fig. 6), lowest UAV battery, the endurance
+block (UAV-hours searching over the cloud, in transit, charging and waiting, fleet and per UAV; POS at 1,
+2, 4 and 8 h; survivors found within their survival time: docs/endurance-metrics.md), messages lost, how
 much of the run's intended duration the log covers, and the messages stamped outside the run's clock (left
 out of every figure, counted by topic); definitions in :mod:`seasar.analysis.metrics`. ``--plot`` draws the
 mission at a glance (matplotlib, no display). A file that is not MCAP, or a log in which no message of the
