@@ -505,6 +505,7 @@ class _Mission:
         # the resolved scenario goes into the log, so the log alone rebuilds what the agents planned on
         extra = {"uavs": str(sc.fleet.uavs), "usvs": str(sc.fleet.usvs)}
         extra |= {"duration_s": f"{self.duration_s:g}", "dt_s": f"{sc.time.dt_s:g}"}
+        extra["charging_world"] = sc.charger.world  # docs/assumptions.md, "Charging worlds"
         info = RunInfo(
             scenario=sc.name,
             seed=sc.seed,
@@ -717,7 +718,7 @@ def print_summary(s: Summary, out=None) -> None:  # noqa: ANN001
     ``out`` defaults to ``sys.stdout`` as it is when called (not when this module was imported)."""
     out = sys.stdout if out is None else out
     print("seasar sitl: the simulator's account (ground truth)", file=out)
-    print(f"  {s.duration_s:.0f} s simulated; {s.deck_landings} landings on USV decks; energy delivered "
+    print(f"  {s.duration_s:.0f} s simulated; {s.deck_landings} landings on charging decks; energy delivered "
           f"{s.delivered_wh:.1f} Wh; USV energy (Eq. (8)) {s.usv_energy_wh:.1f} Wh", file=out)  # fmt: skip
     lowest = (f"{s.lowest_wh:.2f} Wh ({100 * s.lowest_wh / s.e_max_wh:.1f} %, UAV {s.lowest_uav})"
               if math.isfinite(s.lowest_wh) else "- (no UAV)")  # fmt: skip
@@ -802,7 +803,8 @@ class StopFlag:
 
 def print_connections(fleet: Fleet, out=None) -> None:  # noqa: ANN001
     out = sys.stdout if out is None else out
-    print(f"seasar sitl: {len(fleet.uavs)} UAVs, {len(fleet.usvs)} USVs, seed {fleet.sc.seed}", file=out)
+    n, sc = f"{len(fleet.uavs)} UAVs, {len(fleet.usvs)} USVs", fleet.sc
+    print(f"seasar sitl: {n}, seed {sc.seed}, charging world {sc.charger.world}", file=out)
     for ap in fleet.vehicles:
         print(f"  {ap.name:<8} sysid {ap.sysid:<3} {ap.connection_string()}", file=out)
     out.flush()

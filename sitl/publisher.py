@@ -30,6 +30,15 @@ TRUTH_PERIOD_NS = 60_000_000_000
 LINK_PERIOD_NS = 10_000_000_000  # the vehicles' link counts, while signing is on
 
 
+def _deck_name(fleet: Fleet, deck: int) -> str:
+    """What a UAV touched down on or lifted off: a USV, the base vessel (one of its pads), or the water."""
+    if deck < 0:
+        return "the water"
+    if fleet.world.is_base_deck(deck):
+        return f"the base vessel (pad {deck - fleet.world.n_usv + 1})"
+    return f"USV {fleet.usvs[deck].sysid}"
+
+
 class SimPublisher:
     """Publishes what the simulator knows: per-vehicle sensor frames, ``sar/sim/clock``, truth, events."""
 
@@ -120,7 +129,7 @@ class SimPublisher:
         w = fleet.world
         now = w.now_ns
         for i, u in events.touchdown:
-            where = f"USV {fleet.usvs[u].sysid}" if u >= 0 else "the water"
+            where = _deck_name(fleet, u)
             self.put(
                 keys.sim_events(),
                 Event(
@@ -128,7 +137,7 @@ class SimPublisher:
                 ),
             )
         for i, u in events.liftoff:
-            where = f"USV {fleet.usvs[u].sysid}" if u >= 0 else "the water"
+            where = _deck_name(fleet, u)
             self.put(
                 keys.sim_events(),
                 Event(now, f"UAV {fleet.uavs[i].sysid} lifted off {where}", LogLevel.INFO, "sim.docking"),

@@ -159,7 +159,19 @@ class World:
         self.usv_yaw = rng_init.uniform(-math.pi, math.pi, size=n)
         self.usv_energy_used_wh = np.zeros(n)  # Eq. (8), cumulative per USV
         self.usv_distance_m = np.zeros(n)
-        self.deck_occupant = np.full(n, -1, dtype=int)
+        # Charging decks: the USVs' (0 .. n-1), and in the base_vessel world the base vessel's pads after them
+        # (n .. n + pads - 1), which alone charge there (docs/assumptions.md, "Charging worlds").
+        ch = sc.charger
+        self.charging_world = ch.world
+        self.n_pads = ch.pads(n) if ch.base_vessel else 0
+        self.base_pos = np.asarray(ch.base_at_m(size), dtype=float)  # [2] north, east
+        if ch.base_vessel and not ((self.base_pos >= 0.0) & (self.base_pos <= size)).all():
+            where = tuple(float(x) for x in self.base_pos)
+            raise ConfigError(f"charger.base_m: {where} lies outside the area (0 .. {size:g} m)")
+        if ch.base_vessel and sc.fleet.uav_start == "deck":
+            raise ConfigError("fleet.uav_start: 'deck' has no charging deck in charger.world = 'base_vessel'")
+        self.deck_occupant = np.full(n + self.n_pads, -1, dtype=int)
+        self.deck_delivered_wh = np.zeros(n + self.n_pads)  # energy each deck put into the UAVs (swaps too)
         self.usv_cmd = USVCommands(
             kind=np.full(n, int(Cmd.HOLD)),
             pos_m=self.usv_pos.copy(),
@@ -246,8 +258,21 @@ class World:
     def now_s(self) -> float:
         return self.now_ns / 1e9
 
+    def is_base_deck(self, deck: int) -> bool:
+        """Whether deck index ``deck`` (a UAV's ``uav_on_deck``, an event's) is a pad of the base vessel."""
+        return deck >= self.n_usv
+
+    def _decks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity of every deck, ``[n + pads, 2]`` each: the USVs', then the base's pads."""
+        if not self.n_pads:
+            return self.usv_pos, self.usv_vel
+        pads = np.broadcast_to(self.base_pos, (self.n_pads, 2))
+        still = np.zeros((self.n_pads, 2))
+        return np.concatenate([self.usv_pos, pads]), np.concatenate([self.usv_vel, still])
+
     def uav_surface_alt(self) -> np.ndarray:
-        """Height of what is under each UAV: its deck if docked, else the sea (0 m). ``[M]``."""
+        """Height of what is under each UAV: its deck if docked, else the sea (0 m). ``[M]`` (the base vessel's
+        pads stand as high as a USV's deck)."""
         return np.where(self.uav_on_deck >= 0, self.sc.usv.deck_height_m, 0.0)
 
     def uav_urgency(self) -> np.ndarray:
@@ -273,9 +298,19 @@ class World:
         harvested = harvested_energy_wh(self.uav_charging.astype(float), dt, sc.charger)
         before = self.uav_energy_wh
         after = np.minimum(residual_energy_wh(before, harvested, drawn, sc.uav), cap)
-        self.uav_energy_harvested_wh += np.minimum(harvested, np.maximum(cap - before, 0.0))
+        put_in = np.minimum(harvested, np.maximum(cap - before, 0.0))
         self.uav_energy_drawn_wh += drawn
-        for i in np.nonzero(self.uav_charging & (after >= cap - 1e-9))[0]:
+        full = self.uav_charging & (after >= cap - 1e-9)
+        if sc.charger.instant_swap:  # the deck swaps the battery: what it lacked counts as put in
+            swap = docked & (after < cap - 1e-9)
+            put_in = put_in + np.where(swap, cap - after, 0.0)
+            after = np.where(swap, cap, after)
+            full |= swap
+            self.uav_charging = self.uav_charging & ~swap
+        self.uav_energy_harvested_wh += put_in
+        for i in np.nonzero(docked & (put_in > 0.0))[0]:
+            self.deck_delivered_wh[self.uav_on_deck[i]] += put_in[i]
+        for i in np.nonzero(full)[0]:
             self.events.charge_full.append(int(i))
         self.uav_energy_wh = after
         self.now_ns += self.dt_ns
@@ -341,14 +376,15 @@ class World:
         new_alt = step_vertical(self.uav_alt, c.alt_m, p.climb_rate_m_s, p.descent_rate_m_s, dt)
 
         # A docked UAV rides its deck until it climbs off.
+        deck_pos, deck_vel = self._decks()
         docked = self.uav_on_deck >= 0
         taking_off = docked & (kind != _IDLE) & (kind != _LAND) & (c.alt_m > surface + 0.1)
         for i in np.nonzero(docked & ~taking_off)[0]:
             u = self.uav_on_deck[i]
-            new_pos[i], new_vel[i], new_alt[i] = self.usv_pos[u], self.usv_vel[u], sc.usv.deck_height_m
+            new_pos[i], new_vel[i], new_alt[i] = deck_pos[u], deck_vel[u], sc.usv.deck_height_m
         for i in np.nonzero(taking_off)[0]:
             u = self.uav_on_deck[i]
-            new_pos[i], new_vel[i] = self.usv_pos[u], self.usv_vel[u]
+            new_pos[i], new_vel[i] = deck_pos[u], deck_vel[u]
             self.deck_occupant[u] = -1
             self.uav_on_deck[i] = -1
             self.events.liftoff.append((int(i), int(u)))
@@ -373,8 +409,8 @@ class World:
                 self.uav_pos[i : i + 1],
                 self.uav_vel[i : i + 1],
                 self.uav_alt[i : i + 1],
-                self.usv_pos[u : u + 1],
-                self.usv_vel[u : u + 1],
+                deck_pos[u : u + 1],
+                deck_vel[u : u + 1],
                 sc.usv.deck_height_m,
                 p.max_speed_m_s,
                 p.max_accel_m_s2,
@@ -398,7 +434,7 @@ class World:
         now_air = new_alt > surface + LANDED_EPS_M
         for i in np.nonzero(was & ~now_air)[0]:
             new_alt[i] = surface[i]
-            new_vel[i] = self.usv_vel[self.uav_on_deck[i]] if self.uav_on_deck[i] >= 0 else 0.0
+            new_vel[i] = deck_vel[self.uav_on_deck[i]] if self.uav_on_deck[i] >= 0 else 0.0
             self.events.touchdown.append((int(i), int(self.uav_on_deck[i])))
         for i in np.nonzero(~was & now_air & (self.uav_on_deck < 0))[0]:
             if not any(e[0] == i for e in self.events.liftoff):
@@ -411,7 +447,14 @@ class World:
         self.uav_yaw = np.where(moving, np.arctan2(new_vel[:, 1], new_vel[:, 0]), self.uav_yaw)
 
     def _deck_for(self, i: int) -> int:
-        """The USV whose precision-landing beacon UAV ``i`` has acquired (free pad, in range), or -1."""
+        """The deck whose precision-landing beacon UAV ``i`` has acquired (free pad, in range), or -1: a USV's,
+        or in the base_vessel world (where no USV deck takes a UAV) one of the base vessel's pads."""
+        if self.n_pads:
+            if np.hypot(*(self.base_pos - self.uav_pos[i])) > DECK_CAPTURE_RADIUS_M:
+                return -1
+            occ = self.deck_occupant[self.n_usv :]
+            free = np.flatnonzero((occ < 0) | (occ == i))
+            return self.n_usv + int(free[0]) if len(free) else -1
         if self.n_usv == 0:
             return -1
         d = np.sqrt(((self.usv_pos - self.uav_pos[i]) ** 2).sum(-1))

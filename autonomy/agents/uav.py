@@ -38,7 +38,7 @@ import torch
 from seasar.autonomy.agents.inbox import run_context
 from seasar.autonomy.agents.node import Brain, Node
 from seasar.autonomy.agents.override import BACK, STANDING, TAKEN, Override
-from seasar.autonomy.charging.base import FleetConstants
+from seasar.autonomy.charging.base import BASE_DECK_ID, FleetConstants
 from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for, frame_pod_of_uavs
 from seasar.autonomy.probmap import coverage, scatter_observations
 from seasar.autonomy.search import POLICIES, SarView, SearchGrid, SearchObs, make_policy
@@ -128,6 +128,11 @@ class PeerInfo:
         return info
 
 
+def _deck_label(deck: int | None) -> str:
+    """A charger in the log's words: ``USV 101``, or the base vessel (``BASE_DECK_ID``)."""
+    return "the base vessel" if deck == BASE_DECK_ID else f"USV {deck}"
+
+
 _PEER_INFO: dict[int, tuple[VehicleState, PeerInfo]] = {}  # id(message) -> (message, its PeerInfo)
 _USV_PREFIX = f"{keys.ROOT}/usv/"  # the keys of the USVs' streams
 
@@ -147,6 +152,21 @@ class UAVConfig:
     def constants(self) -> FleetConstants:
         """The charging rules' quantities (thresholds, reserves, the hop), from the scenario's vehicles."""
         return FleetConstants.from_params(self.sc.uav, self.sc.usv, self.sc.charger)
+
+    @cached_property
+    def base(self) -> dict[int, PeerInfo] | None:
+        """The base_vessel world's one charger, as the decks' view has it (stationary, by the scenario), else
+        None: the USVs charge (``[charger] world``, docs/assumptions.md "Charging worlds")."""
+        ch = self.sc.charger
+        if not ch.base_vessel:
+            return None
+        return {BASE_DECK_ID: PeerInfo(pos_m=ch.base_at_m(self.sc.area.grid.size_m), stamp_ns=0)}
+
+    @cached_property
+    def pads(self) -> int:
+        """UAVs a charger takes at once: the base vessel's pads, else one (a USV's deck)."""
+        ch = self.sc.charger
+        return ch.pads(self.sc.fleet.usvs) if ch.base_vessel else 1
 
     @cached_property
     def peer_sysids(self) -> tuple[int, ...]:
@@ -440,12 +460,17 @@ class UAVBrain(Brain):
         critical battery, to the nearest)."""
         s = self.state
         self._charging_request(node, now_ns, pos, energy)
-        if s.assigned_usv is not None and s.assigned_usv in s.usvs:
+        decks = self._decks()
+        if self.cfg.base is not None and s.request_id is not None:  # every request goes to the base
+            s.assigned_usv = BASE_DECK_ID
+            node.log(now_ns, f"flying to the base vessel to charge ({energy:.1f} Wh left)")
+            return Phase.TRANSIT
+        if s.assigned_usv is not None and s.assigned_usv in decks:
             node.log(now_ns, f"flying to USV {s.assigned_usv} to charge ({energy:.1f} Wh left)")
             return Phase.TRANSIT
-        if energy <= self.cfg.constants.critical_wh and s.usvs:
+        if energy <= self.cfg.constants.critical_wh and decks:
             s.assigned_usv = self._nearest_usv(pos)
-            node.log(now_ns, f"critical battery: heading to USV {s.assigned_usv}", LogLevel.WARNING)
+            node.log(now_ns, f"critical battery: heading to {_deck_label(s.assigned_usv)}", LogLevel.WARNING)
             return Phase.TRANSIT
         if now_ns >= s.next_decision_ns:
             self._decide(node, now_ns, pos, energy)
@@ -455,7 +480,7 @@ class UAVBrain(Brain):
         """To the assigned USV, and down onto its deck once within the capture and the deck is free."""
         s = self.state
         self._charging_request(node, now_ns, pos, energy)
-        target = s.usvs.get(s.assigned_usv) if s.assigned_usv is not None else None
+        target = self._decks().get(s.assigned_usv) if s.assigned_usv is not None else None
         if target is None:
             return Phase.SEARCH
         d = math.hypot(target.pos_m[0] - pos[0], target.pos_m[1] - pos[1])
@@ -469,7 +494,7 @@ class UAVBrain(Brain):
         if free_below:
             self._try(node, now_ns, node.client.land)
             s.landed_since_ns = None
-            node.log(now_ns, f"landing on USV {s.assigned_usv}")
+            node.log(now_ns, f"landing on {_deck_label(s.assigned_usv)}")
             return Phase.LANDING
         node.client.goto_local(target.pos_m[0], target.pos_m[1], alt)  # to it, or above a taken deck to wait
         return Phase.TRANSIT
@@ -512,11 +537,18 @@ class UAVBrain(Brain):
         if self._charger_on(node):  # a deck under us after all (a start on a deck, a drifting pad)
             return self._on_deck(node, now_ns, pos, energy)
         self._charging_request(node, now_ns, pos, energy, on_water=True)
-        u = s.usvs.get(s.assigned_usv) if s.assigned_usv is not None else None
-        alongside = u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= PICKUP_M
+        if self.cfg.base is not None:
+            s.assigned_usv = BASE_DECK_ID
+        u = self._decks().get(s.assigned_usv) if s.assigned_usv is not None else None
+        # a USV comes alongside; the base vessel stays where it is, and its waiting UAVs hop over in turn
+        reach = HOP_REACH_M if self.cfg.base is not None else PICKUP_M
+        alongside = u is not None and math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]) <= reach
         if not alongside or self._deck_taken(s.assigned_usv) or self._deck_approached(u.pos_m):
             return Phase.PARKED
-        node.log(now_ns, f"USV {s.assigned_usv} alongside with a free deck; hopping on ({energy:.1f} Wh)")
+        if self.cfg.base is not None and not self._my_turn(node, energy, u.pos_m):
+            return Phase.PARKED
+        where = _deck_label(s.assigned_usv)
+        node.log(now_ns, f"{where} alongside with a free deck; hopping on ({energy:.1f} Wh)")
         hop_m = self.cfg.constants.pickup_alt_m
         if not self._try(node, now_ns, self._launch, node, hop_m):
             return Phase.PARKED
@@ -577,15 +609,26 @@ class UAVBrain(Brain):
     def _deck_below(self, pos: tuple[float, float]) -> int | None:
         """The USV whose deck we sit on: the nearest one by telemetry, if within the landing capture."""
         near = [
-            (math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), sid) for sid, u in self.state.usvs.items()
+            (math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), sid) for sid, u in self._decks().items()
         ]
         d, sid = min(near, default=(math.inf, None))
         return sid if d <= 3 * LAND_CAPTURE_M else None
 
     def _deck_approached(self, deck_m: tuple[float, float]) -> bool:
         """Whether another UAV is coming down onto (or hopping to) the deck at ``deck_m``: airborne, below
-        the search altitude and not climbing away, within the landing capture of it."""
+        the search altitude and not climbing away, within the landing capture of it (the base vessel: as many
+        as it has pads free)."""
         alt = self.cfg.sc.uav.search_alt_m - APPROACH_BELOW_SEARCH_M
+        if self.cfg.base is not None:
+            coming = sum(
+                not p.landed
+                and not p.docked_on
+                and p.height_m < alt
+                and p.climb_m_s < CLIMBING_AWAY_M_S
+                and math.hypot(p.pos_m[0] - deck_m[0], p.pos_m[1] - deck_m[1]) <= HOP_REACH_M
+                for p in self.state.peers.values()
+            )
+            return coming >= self._pads_free(BASE_DECK_ID)
         return any(
             not p.landed
             and not p.docked_on
@@ -595,22 +638,54 @@ class UAVBrain(Brain):
             for p in self.state.peers.values()
         )
 
+    def _decks(self) -> dict[int, PeerInfo]:
+        """The chargers a UAV may land on, by id: the USVs (by their telemetry), or the base vessel alone."""
+        base = self.cfg.base
+        return self.state.usvs if base is None else base
+
+    def _pads_free(self, deck: int) -> int:
+        """Pads of charger ``deck`` that no UAV sits on (from the UAVs' own telemetry)."""
+        taken = sum(1 for p in self.state.peers.values() if p.docked_on == deck)
+        return max(0, self.cfg.pads - taken)
+
+    def _my_turn(self, node: Node, energy: float, deck_m: tuple[float, float]) -> bool:
+        """Whether this UAV, on the water by the base vessel, is among the next to hop onto its free pads: the
+        waiting UAVs go lowest battery first (ties: lowest id), so they do not all take off for one pad."""
+        me = (energy, node.sysid)
+        ahead = sum(
+            1
+            for sid, p in self.state.peers.items()
+            if p.landed
+            and not p.docked_on
+            and math.hypot(p.pos_m[0] - deck_m[0], p.pos_m[1] - deck_m[1]) <= HOP_REACH_M
+            and (p.energy_wh, sid) < me
+        )
+        return ahead < self._pads_free(BASE_DECK_ID)
+
     def _usv_lost(self, usv: int) -> bool:
         """Whether USV ``usv`` can charge no one: a fault put it out of action, or a UAV out of action sits on
         its pad (by their telemetry)."""
         s = self.state
+        if self.cfg.base is not None:  # the base vessel has no fault, and a pad blocked is one pad fewer
+            return False
         if s.lost is None:
             s.lost = {sid for sid, u in s.usvs.items() if u.disabled}
             s.lost.update(p.docked_on for p in s.peers.values() if p.docked_on and p.disabled)
         return usv in s.lost
 
     def _chargers(self) -> list[int]:
-        """The USVs that can charge us (all of them if none can: better a dead boat than none to head for)."""
+        """The USVs that can charge us (all of them if none can: better a dead boat than none to head for); in
+        the base_vessel world the base vessel."""
+        if self.cfg.base is not None:
+            return [BASE_DECK_ID]
         usvs = self.state.usvs
         return [s for s in usvs if not self._usv_lost(s)] or list(usvs)
 
     def _deck_taken(self, usv: int | None) -> bool:
-        """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry)."""
+        """Whether another UAV sits on ``usv``'s pad (from the UAVs' own telemetry); the base vessel: on each
+        of its pads."""
+        if self.cfg.base is not None:
+            return usv is not None and self._pads_free(usv) == 0
         return usv is not None and any(p.docked_on == usv for p in self.state.peers.values())
 
     def _try(self, node: Node, now_ns: int, fn: Callable[..., object], *args: Any) -> bool:
@@ -640,7 +715,7 @@ class UAVBrain(Brain):
         c.takeoff((uav.search_alt_m if alt_m is None else alt_m) - self._rel_alt_m(node))
 
     def _nearest_usv(self, pos: tuple[float, float]) -> int:
-        usvs = self.state.usvs
+        usvs = self._decks()
         return min(
             self._chargers(),
             key=lambda s: (math.hypot(usvs[s].pos_m[0] - pos[0], usvs[s].pos_m[1] - pos[1]), s),
@@ -652,7 +727,7 @@ class UAVBrain(Brain):
         """Open a request once the energy is down to the threshold, and send the open one every
         REQUEST_REPEAT_NS, or at once when ``on_water`` (whether we wait on the water) changes."""
         s = self.state
-        if not s.usvs:
+        if not self._decks():
             return
         threshold = self._request_threshold_wh(pos)
         if s.request_id is None and energy > threshold:
@@ -690,11 +765,15 @@ class UAVBrain(Brain):
             if p.docked_on:
                 on_deck.setdefault(p.docked_on, []).append(p)
         dist, free = [], []
+        decks = self._decks()
         for sid in self._chargers():  # a boat out of action, or a blocked pad, charges no one
-            u = s.usvs[sid]
+            u = decks[sid]
             dist.append(math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]))
             busy = on_deck.get(sid, ())
-            free.append(max((k.charge_s(p.energy_wh) for p in busy), default=0.0))
+            if self.cfg.base is None:
+                free.append(max((k.charge_s(p.energy_wh) for p in busy), default=0.0))
+            else:  # the base vessel: at once with a pad free, else when the first of its pads comes free
+                free.append(0.0 if len(busy) < self.cfg.pads else min(k.charge_s(p.energy_wh) for p in busy))
         return k.request_threshold_one_wh(dist, free)
 
     def _on_deck(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> Phase:
@@ -702,14 +781,14 @@ class UAVBrain(Brain):
         s = self.state
         s.assigned_usv = self._deck_below(pos) or s.assigned_usv
         node.docked_on = s.assigned_usv or 0
-        node.log(now_ns, f"charging on USV {s.assigned_usv} from {energy:.1f} Wh")
+        node.log(now_ns, f"charging on {_deck_label(s.assigned_usv)} from {energy:.1f} Wh")
         return Phase.CHARGING
 
     def _park(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float, alt_m: float) -> Phase:
         """Land on the water to wait for a deck (motors off, no draw): first clear of every USV's beacon.
         PARKING once the landing is commanded, else still TRANSIT."""
         near = [
-            (math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), u.pos_m) for u in self.state.usvs.values()
+            (math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1]), u.pos_m) for u in self._decks().values()
         ]
         d, at = min(near, default=(math.inf, pos))
         if d < PARK_CLEAR_M:  # move off along the line from the USV, then come down

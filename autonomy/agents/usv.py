@@ -265,7 +265,7 @@ class USVBrain(Brain):
             counts = ProbMap(now_ns, s.ver_pos.copy(), s.ver_neg.copy(), cfg.sc.area.grid.cell_m)
             node.publish(keys.probmap("usv", node.sysid), counts)
             s.next_share_ns = now_ns + cfg.share_ns
-        if now_ns >= s.next_schedule_ns:
+        if now_ns >= s.next_schedule_ns and not cfg.sc.charger.base_vessel:  # there the UAVs go to the base
             self._schedule(node, now_ns)
             s.next_schedule_ns = now_ns + cfg.schedule_ns
         if now_ns >= s.next_plan_ns:

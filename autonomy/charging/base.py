@@ -19,6 +19,9 @@ from seasar.sitl.models.charging import charging_urgency, received_power_w
 from seasar.sitl.models.energy import uav_power_w
 from seasar.sitl.models.params import ChargerParams, UAVParams, USVParams
 
+# ``docked_on`` of a UAV on the base vessel (the base_vessel world): no MAVLink system id (1-255) is it
+BASE_DECK_ID = 256
+
 
 @dataclass(frozen=True)
 class FleetConstants:
@@ -46,6 +49,7 @@ class FleetConstants:
     park_margin_wh: float = 2.0
     pickup_alt_m: float = 10.0  # a UAV on the water hops onto the deck beside it at this height
     hop_s: float = 9.3  # take-off to pickup_alt_m and descent onto the deck (from_params derives it)
+    instant_swap: bool = False  # the instant_swap world: a deck swaps the battery, no time on it charging
 
     @classmethod
     def from_params(
@@ -81,6 +85,7 @@ class FleetConstants:
             pickup_alt_m=pickup_alt_m,
             hop_s=pickup_alt_m / uav.climb_rate_m_s
             + (pickup_alt_m - usv.deck_height_m) / uav.descent_rate_m_s,
+            instant_swap=charger.instant_swap,
         )
 
     @property
@@ -144,12 +149,17 @@ class FleetConstants:
         return self.e_th_wh + best + self.e_land_wh + self.request_margin_wh
 
     def charge_s(self, e_wh: float) -> float:
-        """Time [s] a UAV at ``e_wh`` spends charging on a deck to the target level (negative above it)."""
+        """Time [s] a UAV at ``e_wh`` spends charging on a deck to the target level (negative above it; 0 where
+        the deck swaps the battery)."""
+        if self.instant_swap:
+            return 0.0
         return (self.charge_to_wh - e_wh) / self.p_recv_w * 3600.0
 
     def session_s(self, e_start_wh: np.ndarray) -> np.ndarray:
         """Expected deck time [s] of a UAV that lands with ``e_start_wh``: landing + charge to the target."""
         e = np.minimum(e_start_wh, self.charge_to_wh)
+        if self.instant_swap:
+            return self.land_s + 0.0 * e
         return self.land_s + (self.charge_to_wh - e) / self.p_recv_w * 3600.0
 
     def urgency(self, e_rem_wh: np.ndarray) -> np.ndarray:

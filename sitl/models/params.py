@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from seasar.sitl.configlib import check, documented
 from seasar.sitl.models.detection import DETECTION_MODELS, SENSORS
@@ -107,20 +108,71 @@ class USVParams:
         check(self.max_speed_m_s >= self.cruise_speed_m_s, "max_speed_m_s", "must be >= cruise speed")
 
 
+ChargingWorld = Literal["usv", "instant_swap", "base_vessel"]
+"""The charging worlds of ``[charger] world``: the paper's mobile chargers, and the two bounds on them."""
+CHARGING_WORLDS: tuple[str, ...] = get_args(ChargingWorld)
+
+
 @dataclass(frozen=True)
 class ChargerParams:
-    """Inductive charging chain of Section 3.3: P_in = V_in I_in, P_boost, P_recv."""
+    """Inductive charging chain of Section 3.3: P_in = V_in I_in, P_boost, P_recv; and the charging world.
+
+    ``world`` picks who charges the UAVs (docs/assumptions.md, "Charging worlds"): ``"usv"``, the paper's
+    USVs as mobile chargers scheduled by the agents; ``"instant_swap"``, the same decks, but a UAV that
+    lands on one leaves at once with a full battery (the upper bound the batteries allow); ``"base_vessel"``,
+    no USV charges: the UAVs fly back to one stationary base vessel with ``base_pads`` pads at P_recv each
+    and the USVs only fine-search (the lower bound).
+    """
 
     v_in_v: float = documented(24.0, "Charger input voltage V_in (assumptions: charging)")
     i_in_a: float = documented(10.0, "Charger input current I_in (assumptions: charging)")
     eta_boost: float = documented(0.95, "Boost converter efficiency", "ratio")
     eta_coupling: float = documented(0.85, "Magnetic coupling efficiency", "ratio")
     eta_rect: float = documented(0.95, "Rectifier efficiency", "ratio")
+    world: ChargingWorld = documented(
+        "usv",
+        "Who charges the UAVs: the USVs, scheduled by the agents (the paper); the USV decks, but a UAV that "
+        "lands leaves at once with a full battery (the upper bound); or no USV, one stationary base vessel "
+        "the UAVs fly back to (the lower bound)",
+    )
+    base_m: tuple[float, float] | None = documented(
+        None,
+        "base_vessel: where the base vessel lies, (north, east) in the area's frame; absent: the area's centre",
+    )
+    base_pads: int | None = documented(
+        None,
+        "base_vessel: charging pads on the base vessel, one UAV each at P_recv; absent: one per USV of the "
+        "fleet (the USV world's charger count, fixed in one place)",
+        "count",
+    )
 
     def __post_init__(self) -> None:
         _positive(self, ("v_in_v", "i_in_a"))
         for name in ("eta_boost", "eta_coupling", "eta_rect"):
             check(0.0 < getattr(self, name) <= 1.0, name, "must lie in (0, 1]")
+        check(self.world in CHARGING_WORLDS, "world", f"must be one of {', '.join(CHARGING_WORLDS)}")
+        if self.base_m is not None:
+            check(len(self.base_m) == 2, "base_m", "must be (north, east)")
+        if self.base_pads is not None:
+            check(self.base_pads >= 1, "base_pads", "must be >= 1")
+
+    @property
+    def instant_swap(self) -> bool:
+        return self.world == "instant_swap"
+
+    @property
+    def base_vessel(self) -> bool:
+        return self.world == "base_vessel"
+
+    def pads(self, n_usvs: int) -> int:
+        """Pads of the base vessel in a fleet of ``n_usvs`` USVs (``base_pads``, else one per USV, at least 1)."""
+        return self.base_pads if self.base_pads is not None else max(1, n_usvs)
+
+    def base_at_m(self, size_m: float) -> tuple[float, float]:
+        """Where the base vessel lies (north, east) [m] in a square area of side ``size_m``."""
+        if self.base_m is not None:
+            return float(self.base_m[0]), float(self.base_m[1])
+        return size_m / 2.0, size_m / 2.0
 
     @property
     def p_in_w(self) -> float:
