@@ -168,9 +168,40 @@ def _read_cached(key: tuple[str, int, int], quantity: str, origin_deg: tuple[flo
     try:
         ds = xr.open_dataset(path, mask_and_scale=True, decode_times=True)
     except Exception as e:  # noqa: BLE001 - any backend's failure to parse is the same one line
-        raise ForcingError(f"{path}: cannot read as NetCDF ({_short(e)})") from None
+        try:  # a NetCDF file whose time units do not decode: _extract decodes the time it needs and names it
+            ds = xr.open_dataset(path, mask_and_scale=True, decode_times=False)
+        except Exception:  # noqa: BLE001
+            raise ForcingError(f"{path}: cannot read as NetCDF: {_unreadable(path, e)}") from None
     with ds:
         return _extract(ds, path, QUANTITIES[quantity], origin_deg)
+
+
+_NETCDF_MAGIC = (
+    b"CDF\x01",
+    b"CDF\x02",
+    b"CDF\x05",
+    b"\x89HDF\r\n\x1a\n",
+)  # NetCDF3 classic/64-bit/CDF5, HDF5
+
+
+def _unreadable(path: str, e: BaseException) -> str:
+    """Why xarray cannot open a file, by its first bytes: empty, GRIB, not NetCDF at all, or a NetCDF file
+    that is damaged (then xarray's reason)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+    except OSError as err:
+        return err.strerror or str(err)
+    if not head:
+        return "the file is empty"
+    if head.startswith(b"GRIB"):
+        return (
+            "a GRIB file, not NetCDF: convert it first (wgrib2 -netcdf, or xarray with cfgrib; docs/forcing.md, "
+            "Using a GFS wind)"
+        )
+    if not head.startswith(_NETCDF_MAGIC):
+        return f"not a NetCDF file (it begins {head[:12]!r}, not with NetCDF's 'CDF' or HDF5's signature)"
+    return f"damaged or cut short? ({_short(e)})"
 
 
 def _short(e: BaseException) -> str:
@@ -223,16 +254,37 @@ def _extract(ds: Any, path: str, q: Quantity, origin_deg: tuple[float, float]) -
         land = missing.all(axis=(0, 1))
     times = None
     if time_dim is not None:
-        times = np.asarray(ds[time_dim].values)
-        if not np.issubdtype(times.dtype, np.datetime64):
-            units = _attr(ds, time_dim, "units")
-            raise ForcingError(f"{path}: time {time_dim!r} could not be decoded to dates (units {units!r})")
-        times = times.astype("datetime64[ns]")
+        times = _decoded_times(ds, time_dim, path)
         if len(times) > 1 and not (np.diff(times) > np.timedelta64(0, "ns")).all():
             raise ForcingError(f"{path}: times of {time_dim!r} are not increasing")
         if len(times) == 1:
             times = None
     return CFGrid(path, (u_name, v_name), times, lat, lon, uv, land, origin_deg)
+
+
+def _decoded_times(ds: Any, d: str, path: str) -> np.ndarray:
+    """``[T]`` datetime64[ns] of the time coordinate ``d``: as xarray decoded it on opening, or decoded here
+    alone where the file was opened undecoded (another variable's time units failed); one line naming the
+    units where they do not decode to dates."""
+    times = np.asarray(ds[d].values)
+    if not np.issubdtype(times.dtype, np.datetime64) and d in ds.variables:
+        import xarray as xr
+
+        try:
+            times = np.asarray(xr.decode_cf(ds[[d]])[d].values)
+        except Exception:  # noqa: BLE001 - xarray's reasons vary; the units are what the user can fix
+            pass
+    if not np.issubdtype(times.dtype, np.datetime64):
+        units, cal = _attr(ds, d, "units"), _attr(ds, d, "calendar")
+        detail = f"units {units!r}" + (f", calendar {cal!r}" if cal not in ("", *_CALENDARS) else "")
+        raise ForcingError(
+            f"{path}: time {d!r} could not be decoded to dates ({detail}); CF times are '<unit> since <date>' "
+            "(UTC unless the units give an offset) in the standard calendar, e.g. 'hours since 2024-07-01 00:00:00'"
+        )
+    return times.astype("datetime64[ns]")
+
+
+_CALENDARS = ("standard", "gregorian", "proleptic_gregorian")
 
 
 def _attr(ds: Any, name: str, attr: str) -> str:
@@ -291,6 +343,7 @@ def _is_time(ds: Any, d: str) -> bool:
         or _attr(ds, d, "standard_name") == "time"
         or _attr(ds, d, "axis") == "t"
         or d.lower() in ("time", "t", "valid_time")
+        or " since " in _attr(ds, d, "units")  # undecoded (see _decoded_times): CF's "<unit> since <date>"
     )
 
 

@@ -237,7 +237,7 @@ def _affine_map(convert: Any) -> tuple[tuple[float, float, float], tuple[float, 
 class GeodeticMesh:
     """A frame's ``geodetic(north_m, east_m)`` sampled on a regular mesh of local metres and read bilinearly
     (see the module docstring): ``[Ny, Nx]`` nodes of spacing ``step_m`` from ``(north0_m, east0_m)``, over
-    the local box of a lat/lon extent and a margin; beyond it, the nearest edge's value."""
+    the local box of a lat/lon extent and a margin; beyond it, the frame's exact conversion."""
 
     MAX_NODES = 256  # per axis
 
@@ -267,16 +267,20 @@ class GeodeticMesh:
         mlon = lon0 + (np.asarray(mlon) - lon0 + 180.0) % 360.0 - 180.0  # continuous about the origin
         self._table = np.asarray(mlat, dtype=np.float64) + 1j * mlon  # [Ny Nx]: lat + i lon
         self._ny, self._nx = ny, nx
+        self._frame = frame
 
     @classmethod
     def over(cls, frame: Any, extent_deg: tuple[float, float, float, float]) -> GeodeticMesh:
         return _mesh_cached(frame, extent_deg)
 
     def geodetic(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lat, lon) degrees ``[N]`` of local positions ``[N, 2]``."""
+        """(lat, lon) degrees ``[N]`` of local positions ``[N, 2]``: off the mesh where it covers them, by the
+        frame's exact conversion where it does not (a point beyond the grid and its margin: rare, and a
+        clamped value there would put it at the mesh's edge, where a message naming it would be wrong)."""
         ny, nx = self._ny, self._nx
-        fy = np.clip((pos_m[:, 0] - self.north0_m) / self.step_m, 0.0, ny - 1)
-        fx = np.clip((pos_m[:, 1] - self.east0_m) / self.step_m, 0.0, nx - 1)
+        ry = (pos_m[:, 0] - self.north0_m) / self.step_m
+        rx = (pos_m[:, 1] - self.east0_m) / self.step_m
+        fy, fx = np.clip(ry, 0.0, ny - 1), np.clip(rx, 0.0, nx - 1)
         i0 = np.minimum(fy.astype(np.int64), ny - 2)
         j0 = np.minimum(fx.astype(np.int64), nx - 2)
         wy, wx = fy - i0, fx - j0
@@ -284,7 +288,15 @@ class GeodeticMesh:
         v = (t[c] * (1.0 - wx) + t[c + 1] * wx) * (1.0 - wy) + (
             t[c + nx] * (1.0 - wx) + t[c + nx + 1] * wx
         ) * wy
-        return v.real, v.imag
+        lat, lon = v.real, v.imag
+        off = (fy != ry) | (fx != rx)
+        if off.any():
+            lat, lon = lat.copy(), lon.copy()
+            elat, elon = self._frame.geodetic(pos_m[off, 0], pos_m[off, 1])
+            lon0 = self._frame.origin_lon_deg
+            lat[off] = np.asarray(elat, dtype=np.float64)
+            lon[off] = lon0 + (np.asarray(elon, dtype=np.float64) - lon0 + 180.0) % 360.0 - 180.0
+        return lat, lon
 
 
 @functools.lru_cache(maxsize=32)

@@ -304,3 +304,112 @@ def test_bad_files_are_one_line_naming_the_file(tmp_path: Path) -> None:
         read_cf(odd, "current", ORIGIN)
     for e in (ForcingError("x"),):
         assert "\n" not in str(e)
+
+
+def test_why_a_file_does_not_open_by_its_first_bytes(tmp_path: Path) -> None:
+    """A file xarray cannot open: empty, GRIB, not NetCDF at all, or a NetCDF file cut short; each named."""
+    shape = (3, len(LAT), len(LON))
+    good = write(tmp_path / "good.nc", uniform(1.0, shape), uniform(1.0, shape), LAT, LON)
+    cut = tmp_path / "cut.nc"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    cases = {
+        b"": r"empty\.nc: cannot read as NetCDF: the file is empty$",
+        b"GRIB\x00\x00\x01"
+        + bytes(100): r"grib\.nc: cannot read as NetCDF: a GRIB file, not NetCDF: convert it",
+        b"<?xml version='1.0'?><error/>": r"xml\.nc: cannot read as NetCDF: not a NetCDF file \(it begins b'<\?xml",
+    }
+    for (data, pattern), name in zip(cases.items(), ("empty", "grib", "xml"), strict=True):
+        (tmp_path / f"{name}.nc").write_bytes(data)
+        with pytest.raises(ForcingError, match=pattern):
+            read_cf(tmp_path / f"{name}.nc", "current", ORIGIN)
+    with pytest.raises(ForcingError, match=r"cut\.nc: cannot read as NetCDF: damaged or cut short\? \("):
+        read_cf(cut, "current", ORIGIN)
+    assert read_cf(good, "current", ORIGIN).members == 1  # the same bytes whole read
+
+
+@pytest.mark.parametrize(
+    ("units", "calendar", "line"),
+    [
+        (
+            "hours after the storm",
+            None,
+            r"time 'time' could not be decoded to dates \(units 'hours after the storm'\)",
+        ),
+        (
+            "hours since the storm",
+            None,
+            r"time 'time' could not be decoded to dates \(units 'hours since the storm'\)",
+        ),
+        (
+            "days since 2025-01-15",
+            "360_day",
+            r"\(units 'days since 2025-01-15', calendar '360_day'\); CF times",
+        ),
+    ],
+)
+def test_time_units_that_do_not_decode_are_named(
+    tmp_path: Path, units: str, calendar: str | None, line: str
+) -> None:
+    shape = (3, len(LAT), len(LON))
+    ds = xr.Dataset(
+        {
+            "uo": (("time", "lat", "lon"), uniform(1.0, shape)),
+            "vo": (("time", "lat", "lon"), uniform(1.0, shape)),
+        },
+        coords={
+            **{k: v for k, v in _coords(LAT, LON, None).items()},
+            "time": (
+                "time",
+                [0.0, 1.0, 2.0],
+                {"units": units, **({"calendar": calendar} if calendar else {})},
+            ),
+        },
+    )
+    path = tmp_path / "t.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    with pytest.raises(ForcingError, match=line):
+        read_cf(path, "current", ORIGIN)
+
+
+def test_a_bad_time_elsewhere_in_the_file_does_not_stop_the_reader(tmp_path: Path) -> None:
+    """Another variable's undecodable time units (xarray then refuses the whole file) leave the components'
+    own time, decoded alone, with its zone offset converted to UTC."""
+    shape = (3, len(LAT), len(LON))
+    ds = xr.Dataset(
+        {
+            "uo": (("time", "lat", "lon"), uniform(1.0, shape)),
+            "vo": (("time", "lat", "lon"), uniform(2.0, shape)),
+            "analysis_time": ((), 0.0, {"units": "hours since the analysis"}),
+        },
+        coords={
+            **_coords(LAT, LON, None),
+            "time": ("time", [0.0, 1.0, 2.0], {"units": "hours since 2025-01-14 21:00:00 -03:00"}),
+        },
+    )
+    path = tmp_path / "t.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    with pytest.raises(ValueError):  # what xarray does with the file as a whole
+        xr.open_dataset(path).close()
+    grid = read_cf(path, "current", ORIGIN)
+    assert grid.times[0] == START and grid.times[-1] == START + np.timedelta64(2, "h")
+    assert grid.uv_m_s[0, 0, 0, 0].tolist() == [2.0, 1.0]  # (north, east)
+
+
+def test_a_point_beyond_the_mesh_of_a_tangent_plane_is_converted_exactly(tmp_path: Path) -> None:
+    """The tangent plane's conversion is read off a mesh over the grid; a point beyond the mesh (a datum west
+    of the grid, which the refusal names) is converted exactly, not clamped to the mesh's edge."""
+    from seasar.sitl.geo import LocalFrame
+
+    shape = (3, len(LAT), len(LON))
+    frame = LocalFrame(36.0, 120.0, "enu")
+    r = read_cf(
+        write(tmp_path / "c.nc", uniform(1.0, shape), uniform(1.0, shape), LAT, LON), "current", ORIGIN
+    )
+    r = r.reader(START, frame)
+    pts = np.array([[5000.0, 5000.0], [-30_000.0, -250_000.0], [80_000.0, 4000.0]])
+    lat, lon = r.geodetic(pts)
+    elat, elon = frame.geodetic(pts[:, 0], pts[:, 1])
+    assert np.allclose(lat[1:], elat[1:], atol=1e-9) and np.allclose(lon[1:], elon[1:], atol=1e-9)
+    assert abs(lat[0] - elat[0]) < 1e-6 and abs(lon[0] - elon[0]) < 1e-6  # on the mesh: a mm or so
+    assert lon[1] < 117.3 and lat[2] > 36.7  # far beyond the grid (lon 120.0-120.15, lat 36.0-36.1)
+    assert not r.covers(0.0, pts[1:]).any() and r.covers(0.0, np.array([[3000.0, 3000.0]]))[0]
