@@ -14,7 +14,8 @@ winds; the CF standard names, cfconventions.org/standard-names):
   degrees_east, or the names lat/latitude, lon/longitude), in any order of rows; longitudes 0..360 or
   -180..180 alike (they are unwrapped about the run's origin).
 * **time** (optional: without one, or with a single time, the field is constant in time), decoded by xarray
-  (CF units ``hours since ...``).
+  (CF units ``hours since ...``, an offset in them converted to UTC); or a forecast's steps, a dimension
+  with the dates in a coordinate along it (cfgrib's ``step`` and ``valid_time``).
 * **a vertical dimension** (optional: depth for a current, height for a wind): the current's level nearest
   the surface, the wind's nearest 10 m.
 * **an ensemble dimension** (optional: ``realization``, ``ensemble``, ``member``, ``ensemble_member`` or
@@ -218,6 +219,12 @@ def _extract(ds: Any, path: str, q: Quantity, origin_deg: tuple[float, float]) -
     dims = {"lat": lat_dim, "lon": lon_dim}
     rest = [d for d in u.dims if d not in (lat_dim, lon_dim)]
     time_dim = next((d for d in rest if _is_time(ds, d)), None)
+    time_var = time_dim
+    for d in rest if time_dim is None else ():  # a forecast's steps (cfgrib: step, its dates in valid_time)
+        time_var = _valid_time(ds, d)
+        if time_var is not None:
+            time_dim = d
+            break
     ens_dim = next((d for d in rest if _is_ensemble(ds, d)), None)
     pick: dict[str, int] = {}
     for d in rest:
@@ -254,9 +261,9 @@ def _extract(ds: Any, path: str, q: Quantity, origin_deg: tuple[float, float]) -
         land = missing.all(axis=(0, 1))
     times = None
     if time_dim is not None:
-        times = _decoded_times(ds, time_dim, path)
+        times = _decoded_times(ds, time_var, path)
         if len(times) > 1 and not (np.diff(times) > np.timedelta64(0, "ns")).all():
-            raise ForcingError(f"{path}: times of {time_dim!r} are not increasing")
+            raise ForcingError(f"{path}: times of {time_var!r} are not increasing")
         if len(times) == 1:
             times = None
     return CFGrid(path, (u_name, v_name), times, lat, lon, uv, land, origin_deg)
@@ -345,6 +352,18 @@ def _is_time(ds: Any, d: str) -> bool:
         or d.lower() in ("time", "t", "valid_time")
         or " since " in _attr(ds, d, "units")  # undecoded (see _decoded_times): CF's "<unit> since <date>"
     )
+
+
+def _valid_time(ds: Any, d: str) -> str | None:
+    """The coordinate along dimension ``d`` (not ``d``'s own) that holds its times, if any: how cfgrib writes
+    a forecast's steps (``step``, a timedelta, with ``valid_time(step)``, the dates)."""
+    for name, c in ds.coords.items():
+        if name == d or c.dims != (d,):
+            continue
+        sn = str(c.attrs.get("standard_name", "")).strip().lower()
+        if np.issubdtype(c.dtype, np.datetime64) or sn == "time" or str(name).lower() == "valid_time":
+            return str(name)
+    return None
 
 
 def _is_ensemble(ds: Any, d: str) -> bool:

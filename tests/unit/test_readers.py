@@ -413,3 +413,33 @@ def test_a_point_beyond_the_mesh_of_a_tangent_plane_is_converted_exactly(tmp_pat
     assert abs(lat[0] - elat[0]) < 1e-6 and abs(lon[0] - elon[0]) < 1e-6  # on the mesh: a mm or so
     assert lon[1] < 117.3 and lat[2] > 36.7  # far beyond the grid (lon 120.0-120.15, lat 36.0-36.1)
     assert not r.covers(0.0, pts[1:]).any() and r.covers(0.0, np.array([[3000.0, 3000.0]]))[0]
+
+
+def test_a_forecasts_steps_with_their_dates_in_valid_time(tmp_path: Path) -> None:
+    """What xarray and cfgrib write from a GFS GRIB file's several forecast hours (docs/forcing.md, "Using a
+    GFS wind"): a ``step`` dimension (timedelta), its dates in ``valid_time(step)``, ``time`` the scalar
+    reference time, a scalar ``heightAboveGround``."""
+    steps = np.arange(0, 4) * np.timedelta64(3, "h")
+    shape = (len(steps), len(LAT), len(LON))
+    dims = ("step", "latitude", "longitude")
+    east = np.broadcast_to(np.arange(len(steps), dtype=float)[:, None, None], shape)  # 0, 1, 2, 3 m/s
+    ds = xr.Dataset(
+        {
+            "u10": (dims, east, {"units": "m s**-1", "standard_name": "unknown"}),
+            "v10": (dims, uniform(-1.0, shape), {"units": "m s**-1", "standard_name": "unknown"}),
+        },
+        coords={
+            "time": ((), START - np.timedelta64(6, "h"), {"standard_name": "forecast_reference_time"}),
+            "step": ("step", steps, {"standard_name": "forecast_period"}),
+            "valid_time": ("step", START + steps, {"standard_name": "time"}),
+            "heightAboveGround": ((), 10.0),
+            "latitude": ("latitude", LAT, {"units": "degrees_north"}),
+            "longitude": ("longitude", LON, {"units": "degrees_east"}),
+        },
+    )
+    path = tmp_path / "gfs.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    r = reader(path, "wind")
+    assert r.time_range_s == (0.0, 9 * 3600.0)
+    p = local(36.05, 120.05)
+    assert r.at(4.5 * 3600.0, p)[0] == pytest.approx([-1.0, 1.5])  # half way between the 2nd and 3rd step
