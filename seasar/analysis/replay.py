@@ -150,6 +150,7 @@ def screenshot(
     window_size: str = "1600x1000",
     settle_s: float = 8.0,
     timeout_s: float = 120.0,
+    poc_period_s: float = 60.0,
 ) -> ReplayResult:
     """Replay ``path`` into a headless viewer (:func:`seasar.bridges.rerun_io.headless_viewer`: a GPU or
     Mesa's lavapipe) and save a screenshot of the whole window to ``png``. Raises :class:`ViewerError` (one
@@ -157,7 +158,7 @@ def screenshot(
     it was unless a new picture replaces it."""
     with headless_viewer(window_size) as viewer:
         try:
-            result = replay(path, connect_url=viewer.url)
+            result = replay(path, connect_url=viewer.url, poc_period_s=poc_period_s)
         except RuntimeError as e:  # the SDK's gRPC sink gave up: most likely the viewer is gone
             viewer.check()
             first = str(e).splitlines()[0] if str(e) else type(e).__name__
@@ -176,7 +177,8 @@ class LiveView:
 
     ``session`` a Zenoh session from ``bridges.zenoh.config.open_session``; ``uav_ids``/``usv_ids`` the
     fleet (for the blueprint); ``detect_p``/``false_p`` the UAV camera's and ``usv_detect_p``/``usv_false_p``
-    the USV sensor's d and f (scenario ``camera`` and ``usv_sensor``); ``connect_url`` a viewer (default: spawn one on 127.0.0.1) or ``save`` an
+    the USV sensor's d and f (scenario ``camera`` and ``usv_sensor``); ``scenario`` a SAR case's scenario
+    (None: no SAR layer), whose layer then takes the looks and the clock too; ``connect_url`` a viewer (default: spawn one on 127.0.0.1) or ``save`` an
     .rrd. Series go out every ``flush_every_s`` of simulated time. Use as a context manager, or
     :meth:`start` / :meth:`stop`::
 
@@ -198,11 +200,13 @@ class LiveView:
         flush_every_s: float = 2.0,
         usv_detect_p: float = 0.98,
         usv_false_p: float = 0.02,
+        scenario: Any = None,
     ) -> None:
         from seasar.analysis.rerun_view import make_blueprint
 
         self.session = session
-        bp = make_blueprint(uav_ids, usv_ids, size_m)
+        sar = scenario if scenario is not None and getattr(scenario, "sar", None) is not None else None
+        bp = make_blueprint(uav_ids, usv_ids, size_m, sar_title(sar) if sar is not None else None)
         if save is None and connect_url is None:
             connect_url = start_viewer()
         self.rec = open_recording(save=save, connect_url=connect_url, blueprint=bp)
@@ -213,7 +217,7 @@ class LiveView:
             usv_detect_p=usv_detect_p,
             usv_false_p=usv_false_p,
         )
-        self.sink = sink_for(self.rec, settings, flush_every_s=flush_every_s)
+        self.sink = sink_for(self.rec, settings, flush_every_s=flush_every_s, scenario=sar)
         self._q: queue.Queue = queue.Queue(maxsize=100_000)
         self._sub: Any = None
         self._thread = threading.Thread(target=self._drain, name="rerun-live", daemon=True)
@@ -222,7 +226,7 @@ class LiveView:
 
     def on_sample(self, key: str, payload: bytes) -> None:
         """Zenoh callback (any thread): enqueue the raw payload of a drawn stream; the live thread decodes."""
-        if not is_drawn(key):
+        if not is_drawn(key, sar=self.sink.sar is not None):
             return
         try:
             self._q.put_nowait((key, payload))

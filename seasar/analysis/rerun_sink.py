@@ -36,7 +36,6 @@ from seasar.analysis.rerun_view import (
     LINK_COLOR,
     PLAN_COLOR,
     POC,
-    POC_SMOOTH_CELLS,
     POS,
     POS_COLOR,
     REPORT,
@@ -52,6 +51,7 @@ from seasar.analysis.rerun_view import (
     png_indexed,
     poc_levels,
     poc_palette,
+    poc_smooth_cells,
     probability_rgb,
     sea_xy,
     uav_color,
@@ -580,10 +580,9 @@ class SarLayer:
     the fleet's looks, ``sar/uav/<id>/looks``, and the survivors' first detections) and draws:
 
     * ``derived/sar/poc``: the POC of a survivor not yet found at each multiple of ``poc_period_s`` of
-      simulated time, from the looks before it (:func:`~seasar.analysis.rerun_view.poc_levels` as a palette PNG, smoothed
-      by :data:`~seasar.analysis.rerun_view.POC_SMOOTH_CELLS`), at
-      the first message at or past it; a frame equal to the one before is not sent, a last one is at the
-      end. A 12 h case at 60 s is 720 frames, whatever the rate of the log;
+      simulated time, from the looks before it (:func:`~seasar.analysis.rerun_view.poc_levels` as a palette
+      PNG, smoothed by :func:`~seasar.analysis.rerun_view.poc_smooth_cells`), at the first message at or
+      past it; a frame equal to the one before is not sent, a last one is at the end. A 12 h case at 60 s is 720 frames, whatever the rate of the log;
     * ``derived/sar/pos``: the accumulator's POS curve point for point (``seasar metrics``' curve: every
       ``POS_EVERY_S`` and at the end), and ``derived/sar/found`` the fraction of the survivors found by
       each of those times (columnar);
@@ -608,6 +607,7 @@ class SarLayer:
         self._last_poc_ns = -1
         self._poc = _Series()  # frames not sent yet (PNG bytes)
         self._palette = poc_palette(magma_lut())
+        self.smooth_cells = poc_smooth_cells(sc.n_cells, sc.sar.particles)
         self._pos_taken = 0  # the accumulator's POS points buffered so far
         self._tracks: dict[int, list[tuple[float, float]]] = defaultdict(list)
         self._track_ns: dict[int, int] = {}
@@ -672,7 +672,7 @@ class SarLayer:
         self._poc.values.clear()
 
     def _frame(self, t_ns: int) -> None:
-        png = png_indexed(poc_levels(self.acc.map.poc(t_ns / 1e9), POC_SMOOTH_CELLS), self._palette)
+        png = png_indexed(poc_levels(self.acc.map.poc(t_ns / 1e9), self.smooth_cells), self._palette)
         if png == self._last_png:
             return
         self._last_png, self._last_poc_ns = png, t_ns

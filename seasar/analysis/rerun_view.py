@@ -37,6 +37,7 @@ down, so north is up on screen; hovering shows minus the north coordinate). Imag
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -81,9 +82,6 @@ FAULT_COLOR = (255, 110, 0)  # where and when an injected fault struck
 SURVIVOR_TRACK_COLOR = (0, 230, 255)  # a survivor's true drift (cyan, as the mission plot draws it)
 POS_COLOR = (255, 200, 60)
 CORNER_COLOR = (200, 200, 200)
-POC_SMOOTH_CELLS = (
-    1.0  # the replay's POC drawn smoothed by a Gaussian of one cell (20 000 particles, 10^4 cells)
-)
 LEVELS = {
     codecs.LogLevel.UNKNOWN: "INFO",
     codecs.LogLevel.DEBUG: "DEBUG",
@@ -121,6 +119,14 @@ def magma_lut() -> np.ndarray:
     return (matplotlib.colormaps["magma"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).round().astype(np.uint8)
 
 
+def poc_smooth_cells(n_cells: int, particles: int) -> float:
+    """The Gaussian (its sigma, in cells) a replay smooths a POC frame with: 1.5 times the side of the
+    square that holds one particle on average over the whole area, at least one cell (drift-piw's 20 000
+    particles on 100 x 100 cells: 1.06; on 250 x 250 cells: 2.7). A display choice: below it the frame shows
+    the particles' sampling noise as speckle."""
+    return max(1.0, 1.5 * math.sqrt(n_cells * n_cells / max(particles, 1)))
+
+
 def poc_levels(poc: np.ndarray, smooth_cells: float = 0.0) -> np.ndarray:
     """A POC grid ``[H, W]`` (row 0 the south edge) -> ``[H, W]`` uint8 levels, north row first: each cell's
     POC over the frame's largest (so the cloud reads at any spread), times 255, rounded; level 0 (below
@@ -130,7 +136,7 @@ def poc_levels(poc: np.ndarray, smooth_cells: float = 0.0) -> np.ndarray:
     if smooth_cells > 0.0:
         from scipy.ndimage import gaussian_filter
 
-        poc = gaussian_filter(poc.astype(np.float64), smooth_cells, mode="reflect")
+        poc = gaussian_filter(poc.astype(np.float32), smooth_cells, mode="reflect")
     top = float(poc.max()) if poc.size else 0.0
     v = poc / top if top > 0.0 else np.zeros(poc.shape)
     return (np.clip(v[::-1], 0.0, 1.0) * 255.0).round().astype(np.uint8)
@@ -270,12 +276,15 @@ def _panels(uavs: list[int], usvs: list[int], sar: bool) -> Any:
     return rrb.Vertical(*panels, row_shares=shares)
 
 
-def is_drawn(key: str) -> bool:
-    """Whether :class:`RerunSink` draws anything for ``key`` (live view can skip decoding the rest)."""
+def is_drawn(key: str, sar: bool = False) -> bool:
+    """Whether :class:`RerunSink` draws anything for ``key`` (live view can skip decoding the rest); with
+    ``sar`` (a sink with a SAR layer) the looks and the clock are drawn too (the POC and the POS curve)."""
     try:
         s = keys.stream_of(key)
     except keys.KeyFormatError:
         return False
+    if sar and s in (keys.Stream.LOOKS, keys.Stream.CLOCK):
+        return True
     return s not in (
         keys.Stream.CAMERA,
         keys.Stream.SENSOR,

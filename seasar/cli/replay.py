@@ -1,8 +1,9 @@
 """``seasar replay RUN.mcap``: open a run log in the Rerun viewer, or ``--save OUT.rrd`` headless.
 
 The viewer is spawned bound to 127.0.0.1 (never all interfaces); ``--connect URL`` sends to a viewer that
-is already running instead; ``--screenshot OUT.png`` replays into a headless viewer and saves a picture. A crashed (truncated) log replays up to its last complete chunk, and the
-command says how much was lost. A file that is not MCAP is one line of error, exit code 2.
+is already running instead; ``--screenshot OUT.png`` replays into a headless viewer and saves a picture. A
+SAR case's log also gets its POC every ``--poc-every-s`` of simulated time and its POS curve. A crashed
+(truncated) log replays up to its last complete chunk, and the command says how much was lost. A file that is not MCAP is one line of error, exit code 2.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def window_size(text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from seasar.cli.args import port
+    from seasar.cli.args import port, positive_float
 
     parser.add_argument("log", help="the MCAP run log (logs/<run>.mcap)")
     out = parser.add_mutually_exclusive_group()
@@ -45,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--window-size", type=window_size, default="1600x1000", help="screenshot size (default 1600x1000)"
     )
+    parser.add_argument(
+        "--poc-every-s",
+        type=positive_float,
+        default=60.0,
+        metavar="S",
+        help="a SAR case's POC frame every S seconds of simulated time (default 60: 720 frames for 12 h)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,14 +71,22 @@ def run(args: argparse.Namespace) -> int:
 
         LogReader(args.log)  # fail on a bad file before a viewer is spawned
         if args.screenshot:
-            result = screenshot(args.log, args.screenshot, window_size=args.window_size)
+            result = screenshot(
+                args.log, args.screenshot, window_size=args.window_size, poc_period_s=args.poc_every_s
+            )
             print(f"seasar replay: screenshot {result.output} ({result.report.describe()})")
             return 0
         url = args.connect
         if args.save is None and url is None:
             url = start_viewer(args.port)
             print(f"seasar replay: viewer on {url}", flush=True)
-        result = replay(args.log, save=args.save, connect_url=None if args.save else url, keep_existing=True)
+        result = replay(
+            args.log,
+            save=args.save,
+            connect_url=None if args.save else url,
+            keep_existing=True,
+            poc_period_s=args.poc_every_s,
+        )
     except LogError as e:
         raise UsageError(str(e)) from None
     except ViewerError as e:
@@ -80,5 +96,11 @@ def run(args: argparse.Namespace) -> int:
     except OSError as e:
         raise UsageError(f"cannot write {args.save or args.screenshot}: {e.strerror or e}") from None
     print(f"seasar replay: {result.describe()}")
+    if "poc_frames" in result.extra:
+        sar = result.extra["sar"]
+        print(
+            f"seasar replay: SAR case: {result.extra['poc_frames']} POC frames (every {args.poc_every_s:g} s), "
+            f"POS {100 * sar.pos_at(sar.end_s):.1f} % at the end"
+        )
     print(f"seasar replay: {result.report.describe()}")
     return 0

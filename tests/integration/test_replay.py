@@ -265,3 +265,40 @@ def test_a_sar_replay_shows_the_poc_over_time_and_the_pos_curve(
     assert (
         corners[0] == "SW 35°54.0'N 120°42.0'E" and len(corners) == 4
     )  # drift-piw's origin, 35.90 N 120.70 E
+
+
+@pytest.mark.parametrize("every", ["0", "-5", "nan", "soon"])
+def test_a_bad_poc_period_is_one_line_exit_2(mini_log: Path, tmp_path: Path, capsys, every: str) -> None:  # noqa: ANN001
+    rrd = tmp_path / "out.rrd"
+    assert main(["replay", str(mini_log), "--save", str(rrd), "--poc-every-s", every]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--poc-every-s" in err and not rrd.exists()
+
+
+def test_live_view_of_a_sar_case_feeds_its_layer(tmp_path: Path) -> None:
+    """Given a SAR case's scenario, LiveView keeps the looks and the clock (the paper's live view skips
+    them) and its sink draws the case's layer from them: a POS point every 60 s from the first tick."""
+    import dataclasses
+
+    from seasar.analysis.replay import LiveView
+    from seasar.bridges.zenoh import codecs, keys
+    from seasar.sitl.scenario import load_scenario
+
+    sc = load_scenario("drift-piw")
+    sc = dataclasses.replace(sc, sar=dataclasses.replace(sc.sar, particles=500))
+    live = LiveView(None, [1], [], save=tmp_path / "live.rrd", scenario=sc)
+    live._thread.start()  # the drain thread alone: the samples come by hand instead of from a session
+    look = codecs.Look(1, 5 * 10**9, ((20, 30),), (False,))
+    live.on_sample(keys.clock(), codecs.encode(keys.clock(), codecs.Clock(0)))
+    live.on_sample(keys.looks(1), codecs.encode(keys.looks(1), codecs.Looks(5 * 10**9, 1, (look,))))
+    for t in (60, 120, 130):
+        live.on_sample(keys.clock(), codecs.encode(keys.clock(), codecs.Clock(t * 10**9)))
+    live.stop()
+    assert live.undecodable == 0 and live.sink.sar is not None
+    assert [t for t, _ in live.sink.sar.metrics.pos] == [
+        0.0,
+        60.0,
+        120.0,
+        130.0,
+    ] and live.sink.sar.frames == 4
+    assert "/derived/sar/poc" in rrd_rows(tmp_path / "live.rrd")

@@ -194,7 +194,7 @@ def _sar_scenario():  # noqa: ANN202
 
 
 def test_sar_layer_poc_frames_drop_where_a_look_said_theta_1(tmp_path) -> None:
-    """A positive look over a block about the cloud's centroid at 30 s: the POC frame at 60 s (the looks before
+    """A positive look over a block of 17 x 17 cells about the cloud's centroid at 30 s: the POC frame at 60 s (the looks before
     it) is darker there than the frame at 0 s; the POS curve is 0 before the look and positive after; the
     paper sink (no scenario) still ignores looks and the clock."""
     import io
@@ -213,7 +213,7 @@ def test_sar_layer_poc_frames_drop_where_a_look_said_theta_1(tmp_path) -> None:
     layer = sink.sar
     layer.flush = lambda: frames.update(zip(layer._poc.t_ns, layer._poc.values, strict=True))  # type: ignore[method-assign]
     peak = tuple(int(x) for x in layer.acc.map.cloud.at(30.0).mean(axis=0) // sc.area.grid.cell_m)  # centroid
-    cells = [(int(peak[0]) + dr, int(peak[1]) + dc) for dr in range(-3, 4) for dc in range(-3, 4)]
+    cells = [(int(peak[0]) + dr, int(peak[1]) + dc) for dr in range(-8, 9) for dc in range(-8, 9)]
     look = codecs.Look(1, 30 * 10**9, tuple(cells), (True,) * len(cells))
     for t in range(0, 121):
         if t == 30:
@@ -229,14 +229,14 @@ def test_sar_layer_poc_frames_drop_where_a_look_said_theta_1(tmp_path) -> None:
 
     r, c = sc.n_cells - 1 - int(peak[0]), int(peak[1])  # the peak's image row (north first) and column
 
-    def block(img: np.ndarray) -> float:  # the inner 5 x 5 of the looked-at block
+    def block(img: np.ndarray) -> float:  # the inner 5 x 5 of the looked-at 17 x 17 (smoothed by 3.4 cells)
         return float(img[r - 2 : r + 3, c - 2 : c + 3].astype(float).mean())
 
     assert block(at(0)) > 100 and block(at(60)) < 0.2 * block(at(0))
     # POS after the look: d times the share of the particles in the block at 30 s (each seen once), counted
     # here from the particles' positions
     rc = np.floor(sink.sar.acc.map.cloud.at(30.0) / sc.area.grid.cell_m).astype(int)
-    inside = (np.abs(rc - np.asarray(peak)) <= 3).all(axis=1)
+    inside = (np.abs(rc - np.asarray(peak)) <= 8).all(axis=1)
     expect = sc.camera.detect_p * inside.mean()
     curve = sink.sar.metrics.pos
     assert [t for t, _ in curve] == [0.0, 60.0, 120.0, 120.0] and curve[0][1] == 0.0
@@ -244,3 +244,14 @@ def test_sar_layer_poc_frames_drop_where_a_look_said_theta_1(tmp_path) -> None:
     paper = rs.RerunSink(rr.RecordingStream("seasar-test-paper"))
     paper.on_message(keys.clock(), codecs.Clock(0), 0)
     assert paper.sar is None and paper.stats.ignored == 1
+
+
+def test_live_view_of_a_sar_case_decodes_the_looks_and_the_clock_too() -> None:
+    assert rv.is_drawn("sar/uav/1/looks", sar=True) and rv.is_drawn("sar/sim/clock", sar=True)
+    assert not rv.is_drawn("sar/sim/uav/1/camera", sar=True) and not rv.is_drawn("sar/uav/2/sync", sar=True)
+
+
+def test_poc_smoothing_follows_the_particles_per_cell() -> None:
+    assert rv.poc_smooth_cells(100, 20_000) == pytest.approx(1.5 * np.sqrt(0.5))  # 0.5 cells a particle
+    assert rv.poc_smooth_cells(100, 100_000) == 1.0  # the one-cell floor
+    assert rv.poc_smooth_cells(250, 20_000) == pytest.approx(1.5 * 250 / np.sqrt(20_000))  # 2.65 cells
