@@ -805,6 +805,10 @@ def print_connections(fleet: Fleet, out=None) -> None:  # noqa: ANN001
     out = sys.stdout if out is None else out
     n, sc = f"{len(fleet.uavs)} UAVs, {len(fleet.usvs)} USVs", fleet.sc
     print(f"seasar sitl: {n}, seed {sc.seed}, charging world {sc.charger.world}", file=out)
+    if sc.sar is not None and sc.sar.geodetic:  # the area of a case on the earth is worked out, not given
+        g = sc.area.grid
+        print(f"  area     {g.size_m / 1000:.1f} km square {sc.area.name}, {g.n_cells} x {g.n_cells} "
+              f"cells of {g.cell_m:g} m", file=out)  # fmt: skip
     for ap in fleet.vehicles:
         print(f"  {ap.name:<8} sysid {ap.sysid:<3} {ap.connection_string()}", file=out)
     out.flush()

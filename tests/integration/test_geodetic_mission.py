@@ -68,6 +68,9 @@ def test_a_case_on_the_earth_logs_in_its_utc(tmp_path: Path) -> None:
     assert "utc        2024-06-01T04:00:00Z .. 2024-06-01T04:01:" in out, out
     assert re.search(r"datum      35°57\.072'N 120°50\.538'E, probable error 1\.0 NM \(1\.9 km\)", out), out
     side = sc.area.grid.size_m  # laid over the cloud of the default search period
+    cells = sc.area.grid.n_cells
+    first = f"  area     {side / 1000:.1f} km square over the predicted cloud of the 1 h search, {cells} x {cells}"
+    assert first + " cells of 100 m\n" in out, out  # the run's first lines say which area it flies
     assert side % 100.0 == 0.0 and sc.area.name.startswith("over the predicted cloud of the 1 h search")
     assert re.search(
         rf"area       {side / 1852:.1f} NM \({side / 1000:.1f} km\) square centred at "
