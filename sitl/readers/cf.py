@@ -9,7 +9,7 @@ winds; the CF standard names, cfconventions.org/standard-names):
   ``eastward_wind``/``northward_wind``, ``ugrd10m``/``vgrd10m`` or ``UGRD_10maboveground``/``VGRD_10maboveground``
   (GFS via OPeNDAP or wgrib2); current ``eastward_sea_water_velocity``/``northward_sea_water_velocity`` (or the
   ``x_``/``y_`` and ``surface_`` forms), else ``uo``/``vo`` (CMEMS) or ``water_u``/``water_v`` (HYCOM). Units
-  m/s (``m s-1``, ``m/s``, ...; none means m/s), cm/s or knots.
+  m/s (``m s-1``, ``m/s``, ``m s**-1``, ...; none means m/s), cm/s, knots (``kt``, ``kn``) or km/h.
 * **a lat/lon grid**: 1-D latitude and longitude coordinates (by ``standard_name``, ``units`` degrees_north /
   degrees_east, or the names lat/latitude, lon/longitude), in any order of rows; longitudes 0..360 or
   -180..180 alike (they are unwrapped about the run's origin).
@@ -101,11 +101,17 @@ _M_S = (
     "metres second-1",
     "meters/second",
     "m sec-1",
+    "m/sec",
+    "ms-1",
+    "meters per second",
+    "metres per second",
 )
+_CM_S = ("cm s-1", "cm/s", "cm s**-1", "cm.s-1", "cm sec-1", "centimeter second-1", "centimeters per second")
 _SPEED_UNITS = {  # a unit's factor to m/s ("" : none given, taken as m/s)
     **dict.fromkeys(_M_S, 1.0),
-    **dict.fromkeys(("cm s-1", "cm/s", "centimeter second-1"), 0.01),
-    **dict.fromkeys(("knots", "knot", "kt", "kts"), KN_M_S),
+    **dict.fromkeys(_CM_S, 0.01),
+    **dict.fromkeys(("knots", "knot", "kt", "kts", "kn"), KN_M_S),  # kn: ISO 80000-3's symbol
+    **dict.fromkeys(("km h-1", "km/h", "km h**-1", "kph"), 1.0 / 3.6),
 }
 
 
@@ -418,7 +424,7 @@ def _with_margin(order: np.ndarray, values: np.ndarray, lo: float, hi: float) ->
 def _speed_scale(var: Any, path: str) -> float:
     units = str(var.attrs.get("units", "")).strip().lower()
     if units not in _SPEED_UNITS:
-        raise ForcingError(f"{path}: {var.name} is in {units!r}; the reader takes m/s, cm/s or knots")
+        raise ForcingError(f"{path}: {var.name} is in {units!r}; the reader takes m/s, cm/s, knots or km/h")
     return _SPEED_UNITS[units]
 
 

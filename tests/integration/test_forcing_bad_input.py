@@ -135,6 +135,11 @@ CASES = {
         CASE.replace("probable_error_nm", "probable_eror_nm"),
         r"sar\.probable_eror_nm: unknown key \(allowed: .*probable_error_nm",
     ),
+    "misspelt [sar.forcing] key": (
+        None,
+        CASE.replace('wind = "met/', 'winds = "met/'),
+        r"sar\.forcing\.winds: unknown key \(allowed: current, wind\)$",
+    ),
     "datum latitude out of range": (
         None,
         CASE.replace("lat_deg = -33.042", "lat_deg = -133.042"),

@@ -179,6 +179,17 @@ def test_units_cm_s_and_knots(tmp_path: Path) -> None:
     assert kn.at(0.0, p)[0, 1] == pytest.approx(1852.0 / 3600.0)
 
 
+@pytest.mark.parametrize(
+    ("units", "m_s"),
+    [("m s**-1", 1.0), ("ms-1", 1.0), ("cm s**-1", 0.01), ("kn", 1852.0 / 3600.0), ("km/h", 1000.0 / 3600.0)],
+)
+def test_more_spellings_of_speed(tmp_path: Path, units: str, m_s: float) -> None:
+    """ERA5's ``m s**-1``, ISO's knot ``kn``, a wind in km/h: each one unit of it."""
+    shape = (3, len(LAT), len(LON))
+    r = reader(write(tmp_path / "u.nc", uniform(1.0, shape), uniform(0.0, shape), LAT, LON, units=units))
+    assert r.at(0.0, local(36.05, 120.05))[0] == pytest.approx([0.0, m_s])
+
+
 # -- grids as files have them ---------------------------------------------------------------------------
 
 
