@@ -1,21 +1,28 @@
 """Speed of the SAR-case machinery: the agents' predictive map and the batched drift env.
 
-Run by hand: ``.venv/bin/python bench/drift.py [--case drift-piw] [--threads 1]``. Prints:
+Run by hand: ``.venv/bin/python bench/drift.py [--case drift-piw] [--envs 64 128] [--repeat 3] [--threads 1]``.
+Prints:
 
 * **map**: one UAV agent's decision step at the case's particle count (20,000): the looks of one step of
   a 5-UAV fleet (each UAV's own frames and the four peers' it hears, about 5 frames each, added to its
   look set: the predict of the particles to each look's time and the update of their counts) and the POC
   map of the fused set at the decision time; ms per decision step per UAV, over a 2 h mission's steps.
   Target (issue 16): under 20 ms.
-* **env**: ``DriftSearchEnv.step`` with random headings for E = 16, 64 and 128 environments of 5 UAVs,
-  2000 particles each, after a warm-up step: UAV-steps per wall second and per CPU second, first with the
-  POS alone (``credit=False``, what evaluation runs), then with the learner's per-UAV rewards (training).
-  Target: 50,000 UAV-steps per second.
+* **env**: ``DriftSearchEnv.step`` with random headings for E = 64 and 128 (``--envs``) environments of
+  5 UAVs, 2000 particles each, after a warm-up step, on the synthetic fields (``drift-piw``) and on the
+  NetCDF forcing (``drift-netcdf``: the same case but for its forcing) side by side: the two envs built one
+  after the other, then their 40 steps timed in turn ``--repeat`` times (the best of each, so that a change
+  of the machine's load falls on both); UAV-steps per wall second and the ratio NetCDF / synthetic
+  (target: at least 0.80, issue 32), first with the POS alone (``credit=False``, what evaluation runs),
+  then with the learner's per-UAV rewards (training). Target (issue 16): 50,000 UAV-steps per second.
+  Then each env's reset (its E clouds drifted from the distress over the 4 h episode: where a forecast
+  file costs most) and the rate of a whole 4 h episode with its reset, from those two times.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -71,24 +78,68 @@ def bench_map(case: str, hours: float) -> tuple[float, float, int]:
     return 1000 * spent / steps, build_s, cloud.n
 
 
-def bench_env(case: str, n_envs: int, steps: int, credit: bool) -> tuple[float, float]:
-    env = DriftSearchEnv(DriftEnvConfig(scenario=case, particles=2000, credit=credit), n_envs=n_envs, seed=0)
-    obs = env.observe()
-    pol = make_policy("random", seed=0)
-    pol.reset(obs)
-    acts = [pol.act(obs) for _ in range(steps + 1)]
-    env.step(acts[0])
-    t0, c0 = time.perf_counter(), time.process_time()
-    for a in acts[1:]:
-        env.step(a)
-    dt, dc = time.perf_counter() - t0, time.process_time() - c0
-    n = steps * env.E * env.M
-    return n / dt, n / dc
+SYNTHETIC, NETCDF = "drift-piw", "drift-netcdf"
+STEPS = 40
+
+
+def build_envs(n_envs: int) -> tuple[dict[str, DriftSearchEnv], dict[str, list], dict[str, float]]:
+    """Both envs (POS only), their actions (random headings, one warm-up step taken) and the seconds each
+    took to build (its first reset: the E clouds from the distress)."""
+    envs, acts, built = {}, {}, {}
+    for scen in (SYNTHETIC, NETCDF):
+        t0 = time.perf_counter()
+        env = DriftSearchEnv(
+            DriftEnvConfig(scenario=scen, particles=2000, credit=False), n_envs=n_envs, seed=0
+        )
+        built[scen] = time.perf_counter() - t0
+        obs = env.observe()
+        pol = make_policy("random", seed=0)
+        pol.reset(obs)
+        acts[scen] = [pol.act(obs) for _ in range(STEPS + 1)]
+        env.step(acts[scen][0])
+        envs[scen] = env
+    return envs, acts, built
+
+
+def time_steps(envs: dict[str, DriftSearchEnv], acts: dict[str, list], repeat: int) -> dict[str, float]:
+    """UAV-steps per wall second of each env, the best of ``repeat`` runs of :data:`STEPS` steps taken in
+    turn."""
+    best = dict.fromkeys(envs, float("inf"))
+    for _ in range(repeat):
+        for scen, env in envs.items():
+            t0 = time.perf_counter()
+            for a in acts[scen][1:]:
+                env.step(a)
+            best[scen] = min(best[scen], time.perf_counter() - t0)
+    return {scen: STEPS * envs[scen].E * envs[scen].M / s for scen, s in best.items()}
+
+
+def bench_env(n_envs: int, repeat: int) -> None:
+    envs, acts, built = build_envs(n_envs)
+    rates = {}
+    for credit, what in ((False, "POS only (evaluation)"), (True, "with the per-UAV rewards (training)")):
+        for env in envs.values():  # the same episodes, the step's reward switched (step reads cfg.credit)
+            env.cfg = dataclasses.replace(env.cfg, credit=credit)
+        rates[credit] = r = time_steps(envs, acts, repeat)
+        print(
+            f"env  E = {n_envs:>3}  {SYNTHETIC} {r[SYNTHETIC]:>8,.0f}  {NETCDF} {r[NETCDF]:>8,.0f} UAV-steps/s wall  "
+            f"netcdf / synthetic {r[NETCDF] / r[SYNTHETIC]:.2f} (target >= 0.80), {what}"
+        )
+    env = envs[SYNTHETIC]
+    uav_steps = env.steps * env.E * env.M  # one 4 h episode
+    episode = {s: uav_steps / (built[s] + uav_steps / rates[False][s]) for s in envs}
+    print(
+        f"env  E = {n_envs:>3}  reset ({n_envs} clouds, 4 h episode): {SYNTHETIC} {built[SYNTHETIC]:.1f} s  "
+        f"{NETCDF} {built[NETCDF]:.1f} s; a whole episode with its reset: {episode[SYNTHETIC]:,.0f} and "
+        f"{episode[NETCDF]:,.0f} UAV-steps/s (netcdf / synthetic {episode[NETCDF] / episode[SYNTHETIC]:.2f})"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--case", default="drift-piw")
+    ap.add_argument("--case", default=SYNTHETIC, help="the map's case")
+    ap.add_argument("--envs", type=int, nargs="+", default=[64, 128], help="E of the env's rows")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each env's steps (the best kept)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -97,13 +148,8 @@ def main() -> None:
         f"map  {args.case}: {n} particles, cloud built in {build_s:.1f} s; "
         f"{ms:.1f} ms per decision step per UAV (25 looks + POC; target < 20 ms)"
     )
-    for credit, what in ((False, "POS only (evaluation)"), (True, "with the learner's per-UAV rewards")):
-        for e in (16, 64, 128):
-            wall, cpu = bench_env(args.case, e, 60, credit)
-            print(
-                f"env  {args.case}: E = {e:>3}  {wall:>9,.0f} UAV-steps/s wall  {cpu:>9,.0f} per CPU s  "
-                f"(target 50,000), {what}"
-            )
+    for e in args.envs:
+        bench_env(e, args.repeat)
 
 
 if __name__ == "__main__":

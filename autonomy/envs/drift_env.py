@@ -15,7 +15,10 @@ model (theta = 1 with probability d where a survivor is, f elsewhere); a survivo
 reports with theta = 1 is *found* (the SITL's ground-truth detection). The fleet shares one map here
 (every look reaches every UAV at once); the SITL's agents fuse looks over R_CM with exact look-set union,
 so the two agree when the UAVs stay within range of each other, which a search about one datum mostly does.
-Within a step the particles are taken at the step's end (they move at most ~20 m in a 45 s step).
+Within a step the particles are taken at the step's end (they move at most ~20 m in a 45 s step). Both
+the particles' trajectories and the survivors' track over the episode are drifted at reset (neither depends
+on the UAVs), so a step reads no forcing: its cost is the same whatever the forcing (synthetic fields or
+forecast files).
 
 Per step the env reports, per environment: the expected POS of the looks so far (``1 - mean (1 - d)^n``
 over its particles), the fraction of survivors found, and each survivor's time of detection.
@@ -33,7 +36,11 @@ docs/assumptions.md, "ACS on drifting survivors"), per UAV ``i``:
 
 The cases (:class:`CaseMix`, :func:`draw_case`): training draws a fresh case around one of the bundled
 families for each round (object class, wind, current, datum and its error, time since distress);
-``reset(options={"case": ...})`` puts it in place.
+``reset(options={"case": ...})`` puts it in place. A family may be a case in local metres with synthetic
+fields, one forced by forecast files (read in the family's frame, which the drawn case carries), or a case
+on the earth (lat/lon datum, UTC times); a case that needs a frame is flown in the env scenario's, and one
+placed in another frame is refused. The grid is the env scenario's, of any size (the per-step cost grows
+with E H^2: the POC map is dense).
 
 Seeded: ``reset(seed)`` gives environment ``e`` the run seed ``seed + e`` (its forecast, particles,
 survivors and UAV starts); the sensor noise comes from one ``torch.Generator`` seeded by ``seed``.
@@ -42,6 +49,8 @@ survivors and UAV starts); the sensor noise comes from one ``torch.Generator`` s
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -58,8 +67,19 @@ from seasar.autonomy.search.features import acs_features, feature_dim, look_cell
 from seasar.sitl.configlib import documented
 from seasar.sitl.forcing import Members, open_forcing, truth_members
 from seasar.sitl.models.leeway import CLASS_NAMES
-from seasar.sitl.sar import Drifters, FieldConfig, ObjectShare, SARCase, draw_survivors, drift
-from seasar.sitl.scenario import load_scenario
+from seasar.sitl.readers import Forcing
+from seasar.sitl.sar import (
+    Drifters,
+    FieldConfig,
+    GeoPoint,
+    ObjectShare,
+    SARCase,
+    TrackFix,
+    draw_survivors,
+    drift,
+)
+from seasar.sitl.scenario import Scenario, load_scenario
+from seasar.sitl.utc import parse_utc
 
 _SURVIVOR_SALT = 0x5A7
 _START_SALT = 0x57A
@@ -96,14 +116,20 @@ class CaseMix:
         ("drift-piw", "drift-raft", "drift-mixed"), "Scenarios whose [sar] cases are the families"
     )
     other_class_p: float = documented(0.3, "Chance that every survivor is of one random Leeway class instead")
-    wind_turn_deg: float = documented(180.0, "The wind's direction turned by U(-x, x) degrees")
+    wind_turn_deg: float = documented(
+        180.0, "The wind's direction turned by U(-x, x) degrees (a synthetic wind; a forecast file's is kept)"
+    )
     wind_scale: tuple[float, float] = documented((0.5, 1.5), "The wind's speed scaled by U(lo, hi)")
-    current_turn_deg: float = documented(180.0, "The current's mean turned by U(-x, x) degrees")
+    current_turn_deg: float = documented(
+        180.0,
+        "The current's mean turned by U(-x, x) degrees (a synthetic current; a forecast file's is kept)",
+    )
     current_scale: tuple[float, float] = documented(
         (0.5, 1.5), "The current's mean and eddies scaled by U(lo, hi)"
     )
     datum_box_m: tuple[float, float] = documented(
-        (1500.0, 8500.0), "The datum drawn uniformly in this range on each axis [m]"
+        (1500.0, 8500.0),
+        "The datum drawn uniformly in this range on each axis [m], on a 10 km area (scaled with a family's side)",
     )
     datum_radius_scale: tuple[float, float] = documented(
         (0.6, 1.6), "The datum's probable error scaled by U(lo, hi)"
@@ -126,41 +152,113 @@ def _turned(f: FieldConfig, deg: float, scale: float, eddy_seed: int | None = No
     )
 
 
+REFERENCE_SIDE_M = 10_000.0  # the area CaseMix.datum_box_m is written for (the bundled local families')
+DATUM_TRIES = 100  # draws of a datum before a family whose forcing has no sea in the box is refused
+
+
+@functools.lru_cache(maxsize=16)
+def family_scenario(name: str) -> Scenario:
+    """The scenario of a case family (loaded once per process; its ``.sar`` carries the scenario's frame
+    where it has forcing files or is on the earth)."""
+    sc = load_scenario(name)
+    if sc.sar is None:
+        raise ValueError(f"case family {name!r} has no [sar] case")
+    return sc
+
+
 def draw_case(mix: CaseMix, rng: np.random.Generator) -> tuple[str, SARCase]:
     """A training case: a family of ``mix.families`` (its name is returned) with its object classes (or one
     random class), wind, current (turned and scaled; new eddies), datum (moved), datum error and time since
     distress (scaled) drawn as ``mix`` says. The survivors, the forecast error and its spread are the
-    family's."""
+    family's.
+
+    Any bundled family is taken (docs/results/drift.md, "Case families"): a case in local metres gets its
+    datum as ``datum_north_m``/``datum_east_m``; a case on the earth has its datum moved in its scenario's
+    local frame and its latitude and longitude recomputed through that frame (a datum line moved as a whole,
+    its fixes shifted in time with the distress), the search start kept and the distress moved. The datum
+    box is ``mix.datum_box_m`` on a 10 km area, scaled with the family's side. A quantity read from a
+    forecast file is the file's, neither turned nor scaled (its turn and scale are drawn all the same, so the
+    stream of draws is every family's): the file is the truth and its ensemble, where it has one, the
+    forecast's spread; a synthetic quantity beside it is turned and scaled as ever. With forecast files the
+    datum is drawn again until it lies inside the files' grids and off their land mask, and a case on the
+    earth's time since distress is held to the files' first time. The case keeps its family's frame
+    (``case.frame``), in which its files are read."""
     fam = mix.families[int(rng.integers(len(mix.families)))]
-    case = load_scenario(fam).sar
-    if case is None:
-        raise ValueError(f"case family {fam!r} has no [sar] case")
+    sc = family_scenario(fam)
+    case = sc.sar
+    assert case is not None
     objects = case.objects
     if rng.random() < mix.other_class_p:
         objects = (ObjectShare(CLASS_NAMES[int(rng.integers(len(CLASS_NAMES)))]),)
     u = rng.uniform
-    lo, hi = mix.datum_box_m
-    return fam, dataclasses.replace(
+    files = case.forcing.given
+    wind = _turned(case.wind, u(-mix.wind_turn_deg, mix.wind_turn_deg), u(*mix.wind_scale))
+    current = _turned(
+        case.current,
+        u(-mix.current_turn_deg, mix.current_turn_deg),
+        u(*mix.current_scale),
+        int(rng.integers(1 << 30)),
+    )
+    side = sc.area.grid.size_m / REFERENCE_SIDE_M
+    lo, hi = mix.datum_box_m[0] * side, mix.datum_box_m[1] * side
+    forcing = open_forcing(case, sc.area.grid.size_m) if files else None
+    for _ in range(DATUM_TRIES):
+        datum_m = (u(lo, hi), u(lo, hi))
+        if forcing is None or _in_the_data(forcing, datum_m):
+            break
+    else:
+        raise ValueError(f"case family {fam!r}: no datum in [{lo:g}, {hi:g}] m lies at sea in its forcing")
+    radius_m = case.probable_error_m * u(*mix.datum_radius_scale)
+    age_s = case.since_distress_s * u(*mix.distress_age_scale)
+    if forcing is not None and case.geodetic:  # the files hold the drift from the distress on
+        age_s = min(age_s, -forcing.time_range_s[0])
+    out = dataclasses.replace(
         case,
         objects=objects,
-        wind=_turned(case.wind, u(-mix.wind_turn_deg, mix.wind_turn_deg), u(*mix.wind_scale)),
-        current=_turned(
-            case.current,
-            u(-mix.current_turn_deg, mix.current_turn_deg),
-            u(*mix.current_scale),
-            int(rng.integers(1 << 30)),
-        ),
-        datum_north_m=u(lo, hi),
-        datum_east_m=u(lo, hi),
-        datum_radius_m=case.datum_radius_m * u(*mix.datum_radius_scale),
-        distress_age_s=case.distress_age_s * u(*mix.distress_age_scale),
+        wind=case.wind if "wind" in files else wind,
+        current=case.current if "current" in files else current,
+        datum_radius_m=radius_m,
+        **_moved(case, datum_m, age_s),
     )
+    return fam, out if case.frame is None else out.in_frame(case.frame)
+
+
+def _in_the_data(forcing: Forcing, datum_m: tuple[float, float]) -> bool:
+    """Whether a datum lies inside every forecast file's grid and off their land masks."""
+    p = np.asarray([datum_m], dtype=np.float64)
+    a, b = forcing.time_range_s
+    t = min(max(0.0, a), b)
+    return bool(forcing.covers(t, p)[0]) and not bool(forcing.land(p)[0])
+
+
+def _moved(case: SARCase, datum_m: tuple[float, float], age_s: float) -> dict[str, Any]:
+    """The keys that put ``case``'s datum at ``datum_m`` (local metres of its frame) and its distress
+    ``age_s`` before the search start, in the way the case is written (see :func:`draw_case`)."""
+    if not case.geodetic:
+        return {"datum_north_m": datum_m[0], "datum_east_m": datum_m[1], "distress_age_s": age_s}
+    frame = case.frame
+    assert frame is not None  # the scenario places every case on the earth
+    start = parse_utc(case.search_start_utc, "search_start_utc")  # type: ignore[arg-type]
+    distress = start - dt.timedelta(seconds=age_s)
+    if case.datum is not None:
+        lat, lon = frame.geodetic(*datum_m)
+        return {"datum": GeoPoint(float(lat), float(lon)), "distress_utc": distress}
+    shift = distress - parse_utc(case.distress_utc, "distress_utc")  # type: ignore[arg-type]
+    pts = case.datum_line_m
+    assert pts is not None
+    pts = pts + (np.asarray(datum_m) - np.asarray(case.datum_m))
+    lat, lon = frame.geodetic(pts[:, 0], pts[:, 1])
+    fixes = tuple(
+        TrackFix(float(la), float(lo), parse_utc(f.utc, "utc") + shift)
+        for la, lo, f in zip(np.atleast_1d(lat), np.atleast_1d(lon), case.datum_line, strict=True)
+    )
+    return {"datum_line": fixes, "distress_utc": distress}
 
 
 class DriftSearchEnv(UAVAgents):
     """E environments of M UAVs on one SAR case (see the module docstring); CPU tensors."""
 
-    STATE_BLOCKS = 10  # the global state's POC summary: 10 x 10 blocks of 1 km
+    STATE_BLOCKS = 10  # the global state's POC summary: 10 x 10 blocks (of 1 km on a 10 km area)
 
     def __init__(
         self,
@@ -173,7 +271,7 @@ class DriftSearchEnv(UAVAgents):
         self.sc = load_scenario(cfg.scenario)
         if self.sc.sar is None:
             raise ValueError(f"scenario {cfg.scenario!r} has no [sar] case")
-        self.case = self._with_step(self.sc.sar if case is None else case)
+        self.case = self._with_step(self.sc.sar if case is None else self._placed(case))
         self.grid = search_grid(self.sc)
         self.E, self.M, self.H = int(n_envs), self.sc.fleet.uavs, self.grid.n_cells
         self.steps = int(math.ceil(cfg.episode_s / self.grid.step_s))
@@ -187,6 +285,22 @@ class DriftSearchEnv(UAVAgents):
         self.gen = torch.Generator()
         self.seed = seed
         self.reset(seed)
+
+    def _placed(self, case: SARCase) -> SARCase:
+        """``case`` in the env scenario's frame: placed there when it has none and needs one (forecast files
+        or a datum on the earth), refused with one line when it carries another (a family on another area:
+        its local metres are not the env's grid's)."""
+        if not (case.geodetic or case.forcing.given):
+            return case  # local metres and synthetic fields: no frame to read anything in
+        frame = self.sc.frame
+        if case.frame is None:
+            return case.in_frame(frame)
+        if case.frame != frame:
+            raise ValueError(
+                f"the case is placed in {case.frame}, the env's scenario {self.cfg.scenario!r} flies in {frame}: "
+                "draw it from a family on the env's area"
+            )
+        return case
 
     def _with_step(self, case: SARCase) -> SARCase:
         step = self.cfg.drift_step_s
@@ -208,7 +322,7 @@ class DriftSearchEnv(UAVAgents):
         if seed is not None:
             self.seed = seed
         if case is not None:
-            self.case = self._with_step(case)
+            self.case = self._with_step(self._placed(case))
         self.gen.manual_seed(self.seed)
         E, M, H, g, case = self.E, self.M, self.H, self.grid, self.case
         seeds = tuple(self.seed + e for e in range(E))
@@ -228,44 +342,18 @@ class DriftSearchEnv(UAVAgents):
             (E, H * H + 1), dtype=torch.bool
         )  # scratch: cells holding a looked particle
         self._far = torch.eye(M) * 1e18  # keeps a UAV from being its own nearest peer
-        self._poc_buf = torch.zeros((E, H * H + 1), dtype=torch.float32)
         self._log_down = math.log((1.0 - g.detect_p) / (1.0 - g.false_p))
         self.cell_pos = torch.zeros((E, H, H), dtype=torch.int32)  # the fleet's per-cell count maps
         self.cell_neg = torch.zeros((E, H, H), dtype=torch.int32)
         # survivors and UAV starts: per environment, from its run seed
-        surv, starts = [], []
+        self._drop_survivors(case, seeds)
         margin = min(500.0, g.size_m / 10.0)
-        for s in seeds:
-            surv.append(
-                draw_survivors(case, np.random.default_rng(np.random.SeedSequence([s, _SURVIVOR_SALT])))
+        starts = [
+            np.random.default_rng(np.random.SeedSequence([s, _START_SALT])).uniform(
+                margin, g.size_m - margin, size=(M, 2)
             )
-            starts.append(
-                np.random.default_rng(np.random.SeedSequence([s, _START_SALT])).uniform(
-                    margin, g.size_m - margin, size=(M, 2)
-                )
-            )
-        from seasar.sitl.models.leeway import LeewayObjects
-
-        self.S = case.survivors
-        self.survivors = Drifters(
-            np.concatenate([d.pos_m for d in surv]),
-            LeewayObjects.concatenate([d.objs for d in surv]),
-        )
-        self._drift_rng = np.random.default_rng(np.random.SeedSequence([self.seed, _SURVIVOR_SALT, E]))
-        size = g.size_m
-        forcing = open_forcing(case, size)  # the truth: the case's synthetic fields or its forecast files
-        self.wind, self.current = forcing.wind_reader, forcing.current_reader
-        self.survivors.members = Members.concatenate([truth_members(forcing, s, self.S) for s in seeds])
-        drift(
-            self.survivors,
-            self.wind,
-            self.current,
-            -case.distress_age_s,
-            0.0,
-            case.drift_step_s,
-            self._drift_rng,
-            case.jibe_per_hour,
-        )
+            for s in seeds
+        ]
         self.start_m = np.stack(starts) if starts_m is None else np.asarray(starts_m, float).reshape(E, M, 2)
         self.pos_m = torch.from_numpy(self.start_m.astype(np.float32))
         self.found_s = torch.full((E, self.S), float("nan"))
@@ -273,6 +361,55 @@ class DriftSearchEnv(UAVAgents):
         self.t_s = 0.0
         self.pos_expected = torch.zeros(E)
         return self.observe(), {}
+
+    def _drop_survivors(self, case: SARCase, seeds: tuple[int, ...]) -> None:
+        """Every environment's survivors, drawn by its run seed and drifted from the distress to the search
+        start under the true forcing (the case's synthetic fields or its forecast files, environment ``e``'s
+        in the ensemble member of its seed), then their track over the episode: ``_track[k]``, their positions
+        ``[E S, 2]`` at the end of step ``k`` (``[0]``: the search start). The survivors drift whatever the
+        UAVs do, so the track is drifted here, once per reset, by the very calls the steps made one at a
+        time before (the same numbers, bit for bit), and a step only looks its positions up: no forcing is
+        read per step. Past the episode's last step they drift on from the track's end."""
+        from seasar.sitl.models.leeway import LeewayObjects
+
+        g, rng = self.grid, np.random.default_rng
+        surv = [draw_survivors(case, rng(np.random.SeedSequence([s, _SURVIVOR_SALT]))) for s in seeds]
+        self.S = case.survivors
+        self.survivors = d = Drifters(
+            np.concatenate([x.pos_m for x in surv]), LeewayObjects.concatenate([x.objs for x in surv])
+        )
+        self._drift_rng = rng(np.random.SeedSequence([self.seed, _SURVIVOR_SALT, self.E]))
+        forcing = open_forcing(case, g.size_m)
+        self.wind, self.current = forcing.wind_reader, forcing.current_reader
+        d.members = Members.concatenate([truth_members(forcing, s, self.S) for s in seeds])
+        step_s, jibes = case.drift_step_s, case.jibe_per_hour
+        drift(d, self.wind, self.current, -case.since_distress_s, 0.0, step_s, self._drift_rng, jibes)
+        track, t = [d.pos_m], 0.0
+        for _ in range(self.steps):  # the times as the steps add them up
+            t1 = t + g.step_s
+            drift(d, self.wind, self.current, t, t1, step_s, self._drift_rng, jibes)
+            track.append(d.pos_m)
+            t = t1
+        self._track = track
+        d.pos_m = track[0]
+
+    def _survivors_to(self, k: int, t0_s: float) -> None:
+        """The survivors at the end of step ``k`` (from ``t0_s`` to ``t_s``): off the track, or past its end
+        drifted on."""
+        if k < len(self._track):
+            self.survivors.pos_m = self._track[k]
+            return
+        case = self.case
+        drift(
+            self.survivors,
+            self.wind,
+            self.current,
+            t0_s,
+            self.t_s,
+            case.drift_step_s,
+            self._drift_rng,
+            case.jibe_per_hour,
+        )
 
     # ------------------------------------------------------------------------------------------------
     def _particle_cells(self) -> torch.Tensor:
@@ -299,9 +436,13 @@ class DriftSearchEnv(UAVAgents):
         (:meth:`seasar.autonomy.driftmap.DriftMap.poc`: the posterior weights of the particles no look saw
         with theta = 1, summed per cell, over their total)."""
         cells = self._particle_cells() if cells is None else cells
-        grid = self._poc_buf.zero_().scatter_add_(1, cells, self._w_unfound)
-        grid /= self._w_unfound.sum(1, keepdim=True).clamp_min(1e-30)
-        return grid[:, :-1].reshape(self.E, self.H, self.H).clone()
+        n = self.H * self.H
+        outside = cells == n  # counted in cell 0 with no weight: the cells' sums are the same floats
+        w = self._w_unfound
+        grid = torch.zeros((self.E, n), dtype=w.dtype)  # a new map each time: an observation is kept
+        grid.scatter_add_(1, cells.masked_fill(outside, 0), w.masked_fill(outside, 0.0))
+        grid /= w.sum(1, keepdim=True).clamp_min(1e-30)
+        return grid.view(self.E, self.H, self.H)
 
     def features(self, obs: SearchObs) -> torch.Tensor:
         """The learned policies' observation vectors Eq. (16) ``[E, M, obs_dim]`` (the POC read as the map)."""
@@ -313,7 +454,7 @@ class DriftSearchEnv(UAVAgents):
 
     def state(self, obs: SearchObs) -> torch.Tensor:
         """Global state ``[E, state_dim]`` for centralised critics: every UAV's position / size, step / T and
-        the POC of 10 x 10 blocks of 1 km over its largest block."""
+        the POC of 10 x 10 blocks of ``ceil(H / 10)`` cells (1 km on the 10 km areas) over its largest block."""
         E = self.E
         k = -(-self.H // self.STATE_BLOCKS)
         poc = obs.poc[:, 0].reshape(E, 1, self.H, self.H)
@@ -364,22 +505,13 @@ class DriftSearchEnv(UAVAgents):
         Returns the observation, rewards ``[E, M]``, ``terminated`` (never) and ``truncated`` (from the
         episode's last step on) ``[E]``, and ``info`` with ``pos [E]`` (the expected POS so far), ``found [E]``
         (the fraction of survivors detected) and ``t_s``."""
-        E, M, H, g, case = self.E, self.M, self.H, self.grid, self.case
+        E, M, H, g = self.E, self.M, self.H, self.grid
         b = E * M
         pos = self.pos_m.reshape(b, 2)
         new_pos, frames, _ = move(pos, move_targets(action, pos, g.step_m, self._headings), g)
         self.pos_m = new_pos.reshape(E, M, 2)
         t0, self.t_s = self.t_s, self.t_s + g.step_s
-        drift(
-            self.survivors,
-            self.wind,
-            self.current,
-            t0,
-            self.t_s,
-            case.drift_step_s,
-            self._drift_rng,
-            case.jibe_per_hour,
-        )
+        self._survivors_to(self.t + 1, t0)
         idx, valid = look_cells(frames, g)  # [B, L, 2]
         flat = (idx[..., 0] * H + idx[..., 1]).reshape(E, -1)  # [E, M*L]
         valid = valid.reshape(E, -1)
