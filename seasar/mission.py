@@ -566,6 +566,7 @@ class _Mission:
                 false_p=cam.false_p,
                 size_m=sc.area.grid.size_m,
                 save=opts.rerun_save,
+                scenario=sc,  # a SAR case's POC, POS and survivors' tracks (the paper's: none)
             )
         except ViewerError as e:  # no display here: say how to record the view instead
             raise OSError(f"cannot open the Rerun viewer ({e}); use --rerun-save OUT.rrd") from None

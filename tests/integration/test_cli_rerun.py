@@ -95,3 +95,41 @@ def test_sitl_whose_log_cannot_be_read_back_says_so(tmp_path: Path, monkeypatch,
         == f"seasar sitl: cannot read the log back for its summary: cannot read {log}: No such file or directory"
     )
     assert "the simulator's account" in out and "Traceback" not in out + err
+
+
+def test_a_live_recording_of_a_sar_case_holds_its_poc_and_pos(tmp_path: Path):
+    """``seasar sitl --rerun-save`` on a SAR case draws the POC over time and the POS curve as the replay of
+    its log does; the paper case's live recording has no SAR layer."""
+    from rerun.chunk import RrdReader
+
+    def rows(rrd: Path) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for chunk in RrdReader(rrd).stream():
+            out[chunk.entity_path] = out.get(chunk.entity_path, 0) + len(chunk.to_record_batch())
+        return out
+
+    flags = (
+        "--uavs",
+        "2",
+        "--usvs",
+        "1",
+        "--lockstep",
+        "--duration-s",
+        "180",
+        "--agents",
+        "inproc",
+        "--base-port",
+        "0",
+    )
+    for scenario in ("drift-piw", "paper"):
+        rrd = tmp_path / f"{scenario}.rrd"
+        r = _seasar(
+            "sitl", "--scenario", scenario, *flags, "--no-log", "--rerun-save", str(rrd), timeout_s=240
+        )
+        assert r.returncode == 0, r.stderr
+        got = rows(rrd)
+        if scenario == "drift-piw":
+            assert got.get("/derived/sar/poc", 0) >= 3 and got.get("/derived/sar/pos", 0) >= 3, got
+        else:
+            assert not [e for e in got if e.startswith("/derived/sar/")], got
+            assert got.get("/sar/uav/1/telemetry/position", 0) > 0, got
