@@ -116,15 +116,17 @@ class GridReader:
         lon = lon0 + (np.asarray(lon, dtype=np.float64) - lon0 + 180.0) % 360.0 - 180.0
         return np.asarray(lat, dtype=np.float64), lon
 
-    def geodetic(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def geodetic(self, pos_m: np.ndarray, exact_beyond: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(lat, lon) degrees ``[N]`` of local positions ``[N, 2]``, the longitudes continuous about the
-        origin: by the frame's affine map where its conversion is linear, else read off its mesh."""
+        origin: by the frame's affine map where its conversion is linear, else read off its mesh, and a
+        point beyond the mesh by the frame's exact conversion (``exact_beyond``; the queries, which clamp to
+        the grid anyway, take the mesh's edge and skip the check)."""
         n, e = pos_m[:, 0], pos_m[:, 1]
         if self._affine is not None:
             (a0, an, ae), (b0, bn, be) = self._affine
             return a0 + n * an + e * ae, b0 + n * bn + e * be
         assert self._mesh is not None
-        return self._mesh.geodetic(pos_m)
+        return self._mesh.geodetic(pos_m, exact_beyond)
 
     def _inside(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
         """``[N]`` bool: within the grid's nodes (to a hundred-millionth of a degree, a millimetre)."""
@@ -141,7 +143,7 @@ class GridReader:
     # -- values --------------------------------------------------------------------------------------
     def _fractional(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fractional (row, column) ``[N]`` each, clamped to the grid."""
-        lat, lon = self.geodetic(pos_m)
+        lat, lon = self.geodetic(pos_m, exact_beyond=False)
         return _index(lat, self.lat_deg, self._rows, self._lat_step), _index(
             lon, self.lon_deg, self._cols, self._lon_step
         )
@@ -193,7 +195,7 @@ class GridReader:
     def land(self, pos_m: np.ndarray) -> np.ndarray | None:
         if self.land_mask is None:
             return None
-        lat, lon = self.geodetic(pos_m)
+        lat, lon = self.geodetic(pos_m, exact_beyond=False)  # beyond the mesh is beyond the grid: sea
         inside = self._inside(lat, lon)
         fy = _index(lat, self.lat_deg, self._rows, self._lat_step)
         fx = _index(lon, self.lon_deg, self._cols, self._lon_step)
@@ -273,10 +275,11 @@ class GeodeticMesh:
     def over(cls, frame: Any, extent_deg: tuple[float, float, float, float]) -> GeodeticMesh:
         return _mesh_cached(frame, extent_deg)
 
-    def geodetic(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lat, lon) degrees ``[N]`` of local positions ``[N, 2]``: off the mesh where it covers them, by the
-        frame's exact conversion where it does not (a point beyond the grid and its margin: rare, and a
-        clamped value there would put it at the mesh's edge, where a message naming it would be wrong)."""
+    def geodetic(self, pos_m: np.ndarray, exact_beyond: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(lat, lon) degrees ``[N]`` of local positions ``[N, 2]``: off the mesh where it covers them; where
+        it does not (a point beyond the grid and its margin), by the frame's exact conversion
+        (``exact_beyond``: a message naming such a point, the datum west of the grid, must not name the mesh's
+        edge), else the mesh's edge."""
         ny, nx = self._ny, self._nx
         ry = (pos_m[:, 0] - self.north0_m) / self.step_m
         rx = (pos_m[:, 1] - self.east0_m) / self.step_m
@@ -289,9 +292,9 @@ class GeodeticMesh:
             t[c + nx] * (1.0 - wx) + t[c + nx + 1] * wx
         ) * wy
         lat, lon = v.real, v.imag
-        off = (fy != ry) | (fx != rx)
-        if off.any():
-            lat, lon = lat.copy(), lon.copy()
+        beyond = exact_beyond and len(ry) > 0
+        if beyond and (ry.min() < 0.0 or rx.min() < 0.0 or ry.max() > ny - 1 or rx.max() > nx - 1):
+            off = (fy != ry) | (fx != rx)  # (lat, lon are views of v, a fresh array: written in place)
             elat, elon = self._frame.geodetic(pos_m[off, 0], pos_m[off, 1])
             lon0 = self._frame.origin_lon_deg
             lat[off] = np.asarray(elat, dtype=np.float64)
