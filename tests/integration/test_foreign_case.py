@@ -133,6 +133,7 @@ probable_error_nm = 0.5
 distress_utc = "{DISTRESS_LOCAL}"
 search_start_utc = 2024-07-01T10:45:00Z
 survivors = 3
+particles = 20000
 objects = [{{ kind = "raft_deep_ballast", share = 1.0 }}]
 forecast = {{ wind_dir_sd_deg = 0.0, wind_speed_sd_frac = 0.0, current_speed_sd_frac = 0.0, current_sd_kn = 0.0 }}
 
@@ -252,12 +253,17 @@ def test_the_drift_line_moves_with_the_files_current_and_the_leeway(flown: dict)
     assert expected_drift_m(8100.0) == pytest.approx(
         (1928.8 + 2119.0 - 40.0, -972.0 + 1589.2 + 53.4), abs=1.0
     )
-    # the tolerance: the centroid of 20,000 particles about a datum of sigma 786 m (0.5 NM probable error)
-    # and a downwind error of 61 mm/s a particle (490 m in 2 h 15 min) is off by sqrt(786^2 + 490^2) / 141
-    # = 6.6 m per axis (1 sigma); 35 m is five of those, and the tangent plane's meridian convergence over the
-    # 5 km between the area's origin and the datum turns the drift by 0.03 degrees, 2 m in 4 km. Measured:
-    # 2.3 m at worst. Leaving out the downwind offset moves the 2 h 15 min vertex by 204 m, the crosswind
-    # offsets 128 m, a current file's time axis read an hour off 122 m, the wind's components swapped 750 m.
+    # the tolerance: the centroid of the planners' 20,000 particles about a datum of sigma 786 m (0.5 NM
+    # probable error over 1.1774), each with a downwind error of DW_STD (U10 / 20 + 1/2) = 61 mm/s (490 m in
+    # 2 h 15 min), is off by sqrt(786^2 + 490^2) / sqrt(20,000) = 6.6 m per axis (1 sigma); five of those,
+    # and 5 m for the tangent plane's meridian convergence over the 5 km between the area's origin and the
+    # datum (0.03 degrees, 2 m in 4 km): 38 m. Measured: 2.3 m at worst. Leaving out the downwind offset
+    # moves the 2 h 15 min vertex by 204 m, the crosswind offsets 128 m, a current file's time axis read an
+    # hour off 122 m, the wind's components swapped 750 m.
+    sigma = 0.5 * 1852.0 / math.sqrt(2.0 * math.log(2.0))
+    spread = DW_STD * (math.hypot(*WIND_EN) / 20.0 + 0.5) * 8100.0
+    tolerance_m = 5.0 * math.hypot(sigma, spread) / math.sqrt(20_000) + 5.0
+    assert 35.0 < tolerance_m < 40.0
     t0 = DAY0_NS // 10**9
     worst = 0.0
     for (lon, lat), when in zip(coords, utc, strict=True):
@@ -268,7 +274,7 @@ def test_the_drift_line_moves_with_the_files_current_and_the_leeway(flown: dict)
         lat_x, lon_x = DATUM if dist == 0.0 else vincenty.vreckon(DATUM[0], DATUM[1], dist, az)
         off_m, _ = vincenty.vdist(float(lat_x), float(lon_x), lat, lon)
         worst = max(worst, float(off_m))
-        assert float(off_m) < 35.0, (when, (lat, lon), (float(lat_x), float(lon_x)), float(off_m))
+        assert float(off_m) < tolerance_m, (when, (lat, lon), (float(lat_x), float(lon_x)), float(off_m))
     # and it did move: 4 km north-north-east in the 2 h 15 min
     lon1, lat1 = coords[-1]
     moved, bearing = vincenty.vdist(DATUM[0], DATUM[1], lat1, lon1)
