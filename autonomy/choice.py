@@ -8,9 +8,11 @@ and onto each agent process's command line (:meth:`PolicyChoice.argv`), and an a
 it (``autonomy.agents.launch.make_node``).
 
 Each field is one family: its flag is ``--<field>``, and its choices, its default and its help come from
-the family's registry (:meth:`PolicyChoice.families`), so that adding a policy stays one registry line and
-a default is written once, in its registry. Importing this module imports the three registries and no
-policy code (no torch).
+the family's registry (:meth:`PolicyChoice.families`), so that adding a policy stays one registry line (or
+one entry point of an installed package, a plugin: ``docs/plugins.md``) and a default is written once, in
+its registry. A field may name a plugin's policy; the defaults are built-ins. Importing this module imports
+the three registries and no policy code (no torch); their plugins are read from the installed metadata when
+a name is first asked for.
 """
 
 from __future__ import annotations

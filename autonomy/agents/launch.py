@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import signal
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from seasar.autonomy.agents.inbox import Fanout
 from seasar.autonomy.agents.node import Node, run_nodes
 from seasar.autonomy.agents.profile import Profile
 from seasar.autonomy.choice import PolicyChoice
+from seasar.autonomy.registry import PluginError
 from seasar.sitl.scenario import Scenario
 
 
@@ -79,12 +82,14 @@ def run_agents(
     ``rejoin``: the agents join a mission under way (restarted after a crash), so they wait only for what
     was published after they subscribed (:attr:`Fanout.before`); their brains start afresh and rebuild
     from what their peers publish (maps, requests, telemetry). ``resume``: per vehicle (``uav/3``), the
-    (published, counts) of its crashed agent's last marker, which the restarted one counts on from."""
-    import contextlib
+    (published, counts) of its crashed agent's last marker, which the restarted one counts on from.
+
+    Returns 0; or 2, after one line on stderr, when a plugin policy the brains build fails
+    (:class:`~seasar.autonomy.registry.PluginError`: it does not import, or builds no policy of its family)."""
     import os
 
     from seasar.bridges.security import Keystore, vehicle_role
-    from seasar.bridges.zenoh.config import ZenohSettings, leaf_settings, open_session, role_tls
+    from seasar.bridges.zenoh.config import ZenohSettings, leaf_settings, role_tls
 
     stopped = {"flag": False}
     parent = os.getppid()
@@ -103,6 +108,24 @@ def run_agents(
                     for s in specs]  # fmt: skip
     else:
         settings = [leaf_settings(hub_endpoint)]
+    try:
+        _run(sc, specs, settings, policies, lockstep, profile_path, keys, rejoin, resume, stop)
+    except PluginError as e:  # a plugin policy the brains build (at the start, or a planner at a replan)
+        print(f"seasar agent: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _run(
+    sc: Scenario, specs: list[AgentSpec], settings: list, policies: PolicyChoice, lockstep: bool,
+    profile_path: str | None, keys: list[bytes | None], rejoin: bool,
+    resume: dict[str, tuple[int, dict[str, int]]] | None, stop: Callable[[], bool],
+) -> None:  # fmt: skip
+    """:func:`run_agents`' nodes on their sessions (``settings``), run until ``stop()``."""
+    import contextlib
+
+    from seasar.bridges.zenoh.config import open_session
+
     with contextlib.ExitStack() as stack:
         sessions = [stack.enter_context(open_session(z)) for z in settings]
         profile = Profile() if profile_path else None
@@ -127,4 +150,3 @@ def run_agents(
                 n.close()
             if profile is not None:
                 profile.write(profile_path)
-    return 0

@@ -52,7 +52,7 @@ from seasar.autonomy.charging.base import (
     USVCommand,
     USVStatus,
 )
-from seasar.autonomy.registry import Entry, Registry
+from seasar.autonomy.registry import Entry, Registry, missing_methods
 
 _HERE = "seasar.autonomy.charging"
 
@@ -60,6 +60,9 @@ SCHEDULERS = Registry(
     "scheduler",
     options=("constants", "path"),
     default="assign",  # what --scheduler flies when not given
+    group="seasar.scheduler",  # plugins' entry points (docs/plugins.md)
+    check=lambda built: missing_methods(built, "reset", "plan"),
+    probe=lambda: ((), {"constants": None}),
     entries=(
         Entry("assign", f"{_HERE}.assign:UrgencyAssignment", "urgency-weighted assignment of requests to decks"),
         Entry("auction", f"{_HERE}.auction:OnlineAuction", "the online auction, highest bidder wins"),
@@ -68,7 +71,8 @@ SCHEDULERS = Registry(
     ),
 )  # fmt: skip
 """The charging schedulers by name. Options: ``constants`` (:class:`FleetConstants`, default the paper's
-fleet), ``path`` (a learned scheduler's weights file instead of the shipped one)."""
+fleet), ``path`` (a learned scheduler's weights file instead of the shipped one). Installed plugins (entry
+points of the group ``seasar.scheduler``) follow the built-ins."""
 
 
 def make_scheduler(name: str, constants: FleetConstants | None = None, **options: Any) -> Scheduler:

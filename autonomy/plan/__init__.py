@@ -37,10 +37,36 @@ DEFAULT_DWELL_S = 0.0  # t_r, search time per waypoint (docs/assumptions.md, "SF
 
 _HERE = "seasar.autonomy.plan"
 
+
+def _not_routes(built: object, starts_m: np.ndarray, points_m: np.ndarray) -> str | None:
+    """Why a planner's ``built`` for ``starts_m [K, 2]``, ``points_m [N, 2]`` is not ``(routes, info)``: K
+    routes of waypoint indices that visit each of the N once, and a dict; None if it is."""
+    try:
+        routes, info = built  # type: ignore[misc]
+        visits = sorted(int(i) for route in routes for i in route)
+    except (TypeError, ValueError):
+        return "not a pair (routes, info), routes a list per USV of waypoint indices"
+    if len(routes) != len(starts_m):
+        return f"{len(routes)} routes for {len(starts_m)} USVs"
+    if visits != list(range(len(points_m))):
+        return f"its routes do not visit each of the {len(points_m)} waypoints once"
+    return None if isinstance(info, dict) else "its info is not a dict"
+
+
+def _probe() -> tuple[tuple, dict]:
+    """A planner's trial inputs: two USVs, three waypoints."""
+    starts, points = np.array([[0.0, 0.0], [0.0, 100.0]]), np.array([[50.0, 0.0], [80.0, 0.0], [60.0, 90.0]])
+    options = {"objective": "sum", "seed": 0, "speed_m_s": DEFAULT_SPEED_M_S, "dwell_s": DEFAULT_DWELL_S}
+    return (starts, points), {**options, "sfs_config": None}
+
+
 PLANNERS = Registry(
     "planner",
     options=("objective", "seed", "speed_m_s", "dwell_s", "sfs_config"),
     default="greedy",  # what --planner flies when not given
+    group="seasar.planner",  # plugins' entry points (docs/plugins.md)
+    check=_not_routes,
+    probe=_probe,
     entries=(
         Entry(
             "greedy", f"{_HERE}.greedy:greedy_routes", "the cheapest extension of any USV's path, repeated"
@@ -50,7 +76,9 @@ PLANNERS = Registry(
     ),
 )
 """The USV planners by name. A planner is a function ``(starts_m [K, 2], points_m [N, 2], **options) ->
-(routes by USV, info dict)`` over validated inputs, taking the options it needs."""
+(routes by USV, info dict)`` over validated inputs, taking the options it needs. Installed plugins (entry
+points of the group ``seasar.planner``) follow the built-ins; what a plugin returns is checked (every waypoint
+once, a route per USV)."""
 
 
 def plan_routes(

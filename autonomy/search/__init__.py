@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from seasar.autonomy.registry import Entry, Registry
+from seasar.autonomy.registry import Entry, Registry, missing_methods
 from seasar.autonomy.search.base import SarView, SearchGrid, SearchObs, SearchPolicy, search_grid
 
 _HERE = "seasar.autonomy.search"
@@ -41,6 +41,9 @@ POLICIES = Registry(
     options=("seed", "path", "sar"),
     default="partitioned",  # what --search flies when not given
     sar_default="greedy_ig",  # ... on a SAR case: the best measured there (docs/results/drift.md)
+    group="seasar.search",  # plugins' entry points (docs/plugins.md)
+    check=lambda built: missing_methods(built, "reset", "act"),
+    probe=lambda: ((), {"seed": 0}),
     entries=(
         Entry("lma", f"{_HERE}.lawnmower:LawnmowerPolicy", "the paper's lawnmower, one sweep of the area"),
         Entry("partitioned", f"{_HERE}.lawnmower:PartitionedLawnmowerPolicy",
@@ -61,7 +64,7 @@ POLICIES = Registry(
 )  # fmt: skip
 """The search policies by name. Options: ``seed`` (policies that draw), ``path`` (a learned policy's
 weights file instead of the shipped one), ``sar`` (a SAR case: a learned policy loads the weights trained on
-drifting survivors)."""
+drifting survivors). Installed plugins (entry points of the group ``seasar.search``) follow the built-ins."""
 
 
 def make_policy(name: str, **options: Any) -> SearchPolicy:

@@ -6,10 +6,12 @@ Each subcommand is a module in this package that defines ``NAME`` (the subcomman
 shared file. Heavy imports belong inside ``run`` to keep ``seasar --help`` fast.
 
 Errors a user can fix (bad flags, malformed files) are printed as one line ``seasar: error: ...`` with exit
-code 2, never a traceback. What several commands share (the :class:`~seasar.cli.args.UsageError` type,
-argument types, output-path checks, the scenario, policy and Zenoh flags) is :mod:`seasar.cli.args`; an
-existing log is moved aside, not overwritten, by :func:`seasar.bridges.recorder.move_aside` where the file
-is created.
+code 2, never a traceback; so is a plugin policy that cannot be built (a
+:class:`~seasar.autonomy.registry.PluginError`, ``docs/plugins.md``; ``seasar policies`` lists every
+family's policies, built in and from plugins). What several commands share (the
+:class:`~seasar.cli.args.UsageError` type, argument types, output-path checks, the scenario, policy and
+Zenoh flags) is :mod:`seasar.cli.args`; an existing log is moved aside, not overwritten, by
+:func:`seasar.bridges.recorder.move_aside` where the file is created.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import sys
 from collections.abc import Sequence
 from types import ModuleType
 
+from seasar.autonomy.registry import PluginError
 from seasar.cli.args import UsageError
 from seasar.sitl.configlib import ConfigError
 
@@ -105,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return e.code if isinstance(e.code, int) else 0 if e.code is None else 2
     try:
         return int(args._run(args) or 0)
-    except (UsageError, ConfigError) as e:
+    except (UsageError, ConfigError, PluginError) as e:  # a plugin policy built by a command (eval search)
         print(f"seasar: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

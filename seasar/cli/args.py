@@ -201,8 +201,9 @@ def check_keys(args: argparse.Namespace, *roles: str, links: Sequence[str] = ())
 
 def add_policy_arguments(p: argparse.ArgumentParser) -> None:
     """``--search``, ``--planner`` and ``--scheduler``: one flag per field of
-    :class:`~seasar.autonomy.choice.PolicyChoice`, its registry's names as choices and its default (importing
-    the registries imports no policy code and no torch, so ``seasar --help`` stays fast)."""
+    :class:`~seasar.autonomy.choice.PolicyChoice`, its registry's names as choices (the installed plugins'
+    among them) and its default (importing the registries and reading the plugins' entry points imports no
+    policy code and no torch, so ``seasar --help`` stays fast)."""
     from seasar.autonomy.choice import PolicyChoice
 
     for name, reg, what in PolicyChoice.families():
@@ -211,7 +212,12 @@ def add_policy_arguments(p: argparse.ArgumentParser) -> None:
             if reg.sar_default == reg.default
             else f"{reg.default}; {reg.sar_default} on a SAR case"
         )
+        plugins = [e.name for e in reg.plugins]
         text = f"{what}: {', '.join(reg.names)} (default: {default})"
+        if plugins:
+            text += f"; {', '.join(plugins)} from plugins (seasar policies)"
+        if reg.ignored:
+            text += f"; {'; '.join(reg.ignored)}"
         p.add_argument(f"--{name}", choices=reg.names, default=None, metavar="NAME", help=text)
 
 
@@ -221,19 +227,25 @@ def policy_choice(args: argparse.Namespace, sar: bool = False) -> PolicyChoice:
 
     Each learned policy among them is loaded once, here, so a weights file that is missing or not such a
     policy is one line from the command (not a traceback in every agent process, and a fleet left waiting
-    for them). Raises :class:`UsageError`."""
+    for them); each plugin among them is built once on its family's trial inputs (:meth:`Registry.probe`),
+    so one that does not import or builds no policy of its family is one line too. Raises
+    :class:`UsageError`."""
     from seasar.autonomy.choice import PolicyChoice
+    from seasar.autonomy.registry import PluginError
 
     policies = PolicyChoice(
         **{name: getattr(args, name) or reg.default_for(sar) for name, reg, _ in PolicyChoice.families()}
     )
     for name, reg, _what in PolicyChoice.families():
         chosen = getattr(policies, name)
-        if reg.entry(chosen).learned:
-            try:
+        entry = reg.entry(chosen)
+        try:
+            if entry.learned:
                 reg.build(chosen)
-            except (OSError, ValueError) as e:
-                raise UsageError(f"--{name} {chosen}: {e}") from None
+            elif entry.plugin:
+                reg.probe(chosen)
+        except (PluginError, OSError, ValueError) as e:
+            raise UsageError(f"--{name} {chosen}: {e}") from None
     return policies
 
 

@@ -127,7 +127,7 @@ def _print_table(curves: dict, seeds: int, seed_base: int) -> None:
     for n, c in curves.items():
         vals = [float(c[:, s].mean()) for s in steps]
         print(
-            f"{LABELS[n]:<24}"
+            f"{LABELS.get(n, n):<24}"
             + "".join(f"{100 * v:>7.1f}%" for v in vals)
             + f"{100 * float(c[:, -1].min()):>8.1f}%"
         )
@@ -158,7 +158,7 @@ def _fig3_coverage(curves: dict, seeds: int, path: object) -> None:
     t_axis = torch.arange(T + 1).numpy()
     for n, c in curves.items():
         mean, std = c.mean(0).numpy() * 100, c.std(0, unbiased=False).numpy() * 100
-        ax.plot(t_axis, mean, label=LABELS[n], lw=1.8)
+        ax.plot(t_axis, mean, label=LABELS.get(n, n), lw=1.8)
         ax.fill_between(t_axis, mean - std, mean + std, alpha=0.2)
     ax.set_xlabel("time step (one step = 500 m at 40 km/h, 45 s)")
     ax.set_ylabel("coverage [%]")
@@ -219,7 +219,7 @@ def _fig2_map(pol, cfg, name: str, seed: int, map_steps: list[int], path: object
         ax.set_xlabel("east [km]", fontsize=6)
         ax.set_ylabel("north [km]", fontsize=6)
     fig.suptitle(
-        f"Fig. 2: fleet target probability under {LABELS[name]} (dark = high, grey = prior 0.5;"
+        f"Fig. 2: fleet target probability under {LABELS.get(name, name)} (dark = high, grey = prior 0.5;"
         f" red circles = true targets, lines = last {tail} steps, seed {seed})",
         fontsize=8,
     )

@@ -3,6 +3,8 @@ defaults from the family registries, its flags, the agents' command line and the
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from seasar.autonomy.charging import SCHEDULERS
@@ -89,3 +91,96 @@ def test_the_agents_command_line_and_the_log_carry_the_same_choice() -> None:
         ("planner", "sfs"),
         ("scheduler", "auction"),
     ]
+
+
+PLUGIN_SRC = '''
+class Hover:
+    """Every UAV stays where it is (a plugin)."""
+
+    built = 0
+
+    def __init__(self):
+        Hover.built += 1
+
+    def reset(self, obs):
+        pass
+
+    def act(self, obs):
+        return obs.pos_m.clone()
+
+
+def not_a_policy(seed=0):
+    return "hover"
+'''
+
+
+@pytest.fixture
+def search_plugins(tmp_path, monkeypatch):  # noqa: ANN001, ANN201
+    """The search registry with the distribution ``hover-plugins 0.3`` installed in ``tmp_path``: ``hover``
+    (a policy), ``broken`` (a missing module) and ``notapolicy`` (builds a string)."""
+    from tests.unit.test_registry import fake_distribution
+
+    table = {
+        "hover": "hover_plugin:Hover",
+        "broken": "no_such_hover:Hover",
+        "notapolicy": "hover_plugin:not_a_policy",
+    }
+    fake_distribution(
+        tmp_path, "hover-plugins", "0.3", {"seasar.search": table}, {"hover_plugin": PLUGIN_SRC}
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    POLICIES.refresh()
+    yield POLICIES
+    monkeypatch.undo()
+    sys.modules.pop("hover_plugin", None)
+    POLICIES.refresh()
+
+
+def test_a_plugin_is_a_choice_and_is_built_once_before_the_mission(search_plugins) -> None:  # noqa: ANN001
+    import importlib
+
+    command = ["sitl", "--search", "hover"]
+    assert policy_choice(build_parser(command).parse_args(command)) == PolicyChoice(search="hover")
+    assert importlib.import_module("hover_plugin").Hover.built == 1  # probed: it imports and is a policy
+    assert search_plugins.entry("hover").source == "hover-plugins 0.3"
+
+
+@pytest.mark.parametrize(
+    ("name", "cause"),
+    [
+        ("broken", "(hover-plugins 0.3, no_such_hover:Hover): cannot be imported: ModuleNotFoundError: "
+                   "No module named 'no_such_hover'"),
+        ("notapolicy", "(hover-plugins 0.3, hover_plugin:not_a_policy): it built a str, not a search policy: "
+                       "it has no reset() or act() method"),
+    ],
+)  # fmt: skip
+def test_a_broken_plugin_is_one_line_from_the_command(search_plugins, name: str, cause: str) -> None:  # noqa: ANN001
+    from seasar.cli.args import UsageError
+
+    command = ["sitl", "--search", name]
+    with pytest.raises(UsageError) as caught:
+        policy_choice(build_parser(command).parse_args(command))
+    assert str(caught.value) == f"--search {name}: search policy plugin {name!r} {cause}"
+    command = ["sitl", "--search", "lma"]  # the others are untouched
+    assert policy_choice(build_parser(command).parse_args(command)).search == "lma"
+
+
+def test_an_agent_process_stops_with_one_line_when_a_plugin_fails(monkeypatch, capsys) -> None:  # noqa: ANN001
+    """Where the brains build their policies (``launch.run_agents``): a plugin that fails there (a planner
+    at a replan, say) ends the agent process with one line and exit code 2, not a traceback."""
+    import signal
+
+    from seasar.autonomy.agents import launch
+    from seasar.autonomy.registry import PluginError
+    from seasar.sitl.scenario import load_scenario
+
+    def fail(*args: object) -> None:
+        raise PluginError("planner plugin 'p' (p-dist 1.0, p:plan)", "building it failed: KeyError: 3")
+
+    monkeypatch.setattr(signal, "signal", lambda *args: None)  # the test process keeps its handlers
+    monkeypatch.setattr(launch, "_run", fail)
+    code = launch.run_agents(load_scenario("paper"), [], "tcp/127.0.0.1:7447", PolicyChoice(), True)
+    assert code == 2
+    assert capsys.readouterr().err == (
+        "seasar agent: error: planner plugin 'p' (p-dist 1.0, p:plan): building it failed: KeyError: 3\n"
+    )

@@ -6,6 +6,7 @@ import inspect
 import re
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 
 from seasar.autonomy.charging import SCHEDULERS
 from seasar.autonomy.plan import PLANNERS
-from seasar.autonomy.registry import Entry, Registry, UnknownName
+from seasar.autonomy.registry import Entry, PluginError, Registry, UnknownName
 from seasar.autonomy.search import POLICIES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -117,3 +118,171 @@ def test_the_documented_example_adds_a_policy(tmp_path: Path, monkeypatch: pytes
     start = obs.pos_m.clone()
     obs, *_ = env.step(pol.act(obs))
     assert torch.allclose(obs.pos_m, start)  # held: no UAV moved
+
+
+# Plugins: entry points of installed distributions (docs/plugins.md) ---------------------------------------
+
+
+def fake_distribution(
+    site: Path,
+    name: str,
+    version: str,
+    groups: dict[str, dict[str, str]],
+    modules: dict[str, str] | None = None,
+) -> Path:
+    """Install by hand, into the folder ``site``, what pip leaves of a distribution: its ``.dist-info``
+    (METADATA and ``entry_points.txt``, ``groups``: group -> {name: "module:attr"}) and ``modules`` (name ->
+    source), so that ``importlib.metadata`` finds it once ``site`` is on the path; returns ``site``."""
+    info = site / f"{name.replace('-', '_')}-{version}.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
+    eps = "".join(
+        f"[{group}]\n" + "".join(f"{k} = {v}\n" for k, v in table.items()) + "\n"
+        for group, table in groups.items()
+    )
+    (info / "entry_points.txt").write_text(eps)
+    for mod, src in (modules or {}).items():
+        (site / f"{mod}.py").write_text(src)
+    return site
+
+
+WIDGET_GROUP = "seasar.test-widget"
+PLUGIN_SRC = '''
+import sys
+
+class Gadget:
+    """A gadget, from a plugin.
+
+    More words.
+    """
+    def reset(self):
+        pass
+
+    def act(self):
+        return "gadget"
+
+def make_described(seed=0):
+    return Gadget()
+
+make_described.help = "from its help attribute"
+
+def make_nothing():
+    return 42
+
+def make_failing():
+    raise RuntimeError("no gadget today\\n(second line)")
+'''
+
+
+@pytest.fixture
+def widgets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Registry:
+    """A family with a plugin group, two built-ins and a distribution ``widget-plugins 1.2`` installed in
+    ``tmp_path``: a good plugin, one with a help attribute, one shadowing a built-in, one of a missing
+    module, one building no widget and one whose factory raises; and, later on the path, ``later-widgets
+    2.0`` with a plugin of a name the first took."""
+    table = {
+        "gadget": "widget_plugin_mod:Gadget",
+        "described": "widget_plugin_mod:make_described",
+        "a": "widget_plugin_mod:Gadget",
+        "missing": "no_such_widget_module:Thing",
+        "nothing": "widget_plugin_mod:make_nothing",
+        "failing": "widget_plugin_mod:make_failing",
+    }
+    fake_distribution(
+        tmp_path, "widget-plugins", "1.2", {WIDGET_GROUP: table}, {"widget_plugin_mod": PLUGIN_SRC}
+    )
+    later = {WIDGET_GROUP: {"gadget": "widget_plugin_mod:make_nothing"}}
+    monkeypatch.syspath_prepend(str(fake_distribution(tmp_path / "later", "later-widgets", "2.0", later)))
+    monkeypatch.syspath_prepend(str(tmp_path))  # before "later" on the path
+    monkeypatch.delitem(sys.modules, "widget_plugin_mod", raising=False)
+    reg = Registry(
+        "widget",
+        options=("seed",),
+        entries=(Entry("a", f"{__name__}:widget", "a widget"), Entry("b", f"{__name__}:widget", "b widget")),
+        group=WIDGET_GROUP,
+        check=lambda built: None if callable(getattr(built, "act", None)) else "it has no act()",
+    )
+    reg.refresh()
+    yield reg
+    monkeypatch.undo()
+    sys.modules.pop("widget_plugin_mod", None)
+    reg.refresh()  # what other tests read: the installed plugins without this one
+
+
+def test_a_plugin_joins_its_family_without_being_imported(widgets: Registry) -> None:
+    assert widgets.names == ("a", "b", "gadget", "described", "missing", "nothing", "failing")
+    assert widgets.entry("gadget").source == "widget-plugins 1.2"
+    assert widgets.entry("a").source == "built-in"
+    assert [e.name for e in widgets.plugins] == ["gadget", "described", "missing", "nothing", "failing"]
+    assert "widget_plugin_mod" not in sys.modules  # names and sources are metadata
+    assert widgets.build("gadget", seed=3).act() == "gadget"
+    assert "widget_plugin_mod" in sys.modules
+
+
+def test_a_plugin_help_is_its_factory_docstring_or_help_attribute(widgets: Registry) -> None:
+    assert widgets.help("gadget") == "A gadget, from a plugin."
+    assert widgets.help("described") == "from its help attribute"
+    assert widgets.help("nothing") == "(no help line)"
+    assert widgets.help("a") == "a widget"
+    assert widgets.help_or_why("missing") == (
+        "BROKEN: cannot be imported: ModuleNotFoundError: No module named 'no_such_widget_module'"
+    )
+
+
+def test_a_plugin_never_shadows_a_built_in(widgets: Registry) -> None:
+    assert widgets.entry("a").source == "built-in"
+    assert widgets.build("a", seed=1) == {"size": 1}  # the built-in's factory, not the plugin's Gadget
+    assert widgets.ignored == (
+        "widget plugin 'a' of widget-plugins 1.2 ignored: a built-in widget has that name",
+        "widget plugin 'gadget' of later-widgets 2.0 ignored: the widget plugin of widget-plugins 1.2 has that name",
+    )
+    assert widgets.entry("gadget").source == "widget-plugins 1.2"  # the first on the path
+
+
+def test_a_broken_plugin_is_one_line_naming_it_and_its_cause(widgets: Registry) -> None:
+    who = "widget plugin '{}' (widget-plugins 1.2, {})"
+    cases = {
+        "missing": ("no_such_widget_module:Thing",
+                    "cannot be imported: ModuleNotFoundError: No module named 'no_such_widget_module'"),
+        "nothing": ("widget_plugin_mod:make_nothing", "it built a int, not a widget: it has no act()"),
+        "failing": ("widget_plugin_mod:make_failing",
+                    "building it failed: RuntimeError: no gadget today (second line)"),
+    }  # fmt: skip
+    for name, (factory, cause) in cases.items():
+        with pytest.raises(PluginError) as caught:
+            widgets.build(name)
+        assert str(caught.value) == f"{who.format(name, factory)}: {cause}"
+        assert caught.value.cause == cause and "\n" not in str(caught.value)
+    assert widgets.build("b") == {"size": 1}  # the others still build
+
+
+def test_a_default_is_a_built_in(widgets: Registry) -> None:
+    with pytest.raises(UnknownName, match=r"unknown widget 'gadget' \(choose from a, b\)"):
+        Registry(
+            "widget",
+            (),
+            (Entry("a", "x:a", "a"), Entry("b", "x:b", "b")),
+            default="gadget",
+            group=WIDGET_GROUP,
+        )
+
+
+def test_each_family_checks_what_a_plugin_builds() -> None:
+    """The shipped families' checks: a search policy has reset() and act(), a scheduler reset() and plan(),
+    a planner's routes visit every waypoint once with one route per USV."""
+    starts, points = np.zeros((2, 2)), np.zeros((3, 2))
+    assert POLICIES.check(object()) == "it has no reset() or act() method"
+    assert POLICIES.check(POLICIES.build("lma")) is None
+    assert SCHEDULERS.check(types.SimpleNamespace(reset=lambda: None)) == "it has no plan() method"
+    assert PLANNERS.check(([[0, 2], [1]], {}), starts, points) is None
+    assert PLANNERS.check(([[0, 2], [1, 1]], {}), starts, points) == (
+        "its routes do not visit each of the 3 waypoints once"
+    )
+    assert PLANNERS.check(([[0, 1, 2]], {}), starts, points) == "1 routes for 2 USVs"
+    assert PLANNERS.check(([[0, 2], [1]], None), starts, points) == "its info is not a dict"
+    assert PLANNERS.check([[0, 1, 2]], starts, points).startswith("not a pair (routes, info)")
+
+
+def test_a_family_probe_builds_a_planner_on_a_tiny_problem() -> None:
+    routes, info = PLANNERS.probe("greedy")
+    assert sorted(i for r in routes for i in r) == [0, 1, 2] and len(routes) == 2
