@@ -66,8 +66,9 @@ def resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
     resolved = dict(forcing)
     for q in QUANTITIES:
         v = forcing.get(q)
-        if isinstance(v, str) and v and not Path(v).is_absolute():
-            resolved[q] = str((base / v).resolve())
+        if isinstance(v, str) and v:
+            path = Path(v).expanduser()  # "~/forecasts/wind.nc" is the user's home, as a shell reads it
+            resolved[q] = str(path if path.is_absolute() else (base / path).resolve())
     return {**data, "sar": {**sar, "forcing": resolved}}
 
 
@@ -145,6 +146,16 @@ def check_forcing(case: Any, size_m: float, duration_s: float) -> None:
         land = r.land(datum)
         if land is not None and land[0]:
             raise ForcingError(f"{key}: the datum lies on land by the file's land mask")
+        corners = np.array([[0.0, 0.0], [0.0, size_m], [size_m, 0.0], [size_m, size_m]])
+        outside = ~r.covers(t_in, corners)
+        if outside.any():  # particles there would drift in the edge's values, unsaid
+            lat, lon = r.geodetic(corners[outside])
+            la0, la1, lo0, lo1 = r.extent_deg
+            where = ", ".join(f"({a:.4f}, {o:.4f})" for a, o in zip(lat, lon, strict=True))
+            raise ForcingError(
+                f"{key}: the search area reaches beyond its grid (lat {la0:g} to {la1:g}, lon {lo0:g} to "
+                f"{lo1:g}) at the corner(s) {where}; give a file that covers the whole area"
+            )
 
 
 def _utc(epoch: np.datetime64 | None, t_s: float) -> str:

@@ -143,8 +143,10 @@ search_start_utc = "2025-01-15T01:00:00Z"
 
 
 def test_a_case_on_the_earth_lays_its_area_over_the_cloud_the_files_drive(tmp_path: Path) -> None:
-    """Without an [area] origin, the area is centred on the forecast cloud at the search start: an hour of
-    0.5 m/s to the east puts the datum some 1800 m west of the centre (less the run's forecast error)."""
+    """Without an [area] origin, the area is centred on the forecast cloud's path over the search: 0.5 m/s
+    to the east from an hour before the search start to its end (an hour later) puts the cloud 1800 m east of
+    the datum at the start and 3600 m at the end, so the datum some 2700 m west of the centre (less the
+    run's forecast error)."""
     field_files(tmp_path, current=(0.0, 0.5))
     sar = """datum = { lat_deg = 36.045, lon_deg = 120.055 }
 probable_error_m = 100.0
@@ -158,7 +160,7 @@ search_start_utc = "2025-01-15T01:30:00Z"
     sc = load(tmp_path, text)
     north, east = sc.sar.datum_m
     assert north == pytest.approx(5000.0, abs=150.0)
-    assert east == pytest.approx(5000.0 - 1800.0, abs=400.0)  # current scale sd 0.2, offset sd 0.05 m/s
+    assert east == pytest.approx(5000.0 - 2700.0, abs=550.0)  # current scale sd 0.2, offset sd 0.05 m/s
 
 
 def test_a_perturbed_grid_turns_scales_and_offsets_the_whole_vector(tmp_path: Path) -> None:
@@ -260,6 +262,8 @@ def test_bad_forcing_lines(tmp_path: Path, capsys: pytest.CaptureFixture) -> Non
     zeros = np.zeros(shape)
     write(tmp_path / "novars.nc", zeros, zeros, LAT, LON, hours=HOURS, names=("foo", "bar"))
     write(tmp_path / "far.nc", zeros, zeros, LAT + 1.0, LON, hours=HOURS)
+    n = 4  # 35.9 .. 36.05 N: the datum (36.045 N) inside, the area's north edge (36.09 N) not
+    write(tmp_path / "narrow.nc", zeros[:, :n], zeros[:, :n], LAT[:n], LON, hours=HOURS)
     (tmp_path / "junk.nc").write_text("not a NetCDF file\n" * 20)
     ashore = {"land_binary_mask": (("lat", "lon"), np.ones((len(LAT), len(LON)), np.int8))}
     write(tmp_path / "ashore.nc", zeros, zeros, LAT, LON, hours=HOURS, extra=ashore)
@@ -269,6 +273,12 @@ def test_bad_forcing_lines(tmp_path: Path, capsys: pytest.CaptureFixture) -> Non
             'current = "far.nc"',
             3600.0,
             r"sar\.forcing\.current: .*far\.nc: the datum \(36\.0451, 120\.0555\) lies outside its grid",
+        ),
+        (
+            'current = "narrow.nc"',
+            3600.0,
+            r"sar\.forcing\.current: .*narrow\.nc: the search area reaches beyond its grid \(lat 35\.9 to 36\.05, "
+            r"lon 119\.9 to 120\.3\) at the corner\(s\) \(36\.0901, 120\.0000\), \(36\.0901, 120\.1109\); give a file",
         ),
         ('current = "junk.nc"', 3600.0, r"sar\.forcing\.current: .*junk\.nc: cannot read as NetCDF"),
         ('wind = "missing.nc"', 3600.0, r"sar\.forcing\.wind: .*missing\.nc: no such file"),
@@ -351,3 +361,17 @@ def test_the_bundled_files_drift_as_opendrift_drifts_them() -> None:
     for r in rows:
         assert r["centroid_frac"] < 0.05, r
         assert abs(r["rms_ratio"] - 1.0) < 0.15, r
+
+
+def test_a_forcing_path_from_the_home_folder_is_the_users_home(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    """``wind = "~/forecasts/wind.nc"`` is read from the home folder, as a shell reads it, not from a folder
+    named ``~`` beside the scenario."""
+    home = tmp_path / "home"
+    (home / "forecasts").mkdir(parents=True)
+    field_files(home / "forecasts")
+    monkeypatch.setenv("HOME", str(home))
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    text = scenario_text(forcing='wind = "~/forecasts/wind.nc"\ncurrent = "~/forecasts/current.nc"')
+    sc = load(cases, text)
+    assert sc.sar.forcing.wind == str(home / "forecasts" / "wind.nc")
