@@ -1,6 +1,6 @@
 """Speed of the SAR-case machinery: the agents' predictive map and the batched drift env.
 
-Run by hand: ``.venv/bin/python bench/drift.py [--case drift-piw] [--envs 64 128] [--repeat 3] [--threads 1]``.
+Run by hand: ``.venv/bin/python bench/drift.py [--case drift-piw] [--envs 64 128] [--repeat 5] [--threads 1]``.
 Prints:
 
 * **map**: one UAV agent's decision step at the case's particle count (20,000): the looks of one step of
@@ -11,12 +11,15 @@ Prints:
 * **env**: ``DriftSearchEnv.step`` with random headings for E = 64 and 128 (``--envs``) environments of
   5 UAVs, 2000 particles each, after a warm-up step, on the synthetic fields (``drift-piw``) and on the
   NetCDF forcing (``drift-netcdf``: the same case but for its forcing) side by side: the two envs built one
-  after the other, then their 40 steps timed in turn ``--repeat`` times (the best of each, so that a change
-  of the machine's load falls on both); UAV-steps per wall second and the ratio NetCDF / synthetic
-  (target: at least 0.80, issue 32), first with the POS alone (``credit=False``, what evaluation runs),
-  then with the learner's per-UAV rewards (training). Target (issue 16): 50,000 UAV-steps per second.
-  Then each env's reset (its E clouds drifted from the distress over the 4 h episode: where a forecast
-  file costs most) and the rate of a whole 4 h episode with its reset, from those two times.
+  after the other, then the same 40 steps of each timed in turn ``--repeat`` times, which env goes first
+  alternating (the best of each, so that a change of the machine's load falls on both); UAV-steps per wall
+  second and the ratio NetCDF / synthetic (target: at least 0.80, issue 32), first with the POS alone
+  (``credit=False``, what evaluation runs), then with the learner's per-UAV rewards (training). Target
+  (issue 16): 50,000 UAV-steps per second. Then each env's reset (its E clouds drifted from the distress
+  over the 4 h episode, where a forecast file costs: the best of the build and a second reset, taken in
+  the other order) and the rate of a whole 4 h episode with its reset, from those two times. Last, whole
+  episodes (reset and steps, timed) as the trainer flies them: E = 16, 1000 particles, 2 h, 120 s drift
+  steps.
 """
 
 from __future__ import annotations
@@ -102,11 +105,15 @@ def build_envs(n_envs: int) -> tuple[dict[str, DriftSearchEnv], dict[str, list],
 
 
 def time_steps(envs: dict[str, DriftSearchEnv], acts: dict[str, list], repeat: int) -> dict[str, float]:
-    """UAV-steps per wall second of each env, the best of ``repeat`` runs of :data:`STEPS` steps taken in
-    turn."""
+    """UAV-steps per wall second of each env: the best of ``repeat`` runs of the same :data:`STEPS` steps
+    (each env reset to its episode, which keeps its cloud, and its warm-up step taken before each run), the
+    envs taken in turn, first one then the other first."""
     best = dict.fromkeys(envs, float("inf"))
-    for _ in range(repeat):
-        for scen, env in envs.items():
+    for r in range(repeat):
+        for scen in list(envs)[:: 1 if r % 2 == 0 else -1]:
+            env = envs[scen]
+            env.reset(0)
+            env.step(acts[scen][0])
             t0 = time.perf_counter()
             for a in acts[scen][1:]:
                 env.step(a)
@@ -125,6 +132,10 @@ def bench_env(n_envs: int, repeat: int) -> None:
             f"env  E = {n_envs:>3}  {SYNTHETIC} {r[SYNTHETIC]:>8,.0f}  {NETCDF} {r[NETCDF]:>8,.0f} UAV-steps/s wall  "
             f"netcdf / synthetic {r[NETCDF] / r[SYNTHETIC]:.2f} (target >= 0.80), {what}"
         )
+    for scen in (NETCDF, SYNTHETIC):  # a second reset of each (new clouds), in the other order: the best kept
+        t0 = time.perf_counter()
+        envs[scen].reset(1)
+        built[scen] = min(built[scen], time.perf_counter() - t0)
     env = envs[SYNTHETIC]
     uav_steps = env.steps * env.E * env.M  # one 4 h episode
     episode = {s: uav_steps / (built[s] + uav_steps / rates[False][s]) for s in envs}
@@ -135,11 +146,39 @@ def bench_env(n_envs: int, repeat: int) -> None:
     )
 
 
+def bench_training_episodes(repeat: int) -> None:
+    """Whole episodes as ``seasar train drift`` flies them (its env: E = 16, 1000 particles, 120 s drift
+    steps, 2 h; the per-UAV rewards): a reset to new episodes (new clouds) and every step, synthetic and NetCDF
+    in turn, which goes first alternating; the best of ``repeat`` of each, in UAV-steps per wall second."""
+    cfg = DriftEnvConfig(episode_s=7200.0, particles=1000, drift_step_s=120.0)
+    envs = {
+        s: DriftSearchEnv(dataclasses.replace(cfg, scenario=s), n_envs=16, seed=0)
+        for s in (SYNTHETIC, NETCDF)
+    }
+    pol = make_policy("random", seed=0)
+    best = dict.fromkeys(envs, float("inf"))
+    for r in range(repeat):
+        for scen in list(envs)[:: 1 if r % 2 == 0 else -1]:
+            env = envs[scen]
+            t0 = time.perf_counter()
+            obs, _ = env.reset(1 + r)
+            pol.reset(obs)
+            for _ in range(env.steps):
+                obs = env.step(pol.act(obs)).obs
+            best[scen] = min(best[scen], time.perf_counter() - t0)
+    env = envs[SYNTHETIC]
+    rate = {s: env.steps * env.E * env.M / t for s, t in best.items()}
+    print(
+        f"env  training episodes (E = 16, 1000 particles, 2 h, reset included): {SYNTHETIC} {rate[SYNTHETIC]:,.0f}  "
+        f"{NETCDF} {rate[NETCDF]:,.0f} UAV-steps/s wall  netcdf / synthetic {rate[NETCDF] / rate[SYNTHETIC]:.2f}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--case", default=SYNTHETIC, help="the map's case")
     ap.add_argument("--envs", type=int, nargs="+", default=[64, 128], help="E of the env's rows")
-    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each env's steps (the best kept)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed runs of each env's steps (the best kept)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -150,6 +189,7 @@ def main() -> None:
     )
     for e in args.envs:
         bench_env(e, args.repeat)
+    bench_training_episodes(args.repeat)
 
 
 if __name__ == "__main__":
