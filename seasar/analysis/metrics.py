@@ -107,6 +107,7 @@ _NS = 1e9
 # A UAV counts as at search altitude from this share of it up: where the simulator's camera takes frames
 # (sitl.world.World.camera_frames).
 SEARCH_ALT_FRAC = 0.9
+BASE_DECK = -1  # the base vessel of the base_vessel world as a UAV's destination (it is no USV)
 SURFACE_BELOW_M = 3.0  # a log without a landed state: a UAV this low sits on the sea or a deck (1 m high)
 _AIRBORNE = (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
 
@@ -172,6 +173,8 @@ class MetricsAccumulator:
         self.last_sync: dict[tuple[str, int], codecs.Sync] = {}
         self.search_alt_m = (sc.uav if sc is not None else UAVParams()).search_alt_m
         self._bound: dict[int, tuple[str, int]] = {}  # uav -> (request, USV) while bound for a deck
+        # the base_vessel world assigns nothing: a UAV flies to the base as soon as its request opens
+        self._to_base = sc is not None and sc.charger.base_vessel
         self._reached: set[str] = set()  # requests whose UAV reached a deck or withdrew them
 
     # -- input --------------------------------------------------------------------------------------
@@ -348,6 +351,8 @@ class MetricsAccumulator:
                 del self._bound[int(m.uav_id)]
         if m.on_water and s.on_water_s is None:
             s.on_water_s = t_s
+        if self._to_base and not m.withdrawn and m.request_id not in self._reached:
+            self._bound.setdefault(int(m.uav_id), (m.request_id, BASE_DECK))
 
     def _assignment(self, m: codecs.ChargingAssignment, t_s: float) -> None:
         uav, usv = int(m.uav_id), int(m.usv_id)

@@ -303,3 +303,40 @@ def test_a_real_run_accounts_for_each_uav_once(tmp_path: Path) -> None:
         assert on_deck >= sum(s.end_s - s.start_s for s in sessions) - 6.0 * len(sessions)
     if any(s.on_water_s is not None for s in m.services):
         assert e.hours(Activity.WAITING_WATER) > 60 / 3600
+
+
+def test_a_flight_to_the_base_vessel_is_transit(tmp_path: Path) -> None:
+    """In the base_vessel world no USV assigns a request: a UAV flies to the base as soon as its request
+    opens, so that flight is transit even over the cloud at search altitude (it was counted as search).
+    UAV 1 (0 .. 900 s): 300 s searching over the cloud, its request at 300 s, 300 s flying to the base over
+    the cloud, 300 s charging on a pad."""
+    from seasar.sitl.configlib import from_dict
+    from seasar.sitl.scenario import Scenario
+
+    toml = scenario_toml() + '\n[charger]\nworld = "base_vessel"\n'
+    sc = from_dict(Scenario, tomllib.loads(toml))
+    assert sc.charger.base_vessel
+    cloud = SarAccumulator(sc).map.cloud
+    out: list[tuple[str, object]] = []
+    for t in range(0, 901):
+        ts = t * S
+        if t % 2 == 0:
+            out.append((keys.clock(), codecs.Clock(ts, ("uav/1", "usv/101"))))
+        if t == 300:
+            out.append((keys.charge_request(1), codecs.ChargingRequest(ts, "uav1-1", 1, 0.0, 0.0, 30.0, 0.8)))
+        centre = tuple(float(x) for x in cloud.at(float(t)).mean(0))
+        if t < 600:
+            state = _airborne(t, 1, centre)
+        else:
+            state = _state(t, 1, centre, 1.0, landed_state=LandedState.ON_GROUND, charging=True)
+        out.append((keys.telemetry("uav", 1), state))
+    path = tmp_path / "base.mcap"
+    info = RunInfo(scenario="drift-piw", seed=0, scenario_toml=toml, extra={"duration_s": "900"})
+    with McapRecorder(path, info, flush_interval_s=None) as rec:
+        for key, msg in out:
+            assert rec.write_message(key, msg), key
+    m, _ = metrics.metrics_from_log(path)
+    (u1,) = m.endurance.uavs
+    assert u1.seconds[Activity.SEARCHING] == 300.0
+    assert u1.seconds[Activity.TRANSIT] == 300.0
+    assert u1.seconds[Activity.CHARGING] == 300.0
