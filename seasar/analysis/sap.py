@@ -17,7 +17,9 @@ import math
 from seasar.analysis.export import CasePlan
 from seasar.analysis.sar import REPORT_AT_S
 from seasar.sitl.geo import NM_M
+from seasar.sitl.models.detection import sweep_width_m
 from seasar.sitl.models.leeway import OBJECT_CLASSES
+from seasar.sitl.scenario import Scenario
 
 CORNERS = ("A (SW)", "B (SE)", "C (NE)", "D (NW)")
 KINDS = {"uav": "UAV (multirotor, downward camera)", "usv": "USV (charger, verification sensor)"}
@@ -123,16 +125,31 @@ def _area(plan: CasePlan) -> list[str]:
     ]
 
 
+def _sweep_widths(sc: Scenario, uav_index: int) -> str:
+    """The sweep width (IAMSAR's W, capped at the footprint as the camera is) of a UAV's sensor for each
+    object class of the case at the search altitude, e.g. ``EO: W 240 m raft_deep_ballast, 100 m ...``."""
+    sensor = sc.camera.sensor_of(uav_index)
+    classes = [o.kind for o in sc.sar.objects] if sc.sar is not None else []
+    widths = [min(sweep_width_m(sensor, k, sc.uav.search_alt_m), sc.footprint_m) for k in classes]
+    return f"{sensor.upper()}: W " + ", ".join(f"{w:g} m {k}" for w, k in zip(widths, classes, strict=True))
+
+
 def _assignments(plan: CasePlan) -> list[str]:
     c, sc = plan.clock, plan.scenario
     pol = plan.policies
     spacing = sc.footprint_m
+    by_sweep = sc.camera.sweep_width and sc.sar is not None
+    uav_names = sorted(
+        (n for n, t in plan.tracks.items() if t.kind == "uav"), key=lambda n: int(n.split("/")[1])
+    )
     rows = []
     for name, tr in plan.tracks.items():
         r = plan.routes.get(name)
         if tr.kind == "uav":
             task = f"search ({pol['search']})" if pol.get("search") else "search"
             alt, track = f"{sc.uav.search_alt_m:g} m", nm(spacing)
+            if by_sweep:
+                track += f" ({_sweep_widths(sc, uav_names.index(name))})"
         else:
             names = ", ".join(pol[k] for k in ("planner", "scheduler") if pol.get(k))
             task = f"confirm and charge ({names})" if names else "confirm and charge"
@@ -154,10 +171,24 @@ def _assignments(plan: CasePlan) -> list[str]:
         "",
         *_table(head, rows),
         "",
-        f"Track spacing S is the camera's sweep width W, its {spacing:g} m footprint at the search altitude "
-        "(a definite-range sensor), so the coverage factor C = W / S is 1 where the tracks are spaced by it. "
-        "Each vehicle's route is in its mission file (`seasar export --format qgc` or `wpl`).",
+        _spacing_note(sc, spacing, by_sweep),
     ]
+
+
+def _spacing_note(sc: Scenario, spacing: float, by_sweep: bool) -> str:
+    files = "Each vehicle's route is in its mission file (`seasar export --format qgc` or `wpl`)."
+    if not by_sweep:
+        return (
+            f"Track spacing S is the camera's sweep width W, its {spacing:g} m footprint at the search altitude "
+            f"(a definite-range sensor), so the coverage factor C = W / S is 1 where the tracks are spaced by it. "
+            + files
+        )
+    return (
+        f"Track spacing S is the camera's {spacing:g} m footprint at the search altitude; each sensor detects "
+        "each object class by its sweep width W (IAMSAR vol. II; the run's `[camera] detection = "
+        '"sweep_width"`, docs/assumptions.md), so tracks spaced by S give the coverage factor C = W / S '
+        "per class and POD = 1 - exp(-C). " + files
+    )
 
 
 def _expected(plan: CasePlan) -> list[str]:

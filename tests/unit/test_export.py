@@ -468,3 +468,30 @@ def test_a_case_on_the_earth_exports_its_own_datum_error_and_distress(tmp_path: 
     assert datum["properties"]["utc"] == "2024-06-01T00:00:00Z"
     sap = _export(tmp_path, log, "sap", "earth.md").read_text()
     assert "1852 m (1.00 NM)" in sap, sap[:2000]
+
+
+def test_the_search_action_plan_gives_each_sensors_sweep_widths(tmp_path: Path) -> None:
+    """Under ``[camera] detection = "sweep_width"`` the plan names each UAV's sensor and its sweep width per
+    object class of the case at the search altitude (docs/assumptions.md's table at 150 m: EO 240 m for a
+    deep-ballast raft, 60 m for a person in the water; IR 200 m and 100 m), EO and IR in turn."""
+    toml = GEODETIC_TOML.replace(
+        "survivors = 2\n",
+        'survivors = 2\nobjects = [{ kind = "raft_deep_ballast", share = 1.0 }, { kind = "piw", share = 1.0 }]\n',
+    ).replace("[fleet]\nuavs = 1", "[fleet]\nuavs = 2")
+    toml += '[camera]\ndetection = "sweep_width"\nsensors = ["eo", "ir"]\n'
+    log = tmp_path / "sweep.mcap"
+    info = RunInfo(scenario="raft-east", seed=1, policies={"search": "scripted"}, scenario_toml=toml,
+                   extra={"duration_s": "120", "search_start_utc": "2024-06-01T04:00:00Z"})  # fmt: skip
+    with McapRecorder(log, info, flush_interval_s=None) as rec:
+        for t in range(0, 121, 10):
+            assert rec.write_message(keys.clock(), codecs.Clock(t * S, ("uav/1", "uav/2", "usv/101")))
+            for uav in (1, 2):
+                assert rec.write_message(
+                    keys.telemetry("uav", uav), _state(t, uav, 500.0 * uav, 500.0, 150.0)
+                )
+    sap = _export(tmp_path, log, "sap", "sweep.md").read_text()
+    (row1,) = [ln for ln in sap.splitlines() if ln.startswith("| uav/1 |")]
+    (row2,) = [ln for ln in sap.splitlines() if ln.startswith("| uav/2 |")]
+    assert "(EO: W 240 m raft_deep_ballast, 60 m piw)" in row1, row1
+    assert "(IR: W 200 m raft_deep_ballast, 100 m piw)" in row2, row2
+    assert "C = W / S per class" in sap
