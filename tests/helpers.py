@@ -15,6 +15,29 @@ MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
 """MAVProxy's script (installed by the [dev] extra), or None."""
 
 
+def raft_east_case(name: str, seed: int, particles: int, duration_s: float | None = 120.0) -> str:
+    """A small SAR case on the earth as a planner writes it (docs/geodetic-cases.md): a raft east of Qingdao
+    with a 1 NM probable error, its distress 4 h before the search, a UAV and a USV, ``duration_s`` of search
+    (None: no [time] table, the default)."""
+    time = "" if duration_s is None else f"[time]\nduration_s = {duration_s}\n"
+    return f"""
+name = "{name}"
+seed = {seed}
+[fleet]
+uavs = 1
+usvs = 1
+{time}[sar]
+datum = {{ lat_deg = 35.9512, lon_deg = 120.8423 }}
+probable_error_nm = 1.0
+distress_utc = "2024-06-01T00:00:00Z"
+search_start_utc = "2024-06-01T04:00:00Z"
+survivors = 2
+particles = {particles}
+wind = {{ north_kn = 10.0, east_kn = 5.0 }}
+current = {{ north_kn = 0.3, east_kn = -0.2 }}
+"""
+
+
 def run_mavproxy(master: str, modules: str, script: list[tuple[float, str]], cwd: Path) -> str:
     """Run MAVProxy on ``master`` with ``modules``, typing each ``(delay_s, line)`` of ``script`` after its
     delay (the script should end with ``exit``); return everything it printed."""

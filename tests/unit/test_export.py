@@ -24,6 +24,7 @@ from seasar.bridges.recorder import McapRecorder, RunInfo
 from seasar.bridges.zenoh import codecs, keys
 from seasar.cli import main
 from seasar.sitl import geo
+from tests.helpers import raft_east_case
 from tests.unit.mini_mission import write_mission
 
 pytestmark = pytest.mark.timeout(120)
@@ -432,24 +433,7 @@ def test_a_write_that_fails_leaves_no_partial_file(
     json.loads((tmp_path / "m-uav1.plan").read_text())  # whole: the new one, renamed before the failure
 
 
-GEODETIC_TOML = """
-name = "raft-east"
-seed = 1
-[fleet]
-uavs = 1
-usvs = 1
-[time]
-duration_s = 120.0
-[sar]
-datum = { lat_deg = 35.9512, lon_deg = 120.8423 }
-probable_error_nm = 1.0
-distress_utc = "2024-06-01T00:00:00Z"
-search_start_utc = "2024-06-01T04:00:00Z"
-survivors = 2
-particles = 500
-wind = { north_kn = 10.0, east_kn = 5.0 }
-current = { north_kn = 0.3, east_kn = -0.2 }
-"""
+GEODETIC_TOML = raft_east_case("raft-east", seed=1, particles=500)
 
 
 def test_a_case_on_the_earth_exports_its_own_datum_error_and_distress(tmp_path: Path) -> None:

@@ -21,6 +21,7 @@ from seasar.cli import main
 from seasar.sitl.configlib import dumps_toml
 from seasar.sitl.geo import LocalFrame
 from seasar.sitl.scenario import load_scenario
+from tests.helpers import raft_east_case
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -198,24 +199,7 @@ def test_the_scale_bar_is_a_round_length_within_a_quarter_of_the_panel() -> None
     assert plot_geo.scale_nm(1.0) == 0.1  # 0.25 km = 0.135 NM
 
 
-CASE = """
-name = "raft-plot"
-seed = 2
-[fleet]
-uavs = 1
-usvs = 1
-[time]
-duration_s = 120.0
-[sar]
-datum = { lat_deg = 35.9512, lon_deg = 120.8423 }
-probable_error_nm = 1.0
-distress_utc = "2024-06-01T00:00:00Z"
-search_start_utc = "2024-06-01T04:00:00Z"
-survivors = 2
-particles = 2000
-wind = { north_kn = 10.0, east_kn = 5.0 }
-current = { north_kn = 0.3, east_kn = -0.2 }
-"""
+CASE = raft_east_case("raft-plot", seed=2, particles=2000)
 
 
 def _write_case_log(path: Path, toml: str, name: str) -> None:
