@@ -47,6 +47,7 @@ from seasar.bridges.zenoh.codecs import Look
 from seasar.sitl.forcing import Members, draw_members, open_forcing
 from seasar.sitl.models.detection import theta_one_p
 from seasar.sitl.models.leeway import CLASS_NAMES, LeewayObjects, draw_objects, jibe, leeway_velocity_m_s
+from seasar.sitl.readers.grid import GridPoints, GridReader
 from seasar.sitl.sar import SARCase, draw_datum, draw_field_errors, forecast_error
 from seasar.sitl.scenario import Scenario
 
@@ -109,7 +110,12 @@ class ParticleCloud:
         land = forcing.has_land
         self.stranded = np.zeros(n * g, dtype=bool)
 
-        def velocity(p: np.ndarray, t: float) -> np.ndarray:
+        # a current on a grid with the land mask: the positions located once for the stranding check and the
+        # next step's current (a stranded particle's current is never used: it stays where it was)
+        located = land and isinstance(current, GridReader) and current.has_land
+        other_land = [r for r in (wind, current) if r.has_land and not (located and r is current)]
+
+        def velocity(p: np.ndarray, t: float, pts: GridPoints | None) -> np.ndarray:
             if wm is not None:
                 w = wind.at(t, p, wm)
             else:
@@ -119,20 +125,31 @@ class ParticleCloud:
                 if we is not None:
                     wn, wee = wn + we[:, 0], wee + we[:, 1]
                 w = np.stack([w_scale * wn, w_scale * wee], -1)
-            if cm is not None:
+            if pts is not None:
+                cur = current.at_points(t, pts, cm)
+                if cm is None:
+                    cur = c_scale[:, None] * cur + c_off
+            elif cm is not None:
                 cur = current.at(t, p, cm)
             else:
                 cu, ce = current.parts(t, p)
                 cur = c_scale[:, None] * (cu if ce is None else cu + ce) + c_off
             return cur + leeway_velocity_m_s(objs, w)
 
+        pts: list[GridPoints | None] = [None]  # the current's located positions p, where ``located``
+
         def advance(p: np.ndarray, t: float, t_end: float) -> tuple[np.ndarray, float]:
             while t < t_end - 1e-9:
                 dt = min(case.drift_step_s, t_end - t)
-                q = p + velocity(p, t) * dt
+                q = p + velocity(p, t, pts[0]) * dt
                 if land:
-                    self.stranded |= forcing.land(q)
-                    q = np.where(self.stranded[:, None], p, q)
+                    if located:
+                        pts[0] = current.locate(q)
+                        self.stranded |= current.land_points(pts[0])
+                    for r in other_land:
+                        self.stranded |= r.land(q)
+                    if self.stranded.any():
+                        q = np.where(self.stranded[:, None], p, q)
                 p = q
                 jibe(objs, jibes.random(len(p)), dt, case.jibe_per_hour)
                 t += dt

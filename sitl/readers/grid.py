@@ -5,13 +5,16 @@ latitudes and longitudes (ascending, the longitudes continuous about the run's o
 from the search start (or none: constant in time), the vector ``uv [T, M, Y, X, 2]`` (north, east) m/s with
 ``M`` ensemble members (1 without an ensemble), and optionally a land mask ``[Y, X]``.
 
-A query converts the particles' local metres to latitude and longitude (the run's frame, ``frame.geodetic``;
-without one, :func:`seasar.sitl.geo.geodetic_from_ned` about the origin), finds their fractional grid indices (``np.interp`` along each axis), blends the two time
-steps about ``t_s`` once for the whole grid (kept for the next query at the same time: a drift asks for the
-same time once per step), and gathers the four corners of each particle's cell, so the cost per query is a
-few passes over ``N`` whatever the grid's size. Outside the grid a particle takes the nearest edge's value and
-outside the time range the nearest time's (:meth:`GridReader.covers` says where the data are); the land mask
-is read at the nearest node (a cell is land or sea as a whole).
+A query locates the particles first (:meth:`GridReader.locate`): their local metres to fractional grid
+indices, in one multiply-add per axis where the frame's conversion is affine and the axes evenly spaced (the
+two maps folded into one), else through latitude and longitude (the frame's conversion or its mesh, below,
+then ``np.interp`` on an uneven axis). The two time steps about ``t_s`` are blended once for the whole grid
+and each cell's bilinear form ``a + b wx + (c + d wx) wy`` tabled (kept for the next query at the same time:
+a drift asks for the same time once per step), so a value costs four gathers by the particle's cell and a
+few passes over ``N`` whatever the grid's size. One location serves the value and the land flag
+(:meth:`GridReader.at_points`, :meth:`GridReader.land_points`). Outside the grid a particle takes the nearest
+edge's value and outside the time range the nearest time's (:meth:`GridReader.covers` says where the data
+are); the land mask is read at the nearest node (a cell is land or sea as a whole).
 
 A frame whose conversion is not the flat one (the tangent plane, tens of microseconds a point) is sampled
 once on a mesh of local metres over the grid (:class:`GeodeticMesh`, at most 256 x 256 nodes, cached per
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -85,9 +89,11 @@ class GridReader:
         self._mesh = None if self._affine is not None else GeodeticMesh.over(frame, self.extent_deg)
         self.land_mask = None if land is None or not np.any(land) else np.asarray(land, dtype=bool)
         self.has_land = self.land_mask is not None
+        self._fold = _fold_index_map(self._affine, self.lat_deg, self.lon_deg, self._lat_step, self._lon_step)
         self._blend_t: float | None = None
         self._blend: np.ndarray | None = None  # [M, Y X] complex at _blend_t
         self._mean: np.ndarray | None = None  # [Y X] complex, the ensemble mean at _blend_t
+        self._coef: dict[bool, np.ndarray] = {}  # at _blend_t: each cell's bilinear coefficients (by mean)
 
     # -- what it covers ------------------------------------------------------------------------------
     @property
@@ -160,31 +166,62 @@ class GridReader:
             k = int(np.clip(np.searchsorted(ts, t_s, side="right") - 1, 0, len(ts) - 2))
             w = min(max((t_s - ts[k]) / (ts[k + 1] - ts[k]), 0.0), 1.0)
             out = uv[k] if w == 0.0 else uv[k + 1] if w == 1.0 else uv[k] * (1.0 - w) + uv[k + 1] * w
-        self._blend_t, self._blend, self._mean = t_s, out, None
+        self._blend_t, self._blend, self._mean, self._coef = t_s, out, None, {}
         return out
 
-    def at(self, t_s: float, pos_m: np.ndarray, member: np.ndarray | None = None) -> np.ndarray:
+    def _coefficients(self, t_s: float, mean: bool) -> np.ndarray:
+        """``[4, K (Y - 1)(X - 1)]`` complex: each cell's bilinear form at ``t_s`` (see :meth:`at_points`), of
+        every member in turn (``K = M``) or of the ensemble mean (``mean``, ``K = 1``); kept for the time."""
         grid = self._blended(t_s)
-        if member is None or self.members == 1:
-            if self.members == 1:
-                table = grid[0]
-            else:
+        if mean not in self._coef:
+            if mean and self.members > 1:
                 if self._mean is None:
                     self._mean = grid.mean(0)
-                table = self._mean
-            base = 0
+                grid = self._mean[None]
+            elif mean:
+                grid = grid[:1]
+            self._coef[mean] = _cell_coefficients(grid.reshape(len(grid), self._ny, self._nx))
+        return self._coef[mean]
+
+    def locate(self, pos_m: np.ndarray) -> GridPoints:
+        """Where positions ``[N, 2]`` lie on the grid, for :meth:`at_points` and :meth:`land_points` (one
+        conversion for both, and for any time)."""
+        if self._fold is not None:  # an affine frame and evenly spaced axes: the index is affine in metres
+            fy, iny = _folded(pos_m, self._fold[0], self._ny, self.has_land)
+            fx, inx = _folded(pos_m, self._fold[1], self._nx, self.has_land)
+            inside = None if iny is None or inx is None else iny & inx
         else:
-            table = grid.reshape(-1)
-            base = np.asarray(member, dtype=np.int64) * (self._ny * self._nx)
-        fy, fx = self._fractional(pos_m)
-        nx = self._nx
+            lat, lon = self.geodetic(pos_m, exact_beyond=False)  # beyond the mesh is beyond the grid: sea
+            fy = _index(lat, self.lat_deg, self._rows, self._lat_step)
+            fx = _index(lon, self.lon_deg, self._cols, self._lon_step)
+            inside = self._inside(lat, lon) if self.has_land else None
         i0 = np.minimum(fy.astype(np.int64), self._ny - 2)  # fy >= 0 (clamped): truncation is the floor
-        j0 = np.minimum(fx.astype(np.int64), nx - 2)
-        wy, wx = fy - i0, fx - j0
-        c = base + i0 * nx + j0
-        south = table[c] * (1.0 - wx) + table[c + 1] * wx
-        north = table[c + nx] * (1.0 - wx) + table[c + nx + 1] * wx
-        v = south * (1.0 - wy) + north * wy  # [N] complex
+        j0 = np.minimum(fx.astype(np.int64), self._nx - 2)
+        cell = i0 * (self._nx - 1)
+        cell += j0
+        return GridPoints(cell, fy - i0, fx - j0, fy, fx, inside)
+
+    def at(self, t_s: float, pos_m: np.ndarray, member: np.ndarray | None = None) -> np.ndarray:
+        return self.at_points(t_s, self.locate(pos_m), member)
+
+    def at_points(self, t_s: float, pts: GridPoints, member: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`at` at located positions: a cell's value is ``a + b wx + (c + d wx) wy`` of its four
+        corners' (``a`` the south-west one, ``b, c, d`` the differences), four gathers by the cell fetch all
+        it needs."""
+        mean = member is None or self.members == 1
+        table = self._coefficients(t_s, mean)
+        cell = pts.cell
+        if not mean:
+            cell = np.asarray(member, dtype=np.int64) * ((self._ny - 1) * (self._nx - 1)) + cell
+        wx, wy = pts.wx, pts.wy
+        v = table[3].take(cell)
+        v *= wx
+        v += table[2].take(cell)
+        v *= wy
+        v += table[0].take(cell)
+        b = table[1].take(cell)
+        b *= wx
+        v += b  # [N] complex, north + i east
         return v.view(np.float64).reshape(len(v), 2)  # (north, east): the real and imaginary parts
 
     def parts(self, t_s: float, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -195,12 +232,71 @@ class GridReader:
     def land(self, pos_m: np.ndarray) -> np.ndarray | None:
         if self.land_mask is None:
             return None
-        lat, lon = self.geodetic(pos_m, exact_beyond=False)  # beyond the mesh is beyond the grid: sea
-        inside = self._inside(lat, lon)
-        fy = _index(lat, self.lat_deg, self._rows, self._lat_step)
-        fx = _index(lon, self.lon_deg, self._cols, self._lon_step)
-        hit = self.land_mask[np.rint(fy).astype(np.int64), np.rint(fx).astype(np.int64)]
-        return hit & inside
+        return self.land_points(self.locate(pos_m))
+
+    def land_points(self, pts: GridPoints) -> np.ndarray | None:
+        """:meth:`land` at located positions: the mask at the nearest node, sea outside the grid."""
+        if self.land_mask is None:
+            return None
+        assert pts.inside is not None  # a reader with a mask locates with it
+        node = np.rint(pts.fy).astype(np.int64) * self._nx
+        node += np.rint(pts.fx).astype(np.int64)
+        hit = self.land_mask.reshape(-1).take(node)
+        hit &= pts.inside
+        return hit
+
+
+@dataclass(frozen=True)
+class GridPoints:
+    """Positions located on a :class:`GridReader`'s grid (:meth:`GridReader.locate`): ``[N]`` each."""
+
+    cell: np.ndarray  # the cell (row of south-west nodes, ``i (X - 1) + j``), int64
+    wy: np.ndarray  # the fraction of the way to the cell's northern nodes
+    wx: np.ndarray  # to its eastern ones
+    fy: np.ndarray  # the fractional row, clamped to the grid
+    fx: np.ndarray  # the fractional column
+    inside: np.ndarray | None  # within the grid's nodes (only where the reader has a land mask)
+
+
+def _cell_coefficients(grid: np.ndarray) -> np.ndarray:
+    """``[K, Y, X]`` complex node values: ``[4, K (Y - 1)(X - 1)]``, each cell's ``(a, b, c, d)`` with
+    ``a`` its south-west node, ``b`` the step east, ``c`` north, ``d`` the cross term."""
+    a = grid[:, :-1, :-1]
+    b = grid[:, :-1, 1:] - a
+    c = grid[:, 1:, :-1] - a
+    d = grid[:, 1:, 1:] - grid[:, 1:, :-1] - b
+    return np.stack([a.reshape(-1), b.reshape(-1), c.reshape(-1), d.reshape(-1)])
+
+
+def _fold_index_map(
+    affine: Any, lat: np.ndarray, lon: np.ndarray, lat_step: float | None, lon_step: float | None
+) -> Any:
+    """``((row0, drow/dn, drow/de), (col0, dcol/dn, dcol/de))``: the fractional grid index of local metres
+    where the frame's conversion is affine and both axes evenly spaced, else None."""
+    if affine is None or lat_step is None or lon_step is None:
+        return None
+    out = []
+    for (c0, cn, ce), axis0, step in ((affine[0], lat[0], lat_step), (affine[1], lon[0], lon_step)):
+        out.append(((c0 - axis0) / step, cn / step, ce / step, 1e-8 / step))
+    return tuple(out)
+
+
+def _folded(pos_m: np.ndarray, fold: Any, n: int, inside: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """The clamped fractional index ``[N]`` along one axis from its folded map, and (``inside``) whether
+    each position lies within the axis's nodes (to a hundred-millionth of a degree, as :meth:`covers`)."""
+    i0, i_n, i_e, eps = fold
+    if i_n != 0.0:  # (the flat frame's north moves only the row, its east only the column)
+        raw = pos_m[:, 0] * i_n
+        if i_e != 0.0:
+            raw += pos_m[:, 1] * i_e
+    else:
+        raw = pos_m[:, 1] * i_e
+    raw += i0
+    within = None
+    if inside:
+        within = raw >= -eps
+        within &= raw <= n - 1.0 + eps
+    return np.clip(raw, 0.0, n - 1.0, out=raw), within
 
 
 REGULAR_TOLERANCE = 1e-4  # of a step: what float32 coordinates (about 2e-6 degrees) leave of an even grid

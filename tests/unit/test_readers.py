@@ -454,3 +454,45 @@ def test_a_forecasts_steps_with_their_dates_in_valid_time(tmp_path: Path) -> Non
     assert r.time_range_s == (0.0, 9 * 3600.0)
     p = local(36.05, 120.05)
     assert r.at(4.5 * 3600.0, p)[0] == pytest.approx([-1.0, 1.5])  # half way between the 2nd and 3rd step
+
+
+# -- the located query against an independent interpolation ----------------------------------------------
+
+
+@pytest.mark.parametrize("even", [True, False])
+def test_located_values_and_land_match_scipys_bilinear_and_the_nearest_node(even: bool) -> None:
+    """Many random positions, a third beyond the grid: the value (each member's and the mean) is scipy's
+    bilinear interpolation in latitude and longitude at the clamped point, the land flag the mask at the
+    nearest node and sea beyond; one location serves both (on an evenly spaced grid the index comes from the
+    folded metres-to-index map, on an uneven one through latitude and longitude)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from seasar.sitl.geo import geodetic_from_ned
+    from seasar.sitl.readers.grid import GridReader
+
+    lat = np.array([35.9, 35.95, 36.0, 36.05, 36.1]) if even else np.array([35.9, 35.93, 36.0, 36.08, 36.1])
+    lon = np.linspace(119.9, 120.2, 7) if even else np.array([119.9, 119.95, 120.02, 120.1, 120.12, 120.2])
+    rng = np.random.default_rng(5)
+    uv = rng.normal(size=(2, 3, len(lat), len(lon), 2))  # [T, M, Y, X, (north, east)]
+    mask = rng.random((len(lat), len(lon))) < 0.3
+    r = GridReader("test", ORIGIN, lat, lon, np.array([0.0, 3600.0]), uv, mask)
+    pos = rng.uniform(-20_000.0, 20_000.0, (3000, 2))
+    la, lo = geodetic_from_ned(pos[:, 0], pos[:, 1], *ORIGIN)
+    la, lo = np.asarray(la), np.asarray(lo)
+    cl = np.column_stack([np.clip(la, lat[0], lat[-1]), np.clip(lo, lon[0], lon[-1])])
+    t, w = 900.0, 0.25  # a quarter of the way from the first time to the second
+    member = rng.integers(0, 3, len(pos))
+    want = np.zeros((len(pos), 2))
+    for m in range(3):
+        g = uv[0, m] * (1 - w) + uv[1, m] * w
+        want[member == m] = RegularGridInterpolator((lat, lon), g)(cl[member == m])
+    mean = RegularGridInterpolator((lat, lon), (uv[0] * (1 - w) + uv[1] * w).mean(0))(cl)
+    pts = r.locate(pos)
+    assert np.abs(r.at_points(t, pts, member) - want).max() < 1e-9
+    assert np.abs(r.at(t, pos, member) - want).max() < 1e-9
+    assert np.abs(r.at(t, pos) - mean).max() < 1e-9
+    inside = (la >= lat[0]) & (la <= lat[-1]) & (lo >= lon[0]) & (lo <= lon[-1])
+    near = mask[np.abs(cl[:, :1] - lat[None]).argmin(1), np.abs(cl[:, 1:] - lon[None]).argmin(1)] & inside
+    assert 0.1 < inside.mean() < 0.9 and near.any() and (inside & ~near).any()
+    assert r.land_points(pts).tolist() == near.tolist()
+    assert r.land(pos).tolist() == near.tolist()
