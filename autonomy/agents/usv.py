@@ -38,7 +38,10 @@ from seasar.autonomy.charging.base import (
     USVCommand,
     USVStatus,
 )
+from seasar.autonomy.charging.follow import predicted_request
+from seasar.autonomy.driftmap import CloudSpec, cloud_for
 from seasar.autonomy.plan import PLANNERS, plan_routes
+from seasar.autonomy.plan.follow import drift_stations
 from seasar.autonomy.probmap import probability
 from seasar.bridges.mavlink import mav
 from seasar.bridges.mavlink_client import MavlinkClientError, Waypoint
@@ -64,6 +67,10 @@ ALONGSIDE_M = 10.0  # a USV picking up a UAV from the water stops this close to 
 PREPOSITION_MIN_SPEED_M_S = 1.0  # an idle USV leaves its search route when the scheduler wants it this fast
 PREPOSITION_LINGER_S = 60.0  # ... and resumes it once the scheduler has not wanted that for this long
 PREPOSITION_ARRIVED_M = 5.0  # a pre-positioning USV stops this close to the commanded point
+STATIONS_S = 60.0  # the drift stations (planner / scheduler ``follow``) are worked out again this often
+STATION_MOVED_M = 300.0  # the ``follow`` planner replans when a station has moved this far
+DRIFT_HORIZON_MARGIN_S = 600.0  # the cloud's horizon past the mission's end: the UAV agents' (uav.py), so the
+# agents of one process share one cloud
 
 
 def _out(states: dict[int, VehicleState], sid: int) -> bool:
@@ -158,6 +165,9 @@ class USVState:
     mode: str = "idle"
     preposition: USVCommand | None = None  # the scheduler's latest command while we have nothing to serve
     preposition_wanted_ns: int = 0  # when the scheduler last wanted this USV to pre-position
+    stations: np.ndarray | None = None  # the drift stations [K, 2] (``follow`` only), None before the first
+    route_stations: np.ndarray | None = None  # ... those the current route was planned to
+    next_stations_ns: int = 0
     next_plan_ns: int = 0
     next_schedule_ns: int = 0
     next_share_ns: int = 0
@@ -183,6 +193,8 @@ class USVBrain(Brain):
     def start(self, node: Node) -> None:
         self._scheduler = make_scheduler(self.cfg.scheduler, self.cfg.constants)
         self._scheduler.reset()
+        if hasattr(self._scheduler, "set_stations"):  # ``follow``: predictions clipped to the area
+            self._scheduler.area_m = self.cfg.sc.area.grid.size_m
 
     # Inputs ----------------------------------------------------------------------------------------------
     def _ingest(self, node: Node, inputs: list[tuple[str, Any]]) -> None:
@@ -397,9 +409,13 @@ class USVBrain(Brain):
         if not usvs:
             return
         uavs = [
-            UAVStatus(u, (st.north_m, st.east_m), st.battery_wh, bool(st.docked_on))
+            UAVStatus(u, (st.north_m, st.east_m), st.battery_wh, bool(st.docked_on), (st.vn_m_s, st.ve_m_s))
             for u, st in sorted(s.uav_states.items())
         ]
+        if hasattr(self._scheduler, "set_stations"):
+            stations = self._stations(node, now_ns)
+            if stations is not None:
+                self._scheduler.set_stations(stations)
         try:
             plan = self._scheduler.plan(reqs, usvs, now_ns / 1e9, uavs)
         except Exception as e:  # noqa: BLE001 - a scheduler fault must not take the boat's agent down
@@ -583,6 +599,57 @@ class USVBrain(Brain):
             return s.preposition is not None and s.preposition.speed_m_s >= PREPOSITION_MIN_SPEED_M_S
         return now_ns - s.preposition_wanted_ns <= PREPOSITION_LINGER_S * 1e9
 
+    # Drift stations (planner and scheduler ``follow``) -------------------------------------------------
+    def _drift_poc(self, now_ns: int) -> np.ndarray | None:
+        """The predicted POC of a survivor not yet found, per cell ``[n, n]`` (row 0 the south edge), up to a
+        factor: the case's particles (the UAVs' cloud) binned at ``now_ns``, each cell faded by the UAVs'
+        negative looks at it, ``((1 - d) / (1 - f))^n(-)`` of the fused counts; None without a SAR case."""
+        sc = self.cfg.sc
+        case = sc.sar
+        if case is None:
+            return None
+        g, n = sc.area.grid, sc.n_cells
+        spec = CloudSpec(
+            case, g.size_m, (sc.seed,), case.particles, sc.time.duration_s + DRIFT_HORIZON_MARGIN_S
+        )
+        rc = np.floor(cloud_for(spec).at(now_ns / 1e9) / g.cell_m).astype(np.int64)
+        inside = ((rc >= 0) & (rc < n)).all(axis=1)
+        hist = np.bincount(rc[inside, 0] * n + rc[inside, 1], minlength=n * n).reshape(n, n)
+        cam = sc.camera
+        return hist * ((1.0 - cam.detect_p) / (1.0 - cam.false_p)) ** self.state.fused_neg
+
+    def _stations(self, node: Node, now_ns: int) -> np.ndarray:
+        """The drift stations, one per USV in the mission (:func:`drift_stations`): in the predicted POC mass
+        (the UAVs' maps' likely cells without a SAR case), pulled towards the UAVs' predicted request points;
+        worked out again every STATIONS_S."""
+        s, sc = self.state, self.cfg.sc
+        if s.stations is not None and now_ns < s.next_stations_ns:
+            return s.stations
+        s.next_stations_ns = now_ns + int(STATIONS_S * 1e9)
+        poc = self._drift_poc(now_ns)
+        if poc is None:
+            cam = sc.camera
+            p = probability(s.fused_pos, s.fused_neg, cam.detect_p, cam.false_p)
+            poc = np.where((s.fused_pos + s.fused_neg) > 0, p, 0.0)
+        usv_pos = np.array([self._shared_pos(node, u) for u in self._chargers(node)]).reshape(-1, 2)
+        pts = []
+        for _uid, st in sorted(s.uav_states.items()):
+            if st.docked_on or st.disabled or st.battery_wh <= 0.0:
+                continue
+            d = float(np.hypot(*(usv_pos - (st.north_m, st.east_m)).T).min()) if len(usv_pos) else 0.0
+            pos, vel, size = (st.north_m, st.east_m), (st.vn_m_s, st.ve_m_s), sc.area.grid.size_m
+            pts.append(predicted_request(pos, vel, st.battery_wh, self.cfg.constants, d, area_m=size)[1])
+        k = len(self._live_usvs(node))
+        s.stations = drift_stations(poc, sc.area.grid.cell_m, k, np.array(pts) if pts else None, seed=sc.seed)
+        return s.stations
+
+    def _stations_moved(self, stations: np.ndarray | None) -> bool:
+        """Whether the stations moved by STATION_MOVED_M (or changed in number) since the route was planned."""
+        old = self.state.route_stations
+        if stations is None or old is None or len(old) != len(stations):
+            return stations is not old
+        return bool(np.hypot(*(stations - old).T).max() > STATION_MOVED_M) if len(old) else False
+
     # Second-phase search -------------------------------------------------------------------------------
     def _plan(self, node: Node, now_ns: int) -> None:
         s, cfg = self.state, self.cfg
@@ -600,7 +667,9 @@ class USVBrain(Brain):
         if len(cells) > cfg.max_route_points:  # the most probable first
             order = np.argsort(-cand[tuple(np.array(cells).T)], kind="stable")[: cfg.max_route_points]
             cells = tuple(cells[i] for i in sorted(order))
-        if cells == s.route_cells:
+        follow = cfg.planner == "follow"
+        stations = self._stations(node, now_ns) if follow else None
+        if cells == s.route_cells and not (follow and self._stations_moved(stations)):
             return
         live = self._live_usvs(node)
         me = self._my_pos(node)
@@ -609,12 +678,17 @@ class USVBrain(Brain):
         )
         cell = sc.area.grid.cell_m
         route: list[tuple[float, float]] = []
-        if cells:
-            pts = (np.array(cells, dtype=float) + 0.5) * cell
-            plan = plan_routes(starts, pts, method=cfg.planner, objective="max", seed=sc.seed)
+        if cells or (follow and stations is not None and len(stations)):
+            pts = (np.array(cells, dtype=float).reshape(-1, 2) + 0.5) * cell
+            plan = plan_routes(
+                starts, pts, method=cfg.planner, objective="max", seed=sc.seed, stations_m=stations
+            )
             mine = plan.routes[live.index(node.sysid)]
             route = [(float(pts[i, 0]), float(pts[i, 1])) for i in mine]
-        s.route_cells = cells
+            if follow and "stations_m" in plan.info:  # and on to our station, to wait there for the UAVs
+                end = plan.info["stations_m"][live.index(node.sysid)]
+                route.append((float(end[0]), float(end[1])))
+        s.route_cells, s.route_stations = cells, stations
         s.route = tuple(route)
         node.publish(keys.plan(node.sysid), UsvPlan(now_ns, node.sysid, tuple(route)))
         if not route:

@@ -34,6 +34,8 @@ Implementations (:data:`SCHEDULERS`, built with ``make_scheduler(name)``):
 - ``assign``: urgency-weighted Hungarian assignment over deck slots (:mod:`.assign`), the strong classical
   baseline; USVs steam to the intercept point.
 - ``auction``: the online auction of the paper's comparison (:mod:`.auction`), highest bidder wins.
+- ``follow``: ``assign`` plus predicted demand (:mod:`.follow`): USVs committed to UAVs before their
+  requests, a charging UAV carried towards its drift station.
 - ``scs``: the MADDPG-trained movement policy (:mod:`.scs`) on top of the ``assign`` matching, loaded from
   ``autonomy/policies/scs.pt``; ``iddpg`` the same with the IDDPG policy.
 """
@@ -68,6 +70,7 @@ SCHEDULERS = Registry(
         Entry("auction", f"{_HERE}.auction:OnlineAuction", "the online auction, highest bidder wins"),
         Entry("scs", f"{_HERE}.scs:load_scs", "SCS, the MADDPG actor (autonomy/policies/scs.pt)", learned=True),
         Entry("iddpg", f"{_HERE}.scs:load_iddpg", "the IDDPG actor (autonomy/policies/iddpg.pt)", learned=True),
+        Entry("follow", f"{_HERE}.follow:FollowScheduler", "assign plus predicted demand, chargers following the drift"),
     ),
 )  # fmt: skip
 """The charging schedulers by name. Options: ``constants`` (:class:`FleetConstants`, default the paper's

@@ -195,6 +195,7 @@ class UAVStatus:
     pos_m: tuple[float, float]
     energy_wh: float
     on_deck: bool = False
+    vel_m_s: tuple[float, float] = (0.0, 0.0)  # (north, east), for schedulers that predict demand (follow)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ The one call a USV agent (or any caller) needs::
 - ``starts_m [K, 2]``: the USVs' current positions; ``points_m [N, 2]``: waypoints, local (north, east)
   metres. ``waypoints.waypoints_from_map(prob, epsilon, cell_m)`` turns a fused probability map into them.
 - ``method``: a name in ``PLANNERS``: ``"sfs"`` (memetic GA, ``sfs.py``), ``"greedy"`` (cheapest extension,
-  ``greedy.py``), ``"kmeans"`` (cluster per USV, ``kmeans.py``).
+  ``greedy.py``), ``"kmeans"`` (cluster per USV, ``kmeans.py``), ``"follow"`` (towards the drift stations
+  ``stations_m``, ``follow.py``).
 - ``objective``: ``"sum"`` minimises Eq. (28), i.e. the fleet's total sailing (total length / v_s plus the
   constant ``t_r N``): the least fuel and sea time, but it may leave some USVs idle and others with long
   paths. ``"max"`` minimises the makespan, the time until the last waypoint is searched (min-max over USVs):
@@ -62,7 +63,7 @@ def _probe() -> tuple[tuple, dict]:
 
 PLANNERS = Registry(
     "planner",
-    options=("objective", "seed", "speed_m_s", "dwell_s", "sfs_config"),
+    options=("objective", "seed", "speed_m_s", "dwell_s", "sfs_config", "stations_m"),
     default="greedy",  # what --planner flies when not given
     group="seasar.planner",  # plugins' entry points (docs/plugins.md)
     check=_not_routes,
@@ -73,6 +74,7 @@ PLANNERS = Registry(
         ),
         Entry("kmeans", f"{_HERE}.kmeans:kmeans_routes", "one K-means cluster per USV, each toured by 2-opt"),
         Entry("sfs", f"{_HERE}.sfs:sfs_routes", "SFS, the memetic GA of Algorithm 2 (GA + 2-opt)"),
+        Entry("follow", f"{_HERE}.follow:follow_routes", "to drift stations via the likely cells"),
     ),
 )
 """The USV planners by name. A planner is a function ``(starts_m [K, 2], points_m [N, 2], **options) ->
@@ -90,11 +92,13 @@ def plan_routes(
     speed_m_s: float = DEFAULT_SPEED_M_S,
     dwell_s: float = DEFAULT_DWELL_S,
     sfs_config: SFSConfig | None = None,
+    stations_m: np.ndarray | None = None,
 ) -> Plan:
     """Plan open paths from ``starts_m [K, 2]`` covering every waypoint of ``points_m [N, 2]`` once.
 
     Raises ``PlanInputError`` (one line) for bad shapes, non-finite values or unknown names. The K-means
-    baseline ignores ``objective`` (its partition is fixed by the clustering).
+    baseline ignores ``objective`` (its partition is fixed by the clustering). ``stations_m [S, 2]``: where the
+    USVs should end up (``follow`` only: :func:`seasar.autonomy.plan.follow.drift_stations`).
     """
     if method not in PLANNERS:
         raise PlanInputError(f"unknown method {method!r}; choose from {', '.join(PLANNERS)}")
@@ -105,7 +109,7 @@ def plan_routes(
     starts, points = check_inputs(starts_m, points_m)
     t0 = time.perf_counter()
     routes, info = PLANNERS.build(method, starts, points, objective=objective, seed=seed, speed_m_s=speed_m_s,
-                                  dwell_s=dwell_s, sfs_config=sfs_config)  # fmt: skip
+                                  dwell_s=dwell_s, sfs_config=sfs_config, stations_m=stations_m)  # fmt: skip
     elapsed = time.perf_counter() - t0
     return make_plan(
         routes, distance_matrix(starts, points), speed_m_s, dwell_s, method, objective, elapsed, info
