@@ -113,20 +113,27 @@ class ParticleCloud:
         # a current on a grid with the land mask: the positions located once for the stranding check and the
         # next step's current (a stranded particle's current is never used: it stays where it was)
         located = land and isinstance(current, GridReader) and current.has_land
+        grid_wind, grid_current = isinstance(wind, GridReader), isinstance(current, GridReader)
         other_land = [r for r in (wind, current) if r.has_land and not (located and r is current)]
 
         def velocity(p: np.ndarray, t: float, pts: GridPoints | None) -> np.ndarray:
-            if wm is not None:
-                w = wind.at(t, p, wm)
+            # a grid read in single precision (the arithmetic after it in double)
+            if grid_wind:
+                wu, we = wind.at_points(t, wind.locate(p, np.float32), wm), None
+            elif wm is not None:
+                wu, we = wind.at(t, p, wm), None
             else:
                 wu, we = wind.parts(t, p)
+            if wm is not None:
+                w = wu.astype(np.float64, copy=False)  # Leeway's model in double
+            else:
                 # the uniform part turned clockwise by each particle's angle, then all of it scaled
                 wn, wee = wu[..., 0] * cos - wu[..., 1] * sin, wu[..., 0] * sin + wu[..., 1] * cos
                 if we is not None:
                     wn, wee = wn + we[:, 0], wee + we[:, 1]
                 w = np.stack([w_scale * wn, w_scale * wee], -1)
-            if pts is not None:
-                cur = current.at_points(t, pts, cm)
+            if grid_current:
+                cur = current.at_points(t, current.locate(p, np.float32) if pts is None else pts, cm)
                 if cm is None:
                     cur = c_scale[:, None] * cur + c_off
             elif cm is not None:
@@ -144,7 +151,7 @@ class ParticleCloud:
                 q = p + velocity(p, t, pts[0]) * dt
                 if land:
                     if located:
-                        pts[0] = current.locate(q)
+                        pts[0] = current.locate(q, np.float32)
                         self.stranded |= current.land_points(pts[0])
                     for r in other_land:
                         self.stranded |= r.land(q)

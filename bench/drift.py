@@ -17,7 +17,8 @@ Prints:
   (``credit=False``, what evaluation runs), then with the learner's per-UAV rewards (training). Target
   (issue 16): 50,000 UAV-steps per second. Then each env's reset (its E clouds drifted from the distress
   over the 4 h episode, where a forecast file costs: the best of the build and a second reset, taken in
-  the other order) and the rate of a whole 4 h episode with its reset, from those two times. Last, whole
+  the other order; wall and CPU seconds, the CPU's less sensitive to a shared machine's load) and the
+  rate of a whole 4 h episode with its reset, from those two times. Last, whole
   episodes (reset and steps, timed) as the trainer flies them: E = 16, 1000 particles, 2 h, 120 s drift
   steps.
 """
@@ -85,23 +86,25 @@ SYNTHETIC, NETCDF = "drift-piw", "drift-netcdf"
 STEPS = 40
 
 
-def build_envs(n_envs: int) -> tuple[dict[str, DriftSearchEnv], dict[str, list], dict[str, float]]:
-    """Both envs (POS only), their actions (random headings, one warm-up step taken) and the seconds each
-    took to build (its first reset: the E clouds from the distress)."""
-    envs, acts, built = {}, {}, {}
+def build_envs(
+    n_envs: int,
+) -> tuple[dict[str, DriftSearchEnv], dict[str, list], dict[str, float], dict[str, float]]:
+    """Both envs (POS only), their actions (random headings, one warm-up step taken) and the wall and the
+    CPU seconds each took to build (its first reset: the E clouds from the distress)."""
+    envs, acts, built, cpu = {}, {}, {}, {}
     for scen in (SYNTHETIC, NETCDF):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         env = DriftSearchEnv(
             DriftEnvConfig(scenario=scen, particles=2000, credit=False), n_envs=n_envs, seed=0
         )
-        built[scen] = time.perf_counter() - t0
+        built[scen], cpu[scen] = time.perf_counter() - t0, time.process_time() - c0
         obs = env.observe()
         pol = make_policy("random", seed=0)
         pol.reset(obs)
         acts[scen] = [pol.act(obs) for _ in range(STEPS + 1)]
         env.step(acts[scen][0])
         envs[scen] = env
-    return envs, acts, built
+    return envs, acts, built, cpu
 
 
 def time_steps(envs: dict[str, DriftSearchEnv], acts: dict[str, list], repeat: int) -> dict[str, float]:
@@ -122,7 +125,7 @@ def time_steps(envs: dict[str, DriftSearchEnv], acts: dict[str, list], repeat: i
 
 
 def bench_env(n_envs: int, repeat: int) -> None:
-    envs, acts, built = build_envs(n_envs)
+    envs, acts, built, cpu = build_envs(n_envs)
     rates = {}
     for credit, what in ((False, "POS only (evaluation)"), (True, "with the per-UAV rewards (training)")):
         for env in envs.values():  # the same episodes, the step's reward switched (step reads cfg.credit)
@@ -133,16 +136,19 @@ def bench_env(n_envs: int, repeat: int) -> None:
             f"netcdf / synthetic {r[NETCDF] / r[SYNTHETIC]:.2f} (target >= 0.80), {what}"
         )
     for scen in (NETCDF, SYNTHETIC):  # a second reset of each (new clouds), in the other order: the best kept
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         envs[scen].reset(1)
         built[scen] = min(built[scen], time.perf_counter() - t0)
+        cpu[scen] = min(cpu[scen], time.process_time() - c0)
     env = envs[SYNTHETIC]
     uav_steps = env.steps * env.E * env.M  # one 4 h episode
     episode = {s: uav_steps / (built[s] + uav_steps / rates[False][s]) for s in envs}
     print(
         f"env  E = {n_envs:>3}  reset ({n_envs} clouds, 4 h episode): {SYNTHETIC} {built[SYNTHETIC]:.1f} s  "
         f"{NETCDF} {built[NETCDF]:.1f} s; a whole episode with its reset: {episode[SYNTHETIC]:,.0f} and "
-        f"{episode[NETCDF]:,.0f} UAV-steps/s (netcdf / synthetic {episode[NETCDF] / episode[SYNTHETIC]:.2f})"
+        f"{episode[NETCDF]:,.0f} UAV-steps/s (netcdf / synthetic {episode[NETCDF] / episode[SYNTHETIC]:.2f}); "
+        f"reset wall netcdf / synthetic {built[SYNTHETIC] / built[NETCDF]:.2f}, CPU {cpu[SYNTHETIC]:.1f} s and "
+        f"{cpu[NETCDF]:.1f} s ({cpu[SYNTHETIC] / cpu[NETCDF]:.2f})"
     )
 
 

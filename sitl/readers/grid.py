@@ -93,7 +93,7 @@ class GridReader:
         self._blend_t: float | None = None
         self._blend: np.ndarray | None = None  # [M, Y X] complex at _blend_t
         self._mean: np.ndarray | None = None  # [Y X] complex, the ensemble mean at _blend_t
-        self._coef: dict[bool, np.ndarray] = {}  # at _blend_t: each cell's bilinear coefficients (by mean)
+        self._coef: dict[tuple[bool, int], np.ndarray] = {}  # at _blend_t: the cells' bilinear forms
 
     # -- what it covers ------------------------------------------------------------------------------
     @property
@@ -169,37 +169,43 @@ class GridReader:
         self._blend_t, self._blend, self._mean, self._coef = t_s, out, None, {}
         return out
 
-    def _coefficients(self, t_s: float, mean: bool) -> np.ndarray:
+    def _coefficients(self, t_s: float, mean: bool, dtype: Any) -> np.ndarray:
         """``[4, K (Y - 1)(X - 1)]`` complex: each cell's bilinear form at ``t_s`` (see :meth:`at_points`), of
-        every member in turn (``K = M``) or of the ensemble mean (``mean``, ``K = 1``); kept for the time."""
+        every member in turn (``K = M``) or of the ensemble mean (``mean``, ``K = 1``), complex of ``dtype``'s
+        precision; kept for the time."""
         grid = self._blended(t_s)
-        if mean not in self._coef:
+        key = (mean, np.dtype(dtype).itemsize)
+        if key not in self._coef:
             if mean and self.members > 1:
                 if self._mean is None:
                     self._mean = grid.mean(0)
                 grid = self._mean[None]
             elif mean:
                 grid = grid[:1]
-            self._coef[mean] = _cell_coefficients(grid.reshape(len(grid), self._ny, self._nx))
-        return self._coef[mean]
+            coef = _cell_coefficients(grid.reshape(len(grid), self._ny, self._nx))
+            self._coef[key] = coef.astype(np.complex64) if key[1] == 4 else coef
+        return self._coef[key]
 
-    def locate(self, pos_m: np.ndarray) -> GridPoints:
+    def locate(self, pos_m: np.ndarray, dtype: Any = np.float64) -> GridPoints:
         """Where positions ``[N, 2]`` lie on the grid, for :meth:`at_points` and :meth:`land_points` (one
-        conversion for both, and for any time)."""
+        conversion for both, and for any time). ``dtype`` float32: the fractions and the values in single
+        precision (half the bytes a query moves; a fraction then within about 1e-6 of a cell, a value within
+        float32's rounding, 1e-7 of it); the default float64 is :meth:`at`'s and :meth:`land`'s."""
         if self._fold is not None:  # an affine frame and evenly spaced axes: the index is affine in metres
-            fy, iny = _folded(pos_m, self._fold[0], self._ny, self.has_land)
-            fx, inx = _folded(pos_m, self._fold[1], self._nx, self.has_land)
+            fy, iny = _folded(pos_m, self._fold[0], self._ny, self.has_land, dtype)
+            fx, inx = _folded(pos_m, self._fold[1], self._nx, self.has_land, dtype)
             inside = None if iny is None or inx is None else iny & inx
         else:
             lat, lon = self.geodetic(pos_m, exact_beyond=False)  # beyond the mesh is beyond the grid: sea
-            fy = _index(lat, self.lat_deg, self._rows, self._lat_step)
-            fx = _index(lon, self.lon_deg, self._cols, self._lon_step)
+            fy = _index(lat, self.lat_deg, self._rows, self._lat_step).astype(dtype, copy=False)
+            fx = _index(lon, self.lon_deg, self._cols, self._lon_step).astype(dtype, copy=False)
             inside = self._inside(lat, lon) if self.has_land else None
-        i0 = np.minimum(fy.astype(np.int64), self._ny - 2)  # fy >= 0 (clamped): truncation is the floor
-        j0 = np.minimum(fx.astype(np.int64), self._nx - 2)
-        cell = i0 * (self._nx - 1)
-        cell += j0
-        return GridPoints(cell, fy - i0, fx - j0, fy, fx, inside)
+        rows, cols = np.floor(fy), np.floor(fx)  # fy, fx clamped to the grid: the south-west node
+        np.minimum(rows, self._ny - 2, out=rows)  # (the last row and column: the last cell's far side)
+        np.minimum(cols, self._nx - 2, out=cols)
+        cell = rows.astype(np.int64) * (self._nx - 1)
+        cell += cols.astype(np.int64)
+        return GridPoints(cell, fy - rows, fx - cols, fy, fx, inside)
 
     def at(self, t_s: float, pos_m: np.ndarray, member: np.ndarray | None = None) -> np.ndarray:
         return self.at_points(t_s, self.locate(pos_m), member)
@@ -209,7 +215,7 @@ class GridReader:
         corners' (``a`` the south-west one, ``b, c, d`` the differences), four gathers by the cell fetch all
         it needs."""
         mean = member is None or self.members == 1
-        table = self._coefficients(t_s, mean)
+        table = self._coefficients(t_s, mean, pts.wx.dtype)
         cell = pts.cell
         if not mean:
             cell = np.asarray(member, dtype=np.int64) * ((self._ny - 1) * (self._nx - 1)) + cell
@@ -222,7 +228,7 @@ class GridReader:
         b = table[1].take(cell)
         b *= wx
         v += b  # [N] complex, north + i east
-        return v.view(np.float64).reshape(len(v), 2)  # (north, east): the real and imaginary parts
+        return v.view(wx.dtype).reshape(len(v), 2)  # (north, east): the real and imaginary parts
 
     def parts(self, t_s: float, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """A forecast error turns the whole vector of a gridded forecast (there is no uniform part to tell
@@ -277,20 +283,23 @@ def _fold_index_map(
         return None
     out = []
     for (c0, cn, ce), axis0, step in ((affine[0], lat[0], lat_step), (affine[1], lon[0], lon_step)):
-        out.append(((c0 - axis0) / step, cn / step, ce / step, 1e-8 / step))
+        out.append((float((c0 - axis0) / step), float(cn / step), float(ce / step), 1e-8 / step))
     return tuple(out)
 
 
-def _folded(pos_m: np.ndarray, fold: Any, n: int, inside: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """The clamped fractional index ``[N]`` along one axis from its folded map, and (``inside``) whether
-    each position lies within the axis's nodes (to a hundred-millionth of a degree, as :meth:`covers`)."""
+def _folded(
+    pos_m: np.ndarray, fold: Any, n: int, inside: bool, dtype: Any
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The clamped fractional index ``[N]`` (of ``dtype``) along one axis from its folded map, and
+    (``inside``) whether each position lies within the axis's nodes (to a hundred-millionth of a degree, as
+    :meth:`GridReader.covers`)."""
     i0, i_n, i_e, eps = fold
     if i_n != 0.0:  # (the flat frame's north moves only the row, its east only the column)
-        raw = pos_m[:, 0] * i_n
+        raw = np.multiply(pos_m[:, 0], i_n, dtype=dtype)
         if i_e != 0.0:
-            raw += pos_m[:, 1] * i_e
+            raw += np.multiply(pos_m[:, 1], i_e, dtype=dtype)
     else:
-        raw = pos_m[:, 1] * i_e
+        raw = np.multiply(pos_m[:, 1], i_e, dtype=dtype)
     raw += i0
     within = None
     if inside:

@@ -464,7 +464,8 @@ def test_located_values_and_land_match_scipys_bilinear_and_the_nearest_node(even
     """Many random positions, a third beyond the grid: the value (each member's and the mean) is scipy's
     bilinear interpolation in latitude and longitude at the clamped point, the land flag the mask at the
     nearest node and sea beyond; one location serves both (on an evenly spaced grid the index comes from the
-    folded metres-to-index map, on an uneven one through latitude and longitude)."""
+    folded metres-to-index map, on an uneven one through latitude and longitude), in double precision and
+    in single."""
     from scipy.interpolate import RegularGridInterpolator
 
     from seasar.sitl.geo import geodetic_from_ned
@@ -496,3 +497,7 @@ def test_located_values_and_land_match_scipys_bilinear_and_the_nearest_node(even
     assert 0.1 < inside.mean() < 0.9 and near.any() and (inside & ~near).any()
     assert r.land_points(pts).tolist() == near.tolist()
     assert r.land(pos).tolist() == near.tolist()
+    single = r.locate(pos, np.float32)  # the particle clouds' query: within float32's rounding
+    assert r.at_points(t, single, member).dtype == np.float32
+    assert np.abs(r.at_points(t, single, member) - want).max() < 1e-5
+    assert r.land_points(single).tolist() == near.tolist()
