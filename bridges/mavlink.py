@@ -539,13 +539,509 @@ def decode_frames(data: bytes) -> list[object] | None:
     return out or None
 
 
+# Links by URL ---------------------------------------------------------------------------------------------
+
+LINK_FORMS = (
+    "udp:HOST:PORT (listen), udpout:HOST:PORT (send to), tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), "
+    "/dev/DEVICE[:BAUD] or serial:/dev/DEVICE[:BAUD] (a serial port)"
+)
+DEFAULT_BAUD = 115200  # pymavlink mavutil.mavlink_connection's default
+RECONNECT_S = 0.5  # wall seconds between two tries to reach a TCP vehicle that is not there (tcp)
+DIAL_TIMEOUT_S = 5.0  # wall seconds a TCP connect may take before it is tried again
+MAX_PENDING_BYTES = 1 << 20  # unsent bytes a stream holds for a peer that does not read; beyond: dropped
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    """A MAVLink link as pymavlink's ``mavutil`` writes it. ``kind``: ``udp`` (listen on HOST:PORT and answer
+    whoever sends; ``udpin`` is the same), ``udpout`` (send to HOST:PORT from a free port), ``tcp`` (connect
+    to HOST:PORT, as to ArduPilot SITL's ``tcp:5760``), ``tcpin`` (listen on HOST:PORT for the vehicle), or
+    ``serial`` (``host`` is the device, ``port`` the baud rate)."""
+
+    kind: str
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"serial:{self.host}:{self.port}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.host, self.port
+
+
+def parse_link(text: str) -> LinkUrl:
+    """A link URL (:data:`LINK_FORMS`; a bare ``HOST:PORT`` is ``udpout``, as it always was here) as a
+    :class:`LinkUrl`; a ValueError of one line naming the accepted forms otherwise."""
+
+    def bad(why: str) -> ValueError:
+        return ValueError(f"not a MAVLink link: {text!r} ({why}; expected {LINK_FORMS})")
+
+    kind, rest = "udpout", text
+    head, sep, tail = text.partition(":")
+    if sep and head in ("udp", "udpin", "udpout", "tcp", "tcpin", "serial"):
+        kind, rest = ("udp" if head == "udpin" else head), tail
+    elif text.startswith("/"):
+        kind = "serial"
+    if kind == "serial":
+        dev, _, baud = rest.partition(":")
+        if not dev.startswith("/") or len(dev) < 2:
+            raise bad("a serial device is a path, e.g. /dev/ttyUSB0")
+        if baud and not baud.isdigit():
+            raise bad(f"the baud rate {baud!r} is not a number")
+        rate = int(baud) if baud else DEFAULT_BAUD
+        if not 50 <= rate <= 10_000_000:
+            raise bad("the baud rate must lie in 50-10000000")
+        return LinkUrl("serial", dev, rate)
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise bad("no HOST:PORT")
+    if not 0 < int(port) <= 65535:
+        raise bad("the port must lie in 1-65535")
+    return LinkUrl(kind, host, int(port))
+
+
 def parse_connection(text: str) -> tuple[str, int]:
-    """``udpout:HOST:PORT`` / ``udp:HOST:PORT`` / ``HOST:PORT`` -> ``(host, port)``; raises ValueError."""
-    parts = text.split(":")
-    if parts[0] in ("udpout", "udp", "udpin"):
-        parts = parts[1:]
-    if len(parts) != 2 or not parts[1].isdigit():
-        raise ValueError(f"not a UDP MAVLink address: {text!r} (expected udpout:HOST:PORT)")
-    if not 0 < int(parts[1]) <= 65535:
-        raise ValueError(f"not a UDP MAVLink address: {text!r} (the port must lie in 1-65535)")
-    return parts[0], int(parts[1])
+    """``(host, port)`` of a UDP link URL (``udpout:HOST:PORT``, ...); ValueError for any other."""
+    url = parse_link(text)
+    if url.kind not in ("udp", "udpout"):
+        raise ValueError(f"not a UDP MAVLink link: {text!r} (expected udpout:HOST:PORT or udp:HOST:PORT)")
+    return url.address
+
+
+def open_link(url: str | LinkUrl, sysid: int, compid: int = 1, serve: bool = False):  # noqa: ANN201
+    """The link of ``url`` for MAVLink system ``(sysid, compid)``: a :class:`MavlinkUdp` for ``udp`` and
+    ``udpout``, else a :class:`MavlinkStream`. Both offer the same calls (``send``, ``recv_all``, ``sock``
+    to wait on, batches, ``signing``, ``stats``). ``serve``: a vehicle's end, which answers only peers that
+    sent it a valid message. Raises OSError when a port cannot be bound or a device opened."""
+    u = parse_link(url) if isinstance(url, str) else url
+    if u.kind == "udpout":
+        # A vehicle on this machine is reached from loopback; one on another host from any interface.
+        local = u.host.startswith("127.") or u.host == "localhost"
+        return MavlinkUdp(sysid, compid, bind=("127.0.0.1" if local else "0.0.0.0", 0), remote=u.address)
+    if u.kind == "udp":
+        return MavlinkUdp(sysid, compid, bind=u.address)
+    return MavlinkStream(sysid, compid, u, serve=serve)
+
+
+def _say(line: str) -> None:
+    import sys
+
+    print(f"seasar: {line}", file=sys.stderr, flush=True)
+
+
+class _Conn:
+    """One byte stream of a :class:`MavlinkStream`: a connected TCP socket or a serial port's descriptor."""
+
+    def __init__(self, sock: socket.socket | None = None, fd: int = -1, keep: object = None) -> None:
+        self.sock, self.fd, self.keep = sock, fd if sock is None else sock.fileno(), keep
+        self.rx = bytearray()
+        self.tx = bytearray()
+        self.heard = False  # a good message has come in on it
+
+    def read(self) -> bytes:
+        """What is waiting (b"" if nothing); raises EOFError when the far end has closed."""
+        import os
+
+        try:
+            data = self.sock.recv(65536) if self.sock is not None else os.read(self.fd, 65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        if not data and self.sock is not None:
+            raise EOFError("closed by the far end")
+        return data
+
+    def write(self, data: bytes) -> None:
+        """Send what is held and ``data``; what the stream will not take now stays held (OSError: broken)."""
+        import os
+
+        self.tx += data
+        while self.tx:
+            try:
+                n = self.sock.send(self.tx) if self.sock is not None else os.write(self.fd, self.tx)
+            except (BlockingIOError, InterruptedError):
+                return
+            del self.tx[:n]
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+        if self.keep is not None:  # the pyserial port that owns the descriptor
+            self.keep.close()
+
+
+class MavlinkStream:
+    """A MAVLink 2 system over byte streams: TCP (``tcp``: connect; ``tcpin``: listen) or a serial port,
+    with :class:`MavlinkUdp`'s calls, so a client or a vehicle takes either.
+
+    Frames are cut out of the stream by their length and each is parsed on its own (:func:`decode_frame`,
+    else pymavlink's robust parser); bytes that do not start a good frame are skipped one at a time until
+    one does, counted in ``stats.rx_bad``. With :attr:`signing` set every frame is signed and judged exactly
+    as on UDP (the key is per link, the transport changes nothing).
+
+    A dropped connection is counted (:attr:`drops`) and said once on stderr; a ``tcp`` link then dials
+    again every :data:`RECONNECT_S` wall seconds (also when the vehicle is not there yet), a ``tcpin`` link
+    takes the next connection. A ``tcpin`` link holds several connections; each far end is a peer, keyed
+    by its address (``serve``: a vehicle answers only peers that sent a valid message, as on UDP; otherwise
+    everything goes to every connection). :attr:`sock` is what to wait on for input (an epoll over the
+    link's descriptors, which stays the same across reconnections)."""
+
+    def __init__(self, sysid: int, compid: int, url: LinkUrl, serve: bool = False,
+                 say: Callable[[str], None] | None = _say) -> None:  # fmt: skip
+        import select
+
+        self.sysid, self.compid, self.url, self.serve = sysid, compid, url, serve
+        self.say = say  # None: count drops without a word (a vehicle, whose clients come and go)
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.stats = LinkStats()
+        self.signing: Signing | None = None
+        self.tx_gate: Callable[[bytes, tuple[str, int]], bool] | None = None
+        self.peers: dict[tuple[str, int], Peer] = {}
+        self.remote: tuple[str, int] | None = None
+        self.drops = 0  # connections lost (on which the far end had been heard)
+        self.connects = 0  # connections made: a client says who it is on each (the far end waits to hear it)
+        self._order = 0
+        self._batch: dict[tuple[str, int], bytearray] | None = None
+        self._conns: dict[tuple[str, int], _Conn] = {}
+        self._ep = select.epoll()
+        self.sock = self._ep
+        self._listener: socket.socket | None = None
+        self._dialing: tuple[socket.socket, float] | None = None
+        self._next_dial = 0.0
+        self._down_said = False
+        if url.kind == "tcpin":
+            ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                ls.bind(url.address)
+                ls.listen(8)
+            except OSError:
+                ls.close()
+                self._ep.close()
+                raise
+            ls.setblocking(False)
+            self._listener = ls
+            self.url = LinkUrl(url.kind, url.host, ls.getsockname()[1])  # (port 0: the one it took)
+            self._ep.register(ls.fileno(), select.EPOLLIN)
+        elif url.kind == "tcp":
+            self.remote = url.address
+            self._dial()
+        elif url.kind == "serial":
+            self._open_serial()
+        else:
+            raise ValueError(f"not a stream link: {url}")
+
+    @property
+    def port(self) -> int:
+        return self._listener.getsockname()[1] if self._listener is not None else self.url.port
+
+    def fileno(self) -> int:
+        return self._ep.fileno()
+
+    @property
+    def connected(self) -> int:
+        """How many connections are up."""
+        return len(self._conns)
+
+    def close(self) -> None:
+        for c in self._conns.values():
+            c.close()
+        self._conns.clear()
+        if self._dialing is not None:
+            self._dialing[0].close()
+            self._dialing = None
+        if self._listener is not None:
+            self._listener.close()
+        self._ep.close()
+
+    # Connections ---------------------------------------------------------------------------------------
+    def _open_serial(self) -> None:
+        try:
+            import serial  # pyserial
+        except ImportError:
+            raise OSError(f"{self.url}: a serial link needs pyserial (pip install pyserial)") from None
+        try:
+            port = serial.Serial(self.url.host, self.url.port, timeout=0, exclusive=True)
+        except (serial.SerialException, ValueError) as e:
+            raise OSError(f"cannot open {self.url.host}: {e}") from None
+        import os
+
+        os.set_blocking(port.fileno(), False)
+        self._add((self.url.host, self.url.port), _Conn(fd=port.fileno(), keep=port))
+        self.connects += 1
+
+    def _add(self, addr: tuple[str, int], c: _Conn) -> None:
+        import select
+
+        self._conns[addr] = c
+        self._ep.register(c.fd, select.EPOLLIN)
+
+    def _dial(self) -> None:
+        """Start a connection to the ``tcp`` vehicle (non-blocking: :meth:`_maintain` sees it through)."""
+        import select
+
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setblocking(False)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            s.connect(self.url.address)
+        except (BlockingIOError, InterruptedError):
+            self._dialing = (s, time.monotonic() + DIAL_TIMEOUT_S)
+            self._ep.register(s.fileno(), select.EPOLLOUT)
+            return
+        except OSError as e:
+            s.close()
+            self._dial_failed(e.strerror or str(e))
+            return
+        self._connected(s)
+
+    def _connected(self, s: socket.socket) -> None:
+        self._add(self.url.address, _Conn(s))
+        self.connects += 1
+
+    def _dial_failed(self, why: str) -> None:
+        self._next_dial = time.monotonic() + RECONNECT_S
+        if not self._down_said and self.say is not None:
+            self.say(f"MAVLink {self.url}: cannot connect ({why}); trying every {RECONNECT_S:g} s")
+        self._down_said = True
+
+    def _lost(self, addr: tuple[str, int], why: str) -> None:
+        """A connection is gone: counted, said once, its peer forgotten (a lockstep participant's entry
+        stays, closed, so whoever waits on it times out as on a silent UDP peer)."""
+        c = self._conns.pop(addr)
+        self._ep.unregister(c.fd)
+        c.close()
+        if self.url.kind == "tcp":
+            self._next_dial = time.monotonic() + (0.0 if c.heard else RECONNECT_S)
+        if not c.heard:  # a connection that closed before the vehicle spoke: as a failed dial, unsaid
+            self.peers.pop(addr, None)
+            return
+        self.drops += 1
+        p = self.peers.get(addr)
+        if p is not None and not p.extra.get("lockstep"):
+            del self.peers[addr]
+        then = {"tcp": "reconnecting", "tcpin": "waiting for the next connection"}.get(self.url.kind, "")
+        if self.say is not None:
+            self.say(f"MAVLink {self.url}: the connection with {addr[0]}:{addr[1]} was lost ({why}); drop "
+                     f"{self.drops}" + (f", {then}" if then else ""))  # fmt: skip
+        self._down_said = True
+
+    def _heard(self, c: _Conn) -> None:
+        """The first good message on a connection: the link is back, if it was down (said once)."""
+        c.heard = True
+        if self._down_said and self.say is not None:
+            self.say(f"MAVLink {self.url}: connected again")
+        self._down_said = False
+
+    def _maintain(self) -> None:
+        """Take waiting connections (``tcpin``), see a connect through or start the next one (``tcp``)."""
+        if self._listener is not None:
+            while True:
+                try:
+                    s, addr = self._listener.accept()
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                s.setblocking(False)
+                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                for gone in [a for a, p in self.peers.items() if a not in self._conns and a != addr]:
+                    if not self.peers[gone].extra.get("lockstep"):
+                        del self.peers[gone]
+                self._add(addr[:2], _Conn(s))
+                self.connects += 1
+        if self.url.kind != "tcp" or self._conns:
+            return
+        if self._dialing is not None:
+            s, give_up = self._dialing
+            err = s.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+            import select
+
+            ready = bool(select.select([], [s], [], 0)[1])
+            if ready or err or time.monotonic() > give_up:
+                self._ep.unregister(s.fileno())
+                self._dialing = None
+                if ready and not err:
+                    self._connected(s)
+                else:
+                    s.close()
+                    self._dial_failed(os_strerror(err) if err else "timed out")
+            return
+        if time.monotonic() >= self._next_dial:
+            self._dial()
+
+    # Receive ----------------------------------------------------------------------------------------
+    def recv_all(self, max_reads: int = 1000) -> list[tuple[object, tuple[str, int]]]:
+        """Read every connection; return ``[(message, sender)]`` of good messages, in arrival order."""
+        self._maintain()
+        out: list[tuple[object, tuple[str, int]]] = []
+        for addr, c in list(self._conns.items()):
+            try:
+                if c.tx:
+                    c.write(b"")
+                for _ in range(max_reads):
+                    data = c.read()
+                    if not data:
+                        break
+                    self.stats.rx_datagrams += 1
+                    c.rx += data
+                    before = len(out)
+                    self._frames(c.rx, addr, out)
+                    if len(out) > before and not c.heard:
+                        self._heard(c)
+            except (EOFError, OSError) as e:
+                self._frames(c.rx, addr, out)
+                self._lost(addr, getattr(e, "strerror", None) or str(e) or e.__class__.__name__)
+        return out
+
+    def _frames(self, buf: bytearray, addr: tuple[str, int], out: list) -> None:
+        """Cut the whole frames out of ``buf`` (what is left is the start of the next one)."""
+        i, n = 0, len(buf)
+        while i < n:
+            j = i
+            while j < n and buf[j] not in (253, 254):
+                j += 1
+            if j > i:
+                self.stats.rx_bad += 1  # a run of bytes that starts no frame
+                i = j
+                continue
+            if buf[i] == 253:
+                if n - i < 10:
+                    break
+                size = buf[i + 1] + 12 + (_SIG_LEN if buf[i + 2] & 0x01 else 0)
+            else:
+                if n - i < 6:
+                    break
+                size = buf[i + 1] + 8
+            if n - i < size:
+                k = _whole_frame_after(buf, i + 1)
+                if k < 0:
+                    break  # the rest of a frame still to come
+                self.stats.rx_bad += 1  # a false start before a whole frame: skip to that one
+                i = k
+                continue
+            frame = bytes(buf[i : i + size])
+            m = decode_frame(frame) if frame[0] == 253 else None
+            if m is None:
+                m = self._parse_alone(frame)
+            if m is None:  # not a frame after all: look for one from the next byte
+                self.stats.rx_bad += 1
+                i += 1
+                continue
+            i += size
+            self._accept(m, addr, out)
+        del buf[:i]
+
+    def _parse_alone(self, frame: bytes) -> object | None:
+        """pymavlink's reading of one candidate frame (MAVLink 1, unknown ids), or None if it is not one."""
+        rx = mavlink2.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
+        rx.robust_parsing = True
+        try:
+            msgs = rx.parse_buffer(frame) or []
+        except Exception:  # noqa: BLE001 - a hostile stream must never take the link down
+            return None
+        good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        return good[0] if len(good) == 1 and len(msgs) == 1 else None
+
+    def _accept(self, m: object, addr: tuple[str, int], out: list) -> None:
+        """As :meth:`MavlinkUdp._accept`: the signing check, then a sender of a known type becomes a peer."""
+        if self.signing is not None and not self.signing.accept(bytes(m.get_msgbuf()), self.stats):
+            return
+        self.stats.rx_msgs += 1
+        if addr not in self.peers and not m.get_type().startswith("UNKNOWN_"):
+            if len(self.peers) >= MAX_PEERS:
+                oldest = min(self.peers.values(), key=lambda p: p.first_seen_order)
+                del self.peers[oldest.addr]
+                self.stats.peers_dropped += 1
+            self._order += 1
+            self.peers[addr] = Peer(addr=addr, first_seen_order=self._order)
+        out.append((m, addr))
+
+    # Send -------------------------------------------------------------------------------------------
+    def send(self, msg: object, to: tuple[str, int] | None = None) -> None:
+        """Pack, sign and send ``msg`` (inside a batch: held until its end) to ``to``, or to every peer
+        (``serve``) or every connection."""
+        if not self._conns and self.url.kind == "tcp":
+            self._maintain()  # a connect under way may have completed
+        buf = pack(msg, self.mav)
+        if self.signing is not None:
+            buf = self.signing.sign(buf)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        if to is not None:
+            targets = [to]
+        else:
+            targets = [a for a in self.peers if a in self._conns] if self.serve else list(self._conns)
+        for addr in targets:
+            if self.tx_gate is not None and not self.tx_gate(buf, addr):
+                continue
+            if self._batch is None:
+                self._write(buf, addr, 1)
+            else:
+                self._batch.setdefault(addr, bytearray()).extend(buf)
+                self._held[addr] = self._held.get(addr, 0) + 1
+
+    def send_frame(self, frame: bytes, to: tuple[str, int]) -> None:
+        """Send one frame already packed (and signed) as it is, past the gate."""
+        self._write(frame, to, 1)
+
+    def _write(self, data: bytes, addr: tuple[str, int], msgs: int) -> None:
+        c = self._conns.get(addr)
+        if c is None or len(c.tx) + len(data) > MAX_PENDING_BYTES:
+            self.stats.tx_errors += msgs  # not connected, or a peer that does not read: dropped
+            return
+        try:
+            c.write(data)
+            self.stats.tx_msgs += msgs
+        except OSError as e:
+            self.stats.tx_errors += msgs
+            self._lost(addr, e.strerror or str(e))
+
+    @contextlib.contextmanager
+    def batch(self):  # noqa: ANN201
+        """As :meth:`MavlinkUdp.batch`: what is sent inside goes out in one write per connection."""
+        if not self.begin_batch():
+            yield
+            return
+        try:
+            yield
+        finally:
+            self.end_batch()
+
+    def begin_batch(self) -> bool:
+        if self._batch is not None:
+            return False
+        self._batch, self._held = {}, {}
+        return True
+
+    def end_batch(self) -> None:
+        held, self._batch = self._batch, None
+        if held:
+            for addr, data in held.items():
+                self._write(bytes(data), addr, self._held.get(addr, 0))
+
+    def flush_batch(self) -> None:
+        if self._batch:
+            self.end_batch()
+            self._batch, self._held = {}, {}
+
+
+def _whole_frame_after(buf: bytearray, start: int) -> int:
+    """Where in ``buf`` from ``start`` a whole, good MAVLink 2 frame begins (-1: nowhere). A stream whose
+    next frame seems to be longer than what is in could be a false start (junk with a 0xFD in it) before
+    a real frame that would otherwise wait for the next bytes."""
+    k = buf.find(b"\xfd", start)
+    while k >= 0 and len(buf) - k >= 12:
+        size = buf[k + 1] + 12 + (_SIG_LEN if buf[k + 2] & 0x01 else 0)
+        if len(buf) - k >= size and decode_frame(bytes(buf[k : k + size])) is not None:
+            return k
+        k = buf.find(b"\xfd", k + 1)
+    return -1
+
+
+def os_strerror(err: int) -> str:
+    import os
+
+    return os.strerror(err)

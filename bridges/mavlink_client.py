@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from seasar.bridges.mavlink import MavlinkUdp, Senders, Signing, mav, parse_connection
+from seasar.bridges.mavlink import Senders, Signing, mav, open_link, parse_link
 
 
 class MavlinkClientError(RuntimeError):
@@ -47,7 +47,8 @@ class Waypoint:
 
 
 class VehicleClient:
-    """Talks to one vehicle at ``address`` (``udpout:127.0.0.1:14600``) as a GCS / companion computer."""
+    """Talks to one vehicle at ``address``, a link URL (``udpout:127.0.0.1:14600``, ``tcp:127.0.0.1:5760``,
+    ``/dev/ttyUSB0:57600``: :func:`~seasar.bridges.mavlink.parse_link`), as a GCS / companion computer."""
 
     def __init__(
         self,
@@ -63,12 +64,9 @@ class VehicleClient:
         frames signed with it, from the autopilot of its own system (a companion computer's) or from any
         other system (``peer_systems`` None: a ground station's) or those in ``peer_systems``, and never
         on one that claims this client's own ids (:class:`~seasar.bridges.mavlink.Senders`)."""
-        self.remote = parse_connection(address)
-        # A vehicle on this machine is reached from loopback; one on another host from any interface.
-        local = self.remote[0].startswith("127.") or self.remote[0] == "localhost"
-        self.link = MavlinkUdp(
-            sysid, compid, bind=("127.0.0.1" if local else "0.0.0.0", 0), remote=self.remote
-        )
+        self.url = parse_link(address)
+        self.link = open_link(self.url, sysid, compid)
+        self.remote = self.link.remote  # (host, port) it sends to (udpout, tcp); None when it listens
         if signing_key is not None:  # sign what we send; act only on what the vehicle signed
             senders = Senders((sysid, compid), frozenset({1}), peer_systems)
             self.link.signing = Signing(signing_key, senders=senders)
@@ -89,6 +87,7 @@ class VehicleClient:
         self._hb_due = False
         self._announced_s = -math.inf  # wall time of the last heartbeat sent before the vehicle answered
         self._queue: deque = deque(maxlen=100_000)  # received, not yet consumed by wait()
+        self._connects = 0  # the link's connections made, as last seen (stream links)
 
     def close(self) -> None:
         self.link.close()
@@ -106,6 +105,10 @@ class VehicleClient:
             self.link.flush_batch()  # whatever waits for an answer must have sent its question
             select.select([self.link.sock], [], [], timeout_s)
         msgs = [m for m, _ in self.link.recv_all()]
+        connects = getattr(self.link, "connects", 0)
+        if connects != self._connects:  # a stream (re)connected: the vehicle hears nobody until we speak
+            self._connects = connects
+            self.send_heartbeat()
         for m in msgs:
             t = m.get_type()
             self.latest[t] = m
@@ -191,7 +194,7 @@ class VehicleClient:
                 return self.wait(lambda m: m.get_srcComponent() == 1, timeout_s=0.5, types=("HEARTBEAT",))
             except MavlinkClientError:
                 continue
-        raise MavlinkClientError(f"no heartbeat from {self.remote[0]}:{self.remote[1]}")
+        raise MavlinkClientError(f"no heartbeat from {self.url}")
 
     # Commands ------------------------------------------------------------------------------------------
     @property

@@ -54,6 +54,7 @@ class MissionOptions:
     # with 0 at the first death) the mission stops
     agent_restarts: int = 3
     agent_restart_window_s: float = 600.0  # simulated seconds
+    link: str = "udp"  # the vehicles' MAVLink: "udp" or "tcp" ports (seasar sitl --link)
 
 
 @dataclass
@@ -141,8 +142,7 @@ def _spawn_agents(
     base += opts.policies.argv()
     if opts.keys_dir:
         base += ["--keys", opts.keys_dir]
-    if not lockstep:
-        base.append("--paced")
+    base.append("--lockstep" if lockstep else "--paced")  # (an agent alone paces itself by wall time)
     uavs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.uavs if ap.name not in alone]
     usvs = [f"{ap.name}={ap.connection_string()}" for ap in fleet.usvs if ap.name not in alone]
     single = [f"{ap.name}={ap.connection_string()}" for ap in fleet.vehicles if ap.name in alone]
@@ -437,7 +437,7 @@ def run_mission(
     # the UAV maps on the fabric that check out against the run, fused (what the summary's coverage follows)
     fleet_map = FleetMap(Checker(run_context(sc, duration_s)))
     errors = bus.SubscriberErrors()  # what the mission's own subscriptions could not take
-    with open_session(settings) as session, Fleet(sc, signing_keys) as fleet:
+    with open_session(settings) as session, Fleet(sc, signing_keys, opts.link) as fleet:
         m = _Mission(sc, duration_s, opts, session, fleet, summ, fleet_map, errors, quiet)
         m.start_recorder(loop, stop)
         m.follow_for_summary()

@@ -58,11 +58,16 @@ class LoopOptions:
 class Fleet:
     """All vehicles of a scenario as MAVLink systems on 127.0.0.1 (or the scenario's bind address)."""
 
-    def __init__(self, sc: Scenario, signing_keys: Mapping[str, bytes] | None = None) -> None:
+    def __init__(
+        self, sc: Scenario, signing_keys: Mapping[str, bytes] | None = None, link: str = "udp"
+    ) -> None:
         """``signing_keys``: each vehicle's 32-byte MAVLink 2 link key by its role (``uav-1``, as
         :func:`seasar.bridges.security.vehicle_role` names it); with them every vehicle signs what it sends
         with its own key and acts only on frames signed with it, from its own onboard computer or its
-        ground station (``bridges.mavlink.Signing``, :meth:`Autopilot.signing_senders`), counting the rest."""
+        ground station (``bridges.mavlink.Signing``, :meth:`Autopilot.signing_senders`), counting the rest.
+        ``link``: ``udp`` (each vehicle listens on a UDP port) or ``tcp`` (on a TCP port, the same number)."""
+        from seasar.bridges.mavlink import LinkUrl
+
         self.sc = sc
         self.world = World(sc)
         ml = sc.mavlink
@@ -72,10 +77,12 @@ class Fleet:
         try:
             for i in range(sc.fleet.uavs):
                 name, port = f"uav/{ml.uav_base_sysid + i}", ml.uav_base_port + i if ml.uav_base_port else 0
-                self.uavs.append(Copter(self.world, i, ml.uav_base_sysid + i, (ml.bind, port)))
+                at = (ml.bind, port) if link == "udp" else LinkUrl("tcpin", ml.bind, port)
+                self.uavs.append(Copter(self.world, i, ml.uav_base_sysid + i, at))
             for j in range(sc.fleet.usvs):
                 name, port = f"usv/{ml.usv_base_sysid + j}", ml.usv_base_port + j if ml.usv_base_port else 0
-                self.usvs.append(Boat(self.world, j, ml.usv_base_sysid + j, (ml.bind, port)))
+                at = (ml.bind, port) if link == "udp" else LinkUrl("tcpin", ml.bind, port)
+                self.usvs.append(Boat(self.world, j, ml.usv_base_sysid + j, at))
         except OSError as e:
             self.close()
             hint = ""

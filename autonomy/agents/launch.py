@@ -41,6 +41,7 @@ def vehicles(sc: Scenario) -> list[tuple[str, int]]:
 def make_node(
     sc: Scenario, spec: AgentSpec, session: object, policies: PolicyChoice, lockstep: bool,
     profile: Profile | None = None, fanout: Fanout | None = None, signing_key: bytes | None = None,
+    wall_clock: bool = False,
 ) -> Node:  # fmt: skip
     """The node of ``spec``'s vehicle, its brain built with ``policies``: a UAV's search policy
     (``policies.search``), a USV's planner and charging scheduler."""
@@ -62,13 +63,13 @@ def make_node(
 
         radio = Radio(model, spec.name)
     return Node(spec.kind, spec.sysid, spec.mavlink, session, brain, capacity, lockstep,
-                sc.time.agent_period_ns, profile, fanout, signing_key, radio)  # fmt: skip
+                sc.time.agent_period_ns, profile, fanout, signing_key, radio, wall_clock)  # fmt: skip
 
 
 def run_agents(
     sc: Scenario, specs: list[AgentSpec], hub_endpoint: str, policies: PolicyChoice, lockstep: bool,
     profile_path: str | None = None, keys_dir: str | None = None, rejoin: bool = False,
-    resume: dict[str, tuple[int, dict[str, int]]] | None = None,
+    resume: dict[str, tuple[int, dict[str, int]]] | None = None, wall_clock: bool = False,
 ) -> int:  # fmt: skip
     """Run ``specs`` in this process on one Zenoh session (a leaf of the run's hub) until SIGTERM/SIGINT;
     with ``profile_path``, time the nodes (:mod:`.profile`) and write the figures there on the way out.
@@ -78,6 +79,9 @@ def run_agents(
     TLS client of the run's router presenting its vehicle's certificate, so the router's policy holds
     each agent to its own vehicle's keys even when several share a process. They still share one fan-out:
     an expression several of them read is subscribed once, on the session of the first that reads it.
+
+    ``wall_clock`` (not in lockstep): each node runs its period on wall time rather than on its
+    vehicle's telemetry time (:class:`~.node.Node`: a vehicle that is not the SITL).
 
     ``rejoin``: the agents join a mission under way (restarted after a crash), so they wait only for what
     was published after they subscribed (:attr:`Fanout.before`); their brains start afresh and rebuild
@@ -109,7 +113,7 @@ def run_agents(
     else:
         settings = [leaf_settings(hub_endpoint)]
     try:
-        _run(sc, specs, settings, policies, lockstep, profile_path, keys, rejoin, resume, stop)
+        _run(sc, specs, settings, policies, lockstep, profile_path, keys, rejoin, resume, stop, wall_clock)
     except PluginError as e:  # a plugin policy the brains build (at the start, or a planner at a replan)
         print(f"seasar agent: error: {e}", file=sys.stderr)
         return 2
@@ -119,7 +123,7 @@ def run_agents(
 def _run(
     sc: Scenario, specs: list[AgentSpec], settings: list, policies: PolicyChoice, lockstep: bool,
     profile_path: str | None, keys: list[bytes | None], rejoin: bool,
-    resume: dict[str, tuple[int, dict[str, int]]] | None, stop: Callable[[], bool],
+    resume: dict[str, tuple[int, dict[str, int]]] | None, stop: Callable[[], bool], wall_clock: bool = False,
 ) -> None:  # fmt: skip
     """:func:`run_agents`' nodes on their sessions (``settings``), run until ``stop()``."""
     import contextlib
@@ -135,8 +139,8 @@ def _run(
         # router (a session per agent) nor through Zenoh's local delivery on a shared session, whose
         # callback thread would take the interpreter from the agents for every message.
         fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
-        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, keys[i])
-                 for i, s in enumerate(specs)]  # fmt: skip
+        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, keys[i],
+                           wall_clock) for i, s in enumerate(specs)]  # fmt: skip
         for n in nodes:  # restarted agents count on from their predecessors' last markers
             if resume and n.name in resume:
                 n.published, n.counts = resume[n.name][0], dict(resume[n.name][1])

@@ -5,7 +5,11 @@ everything else only through Zenoh. It runs its brain once per *period* of simul
 ``time.agent_period_s``, which is also the simulator's lockstep sync period; 2 s in the bundled scenarios):
 
 1. A period ends at simulated time T when the vehicle's TIMESYNC request for T has arrived (lockstep) or
-   its telemetry has crossed T (paced mode).
+   its telemetry has crossed T (paced mode). A node paced by the wall clock (``wall_clock``: a vehicle
+   that is not the SITL, a real autopilot or ArduPilot SITL, which send no lockstep TIMESYNC) runs a
+   period every period of wall time once it has heard its vehicle, stamped with the vehicle's time (its
+   telemetry's ``time_boot_ms`` on the period grid), or one period on from the last when that has not
+   moved on.
 2. In lockstep the node also waits for the simulator's :class:`Clock` for T (its own frames of the period
    come before it from the same publisher) and for the :class:`Sync` marker of period T - 1 of every agent
    that was live in both periods (their messages of that period come before their marker).
@@ -72,7 +76,8 @@ class Node:
     def __init__(self, kind: str, sysid: int, mavlink_address: str, session: Any, brain: Brain,
                  e_max_wh: float, lockstep: bool = True, period_ns: int = DEFAULT_PERIOD_NS,
                  profile: Profile | None = None, fanout: Fanout | None = None,
-                 signing_key: bytes | None = None, radio: Radio | None = None) -> None:  # fmt: skip
+                 signing_key: bytes | None = None, radio: Radio | None = None,
+                 wall_clock: bool = False) -> None:  # fmt: skip
         self.kind = kind
         self.period_ns = int(period_ns)
         self.streams_set = False
@@ -80,6 +85,8 @@ class Node:
         self.name = f"{kind}/{sysid}"
         self.brain = brain
         self.lockstep = lockstep
+        self.wall_clock = wall_clock and not lockstep
+        self._wall_due = -1.0  # monotonic wall time the next period is due (wall_clock), -1: at once
         self.e_max_wh = e_max_wh
         # A companion computer is a component of its vehicle's system (MAVLink's convention), and with
         # signing on it takes frames only from its own autopilot.
@@ -211,10 +218,25 @@ class Node:
                     return None
                 pop()
             return t
+        if self.wall_clock:
+            return self._wall_period()
         if c.vehicle_time_ms < 0:
             return None
         t = (c.vehicle_time_ms * 1_000_000 // self.period_ns) * self.period_ns
         return t if t > self.last_period_ns else None
+
+    def _wall_period(self) -> int | None:
+        """The next period by the wall clock (see the module's step 1), or None until it is due."""
+        c, p = self.client, self.period_ns
+        if c.target_system == 0:
+            return None  # not heard from the vehicle yet
+        now = time.monotonic()
+        if now < self._wall_due:
+            return None
+        due = self._wall_due + p / 1e9
+        self._wall_due = due if due > now else now + p / 1e9  # late: no burst of periods to catch up
+        vt = (c.vehicle_time_ms * 1_000_000 // p) * p if c.vehicle_time_ms >= 0 else -1
+        return max(vt, self.last_period_ns + p if self.last_period_ns >= 0 else 0)
 
     def waiting(self) -> bool:
         """In lockstep: the vehicle has asked for a period that has not run yet (its inputs are awaited)."""

@@ -17,14 +17,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
     add_scenario_arguments(p, note="; as given to seasar sitl")
-    p.add_argument("--vehicle", action="append", required=True, metavar="KIND/SYSID=ADDRESS",
-                   help="a vehicle to run an agent for, e.g. uav/1=udpout:127.0.0.1:14600; repeatable")  # fmt: skip
+    p.add_argument("--vehicle", action="append", required=True, metavar="KIND/SYSID=URL",
+                   help="a vehicle to run an agent for and its MAVLink link, e.g. uav/1=udpout:127.0.0.1:14600 "
+                   "or uav/1=tcp:127.0.0.1:5760; links: udp:HOST:PORT (listen), udpout:HOST:PORT, "
+                   "tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), /dev/DEVICE[:BAUD] (serial); "
+                   "repeatable")  # fmt: skip
     p.add_argument("--hub", required=True, type=zenoh_endpoint,
                    help="Zenoh endpoint of the run's hub, e.g. tcp/127.0.0.1:7447")  # fmt: skip
     add_keys_argument(p, "sign MAVLink with its key and join the router over TLS with each vehicle's "
                       "certificate (--hub then names the router: tls/HOST:PORT)")  # fmt: skip
     add_policy_arguments(p)
-    p.add_argument("--paced", action="store_true", help="follow telemetry time instead of lockstep")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", action="store_true",
+                   help="take part in the SITL's lockstep (seasar sitl --lockstep): a period ends at the "
+                   "vehicle's TIMESYNC request")  # fmt: skip
+    g.add_argument("--paced", action="store_true",
+                   help="a period ends when the vehicle's telemetry time crosses it (a paced SITL at any "
+                   "--speedup); without either flag the period runs on wall time, stamped with the "
+                   "vehicle's time: a real autopilot or ArduPilot SITL, which send no lockstep TIMESYNC")  # fmt: skip
     p.add_argument("--rejoin", action="store_true",
                    help="join a mission already under way (an agent restarted after a crash): wait only for "
                    "the messages published since it started listening")  # fmt: skip
@@ -38,9 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_vehicle(text: str) -> tuple[str, int, str]:
-    """``KIND/SYSID=ADDRESS`` -> ``(kind, sysid, address)``; the address is a UDP MAVLink address
-    (:func:`bridges.mavlink.parse_connection`, which checks the port). Raises ``UsageError``."""
-    from seasar.bridges.mavlink import parse_connection
+    """``KIND/SYSID=URL`` -> ``(kind, sysid, url)``; the URL is a MAVLink link
+    (:func:`bridges.mavlink.parse_link`, which checks it). Raises ``UsageError``."""
+    from seasar.bridges.mavlink import parse_link
     from seasar.cli.args import UsageError
 
     try:
@@ -51,10 +61,10 @@ def parse_vehicle(text: str) -> tuple[str, int, str]:
         sysid = int(sid)
     except ValueError:
         raise UsageError(
-            f"--vehicle {text!r}: expected KIND/SYSID=ADDRESS, e.g. uav/1=udpout:127.0.0.1:14600"
+            f"--vehicle {text!r}: expected KIND/SYSID=URL, e.g. uav/1=udpout:127.0.0.1:14600"
         ) from None
     try:
-        parse_connection(addr)
+        parse_link(addr)
     except ValueError as e:
         raise UsageError(f"--vehicle {text!r}: {e}") from None
     return kind, sysid, addr
@@ -86,11 +96,12 @@ def run(args: argparse.Namespace) -> int:
         specs,
         args.hub,
         policies,
-        not args.paced,
+        args.lockstep,
         profile_path=args.profile,
         keys_dir=keys_dir,
         rejoin=args.rejoin,
         resume=_resume(args.resume, specs[0].name) if args.resume else None,
+        wall_clock=not (args.lockstep or args.paced),
     )
 
 

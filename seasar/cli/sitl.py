@@ -48,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--base-port", type=nonneg_int, help="first UAV port; USVs follow after 100 (0: free ports)"
     )
+    p.add_argument("--link", choices=("udp", "tcp"), default="udp",
+                   help="the vehicles' MAVLink ports: UDP (agents reach them at udpout:HOST:PORT) or TCP, as "
+                   "ArduPilot SITL's tcp:5760 (agents connect to tcp:HOST:PORT); the first lines give each "
+                   "vehicle's (default: %(default)s)")  # fmt: skip
     p.add_argument("--agents", type=agents_layout, default="auto", metavar="LAYOUT",
                    help="onboard agents: one process per CPU but one (auto), one process each (proc), all in one "
                    "process (inproc), spread over N processes (a number; UAVs and USVs apart), or none "
@@ -144,6 +148,7 @@ def _mission(args: argparse.Namespace, sc, duration: float, opts) -> int:  # noq
         keys_dir=keys_dir,
         agent_restarts=args.agent_restarts,
         agent_restart_window_s=args.agent_restart_window_s,
+        link=args.link,
     )
     stop = StopFlag()
     stop.install()

@@ -21,7 +21,7 @@ from __future__ import annotations
 import heapq
 import math
 
-from seasar.bridges.mavlink import MavlinkUdp, Senders, frame_msgid, mav
+from seasar.bridges.mavlink import LinkUrl, MavlinkUdp, Senders, frame_msgid, mav, open_link
 from seasar.sitl.autopilot.commands import CommandProtocol
 from seasar.sitl.autopilot.enums import (
     ACCEPTED,
@@ -75,13 +75,19 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
     KIND: str = ""
     FAILURE: tuple[str, str] = ("", "")  # the fault that puts the vehicle out of action, and what it says
 
-    def __init__(self, world: World, index: int, sysid: int, bind: tuple[str, int]) -> None:
+    def __init__(self, world: World, index: int, sysid: int, bind: tuple[str, int] | LinkUrl) -> None:
+        """``bind``: the UDP ``(host, port)`` the vehicle listens on, or a listening :class:`LinkUrl`
+        (``tcpin``: a TCP port, as ArduPilot SITL's ``tcp:5760``; port 0 a free one)."""
         self.world = world
         self.sc = world.sc
         self.frame = world.sc.frame  # the run's local frame, made once (every position message converts)
         self.index = index
         self.sysid = sysid
-        self.link = MavlinkUdp(sysid, 1, bind=bind)
+        if isinstance(bind, LinkUrl):
+            self.link = open_link(bind, sysid, 1, serve=True)
+            self.link.say = None  # its clients come and go; the link counts the drops
+        else:
+            self.link = MavlinkUdp(sysid, 1, bind=bind)
         self.mode = self.MODES[self.DEFAULT_MODE]
         self.armed = False
         self.home_ne = (0.0, 0.0)
@@ -133,8 +139,10 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         return Senders((self.sysid, 1), frozenset({mav.MAV_COMP_ID_ONBOARD_COMPUTER}), frozenset({gcs}))
 
     def connection_string(self) -> str:
-        host = self.link.sock.getsockname()[0]
-        return f"udpout:{host}:{self.port}"
+        """The link URL an agent reaches this vehicle at (``seasar agent --vehicle NAME=URL``)."""
+        if isinstance(self.link, MavlinkUdp):
+            return f"udpout:{self.link.sock.getsockname()[0]}:{self.port}"
+        return f"tcp:{self.link.url.host}:{self.port}"
 
     def mode_name(self) -> str:
         for k, v in self.MODES.items():

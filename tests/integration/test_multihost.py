@@ -173,10 +173,10 @@ def test_three_hosts_with_signing_mtls_and_the_acl_fly_the_open_one_host_message
         procs.append(fleet)
         _wait_for(d / "fleet.log", "Zenoh hub", fleet, 30)
         uavs = ["--vehicle", f"uav/1=udpout:{NET2}.1:14600", "--vehicle", f"uav/2=udpout:{NET2}.1:14601"]
-        cmd = _seasar("agent", "--scenario", scen, "--keys", keys2, "--hub", router, *uavs)
+        cmd = _seasar("agent", "--scenario", scen, "--lockstep", "--keys", keys2, "--hub", router, *uavs)
         procs.append(hosts.run(2, cmd, d / "uav-agents.log"))
         usv = ["--hub", f"tls/{NET3}.1:7447", "--vehicle", f"usv/101=udpout:{NET3}.1:14700"]
-        cmd = _seasar("agent", "--scenario", scen, "--keys", keys3, *usv)
+        cmd = _seasar("agent", "--scenario", scen, "--lockstep", "--keys", keys3, *usv)
         procs.append(hosts.run(3, cmd, d / "usv-agent.log"))
         rc = fleet.wait(240)
         assert rc == 0, (d / "fleet.log").read_text()[-3000:]

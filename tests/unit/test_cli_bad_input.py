@@ -101,8 +101,15 @@ def test_bad_flag_values_are_one_line(capsys, argv: list[str], needle: str):
     [
         ("uav/1=udpout:127.0.0.1:99999", "port must lie in 1-65535"),
         ("uav/1=udpout:127.0.0.1:0", "port must lie in 1-65535"),
-        ("uav/1=nohost", "not a UDP MAVLink address"),
-        ("boat/1=udpout:127.0.0.1:14600", "expected KIND/SYSID=ADDRESS"),
+        ("uav/1=nohost", "not a MAVLink link: 'nohost' (no HOST:PORT; expected udp:HOST:PORT (listen)"),
+        (
+            "uav/1=tcp:127.0.0.1:70000",
+            "not a MAVLink link: 'tcp:127.0.0.1:70000' (the port must lie in 1-65535",
+        ),
+        ("uav/1=tcpin:127.0.0.1", "'tcpin:127.0.0.1' (no HOST:PORT; expected"),
+        ("uav/1=serial:ttyUSB0", "a serial device is a path, e.g. /dev/ttyUSB0"),
+        ("uav/1=/dev/ttyUSB0:fast", "the baud rate 'fast' is not a number"),
+        ("boat/1=udpout:127.0.0.1:14600", "expected KIND/SYSID=URL"),
         ("uav/9=udpout:127.0.0.1:14600", "not in the scenario (its UAV sysids are 1-5)"),
     ],
 )
