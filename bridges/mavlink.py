@@ -766,7 +766,10 @@ class MavlinkStream:
         try:
             port = serial.Serial(self.url.host, self.url.port, timeout=0, exclusive=True)
         except (serial.SerialException, ValueError) as e:
-            raise OSError(f"cannot open {self.url.host}: {e}") from None
+            import os
+
+            errno_ = getattr(e, "errno", None)
+            raise OSError(errno_ or 0, os.strerror(errno_) if errno_ else str(e)) from None
         import os
 
         os.set_blocking(port.fileno(), False)

@@ -65,7 +65,10 @@ class VehicleClient:
         other system (``peer_systems`` None: a ground station's) or those in ``peer_systems``, and never
         on one that claims this client's own ids (:class:`~seasar.bridges.mavlink.Senders`)."""
         self.url = parse_link(address)
-        self.link = open_link(self.url, sysid, compid)
+        try:
+            self.link = open_link(self.url, sysid, compid)
+        except OSError as e:  # a port taken, a serial device not there
+            raise MavlinkClientError(f"cannot open {self.url}: {e.strerror or e}") from None
         self.remote = self.link.remote  # (host, port) it sends to (udpout, tcp); None when it listens
         if signing_key is not None:  # sign what we send; act only on what the vehicle signed
             senders = Senders((sysid, compid), frozenset({1}), peer_systems)

@@ -15,6 +15,10 @@ from seasar.autonomy.registry import PluginError
 from seasar.sitl.scenario import Scenario
 
 
+class LinkOpenError(RuntimeError):
+    """A vehicle's MAVLink link could not be opened (:func:`seasar.bridges.mavlink.open_link`)."""
+
+
 @dataclass(frozen=True)
 class AgentSpec:
     kind: str  # "uav" | "usv"
@@ -117,6 +121,9 @@ def run_agents(
     except PluginError as e:  # a plugin policy the brains build (at the start, or a planner at a replan)
         print(f"seasar agent: error: {e}", file=sys.stderr)
         return 2
+    except LinkOpenError as e:  # a serial device that is not there, a port to listen on that is taken
+        print(f"seasar agent: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -128,6 +135,7 @@ def _run(
     """:func:`run_agents`' nodes on their sessions (``settings``), run until ``stop()``."""
     import contextlib
 
+    from seasar.bridges.mavlink_client import MavlinkClientError
     from seasar.bridges.zenoh.config import open_session
 
     with contextlib.ExitStack() as stack:
@@ -139,8 +147,13 @@ def _run(
         # router (a session per agent) nor through Zenoh's local delivery on a shared session, whose
         # callback thread would take the interpreter from the agents for every message.
         fanout.local_prefixes = tuple(f"sar/{s.kind}/{s.sysid}/" for s in specs)
-        nodes = [make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout, keys[i],
-                           wall_clock) for i, s in enumerate(specs)]  # fmt: skip
+        nodes = []
+        for i, s in enumerate(specs):
+            try:
+                nodes.append(make_node(sc, s, sessions[i % len(sessions)], policies, lockstep, profile, fanout,
+                                       keys[i], wall_clock))  # fmt: skip
+            except MavlinkClientError as e:  # its MAVLink link would not open
+                raise LinkOpenError(f"--vehicle {s.name}: {e}") from None
         for n in nodes:  # restarted agents count on from their predecessors' last markers
             if resume and n.name in resume:
                 n.published, n.counts = resume[n.name][0], dict(resume[n.name][1])

@@ -276,3 +276,15 @@ def test_a_bad_link_url_is_one_line() -> None:
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.count("\n") == 1, r.stderr
     assert "not a MAVLink link: 'tcp:127.0.0.1' (no HOST:PORT; expected udp:HOST:PORT (listen)" in r.stderr
+
+
+def test_a_link_that_will_not_open_is_one_line(tmp_path: Path) -> None:
+    """A serial device that is not there (and so for a port to listen on that is taken): one line naming the
+    vehicle and its link, exit code 2."""
+    missing = tmp_path / "ttyUSB9"
+    r = subprocess.run(_seasar("agent", *SCENARIO, "--hub", "tcp/127.0.0.1:7447", "--vehicle",
+                               f"uav/1={missing}:57600"), capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2 and r.stdout == "", r.stderr
+    assert r.stderr == (
+        f"seasar agent: error: --vehicle uav/1: cannot open serial:{missing}:57600: No such file or directory\n"
+    )
