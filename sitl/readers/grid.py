@@ -8,10 +8,10 @@ from the search start (or none: constant in time), the vector ``uv [T, M, Y, X, 
 A query locates the particles first (:meth:`GridReader.locate`): their local metres to fractional grid
 indices, in one multiply-add per axis where the frame's conversion is affine and the axes evenly spaced (the
 two maps folded into one), else through latitude and longitude (the frame's conversion or its mesh, below,
-then ``np.interp`` on an uneven axis). The two time steps about ``t_s`` are blended once for the whole grid
-and each cell's bilinear form ``a + b wx + (c + d wx) wy`` tabled (kept for the next query at the same time:
-a drift asks for the same time once per step), so a value costs four gathers by the particle's cell and a
-few passes over ``N`` whatever the grid's size. One location serves the value and the land flag
+then ``np.interp`` on an uneven axis). Each cell's bilinear form ``a + b wx + (c + d wx) wy`` is tabled per time
+step and the two steps about ``t_s`` blended once for the whole grid (kept for the next query at the same
+time: a drift asks for the same time once per step), so a value costs four gathers by the particle's cell and
+a few passes over ``N`` whatever the grid's size. One location serves the value and the land flag
 (:meth:`GridReader.at_points`, :meth:`GridReader.land_points`). Outside the grid a particle takes the nearest
 edge's value and outside the time range the nearest time's (:meth:`GridReader.covers` says where the data
 are); the land mask is read at the nearest node (a cell is land or sea as a whole).
@@ -24,6 +24,7 @@ centimetres at most, against a forecast grid's kilometres.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from dataclasses import dataclass
@@ -90,10 +91,10 @@ class GridReader:
         self.land_mask = None if land is None or not np.any(land) else np.asarray(land, dtype=bool)
         self.has_land = self.land_mask is not None
         self._fold = _fold_index_map(self._affine, self.lat_deg, self.lon_deg, self._lat_step, self._lon_step)
-        self._blend_t: float | None = None
-        self._blend: np.ndarray | None = None  # [M, Y X] complex at _blend_t
-        self._mean: np.ndarray | None = None  # [Y X] complex, the ensemble mean at _blend_t
-        self._coef: dict[tuple[bool, int], np.ndarray] = {}  # at _blend_t: the cells' bilinear forms
+        self._slices: dict[tuple[int, bool], np.ndarray] = {}  # time steps' bilinear forms, by (k, mean)
+        self._coef_t: float | None = None
+        self._t_list = [] if self.t_s is None else self.t_s.tolist()  # for bisect, cheaper than numpy's
+        self._coef: dict[tuple[bool, int], np.ndarray] = {}  # at _coef_t, by (mean, bytes per float)
 
     # -- what it covers ------------------------------------------------------------------------------
     @property
@@ -154,35 +155,39 @@ class GridReader:
             lon, self.lon_deg, self._cols, self._lon_step
         )
 
-    def _blended(self, t_s: float) -> np.ndarray:
-        """``[M, Y X]`` complex (north + i east): the grid at ``t_s``, linear between the two time steps about it (held past the
-        ends)."""
-        if self._blend_t == t_s and self._blend is not None:
-            return self._blend
-        uv, ts = self._uv, self.t_s
-        if ts is None or len(ts) == 1:
-            out = uv[0]
-        else:
-            k = int(np.clip(np.searchsorted(ts, t_s, side="right") - 1, 0, len(ts) - 2))
-            w = min(max((t_s - ts[k]) / (ts[k + 1] - ts[k]), 0.0), 1.0)
-            out = uv[k] if w == 0.0 else uv[k + 1] if w == 1.0 else uv[k] * (1.0 - w) + uv[k + 1] * w
-        self._blend_t, self._blend, self._mean, self._coef = t_s, out, None, {}
-        return out
+    def _slice(self, k: int, mean: bool) -> np.ndarray:
+        """``[4, K (Y - 1)(X - 1)]`` complex: the cells' bilinear forms (see :meth:`at_points`) of time step
+        ``k``, of every member in turn (``K = M``) or of the ensemble mean (``mean``, ``K = 1``); the last few
+        kept (a drift moves through the steps in order)."""
+        key = (k, mean)
+        if key not in self._slices:
+            grid = self._uv[k]  # [M, Y X]
+            if mean:
+                grid = grid.mean(0)[None] if self.members > 1 else grid[:1]
+            if len(self._slices) >= 4:
+                del self._slices[next(iter(self._slices))]  # the oldest
+            self._slices[key] = _cell_coefficients(grid.reshape(len(grid), self._ny, self._nx))
+        return self._slices[key]
 
     def _coefficients(self, t_s: float, mean: bool, dtype: Any) -> np.ndarray:
-        """``[4, K (Y - 1)(X - 1)]`` complex: each cell's bilinear form at ``t_s`` (see :meth:`at_points`), of
-        every member in turn (``K = M``) or of the ensemble mean (``mean``, ``K = 1``), complex of ``dtype``'s
-        precision; kept for the time."""
-        grid = self._blended(t_s)
+        """:meth:`_slice`'s forms at ``t_s``, linear between the two time steps about it (held past the
+        ends), complex of ``dtype``'s precision; kept for the time (a drift asks for each time once per
+        quantity)."""
+        if self._coef_t != t_s:
+            self._coef_t, self._coef = t_s, {}
         key = (mean, np.dtype(dtype).itemsize)
         if key not in self._coef:
-            if mean and self.members > 1:
-                if self._mean is None:
-                    self._mean = grid.mean(0)
-                grid = self._mean[None]
-            elif mean:
-                grid = grid[:1]
-            coef = _cell_coefficients(grid.reshape(len(grid), self._ny, self._nx))
+            ts = self.t_s
+            if ts is None or len(ts) == 1:
+                coef = self._slice(0, mean)
+            else:
+                tl = self._t_list
+                k = min(max(bisect.bisect_right(tl, t_s) - 1, 0), len(tl) - 2)
+                w = min(max((t_s - tl[k]) / (tl[k + 1] - tl[k]), 0.0), 1.0)
+                if w == 0.0 or w == 1.0:
+                    coef = self._slice(k + int(w), mean)
+                else:
+                    coef = self._slice(k, mean) * (1.0 - w) + self._slice(k + 1, mean) * w
             self._coef[key] = coef.astype(np.complex64) if key[1] == 4 else coef
         return self._coef[key]
 
@@ -305,7 +310,8 @@ def _folded(
     if inside:
         within = raw >= -eps
         within &= raw <= n - 1.0 + eps
-    return np.clip(raw, 0.0, n - 1.0, out=raw), within
+    np.maximum(raw, 0.0, out=raw)  # (the ufuncs: np.clip's wrapper costs more than they do on a few points)
+    return np.minimum(raw, n - 1.0, out=raw), within
 
 
 REGULAR_TOLERANCE = 1e-4  # of a step: what float32 coordinates (about 2e-6 degrees) leave of an even grid
