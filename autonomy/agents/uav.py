@@ -16,7 +16,8 @@ waypoint from the UAV's fused map (its own counts, Eq. (13) max-fused with the m
 R_CM); the map goes out on ``sar/uav/<id>/probmap`` at each decision. When the residual energy falls to
 :meth:`FleetConstants.request_threshold_wh` (E_th + the cruise energy to the nearest USV + a landing +
 margin) the UAV publishes a charging request with its urgency, Eq. (12), and keeps searching until a USV
-answers; it then flies to that USV, lands on its deck by precision landing, charges and takes off again.
+answers (a search policy with ``plans_charging = True`` also sees its battery and the decks in
+``SearchObs.charging`` and may open the request earlier: its ``charge_now`` after each decision); it then flies to that USV, lands on its deck by precision landing, charges and takes off again.
 A UAV still waiting for a deck when its energy is down to :attr:`FleetConstants.park_wh` lands on the water
 clear of the decks' beacons and waits there with its motors off (the request says so), until its USV is
 alongside with a free deck; then it hops onto the deck (the charging env's rule). A UAV on a deck charges to
@@ -42,6 +43,7 @@ from seasar.autonomy.charging.base import BASE_DECK_ID, FleetConstants
 from seasar.autonomy.driftmap import CloudSpec, DriftMap, cloud_for, frame_pod_of_uavs
 from seasar.autonomy.probmap import coverage, scatter_observations
 from seasar.autonomy.search import POLICIES, SarView, SearchGrid, SearchObs, make_policy
+from seasar.autonomy.search.base import ChargeView
 from seasar.bridges.mavlink import mav
 from seasar.bridges.zenoh import keys
 from seasar.bridges.zenoh.checks import RunContext
@@ -205,6 +207,8 @@ class UAVState:
     stood_down: bool = False  # a fault put our UAV out of action
     override: Override = field(default_factory=lambda: Override(("GUIDED",)))  # who flies it (override.py)
     lost: set[int] | None = None  # the USVs that can charge no one, by the telemetry ingested last
+    charge_early: bool = False  # a search policy that plans its charging asked for the request now
+    others_assigned: dict[int, int] = field(default_factory=dict)  # other UAVs by their latest USV
 
 
 def _drift_map(cfg: UAVConfig) -> DriftMap | None:
@@ -331,6 +335,11 @@ class UAVBrain(Brain):
                         if s.assigned_usv != msg.usv_id:
                             node.log(msg.stamp_ns, f"assigned to USV {msg.usv_id}")
                         s.assigned_usv = msg.usv_id
+                elif msg.uav_id != me:  # the decks' queues, for a search policy that plans its charging
+                    if msg.cancelled:
+                        s.others_assigned.pop(msg.uav_id, None)
+                    else:
+                        s.others_assigned[msg.uav_id] = msg.usv_id
 
     def _heard(self, sysid: int, pos: tuple[float, float] | None) -> bool:
         """Whether a peer is within R_CM of ``pos`` (by its latest telemetry)."""
@@ -730,7 +739,7 @@ class UAVBrain(Brain):
         if not self._decks():
             return
         threshold = self._request_threshold_wh(pos)
-        if s.request_id is None and energy > threshold:
+        if s.request_id is None and energy > threshold and not s.charge_early:
             return
         if s.request_id is None:
             s.request_seq += 1
@@ -816,6 +825,7 @@ class UAVBrain(Brain):
         node.publish(keys.charge_request(node.sysid), req)
         s.request_id = None
         s.last_request_ns = NEVER_NS
+        s.charge_early = False  # the next early request is the policy's next plan's
 
     def _decide(self, node: Node, now_ns: int, pos: tuple[float, float], energy: float) -> None:
         s, cfg = self.state, self.cfg
@@ -824,7 +834,12 @@ class UAVBrain(Brain):
         obs = self._obs(pos, b.energy_consumed / 36.0 if b is not None else 0.0, now_ns / 1e9)
         if s.decisions == 0:
             self._policy.reset(obs)
+        plans = getattr(self._policy, "plans_charging", False)
+        if plans:  # the policy plans its charging: it sees the battery and the decks, and may ask early
+            obs.charging = self._charge_view(pos, energy)
         wp = self._policy.act(obs)[0, 0]
+        if plans:
+            s.charge_early = bool(self._policy.charge_now(obs)[0, 0])
         n, e = float(wp[0]), float(wp[1])
         size = cfg.grid.size_m
         n, e = min(max(n, 0.0), size), min(max(e, 0.0), size)
@@ -841,6 +856,44 @@ class UAVBrain(Brain):
         if s.unsent:  # the looks this UAV took or heard since its last decision, each sent once
             node.publish(keys.looks(node.sysid), Looks(now_ns, node.sysid, tuple(s.unsent)))
             s.unsent = []
+
+    def _charge_view(self, pos: tuple[float, float], energy: float) -> ChargeView:
+        """What a search policy that plans its charging sees of the battery and the decks: each charger's
+        position, its pad's wait (the occupant's remaining charge), the other UAVs assigned to it and not yet
+        on it (from the assignments heard), and the request threshold were it the only charger."""
+        k, s = self.cfg.constants, self.state
+        decks = self._decks()
+        for uid, p in s.peers.items():  # arrived (or gone): no longer queued
+            if p.docked_on and s.others_assigned.get(uid) == p.docked_on:
+                s.others_assigned.pop(uid)
+        at, floors, frees, queues = [], [], [], []
+        for sid in self._chargers():
+            u = decks[sid]
+            busy = [p for p in s.peers.values() if p.docked_on == sid]
+            free = max((k.charge_s(p.energy_wh) for p in busy), default=0.0)
+            if self.cfg.base is not None:
+                free = 0.0 if len(busy) < self.cfg.pads else min(k.charge_s(p.energy_wh) for p in busy)
+            d = math.hypot(u.pos_m[0] - pos[0], u.pos_m[1] - pos[1])
+            at.append(u.pos_m)
+            floors.append(k.request_threshold_one_wh([d], [free]))
+            frees.append(max(0.0, free))
+            queues.append(sum(1 for v in s.others_assigned.values() if v == sid))
+        n = max(1, len(at))
+        return ChargeView(
+            energy_wh=torch.tensor([[energy]], dtype=torch.float32),
+            floor_wh=torch.tensor([[self._request_threshold_wh(pos)]], dtype=torch.float32),
+            decks_pos_m=torch.tensor(at or [(0.0, 0.0)], dtype=torch.float32).reshape(1, 1, n, 2),
+            decks_floor_wh=torch.tensor(floors or [0.0], dtype=torch.float32).reshape(1, 1, n),
+            decks_free_s=torch.tensor(frees or [0.0], dtype=torch.float32).reshape(1, 1, n),
+            decks_queue=torch.tensor(queues or [0], dtype=torch.long).reshape(1, 1, n),
+            decks_valid=torch.tensor([True] * len(at) or [False]).reshape(1, 1, n),
+            p_cruise_w=k.p_cruise_w,
+            p_charge_w=1e9 if k.instant_swap else k.p_recv_w,
+            speed_m_s=k.uav_speed_m_s,
+            charge_to_wh=k.charge_to_wh,
+            e_land_wh=k.e_land_wh,
+            turnaround_s=k.land_s + k.climb_s,
+        )
 
     def _obs(
         self, pos: tuple[float, float], energy_used_wh: float, t_s: float, slots: int | None = None

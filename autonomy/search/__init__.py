@@ -23,7 +23,8 @@ Policies are stateful per (environment, UAV) slot, sized at ``reset``; a single 
 fleet-wide plan (the partitioned lawnmower) compute its own part from those alone.
 
 Names (``make_policy``): ``lma`` (the paper's lawnmower, one sweep), ``partitioned`` (area split in strips,
-one per UAV), ``greedy_ig`` (expected entropy reduction per distance), ``random`` (a random walk: uniformly
+one per UAV), ``greedy_ig`` (expected entropy reduction per distance), ``greedy_charge`` (greedy_ig on a
+SAR case with a receding-horizon plan of its charging: ``charge_plan``), ``random`` (a random walk: uniformly
 drawn headings), ``acs`` and ``maddpg`` (learned, weights in ``autonomy/policies``).
 """
 
@@ -32,7 +33,7 @@ from __future__ import annotations
 from typing import Any
 
 from seasar.autonomy.registry import Entry, Registry, missing_methods
-from seasar.autonomy.search.base import SarView, SearchGrid, SearchObs, SearchPolicy, search_grid
+from seasar.autonomy.search.base import ChargeView, SarView, SearchGrid, SearchObs, SearchPolicy, search_grid
 
 _HERE = "seasar.autonomy.search"
 
@@ -49,6 +50,8 @@ POLICIES = Registry(
         Entry("partitioned", f"{_HERE}.lawnmower:PartitionedLawnmowerPolicy",
               "the area split in strips, one lawnmower per UAV"),
         Entry("greedy_ig", f"{_HERE}.greedy_ig:GreedyIGPolicy", "expected entropy reduction per distance"),
+        Entry("greedy_charge", f"{_HERE}.charge_plan:ChargePlanningPolicy",
+              "greedy_ig on the POC, and a receding-horizon plan of when and where to charge"),
         Entry("random", f"{_HERE}.random_walk:RandomWalkPolicy", "a random walk: a uniformly drawn heading each step"),
         Entry("parallel_sweep", f"{_HERE}.iamsar:ParallelSweepPolicy",
               "IAMSAR parallel sweep over the drifting search area, a strip per UAV"),
@@ -72,4 +75,13 @@ def make_policy(name: str, **options: Any) -> SearchPolicy:
     return POLICIES.build(name, **options)
 
 
-__all__ = ["POLICIES", "SarView", "SearchGrid", "SearchObs", "SearchPolicy", "make_policy", "search_grid"]
+__all__ = [
+    "POLICIES",
+    "ChargeView",
+    "SarView",
+    "SearchGrid",
+    "SearchObs",
+    "SearchPolicy",
+    "make_policy",
+    "search_grid",
+]

@@ -74,6 +74,29 @@ class SearchObs:
     # them), as the agents hear it from their telemetry; a policy that splits the area gives their share
     # to the others. Empty in the training envs.
     out_of_mission: tuple[int, ...] = ()
+    # What a UAV knows of its battery and the decks; filled only for a policy that plans its own charging
+    # (``plans_charging = True``), None otherwise and in the training envs.
+    charging: ChargeView | None = None
+
+
+@dataclass
+class ChargeView:
+    """A UAV's battery and the decks it may charge on, as its agent knows them (shapes: E, M as SearchObs,
+    D deck slots). Energies in Wh, times in s, powers in W."""
+
+    energy_wh: torch.Tensor  # [E, M] residual energy now
+    floor_wh: torch.Tensor  # [E, M] the agent's own request threshold now: at or below it, it asks anyway
+    decks_pos_m: torch.Tensor  # [E, M, D, 2] (north, east) of each deck, by its telemetry
+    decks_floor_wh: torch.Tensor  # [E, M, D] the request threshold were that deck the only one
+    decks_free_s: torch.Tensor  # [E, M, D] time until its pad is free (the occupant's remaining charge)
+    decks_queue: torch.Tensor  # [E, M, D] long, other UAVs assigned to it and not yet on it
+    decks_valid: torch.Tensor  # [E, M, D] bool, a deck that can charge us
+    p_cruise_w: float  # the UAV's draw at cruise
+    p_charge_w: float  # a deck's charging power (inf: an instant swap)
+    speed_m_s: float  # the UAV's cruise speed
+    charge_to_wh: float  # a charge ends at this level
+    e_land_wh: float  # a descent onto a deck
+    turnaround_s: float  # a landing plus the climb back to the search altitude
 
 
 @dataclass

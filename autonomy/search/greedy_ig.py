@@ -29,7 +29,7 @@ import math
 import torch
 
 from seasar.autonomy.probmap import cell_entropy_bits, probability
-from seasar.autonomy.search.base import SearchObs
+from seasar.autonomy.search.base import SearchGrid, SearchObs
 from seasar.autonomy.search.features import box_sums, first_occurrence, integral_image, look_cells, move
 
 BLOCK_CELLS = 5
@@ -103,43 +103,58 @@ class GreedyIGPolicy:
 
     def _act_poc(self, obs: SearchObs) -> torch.Tensor:
         """Headings by POS gained along rays (the module docstring's SAR case)."""
-        assert obs.poc is not None
-        g = obs.grid
-        e, m, h, w = obs.poc.shape
-        b = e * m
-        pos = obs.pos_m.reshape(b, 2)
-        heads = g.headings().to(pos)  # [A, 2]
-        a = heads.shape[0]
-        side = 2 * g.half_cells + 1  # a footprint, in cells
-        foot = side * g.cell_m
-        n_pts = int(math.ceil(max(HORIZONS) * g.step_m / foot))
-        dist = (torch.arange(n_pts, dtype=pos.dtype) + 0.5) * foot  # [J] along the ray
-        pts = pos[:, None, None, :] + dist[None, None, :, None] * heads[None, :, None, :]  # [B, A, J, 2]
-        inside = ((pts >= 0) & (pts < g.size_m)).all(-1)
-        ii = integral_image(g.detect_p * obs.poc.reshape(b, h, w))
-        cell = torch.floor(pts / g.cell_m).long() - g.half_cells  # the box's low corner
-        gain = box_sums(ii, cell[..., 0].reshape(b, -1), cell[..., 1].reshape(b, -1), side).reshape(
-            b, a, n_pts
-        )
-        gain = torch.where(inside, gain, torch.zeros_like(gain))
-        # a box nearer to a peer heard than to me is that peer's
-        peers = obs.peers_pos_m.reshape(b, -1, 2)
-        if peers.shape[1]:
-            pv = obs.peers_valid.reshape(b, -1)
-            d_peer = (pts[:, :, :, None, :] - peers[:, None, None, :, :]).norm(dim=-1)  # [B, A, J, P]
-            d_peer = torch.where(pv[:, None, None, :], d_peer, torch.full_like(d_peer, float("inf")))
-            gain = torch.where(dist[None, None, :] <= d_peer.amin(-1), gain, torch.zeros_like(gain))
-        cum = gain.cumsum(-1)  # [B, A, J]
-        scores = []
-        for k in HORIZONS:
-            j = min(n_pts, int(math.ceil(k * g.step_m / foot))) - 1
-            scores.append(cum[:, :, j] / k)
-        score = torch.stack(scores, -1).amax(-1)  # [B, A]
-        score = score + 1e-9 * (torch.arange(a)[None, :] == self.prev.reshape(b, 1)).float()
+        e, m = obs.pos_m.shape[:2]
+        pos = obs.pos_m.reshape(e * m, 2)
+        heads = obs.grid.headings().to(pos)
+        score = ray_scores(poc_ray_cum(obs, pos), obs)
+        score = score + 1e-9 * (torch.arange(heads.shape[0])[None, :] == self.prev.reshape(-1, 1)).float()
         best = score.argmax(-1)
-        wp = pos + g.step_m * heads[best]
+        wp = pos + obs.grid.step_m * heads[best]
         if obs.sar is not None:  # nothing within reach: towards the drifted datum
-            datum = obs.sar.datum_m[:, None, :].expand(e, m, 2).reshape(b, 2).to(pos)
+            datum = obs.sar.datum_m[:, None, :].expand(e, m, 2).reshape(e * m, 2).to(pos)
             wp = torch.where((score.amax(-1) > 1e-7)[:, None], wp, datum)
         self.prev = best.reshape(e, m)
         return wp.reshape(e, m, 2)
+
+
+def poc_ray_cum(obs: SearchObs, pos: torch.Tensor) -> torch.Tensor:
+    """POS gained along a straight ray from ``pos`` [B = E*M, 2] per heading, cumulated over footprint-sized
+    boxes, ``[B, A, J]``; a box nearer to a peer the slot hears than to ``pos`` counts for that peer."""
+    assert obs.poc is not None
+    g = obs.grid
+    e, m, h, w = obs.poc.shape
+    b = e * m
+    heads = g.headings().to(pos)  # [A, 2]
+    a = heads.shape[0]
+    side = 2 * g.half_cells + 1  # a footprint, in cells
+    foot = side * g.cell_m
+    n_pts = ray_points(g)
+    dist = (torch.arange(n_pts, dtype=pos.dtype) + 0.5) * foot  # [J] along the ray
+    pts = pos[:, None, None, :] + dist[None, None, :, None] * heads[None, :, None, :]  # [B, A, J, 2]
+    inside = ((pts >= 0) & (pts < g.size_m)).all(-1)
+    ii = integral_image(g.detect_p * obs.poc.reshape(b, h, w))
+    cell = torch.floor(pts / g.cell_m).long() - g.half_cells  # the box's low corner
+    gain = box_sums(ii, cell[..., 0].reshape(b, -1), cell[..., 1].reshape(b, -1), side).reshape(b, a, n_pts)
+    gain = torch.where(inside, gain, torch.zeros_like(gain))
+    peers = obs.peers_pos_m.reshape(b, -1, 2)
+    if peers.shape[1]:
+        pv = obs.peers_valid.reshape(b, -1)
+        d_peer = (pts[:, :, :, None, :] - peers[:, None, None, :, :]).norm(dim=-1)  # [B, A, J, P]
+        d_peer = torch.where(pv[:, None, None, :], d_peer, torch.full_like(d_peer, float("inf")))
+        gain = torch.where(dist[None, None, :] <= d_peer.amin(-1), gain, torch.zeros_like(gain))
+    return gain.cumsum(-1)
+
+
+def ray_points(g: SearchGrid) -> int:
+    """Footprint-sized boxes along a ray of ``max(HORIZONS)`` decision steps."""
+    return int(math.ceil(max(HORIZONS) * g.step_m / ((2 * g.half_cells + 1) * g.cell_m)))
+
+
+def ray_index(g: SearchGrid, k: int) -> int:
+    """The last box of a ray within ``k`` decision steps (an index into :func:`poc_ray_cum`'s last axis)."""
+    return min(ray_points(g), int(math.ceil(k * g.step_m / ((2 * g.half_cells + 1) * g.cell_m)))) - 1
+
+
+def ray_scores(cum: torch.Tensor, obs: SearchObs) -> torch.Tensor:
+    """Each heading's best POS gain per decision step among the horizons, ``[B, A, J] -> [B, A]``."""
+    return torch.stack([cum[:, :, ray_index(obs.grid, k)] / k for k in HORIZONS], -1).amax(-1)
