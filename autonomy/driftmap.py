@@ -77,7 +77,9 @@ class ParticleCloud:
     scale of the whole wind, a scale and an offset of the whole current: ``Reader.parts``), so all groups
     drift in one batch. A quantity read from an ensemble file takes its spread from the ensemble instead:
     each particle drifts in a member of its own, drawn from a stream of its own (``members``). A particle
-    whose step would end on land strands where it was (``stranded [G n]``).
+    whose step would end on land strands where it was (``stranded [G n]``). A forecast grid is read in single
+    precision (:meth:`seasar.sitl.readers.grid.GridReader.locate`, the Leeway model after it in double), the
+    stranding check's location of the current serving the next step's current too.
     """
 
     def __init__(self, spec: CloudSpec) -> None:
