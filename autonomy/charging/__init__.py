@@ -62,6 +62,7 @@ SCHEDULERS = Registry(
     "scheduler",
     options=("constants", "path"),
     default="assign",  # what --scheduler flies when not given
+    sar_default="follow",  # ... on a SAR case: the best measured there (docs/results/endurance.md)
     group="seasar.scheduler",  # plugins' entry points (docs/plugins.md)
     check=lambda built: missing_methods(built, "reset", "plan"),
     probe=lambda: ((), {"constants": None}),

@@ -65,6 +65,7 @@ PLANNERS = Registry(
     "planner",
     options=("objective", "seed", "speed_m_s", "dwell_s", "sfs_config", "stations_m"),
     default="greedy",  # what --planner flies when not given
+    sar_default="follow",  # ... on a SAR case: the best measured there (docs/results/endurance.md)
     group="seasar.planner",  # plugins' entry points (docs/plugins.md)
     check=_not_routes,
     probe=_probe,

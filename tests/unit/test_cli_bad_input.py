@@ -314,8 +314,8 @@ def test_help_texts(capsys):
         "lma, partitioned, greedy_ig, greedy_charge, random, parallel_sweep, expanding_square, sector_search, "
         "acs, maddpg (default: partitioned; greedy_ig on a SAR case)" in sitl
     )
-    assert "greedy, kmeans, sfs, follow (default: greedy)" in sitl
-    assert "assign, auction, scs, iddpg, follow (default: assign)" in sitl
+    assert "greedy, kmeans, sfs, follow (default: greedy; follow on a SAR case)" in sitl
+    assert "assign, auction, scs, iddpg, follow (default: assign; follow on a SAR case)" in sitl
     assert "greedy_ig" in help_of("agent")
 
 

@@ -49,7 +49,7 @@ def test_the_flags_give_the_choice(command: list[str]) -> None:
     assert policy_choice(parser.parse_args([*command, *chosen.argv()])) == chosen
     # a SAR case flies greedy information gain unless told otherwise; a flag given is kept on either
     assert policy_choice(parser.parse_args(command), sar=True) == PolicyChoice(
-        "greedy_ig", "greedy", "assign"
+        "greedy_ig", "follow", "follow"
     )
     assert policy_choice(parser.parse_args([*command, *chosen.argv()]), sar=True) == chosen
     assert policy_choice(parser.parse_args([*command, "--planner", "sfs"]), sar=True).search == "greedy_ig"
@@ -60,13 +60,16 @@ def test_a_sar_case_flies_its_default_search_and_says_so(tmp_path) -> None:  # n
     scenario the partitioned lawnmower."""
     from tests.helpers import seasar_process
 
-    for scenario, search in (("drift-piw", "greedy_ig"), ("paper", "partitioned")):
+    for scenario, trio in (
+        ("drift-piw", "greedy_ig / follow / follow"),
+        ("paper", "partitioned / greedy / assign"),
+    ):
         flags = ["--scenario", scenario, "--uavs", "1", "--usvs", "1", "--duration-s", "2", "--lockstep"]
         r = seasar_process(
             "sitl", *flags, "--agents", "inproc", "--base-port", "0", "--no-log", timeout_s=120
         )
         assert r.returncode == 0, r.stderr
-        assert f"({search} / greedy / assign)" in r.stdout, r.stdout
+        assert f"({trio})" in r.stdout, r.stdout
 
 
 def test_a_registry_sar_default_is_one_of_its_names() -> None:
