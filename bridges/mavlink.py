@@ -228,7 +228,30 @@ class Peer:
     extra: dict = field(default_factory=dict)
 
 
-class MavlinkUdp:
+class _Batching:
+    """:meth:`batch`, the context manager over a link's ``begin_batch`` / ``end_batch``: what is sent inside
+    goes out in as few writes as fit, frames in order, as an autopilot's link sends what its loop wrote (a
+    UDP link: one datagram of at most ``MAX_DATAGRAM_BYTES`` per destination per tick; a stream: one write
+    per connection). Receivers parse every frame of a write (:meth:`MavlinkUdp.recv_all`)."""
+
+    def begin_batch(self) -> bool:  # pragma: no cover - each link defines it
+        raise NotImplementedError
+
+    def end_batch(self) -> None:  # pragma: no cover - each link defines it
+        raise NotImplementedError
+
+    @contextlib.contextmanager
+    def batch(self):  # noqa: ANN201
+        if not self.begin_batch():  # nested: the outer batch sends
+            yield
+            return
+        try:
+            yield
+        finally:
+            self.end_batch()
+
+
+class MavlinkUdp(_Batching):
     """A MAVLink 2 system on a non-blocking UDP socket.
 
     ``bind`` is ``(host, port)``; port 0 picks a free one (see :attr:`port`). With ``remote`` set, every
@@ -371,19 +394,6 @@ class MavlinkUdp:
             self.stats.tx_errors += msgs  # socket buffer full: drop, as a radio would
         except OSError:
             self.stats.tx_errors += msgs
-
-    @contextlib.contextmanager
-    def batch(self):  # noqa: ANN201
-        """Send what is sent inside as few datagrams as fit (``MAX_DATAGRAM_BYTES`` each), frames in order,
-        as an autopilot's UDP link sends what its loop wrote: one datagram per destination per tick rather
-        than one per message. Receivers parse every frame of a datagram (:meth:`recv_all`)."""
-        if not self.begin_batch():  # nested: the outer batch sends
-            yield
-            return
-        try:
-            yield
-        finally:
-            self.end_batch()
 
     def begin_batch(self) -> bool:
         """:meth:`batch` without the context manager (the simulator's loop opens one per vehicle per
@@ -672,7 +682,7 @@ class _Conn:
             self.keep.close()
 
 
-class MavlinkStream:
+class MavlinkStream(_Batching):
     """A MAVLink 2 system over byte streams: TCP (``tcp``: connect; ``tcpin``: listen) or a serial port,
     with :class:`MavlinkUdp`'s calls, so a client or a vehicle takes either.
 
@@ -1001,17 +1011,6 @@ class MavlinkStream:
         except OSError as e:
             self.stats.tx_errors += msgs
             self._lost(addr, e.strerror or str(e))
-
-    @contextlib.contextmanager
-    def batch(self):  # noqa: ANN201
-        """As :meth:`MavlinkUdp.batch`: what is sent inside goes out in one write per connection."""
-        if not self.begin_batch():
-            yield
-            return
-        try:
-            yield
-        finally:
-            self.end_batch()
 
     def begin_batch(self) -> bool:
         if self._batch is not None:
