@@ -18,7 +18,7 @@ import argparse
 
 NAME = "endurance"
 GROUP = "eval"
-HELP = "policy stacks and charging worlds flown in the SITL: endurance figures with paired 95 % intervals"
+HELP = "policy stacks and charging worlds flown in the SITL: endurance figures paired against the first stack"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -131,3 +131,10 @@ def test_bad_input_is_one_line(capsys: pytest.CaptureFixture, argv: list[str], n
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err and "error:" in lines[0], err
     assert needle in lines[0]
+
+
+def test_help_lists_the_command(capsys: pytest.CaptureFixture) -> None:
+    assert main(["eval", "--help"]) == 0  # the group's help formats this command's line (no stray %)
+    assert "endurance" in capsys.readouterr().out
+    assert main(["eval", "endurance", "--help"]) == 0
+    assert "--stacks" in capsys.readouterr().out
