@@ -57,12 +57,15 @@ class Pacer:
 
     def pace(self, sim_ns: int) -> None:
         """Sleep until the wall clock catches up with ``sim_ns`` at the speedup (no-op when unpaced)."""
-        if not self.speedup:  # UNPACED
-            return
-        due = self._t0 + (sim_ns - self._sim0_ns) / 1e9 / self.speedup
-        delay = due - time.monotonic()
+        delay = self.remaining_s(sim_ns)
         if delay > 0:
             time.sleep(delay)
+
+    def remaining_s(self, sim_ns: int) -> float:
+        """Wall seconds until the speedup is due to reach ``sim_ns`` (0 or less: due; 0 when unpaced)."""
+        if not self.speedup:  # UNPACED
+            return 0.0
+        return self._t0 + (sim_ns - self._sim0_ns) / 1e9 / self.speedup - time.monotonic()
 
     def rtf(self, sim_ns: int) -> float:
         """Real-time factor so far: simulated seconds per wall second."""

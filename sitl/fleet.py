@@ -341,6 +341,26 @@ class Fleet:
                 [ap.link.sock for ap in self.vehicles], [], [], max(0.0, next_ask - time.monotonic())
             )
 
+    def _pace(self, opts: LoopOptions, pacer: Pacer) -> None:
+        """Wait for the wall clock to reach the next step. In a paced run (not lockstep) every vehicle
+        handles what arrives meanwhile at once (:meth:`Autopilot.receive`), so a COMMAND_ACK, a PARAM_VALUE
+        or a MISSION_REQUEST goes back within a few milliseconds, as from firmware, not at the next step.
+        Lockstep keeps handling at the step (and in its barrier, :meth:`_wait`): what a vehicle hears
+        between two steps there must not depend on wall time, or two runs would differ."""
+        now = self.world.now_ns
+        if not opts.speedup or opts.lockstep:
+            pacer.pace(now)
+            return
+        while True:
+            left = pacer.remaining_s(now)
+            if left <= 0.0:
+                return
+            fds = self._readable(timeout_s=left)
+            for fd in fds:
+                ap = self._by_fd.get(fd)
+                if ap is not None:
+                    ap.receive(now)
+
     # The loop ------------------------------------------------------------------------------------------
     def run(
         self,
@@ -363,7 +383,7 @@ class Fleet:
         next_progress = w.now_ns + every_ns
         while w.now_ns < end_ns and not stop():
             self.step(opts, pacer)
-            pacer.pace(w.now_ns)
+            self._pace(opts, pacer)
             if progress is not None and w.now_ns >= next_progress:
                 progress(self, pacer)
                 next_progress += every_ns

@@ -181,12 +181,7 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
 
         ``readable`` false skips the receive syscall (the fleet polls all sockets at once).
         """
-        for m, addr in self.incoming(self.link.recv_all() if readable else [], now_ns):
-            try:
-                self.handle(m, addr, now_ns)
-            except Exception as e:  # noqa: BLE001 - a malformed-but-parsable message must not stop the vehicle
-                self.link.stats.rx_bad += 1
-                self.text(mav.MAV_SEVERITY_WARNING, f"dropped {m.get_type()}: {e.__class__.__name__}")
+        self.receive(now_ns, readable)
         self.failsafes(now_ns)
         if self._upload is not None:
             self.mission_timeouts(now_ns)
@@ -194,6 +189,21 @@ class Autopilot(ParamProtocol, CommandProtocol, MissionProtocol, Telemetry):
         self.telemetry(now_ns)
         if self._radio_tx:
             self.release_radio(now_ns)
+
+    def receive(self, now_ns: int, readable: bool = True) -> None:
+        """Handle everything received (and what the radio held back that is due), answering at once.
+
+        The fleet calls it at each tick, and in a paced run also as frames arrive between steps
+        (``Fleet._pace``): commands, parameter and mission requests are then answered on arrival, as
+        firmware does, while their effect (a mode, a target) waits for :meth:`control` at the next step.
+        The answers read the vehicle's state as of the last step, the same state a tick would read.
+        """
+        for m, addr in self.incoming(self.link.recv_all() if readable else [], now_ns):
+            try:
+                self.handle(m, addr, now_ns)
+            except Exception as e:  # noqa: BLE001 - a malformed-but-parsable message must not stop the vehicle
+                self.link.stats.rx_bad += 1
+                self.text(mav.MAV_SEVERITY_WARNING, f"dropped {m.get_type()}: {e.__class__.__name__}")
 
     def control(self, now_ns: int) -> None:  # subclasses write world commands
         raise NotImplementedError

@@ -25,6 +25,7 @@ class Copter(Autopilot):
     def __init__(self, world, index, sysid, bind) -> None:  # noqa: ANN001 - see Autopilot
         super().__init__(world, index, sysid, bind)
         self.takeoff_alt_m: float | None = None
+        self._took_off_to: float | None = None  # the altitude of the takeoff accepted since arming
         self.target: tuple[float, float, float] | None = None  # north, east, alt
         self.vel_target: tuple[float, float, int] | None = None  # vn, ve, stamp
         self.hold_point: tuple[float, float, float] | None = None
@@ -196,6 +197,7 @@ class Copter(Autopilot):
     def _disarm(self) -> None:
         self.armed = False
         self.takeoff_alt_m = None
+        self._took_off_to = None
         self.target = None
         self.vel_target = None
         self.text(mav.MAV_SEVERITY_INFO, "Disarmed")
@@ -219,9 +221,13 @@ class Copter(Autopilot):
         if cmd == mav.MAV_CMD_NAV_TAKEOFF:
             if self.mode != self.MODES["GUIDED"] or not self.armed:
                 return TEMP_REJECTED
+            want = self.home_alt_m + max(1.0, alt)
+            if self._repeats_takeoff(want):
+                return ACCEPTED  # a retry of the takeoff under way or flown: answered again, not flown twice
             if self.airborne() and self.altitude_m() > self.home_alt_m + 1.0:
                 return DENIED
-            self.takeoff_alt_m = self.home_alt_m + max(1.0, alt)
+            self.takeoff_alt_m = want
+            self._took_off_to = want
             self.target = None
             return ACCEPTED
         if cmd == mav.MAV_CMD_NAV_LAND:
@@ -253,6 +259,20 @@ class Copter(Autopilot):
             self.target = (n, e, a)
             return ACCEPTED
         return UNSUPPORTED
+
+    def _repeats_takeoff(self, want_alt_m: float) -> bool:
+        """Whether a NAV_TAKEOFF to ``want_alt_m`` repeats the one accepted since arming, while that one is
+        under way or flown (a ground station's retry after a lost or late COMMAND_ACK).
+
+        ArduCopter restarts the same climb while its land detector still reports landed, so a quick retry
+        is ACCEPTED there (``Mode::do_user_takeoff``, ArduCopter/takeoff.cpp), but answers FAILED once it
+        has left the ground ("can't takeoff again!"); the MAVLink guide asks instead that a TAKEOFF to a
+        vehicle already flying be ACCEPTED at once (mavlink.io, Redundancy and Message/Command
+        De-duplication). This follows the guide for a repeat of the same takeoff, so a MAVSDK-style retry
+        does not fail, and keeps DENIED for a different one once airborne."""
+        if self._took_off_to is None or abs(want_alt_m - self._took_off_to) > 0.5:
+            return False
+        return self.takeoff_alt_m is not None or self.airborne()
 
     def on_position_target(self, m) -> None:  # noqa: ANN001
         kind, v = self.decode_position_target(m)
