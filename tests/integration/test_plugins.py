@@ -95,7 +95,7 @@ def test_the_template_flies_its_spiral(
     log = tmp_path / "run.mcap"
     r = seasar_process("sitl", *FLIGHT.split(), "--search", "spiral", "--log", str(log), timeout_s=540)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "(spiral / greedy / assign)" in r.stdout, r.stdout[:500]
+    assert "(spiral / follow / follow)" in r.stdout, r.stdout[:500]
     tracks = _telemetry(log)
     assert sorted(tracks) == [1, 2]
     a_m = FOOTPRINT_M / (2 * math.pi)
@@ -136,4 +136,4 @@ def test_a_broken_plugin_is_one_line_and_breaks_nothing_else(
     flags = "--scenario drift-piw --uavs 1 --usvs 1 --duration-s 2 --lockstep --agents inproc --base-port 0"
     r = seasar_process("sitl", *flags.split(), "--search", "lma", "--no-log", timeout_s=240)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "(lma / greedy / assign)" in r.stdout, r.stdout[:500]
+    assert "(lma / follow / follow)" in r.stdout, r.stdout[:500]
