@@ -267,7 +267,7 @@ def keys_of(runs: list[Run]) -> list[str]:
 
 
 def summary(runs: list[Run]) -> dict:
-    """Means over the seeds of every figure, the survivors in all and the seeds."""
+    """Means over the seeds of every figure, the survivors in all, the seeds and each seed's figures."""
     ks = keys_of(runs)
     out = {k: float(np.mean([r.value(k) for r in runs])) for k in ks}
     out["lowest_wh"] = float(np.min([r.lowest_wh for r in runs]))  # the lowest of all runs, not the mean
@@ -275,6 +275,7 @@ def summary(runs: list[Run]) -> dict:
     out["survivors"] = int(np.sum([r.survivors for r in runs]))
     out["found_alive_all"] = int(np.sum([r.found_alive for r in runs]))
     out["seeds"] = [r.seed for r in runs]
+    out["per_seed"] = {str(r.seed): {k: r.value(k) for k in ks} for r in runs}
     return out
 
 

@@ -64,6 +64,8 @@ def test_compare_reports_paired_rows_and_the_gap_share() -> None:
     assert set(res["worlds"]["usv"]["paired"]) == {f"{b} - {a}"}
     assert res["worlds"]["usv"]["stacks"][b]["pos_2h"] == pytest.approx(0.88)
     assert res["worlds"]["usv"]["stacks"][b]["found_alive"] == pytest.approx(2.0)
+    assert res["worlds"]["usv"]["stacks"][b]["per_seed"]["2"]["found_alive"] == 3
+    assert res["worlds"]["usv"]["stacks"][b]["per_seed"]["1"]["pos_2h"] == pytest.approx(0.89)
     assert res["worlds"]["usv"]["paired"][f"{b} - {a}"]["found_alive"][0] == pytest.approx(1.0)
     assert res["gap_share"]["stacks"][b]["pos_2h"] == pytest.approx(0.75)  # +0.09 of a 0.12 gap
     assert res["gap_share"]["stacks"][b]["pos_1h"] == pytest.approx(0.75)
