@@ -204,7 +204,10 @@ class _Relay:
     def cut(self) -> None:
         a, b = self.pairs[-1]
         for s in (a, b):
-            s.shutdown(socket.SHUT_RDWR)
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:  # already closed: the link dropped before the cut (the assertions then say what the agent said)
+                pass
 
     def close(self) -> None:
         self.ls.close()
