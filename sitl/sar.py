@@ -18,7 +18,7 @@ A case is written in one of two ways (docs/geodetic-cases.md):
   last known track: fixes with their UTC times), ``probable_error_nm`` (or ``_m``), ``distress_utc`` and
   ``search_start_utc`` (:mod:`seasar.sitl.utc`). Such a case flies in the tangent-plane frame
   (:mod:`seasar.sitl.geo`'s ``enu``), the scenario gives it its frame (:meth:`SARCase.in_frame`), and a
-  scenario without an ``[area]`` origin lays its area over the predicted cloud (:func:`area_over_cloud`).
+  scenario without an ``[area]`` origin lays its area over the cloud predicted for the search (:func:`lay_area_over_search`).
 
 Lengths may be given in nautical miles and speeds in knots wherever SAR people write them (``_nm`` beside
 ``_m``, ``_kn`` beside ``_m_s``: one of the two, converted on loading; ``seasar.sitl.configlib``).
@@ -520,14 +520,6 @@ def predicted_clouds(
     return out
 
 
-def cloud_centroid(
-    case: SARCase, size_m: float, seed: int, t_s: float = 0.0, n: int = PLACEMENT_PARTICLES
-) -> np.ndarray:
-    """``[2]`` (north, east) centroid in the case's frame of the cloud the planners predict at ``t_s``
-    (:func:`predicted_clouds`)."""
-    return predicted_clouds(case, size_m, seed, [t_s], n)[0].mean(0)
-
-
 def _square_about(lat: float, lon: float, size_m: float) -> tuple[float, float]:
     """(lat, lon) of the south-west corner of the square of side ``size_m`` centred on (lat, lon) in its own
     tangent-plane frame (a second step takes out the plane's curvature, a few metres at 5 km)."""
@@ -543,15 +535,6 @@ def _datum_frame(case: SARCase, size_m: float) -> LocalFrame:
     """The frame of the square of side ``size_m`` centred on the datum (the datum line's middle fix)."""
     point = case.datum if case.datum is not None else case.datum_line[len(case.datum_line) // 2]
     return LocalFrame(*_square_about(point.lat_deg, point.lon_deg, size_m), "enu")
-
-
-def area_over_cloud(case: SARCase, size_m: float, seed: int, t_s: float = 0.0) -> tuple[float, float]:
-    """(lat_deg, lon_deg) of the south-west corner of the square area of side ``size_m`` whose centre is the
-    centroid of the predicted cloud at ``t_s`` (:func:`cloud_centroid`). The cloud is drifted in a frame
-    with the datum at the area's centre (synthetic eddies are laid over that area)."""
-    frame = _datum_frame(case, size_m)
-    c = cloud_centroid(case.in_frame(frame), size_m, seed, t_s)
-    return _square_about(*frame.geodetic(float(c[0]), float(c[1])), size_m)
 
 
 @dataclass(frozen=True)
